@@ -1,0 +1,38 @@
+# Development entry points for rattle_sim on a machine without a system ROS 2.
+# Everything runs from the pinned virtual environment in .venv.
+
+PYTHON3 ?= python3
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+# Reuse numba's JIT cache across processes and runs.
+export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
+
+.PHONY: venv demo test lint clean
+
+venv: $(STAMP)
+
+$(VPY):
+	$(PYTHON3) -m venv $(VENV)
+	$(VPY) -m pip install --upgrade pip
+
+# Reinstall whenever the pinned requirements or the package metadata change.
+$(STAMP): $(VPY) requirements.txt setup.py setup.cfg
+	$(VPY) -m pip install -r requirements.txt
+	$(VPY) -m pip install -e .
+	touch $@
+
+demo: $(STAMP)
+	$(VENV)/bin/rattle-sim demo
+
+lint: $(STAMP)
+	$(VPY) -m flake8 rattle_sim test
+
+test: $(STAMP)
+	$(VPY) -m flake8 rattle_sim test
+	$(VPY) -m pytest -q test
+
+clean:
+	rm -rf build install log $(VENV) .numba_cache .pytest_cache .ruff_cache *.egg-info
+	find . -path ./.git -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,34 @@
+"""Optional numba support.
+
+The numerical kernels are written once, in the subset of Python that numba
+compiles.  :func:`jitable` marks them so that they run as ordinary
+Python/numpy functions when called from Python, and are compiled inline when
+called from a numba-compiled function.  Without numba the same functions run
+unchanged, which is the reference (numpy/scipy) path.
+"""
+
+import os
+
+try:  # pragma: no cover - exercised implicitly
+    import numba
+    from numba.extending import register_jitable as _register_jitable
+except ImportError:  # pragma: no cover - numba is a pinned dependency
+    numba = None
+    _register_jitable = None
+
+#: True when numba is importable and not disabled with RATTLE_SIM_NO_JIT=1.
+HAVE_NUMBA = numba is not None and os.environ.get('RATTLE_SIM_NO_JIT', '') != '1'
+
+
+def jitable(func):
+    """Mark ``func`` as callable from compiled code; return it unchanged otherwise."""
+    if _register_jitable is None:
+        return func
+    return _register_jitable(func)
+
+
+def njit(func):
+    """Compile ``func`` with numba (cached on disk), or return it unchanged."""
+    if not HAVE_NUMBA:
+        return func
+    return numba.njit(cache=True, fastmath=False, nogil=True)(func)

@@ -1,0 +1,34 @@
+"""Build script for the rattle_sim ament_python package."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'rattle_sim'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    package_data={package_name: ['presets/*.yaml', 'presets/*.yml', 'py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='rattle_sim maintainers',
+    maintainer_email='dev@rattle-sim.invalid',
+    description='Driveline gear-rattle simulator (Yoon & Kim 2015) for ROS 2',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'sim_node = rattle_sim.sim_node:main',
+            'rattle-sim = rattle_sim.cli:main',
+            'rattle-analyze = rattle_sim.analyze:main',
+            'rattle-replay = rattle_sim.replay:main',
+        ],
+    },
+)
