@@ -47,6 +47,13 @@ def _tuple(values: Sequence[float]) -> tuple:
     return tuple(float(v) for v in values)
 
 
+_clutch_torque = np.vectorize(kernels.clutch_torque, excluded={2}, otypes=[float])
+_clutch_stiffness = np.vectorize(kernels.clutch_stiffness_torque, excluded={1}, otypes=[float])
+_clutch_width = np.vectorize(kernels.clutch_hysteresis_width, excluded={1}, otypes=[float])
+_clutch_preload = np.vectorize(kernels.clutch_preload_torque, excluded={1}, otypes=[float])
+_mesh_force = np.vectorize(kernels.mesh_force, otypes=[float])
+
+
 @dataclass(frozen=True)
 class ClutchDamper:
     """Multi-staged clutch damper with asymmetric transitions (paper §3.2).
@@ -163,14 +170,23 @@ class ClutchDamper:
         :param delta: twist delta_1 [rad] (scalar or array)
         :param rate: twist rate [rad/s] (scalar or array)
         """
-        return kernels.clutch_torque(np.asarray(delta, dtype=float),
-                                     np.asarray(rate, dtype=float), self.pack())
+        return _clutch_torque(delta, rate, self.pack())
+
+    def stiffness_torque(self, delta):
+        """Return T_S(delta - phi_Pr) of Eq. 12 alone [N·m]."""
+        return _clutch_stiffness(np.asarray(delta, dtype=float) - self.preload_angle, self.pack())
+
+    def hysteresis_width(self, delta):
+        """Return the local loop width H(delta - phi_Pr) [N·m] (MODEL_NOTES §3)."""
+        return _clutch_width(np.asarray(delta, dtype=float) - self.preload_angle, self.pack())
+
+    def preload_torque(self, delta):
+        """Return T_SPr(delta - phi_Pr) of Eq. 20 [N·m]."""
+        return _clutch_preload(np.asarray(delta, dtype=float) - self.preload_angle, self.pack())
 
     def elastic_torque(self, delta):
         """Return the rate-independent part T_S + T_SPr [N·m] (the loop's centre line)."""
-        d = np.asarray(delta, dtype=float) - self.preload_angle
-        table = self.pack()
-        return kernels.clutch_stiffness_torque(d, table) + kernels.clutch_preload_torque(d, table)
+        return self.stiffness_torque(delta) + self.preload_torque(delta)
 
     def stage_stiffness(self, delta: float) -> float:
         """Return the stiffness of the stage (or stopper) that ``delta`` lies in [N·m/rad].
@@ -216,8 +232,7 @@ class GearMesh:
         :param rate: its rate [m/s]
         :param damping: mesh damping c_g [N·s/m]
         """
-        return kernels.mesh_force(np.asarray(delta, dtype=float), np.asarray(rate, dtype=float),
-                                  self.stiffness, damping, 0.5 * self.backlash, self.sigma)
+        return _mesh_force(delta, rate, self.stiffness, damping, 0.5 * self.backlash, self.sigma)
 
     def stage_stiffness(self, delta: float) -> float:
         """Return k_g in contact and 0 inside the backlash [N/m]."""

@@ -20,11 +20,18 @@ except ImportError:  # pragma: no cover - numba is a pinned dependency
 HAVE_NUMBA = numba is not None and os.environ.get('RATTLE_SIM_NO_JIT', '') != '1'
 
 
-def jitable(func):
-    """Mark ``func`` as callable from compiled code; return it unchanged otherwise."""
-    if _register_jitable is None:
-        return func
-    return _register_jitable(func)
+def jitable(func=None, *, inline: bool = False):
+    """Mark ``func`` as callable from compiled code; return it unchanged otherwise.
+
+    :param inline: inline it at numba IR level into its callers.  Used for
+        hot functions that take arrays, where a call would cost reference
+        counting of every array argument.
+    """
+    def mark(f):
+        if _register_jitable is None:
+            return f
+        return _register_jitable(inline='always' if inline else 'never')(f)
+    return mark if func is None else mark(func)
 
 
 def njit(func):

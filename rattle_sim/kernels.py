@@ -1,9 +1,10 @@
 """Coupling laws and the relative-coordinate right-hand side, as pure kernels.
 
-Every function here is a pure function of its arguments, written in the
-subset of Python that numba compiles (see :mod:`rattle_sim.jit`).  Called
-from Python they accept numpy arrays for ``delta`` and ``rate`` and broadcast;
-called from the compiled integrator they run on scalars.
+Every function here is a pure function of scalar arguments and packed
+arrays, written in the subset of Python that numba compiles (see
+:mod:`rattle_sim.jit`).  The same code runs as plain Python (the reference
+path) and inlined in the compiled integrator.  :mod:`rattle_sim.couplings`
+vectorizes them for arrays.
 
 The packed layouts are built by :mod:`rattle_sim.driveline`:
 
@@ -27,7 +28,7 @@ so that ``T_E(t) = T_M + sum_i C_i cos(i Omega t) - S_i sin(i Omega t)``, i.e.
 ``C_i = T_pi cos(phi_pi)`` and ``S_i = T_pi sin(phi_pi)`` (Eq. 29).
 """
 
-import numpy as np
+import math
 
 from rattle_sim.jit import jitable
 
@@ -48,6 +49,30 @@ N_COUPLING_COLS = 5
 CLUTCH_HEADER = 8
 
 
+#: Beyond this |argument| tanh is exactly +-1 in double precision, so it is skipped.
+TANH_SATURATION = 20.0
+
+
+@jitable
+def saturating_tanh(z):
+    """Return tanh(z), skipping the evaluation where it is exactly +-1 in floating point."""
+    if z > TANH_SATURATION:
+        return 1.0
+    if z < -TANH_SATURATION:
+        return -1.0
+    return math.tanh(z)
+
+
+@jitable
+def smooth_step(z):
+    """Return the smoothed unit step (1 + tanh z) / 2, exactly 0 or 1 when saturated."""
+    if z > TANH_SATURATION:
+        return 1.0
+    if z < -TANH_SATURATION:
+        return 0.0
+    return 0.5 * (1.0 + math.tanh(z))
+
+
 @jitable
 def clutch_stiffness_torque(delta, table):
     """Return the smoothed multi-staged stiffness torque T_S (Eq. 12) [N·m].
@@ -61,16 +86,12 @@ def clutch_stiffness_torque(delta, table):
     torque = table[0] * delta
     base = CLUTCH_HEADER
     for i in range(n_pos):
-        phi = table[base + 3 * i]
-        dk = table[base + 3 * i + 1]
-        x = delta - phi
-        torque = torque + 0.5 * dk * x * (np.tanh(sigma * x) + 1.0)
+        x = delta - table[base + 3 * i]
+        torque += table[base + 3 * i + 1] * x * smooth_step(sigma * x)
     base = CLUTCH_HEADER + 3 * n_pos
     for i in range(n_neg):
-        phi = table[base + 3 * i]
-        dk = table[base + 3 * i + 1]
-        x = delta + phi
-        torque = torque - 0.5 * dk * x * (np.tanh(sigma * x) - 1.0)
+        x = delta + table[base + 3 * i]
+        torque += table[base + 3 * i + 1] * x * smooth_step(-sigma * x)
     return torque
 
 
@@ -84,17 +105,13 @@ def clutch_hysteresis_width(delta, table):
     sigma = table[7]
     n_pos = int(table[5])
     n_neg = int(table[6])
-    width = table[1] + 0.0 * delta
+    width = table[1]
     base = CLUTCH_HEADER
     for i in range(n_pos):
-        phi = table[base + 3 * i]
-        dh = table[base + 3 * i + 2]
-        width = width + 0.5 * dh * (1.0 + np.tanh(sigma * (delta - phi)))
+        width += table[base + 3 * i + 2] * smooth_step(sigma * (delta - table[base + 3 * i]))
     base = CLUTCH_HEADER + 3 * n_pos
     for i in range(n_neg):
-        phi = table[base + 3 * i]
-        dh = table[base + 3 * i + 2]
-        width = width + 0.5 * dh * (1.0 - np.tanh(sigma * (delta + phi)))
+        width += table[base + 3 * i + 2] * smooth_step(-sigma * (delta + table[base + 3 * i]))
     return width
 
 
@@ -105,17 +122,16 @@ def clutch_preload_torque(delta, table):
     :param delta: clutch twist after the preload shift [rad]
     :param table: packed clutch table
     """
-    sigma = table[7]
-    step = np.tanh(sigma * delta)
-    return 0.5 * table[2] * (step + 1.0) + 0.5 * table[3] * (1.0 - step)
+    up = smooth_step(table[7] * delta)
+    return table[2] * up + table[3] * (1.0 - up)
 
 
-@jitable
+@jitable(inline=True)
 def clutch_torque(delta, rate, table):
     """Return the total clutch damper torque T_C (Eq. 21) [N·m].
 
     T_C = T_S(d) + 1/2 H(d) tanh(sigma rate) + T_SPr(d), with d = delta - phi_pr.
-    The stiffness and hysteresis sums share their tanh evaluations.
+    The stiffness and hysteresis sums share their smoothed steps.
 
     :param delta: clutch twist delta_1 [rad]
     :param rate: twist rate [rad/s]
@@ -126,22 +142,22 @@ def clutch_torque(delta, rate, table):
     n_neg = int(table[6])
     d = delta - table[4]
     stiff = table[0] * d
-    width = table[1] + 0.0 * d
+    width = table[1]
     base = CLUTCH_HEADER
     for i in range(n_pos):
         x = d - table[base + 3 * i]
-        up = 0.5 * (np.tanh(sigma * x) + 1.0)
-        stiff = stiff + table[base + 3 * i + 1] * x * up
-        width = width + table[base + 3 * i + 2] * up
+        up = smooth_step(sigma * x)
+        stiff += table[base + 3 * i + 1] * x * up
+        width += table[base + 3 * i + 2] * up
     base = CLUTCH_HEADER + 3 * n_pos
     for i in range(n_neg):
         x = d + table[base + 3 * i]
-        down = 0.5 * (1.0 - np.tanh(sigma * x))
-        stiff = stiff + table[base + 3 * i + 1] * x * down
-        width = width + table[base + 3 * i + 2] * down
-    torque = stiff + 0.5 * width * np.tanh(sigma * rate)
+        down = smooth_step(-sigma * x)
+        stiff += table[base + 3 * i + 1] * x * down
+        width += table[base + 3 * i + 2] * down
+    torque = stiff + 0.5 * width * saturating_tanh(sigma * rate)
     if table[2] != 0.0 or table[3] != 0.0:
-        torque = torque + clutch_preload_torque(d, table)
+        torque += clutch_preload_torque(d, table)
     return torque
 
 
@@ -153,9 +169,8 @@ def mesh_contact(delta, half_backlash, sigma):
     :param half_backlash: b/2 [m]
     :param sigma: smoothing factor sigma_g [1/m]
     """
-    drive = 0.5 * (1.0 + np.tanh(sigma * (delta - half_backlash)))
-    coast = 0.5 * (1.0 - np.tanh(sigma * (delta + half_backlash)))
-    return drive + coast
+    return smooth_step(sigma * (delta - half_backlash)) + \
+        smooth_step(-sigma * (delta + half_backlash))
 
 
 @jitable
@@ -173,8 +188,8 @@ def mesh_force(delta, rate, stiffness, damping, half_backlash, sigma):
     :param half_backlash: b/2 [m]
     :param sigma: smoothing factor sigma_g [1/m]
     """
-    drive = 0.5 * (1.0 + np.tanh(sigma * (delta - half_backlash)))
-    coast = 0.5 * (1.0 - np.tanh(sigma * (delta + half_backlash)))
+    drive = smooth_step(sigma * (delta - half_backlash))
+    coast = smooth_step(-sigma * (delta + half_backlash))
     elastic = stiffness * ((delta - half_backlash) * drive + (delta + half_backlash) * coast)
     return elastic + damping * rate * (drive + coast)
 
@@ -191,7 +206,7 @@ def shaft_torque(delta, rate, stiffness, damping):
     return stiffness * delta + damping * rate
 
 
-@jitable
+@jitable(inline=True)
 def coupling_force(j, delta, rate, couplings, clutch_tables):
     """Return the force or torque of coupling ``j`` [N or N·m].
 
@@ -210,7 +225,7 @@ def coupling_force(j, delta, rate, couplings, clutch_tables):
     return shaft_torque(delta, rate, couplings[j, COL_K], couplings[j, COL_C])
 
 
-@jitable
+@jitable(inline=True)
 def engine_torque(t, excitation):
     """Return the engine torque T_E(t) of Eq. 29 [N·m].
 
@@ -222,8 +237,8 @@ def engine_torque(t, excitation):
     """
     omega = excitation[1]
     n = int(excitation[2])
-    c1 = np.cos(omega * t)
-    s1 = np.sin(omega * t)
+    c1 = math.cos(omega * t)
+    s1 = math.sin(omega * t)
     ci = c1
     si = s1
     torque = excitation[0]

@@ -47,3 +47,8 @@ def rad_to_deg(angle_rad: float) -> float:
 def rpm_to_rad_per_s(speed_rpm: float) -> float:
     """Convert a rotational speed from rev/min to rad/s."""
     return speed_rpm * 2.0 * math.pi / 60.0
+
+
+def mm_to_m(length_mm: float) -> float:
+    """Convert a length from millimetres to metres."""
+    return length_mm * 1e-3

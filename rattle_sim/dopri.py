@@ -1,0 +1,212 @@
+"""Dormand-Prince 5(4) integration of the relative-coordinate model, compiled with numba.
+
+This is the paper's integrator (ref. 31): the explicit embedded Runge-Kutta
+pair of Dormand & Prince with FSAL, a PI step-size controller and the
+fourth-order continuous extension of Hairer, Norsett & Wanner for output at
+uniform sample times.  The right-hand side is :func:`kernels.relative_rhs`;
+at every output sample it is evaluated once more, so the reported
+accelerations come from the equations of motion, not from differencing.
+
+Without numba the same code runs as plain Python (slowly); the reference
+path for tests is :mod:`rattle_sim.reference` (scipy ``solve_ivp``).
+"""
+
+import numpy as np
+
+from rattle_sim import kernels
+from rattle_sim.jit import njit
+
+# Butcher tableau of DOPRI5.
+C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
+A21 = 1.0 / 5.0
+A31, A32 = 3.0 / 40.0, 9.0 / 40.0
+A41, A42, A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+A51, A52, A53, A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+A61, A62, A63, A64, A65 = (9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0,
+                           -5103.0 / 18656.0)
+A71, A73, A74, A75, A76 = (35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0,
+                           11.0 / 84.0)
+# Error coefficients b - b_hat.
+E1, E3, E4, E5, E6, E7 = (71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0,
+                          22.0 / 525.0, -1.0 / 40.0)
+# Dense output coefficients (Hairer, Norsett & Wanner, dopri5 CONTD5).
+D1, D3, D4, D5, D6, D7 = (-12715105075.0 / 11282082432.0, 87487479700.0 / 32700410799.0,
+                          -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0,
+                          -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0)
+
+#: Step-size controller constants (Hairer's dopri5 defaults).
+SAFETY = 0.9
+FACTOR_MIN = 0.2
+FACTOR_MAX = 10.0
+PI_BETA = 0.04
+
+#: Status codes returned by :func:`integrate`.
+STATUS_OK = 0
+STATUS_MAX_STEPS = 1
+STATUS_STEP_UNDERFLOW = 2
+
+#: Indices of the statistics array.
+STAT_NFEV = 0
+STAT_NSTEP = 1
+STAT_NREJECT = 2
+
+
+def sample_fields(n: int) -> int:
+    """Return the number of columns of a sample row: t, delta, rate, accel, force."""
+    return 1 + 4 * n
+
+
+@njit
+def _write_sample(row, t, y, n, mobility, engine_gain, drag_accel, couplings, clutch_tables,
+                  excitation, deriv, forces):
+    kernels.relative_rhs(t, y, deriv, forces, mobility, engine_gain, drag_accel, couplings,
+                         clutch_tables, excitation)
+    row[0] = t
+    for i in range(n):
+        row[1 + i] = y[i]
+        row[1 + n + i] = y[n + i]
+        row[1 + 2 * n + i] = deriv[n + i]
+        row[1 + 3 * n + i] = forces[i]
+
+
+@njit
+def integrate(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, stats, max_steps,
+              mobility, engine_gain, drag_accel, couplings, clutch_tables, excitation):
+    """Integrate from ``t`` to ``t_end`` in place; return ``(h_next, n_samples, status)``.
+
+    Samples are taken at the global times ``k * sample_dt`` for
+    ``k = k_first, k_first + 1, ...`` up to ``t_end`` and written to
+    consecutive rows of ``samples`` (see :func:`sample_fields`).
+
+    :param t: start time [s]
+    :param y: state [delta, rate], shape (2n,), overwritten with y(t_end)
+    :param t_end: end time [s]
+    :param h: first trial step [s] (e.g. the h_next of the previous call)
+    :param rtol: relative tolerance
+    :param atol: absolute tolerance per state component, shape (2n,)
+    :param h_max: largest step [s]
+    :param sample_dt: output sample interval [s]
+    :param k_first: index of the first output sample
+    :param samples: output rows, shape (>= n_samples, 1 + 4n)
+    :param stats: counters [nfev, nstep, nreject], incremented in place
+    :param max_steps: the most steps (accepted and rejected) in this call
+    """
+    n2 = y.shape[0]
+    n = n2 // 2
+    k1 = np.empty(n2)
+    k2 = np.empty(n2)
+    k3 = np.empty(n2)
+    k4 = np.empty(n2)
+    k5 = np.empty(n2)
+    k6 = np.empty(n2)
+    k7 = np.empty(n2)
+    ytmp = np.empty(n2)
+    ynew = np.empty(n2)
+    ysample = np.empty(n2)
+    deriv = np.empty(n2)
+    forces = np.empty(n)
+    kernels.relative_rhs(t, y, k1, forces, mobility, engine_gain,
+                             drag_accel, couplings, clutch_tables, excitation)
+    stats[STAT_NFEV] += 1
+    n_samples = 0
+    k_next = k_first
+    t_next = k_next * sample_dt
+    # A sample due exactly at the start time is written from the initial state.
+    if t_next <= t and n_samples < samples.shape[0]:
+        _write_sample(samples[0], t, y, n, mobility, engine_gain, drag_accel, couplings,
+                      clutch_tables, excitation, deriv, forces)
+        n_samples = 1
+        k_next += 1
+        t_next = k_next * sample_dt
+    err_old = 1e-4
+    rejected = False
+    steps = 0
+    h = min(abs(h), h_max)
+    if h <= 0.0:
+        h = 1e-7
+    while t < t_end:
+        if steps >= max_steps:
+            return h, n_samples, STATUS_MAX_STEPS
+        steps += 1
+        h_try = h
+        last = False
+        if t + h_try >= t_end:
+            h_try = t_end - t
+            last = True
+        if h_try < 1e-15 * max(1.0, abs(t)):
+            return h, n_samples, STATUS_STEP_UNDERFLOW
+        for i in range(n2):
+            ytmp[i] = y[i] + h_try * A21 * k1[i]
+        kernels.relative_rhs(t + C2 * h_try, ytmp, k2, forces, mobility, engine_gain,
+                             drag_accel, couplings, clutch_tables, excitation)
+        for i in range(n2):
+            ytmp[i] = y[i] + h_try * (A31 * k1[i] + A32 * k2[i])
+        kernels.relative_rhs(t + C3 * h_try, ytmp, k3, forces, mobility, engine_gain,
+                             drag_accel, couplings, clutch_tables, excitation)
+        for i in range(n2):
+            ytmp[i] = y[i] + h_try * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
+        kernels.relative_rhs(t + C4 * h_try, ytmp, k4, forces, mobility, engine_gain,
+                             drag_accel, couplings, clutch_tables, excitation)
+        for i in range(n2):
+            ytmp[i] = y[i] + h_try * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
+        kernels.relative_rhs(t + C5 * h_try, ytmp, k5, forces, mobility, engine_gain,
+                             drag_accel, couplings, clutch_tables, excitation)
+        for i in range(n2):
+            ytmp[i] = y[i] + h_try * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
+                                      + A65 * k5[i])
+        kernels.relative_rhs(t + h_try, ytmp, k6, forces, mobility, engine_gain,
+                             drag_accel, couplings, clutch_tables, excitation)
+        for i in range(n2):
+            ynew[i] = y[i] + h_try * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i]
+                                      + A76 * k6[i])
+        kernels.relative_rhs(t + h_try, ynew, k7, forces, mobility, engine_gain,
+                             drag_accel, couplings, clutch_tables, excitation)
+        stats[STAT_NFEV] += 6
+        err = 0.0
+        for i in range(n2):
+            scale = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
+            e = h_try * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i]
+                         + E7 * k7[i]) / scale
+            err += e * e
+        err = np.sqrt(err / n2)
+        if not np.isfinite(err):
+            err = 1e10
+        fac11 = err ** (0.2 - PI_BETA * 0.75)
+        if err <= 1.0:
+            fac = fac11 / err_old ** PI_BETA
+            fac = max(1.0 / FACTOR_MAX, min(1.0 / FACTOR_MIN, fac / SAFETY))
+            h_new = h_try / fac
+            if rejected:
+                h_new = min(h_new, h_try)
+            err_old = max(err, 1e-4)
+            # Dense output at every sample inside (t, t + h_try].
+            t_new = t + h_try
+            while t_next <= t_new and n_samples < samples.shape[0]:
+                theta = (t_next - t) / h_try
+                theta1 = 1.0 - theta
+                for i in range(n2):
+                    dy = ynew[i] - y[i]
+                    bspl = h_try * k1[i] - dy
+                    r4 = dy - h_try * k7[i] - bspl
+                    r5 = h_try * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i]
+                                  + D6 * k6[i] + D7 * k7[i])
+                    ysample[i] = y[i] + theta * (dy + theta1 * (bspl + theta * (r4 + theta1 * r5)))
+                _write_sample(samples[n_samples], t_next, ysample, n, mobility, engine_gain,
+                              drag_accel, couplings, clutch_tables, excitation, deriv, forces)
+                stats[STAT_NFEV] += 1
+                n_samples += 1
+                k_next += 1
+                t_next = k_next * sample_dt
+            for i in range(n2):
+                y[i] = ynew[i]
+                k1[i] = k7[i]
+            t = t_end if last else t_new
+            stats[STAT_NSTEP] += 1
+            rejected = False
+            if not last or h_new < h:
+                h = min(h_new, h_max)
+        else:
+            h = h_try / min(1.0 / FACTOR_MIN, fac11 / SAFETY)
+            rejected = True
+            stats[STAT_NREJECT] += 1
+    return h, n_samples, STATUS_OK

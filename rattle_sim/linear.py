@@ -1,0 +1,113 @@
+"""Linear analysis at the static operating point: modes and mobility.
+
+The linearised system uses the same projection as the nonlinear model:
+``K = P^T diag(k) P`` and ``C = P^T diag(c) P`` with ``k`` each coupling's
+stage stiffness at the static point (Eqs. 1-4) and ``c`` its damping.  Modes
+solve the generalized symmetric eigenproblem ``K v = w^2 M v``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from rattle_sim.scenario import Scenario
+
+#: Frequencies below this are reported as rigid-body modes [Hz].
+RIGID_BODY_HZ = 1e-3
+
+
+@dataclass(frozen=True)
+class Modes:
+    """Natural frequencies and mode shapes of the linearised driveline.
+
+    :param frequencies_hz: natural frequencies, ascending [Hz], shape (n_dof,)
+    :param shapes: mode shapes as columns, each scaled to a largest entry of +1,
+        shape (n_dof, n_dof)
+    :param inertia_names: row labels of ``shapes``
+    :param energy_fractions: strain-energy fraction of each coupling in each mode,
+        shape (n_couplings, n_dof); columns sum to 1 (0 for the rigid-body mode)
+    :param coupling_names: row labels of ``energy_fractions``
+    """
+
+    frequencies_hz: np.ndarray
+    shapes: np.ndarray
+    inertia_names: list
+    energy_fractions: np.ndarray
+    coupling_names: list
+
+    def dominant_coupling(self, mode: int) -> str:
+        """Return the coupling holding most strain energy in ``mode`` ('rigid body' at 0 Hz)."""
+        if self.frequencies_hz[mode] < RIGID_BODY_HZ:
+            return 'rigid body'
+        return self.coupling_names[int(np.argmax(self.energy_fractions[:, mode]))]
+
+    def mode_of(self, coupling: str) -> int:
+        """Return the index of the mode with the largest strain-energy share in ``coupling``."""
+        row = self.energy_fractions[self.coupling_names.index(coupling)]
+        return int(np.argmax(row))
+
+    def to_dict(self) -> dict:
+        """Return a JSON-ready description."""
+        return {
+            'natural_frequencies_hz': [float(f) for f in self.frequencies_hz],
+            'dominant_coupling': [self.dominant_coupling(i)
+                                  for i in range(len(self.frequencies_hz))],
+            'mode_shapes': {name: [float(v) for v in self.shapes[i]]
+                            for i, name in enumerate(self.inertia_names)},
+        }
+
+
+def stiffness_matrix(scenario: Scenario) -> np.ndarray:
+    """Return K = P^T diag(k) P at the static point [N·m/rad], shape (n_dof, n_dof)."""
+    p = scenario.driveline.projection()
+    return p.T @ np.diag(scenario.stiffness) @ p
+
+
+def damping_matrix(scenario: Scenario) -> np.ndarray:
+    """Return C = P^T diag(c) P [N·m·s/rad], shape (n_dof, n_dof)."""
+    p = scenario.driveline.projection()
+    return p.T @ np.diag(scenario.damping) @ p
+
+
+def modes(scenario: Scenario) -> Modes:
+    """Return the undamped modes of the linearised driveline."""
+    k = stiffness_matrix(scenario)
+    m = scenario.driveline.mass_matrix()
+    eigenvalues, vectors = scipy.linalg.eigh(k, m)
+    frequencies = np.sqrt(np.clip(eigenvalues, 0.0, None)) / (2.0 * np.pi)
+    order = np.argsort(frequencies)
+    frequencies, vectors = frequencies[order], vectors[:, order]
+    peaks = vectors[np.argmax(np.abs(vectors), axis=0), np.arange(vectors.shape[1])]
+    shapes = vectors / peaks
+    strain = (scenario.driveline.projection() @ vectors) ** 2 * scenario.stiffness[:, None]
+    totals = strain.sum(axis=0)
+    fractions = np.divide(strain, totals, out=np.zeros_like(strain), where=totals > 1e-12 *
+                          max(totals.max(), 1e-300))
+    return Modes(frequencies, shapes, scenario.driveline.inertia_names, fractions,
+                 scenario.driveline.coupling_names)
+
+
+def mobility(scenario: Scenario, frequencies_hz: np.ndarray,
+             response: str = 'unloaded_gear') -> np.ndarray:
+    """Return the mobility Y(f) = j w Theta_response / T_E [rad/(s·N·m)] (Figs. 5b, 12b).
+
+    The engine torque acts where the driveline's engine acts; the response is
+    the angular velocity of inertia ``response``.
+
+    :param scenario: the linearised scenario
+    :param frequencies_hz: frequencies [Hz], shape (n_f,)
+    :param response: inertia name of the response
+    :return: complex mobility, shape (n_f,)
+    """
+    k = stiffness_matrix(scenario)
+    c = damping_matrix(scenario)
+    m = scenario.driveline.mass_matrix()
+    force = scenario.driveline.engine_vector()
+    row = scenario.driveline.inertia_names.index(response)
+    result = np.empty(len(frequencies_hz), dtype=complex)
+    for i, f in enumerate(np.asarray(frequencies_hz, dtype=float)):
+        w = 2.0 * np.pi * f
+        theta = np.linalg.solve(k + 1j * w * c - w * w * m, force)
+        result[i] = 1j * w * theta[row]
+    return result

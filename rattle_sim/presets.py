@@ -1,0 +1,327 @@
+"""Presets: the paper's configurations as YAML data, turned into SI dataclasses.
+
+``presets/driveline.yaml`` holds the data every configuration shares (§2,
+Tables 2-3); each preset file (``clutch_a.yaml`` ...) adds its clutch or
+dual-mass flywheel and may override any shared value.  Files are in the
+paper's units (kgf·m, kgf·m/deg, deg, mm); they are converted to SI here and
+nowhere else.  A user may also pass the path of their own preset file.
+"""
+
+from dataclasses import dataclass
+from importlib import resources
+import math
+from pathlib import Path
+from typing import Any, Mapping, Union
+
+import yaml
+
+from rattle_sim import units
+from rattle_sim.couplings import ClutchDamper, GearMesh, LinearShaft
+from rattle_sim.driveline import Coupling, Driveline, Inertia
+from rattle_sim.engine import DragTable, EngineMap, TorqueProfile
+from rattle_sim.errors import ConfigError, ParameterError, UnknownPresetError
+
+#: The presets shipped with rattle_sim.
+PRESET_NAMES = ('clutch_a', 'clutch_b', 'clutch_c', 'clutch_modified', 'dmf')
+
+#: Operating conditions: wide-open throttle and coast (tip-out).
+CONDITIONS = ('wot', 'coast')
+
+#: Readings of the two inertias whose labels the paper swaps (MODEL_NOTES §2).
+INERTIA_READINGS = ('corrected', 'as_printed')
+
+_COMMON_FILE = 'driveline.yaml'
+
+
+def available_presets() -> list:
+    """Return the names of the shipped presets."""
+    return list(PRESET_NAMES)
+
+
+def read_yaml(source: Union[str, Path], text: Union[str, None] = None) -> dict:
+    """Parse a YAML mapping, turning every failure into a one-line ConfigError.
+
+    :param source: file path (read unless ``text`` is given); used in messages
+    :param text: the YAML text, if already read
+    """
+    try:
+        if text is None:
+            text = Path(source).read_text(encoding='utf-8')
+        data = yaml.safe_load(text)
+    except OSError as exc:
+        raise ConfigError(f'{source}: cannot read: {exc.strerror or exc}') from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+        raise ConfigError(f'{source}:{where}: malformed YAML: {problem}') from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f'{source}: expected a mapping at the top level, '
+                          f'got {type(data).__name__}')
+    return data
+
+
+def _shipped_text(filename: str) -> str:
+    return resources.files('rattle_sim').joinpath('presets', filename).read_text('utf-8')
+
+
+def _merge(base: dict, override: Mapping) -> dict:
+    merged = dict(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def _get(data: Mapping, path: str, default: Any = ...) -> Any:
+    node: Any = data
+    for part in path.split('.'):
+        if not isinstance(node, Mapping) or part not in node:
+            if default is not ...:
+                return default
+            raise ParameterError(path, None, 'is missing')
+        node = node[part]
+    return node
+
+
+def _as_float(path: str, value: Any) -> float:
+    # PyYAML reads '1e4' (no dot, no exponent sign) as a string; accept numeric strings.
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise ParameterError(path, value, 'must be a number')
+    try:
+        number = float(value)
+    except ValueError:
+        raise ParameterError(path, value, 'must be a number') from None
+    if not math.isfinite(number):
+        raise ParameterError(path, value, 'must be finite')
+    return number
+
+
+def _number(data: Mapping, path: str, default: Any = ...) -> float:
+    return _as_float(path, _get(data, path, default))
+
+
+def _numbers(data: Mapping, path: str) -> list:
+    values = _get(data, path)
+    if not isinstance(values, (list, tuple)) or not values:
+        raise ParameterError(path, values, 'must be a non-empty list of numbers')
+    return [_as_float(f'{path}[{i}]', v) for i, v in enumerate(values)]
+
+
+def _negative_side(data: Mapping, path: str) -> list:
+    angles = _numbers(data, path)
+    for i, a in enumerate(angles):
+        if a > 0.0:
+            raise ParameterError(f'{path}[{i}]', a,
+                                 'negative-side angles are written as negative degrees')
+    return [-a for a in angles]
+
+
+def _staged_damper(data: Mapping, path: str, sigma: float,
+                   stopper: Union[Mapping, None] = None) -> ClutchDamper:
+    preload = _get(data, f'{path}.preload', {}) or {}
+    kwargs = {}
+    if stopper:
+        kwargs['stopper_stiffness'] = units.kgfm_per_deg_to_nm_per_rad(
+            _number(stopper, 'stiffness_kgfm_per_deg'))
+        if 'negative_angle_deg' in stopper:
+            kwargs['stopper_negative'] = units.deg_to_rad(
+                -_number(stopper, 'negative_angle_deg'))
+        if 'positive_angle_deg' in stopper:
+            kwargs['stopper_positive'] = units.deg_to_rad(_number(stopper, 'positive_angle_deg'))
+    try:
+        return ClutchDamper(
+            stiffness=[units.kgfm_per_deg_to_nm_per_rad(k)
+                       for k in _numbers(data, f'{path}.stiffness_kgfm_per_deg')],
+            hysteresis=[units.kgfm_to_nm(h) for h in _numbers(data, f'{path}.hysteresis_kgfm')],
+            positive_angles=[units.deg_to_rad(a)
+                             for a in _numbers(data, f'{path}.positive_angles_deg')],
+            negative_angles=[units.deg_to_rad(a)
+                             for a in _negative_side(data, f'{path}.negative_angles_deg')],
+            preload_positive=units.kgfm_to_nm(_number(preload, 'positive_kgfm', 0.0)),
+            preload_negative=units.kgfm_to_nm(_number(preload, 'negative_kgfm', 0.0)),
+            preload_angle=units.deg_to_rad(_number(preload, 'angle_deg', 0.0)),
+            sigma=sigma, **kwargs)
+    except ParameterError as exc:
+        raise exc.within(path) from None
+
+
+def _profile(entry: Any, path: str) -> TorqueProfile:
+    if not isinstance(entry, Mapping):
+        raise ParameterError(path, entry, 'must be a mapping with mean, amplitudes, phases')
+    try:
+        return TorqueProfile(_number(entry, 'mean'), _numbers(entry, 'amplitudes'),
+                             _numbers(entry, 'phases'))
+    except ParameterError as exc:
+        raise exc.within(path) from None
+
+
+def _by_speed(data: Mapping, path: str) -> dict:
+    """Return ``{speed [rpm]: (entry, dotted path)}`` for a table keyed by engine speed."""
+    table = _get(data, path)
+    if not isinstance(table, Mapping) or not table:
+        raise ParameterError(path, table, 'must map engine speeds [rpm] to entries')
+    result = {}
+    for speed, entry in table.items():
+        if isinstance(speed, bool) or not isinstance(speed, (int, float)) or speed <= 0:
+            raise ParameterError(path, speed, 'keys must be positive engine speeds [rpm]')
+        result[float(speed)] = (entry, f'{path}.{speed}')
+    return result
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A resolved preset: driveline structure, engine map, drags and damping defaults.
+
+    :param name: preset name or file path
+    :param description: one-line description
+    :param inertia_reading: ``corrected`` or ``as_printed`` (MODEL_NOTES §2)
+    :param data: the merged raw data (paper units), for display
+    """
+
+    name: str
+    description: str
+    inertia_reading: str
+    data: Mapping
+
+    def __post_init__(self) -> None:
+        """Build everything once, so that errors surface at load time."""
+        for condition in CONDITIONS:
+            self.driveline(condition)
+        self.engine_map()
+        self.drag_table()
+        self.damping_defaults()
+
+    @property
+    def flywheel(self) -> str:
+        """Return ``single_mass`` or ``dual_mass``."""
+        value = _get(self.data, 'flywheel', 'single_mass')
+        if value not in ('single_mass', 'dual_mass'):
+            raise ParameterError('flywheel', value, "must be 'single_mass' or 'dual_mass'")
+        return value
+
+    def _inertias(self) -> dict:
+        values = _get(self.data, 'inertias_kg_m2')
+        if not isinstance(values, Mapping):
+            raise ParameterError('inertias_kg_m2', values, 'must be a mapping')
+        inertias = {}
+        for name in ('flywheel', 'hub', 'input_shaft', 'unloaded_gear', 'output_shaft',
+                     'vehicle'):
+            if name not in values:
+                raise ParameterError(f'inertias_kg_m2.{name}', None, 'is missing')
+            inertias[name] = values[name]
+        if self.inertia_reading == 'as_printed':
+            a, b = _get(self.data, 'as_printed_swap')
+            inertias[a], inertias[b] = inertias[b], inertias[a]
+        return inertias
+
+    def driveline(self, condition: str) -> Driveline:
+        """Return the driveline for ``condition`` (coast adds the clutch stopper).
+
+        :param condition: ``wot`` or ``coast``
+        """
+        if condition not in CONDITIONS:
+            raise ParameterError('condition', condition, f'must be one of {list(CONDITIONS)}')
+        d = self.data
+        inertia = self._inertias()
+        r = {k: units.mm_to_m(_number(d, f'gear_radii_mm.{k}'))
+             for k in ('engaged_input', 'engaged_output', 'unloaded_input', 'unloaded_output')}
+        mesh = GearMesh(_number(d, 'gear_mesh.stiffness_n_per_m'),
+                        units.mm_to_m(_number(d, 'gear_mesh.backlash_mm')),
+                        _number(d, 'gear_mesh.smoothing_per_m'))
+        sigma_c = _number(d, 'clutch_smoothing')
+        stopper = _get(d, 'coast_stopper', None) if condition == 'coast' else None
+        drag_signs = {k: float(v) for k, v in _get(d, 'drag_signs').items()}
+        tail = [
+            Coupling('input_shaft', LinearShaft(_number(d, 'input_shaft_stiffness_n_m_per_rad')),
+                     {'hub': 1.0, 'input_shaft': -1.0}),
+            Coupling('engaged_mesh', mesh,
+                     {'input_shaft': r['engaged_input'], 'output_shaft': r['engaged_output']}),
+            Coupling('unloaded_mesh', mesh,
+                     {'input_shaft': r['unloaded_input'], 'unloaded_gear': r['unloaded_output']},
+                     damping_scale=_number(d, 'damping.unloaded_mesh_scale')),
+            Coupling('drive_shaft', LinearShaft(_number(d, 'drive_shaft_stiffness_n_m_per_rad')),
+                     {'output_shaft': 1.0, 'vehicle': -1.0}),
+        ]
+        rest = [Inertia(n, inertia[n]) for n in
+                ('hub', 'input_shaft', 'unloaded_gear', 'output_shaft', 'vehicle')]
+        if self.flywheel == 'single_mass':
+            head = [Coupling('clutch_damper', _staged_damper(d, 'clutch', sigma_c, stopper),
+                             {'flywheel': 1.0, 'hub': -1.0})]
+            return Driveline('smf', tuple([Inertia('flywheel', inertia['flywheel'])] + rest),
+                             tuple(head + tail), 'flywheel', drag_signs)
+        fraction = _number(d, 'dual_mass_flywheel.primary_fraction')
+        if not 0.0 < fraction < 1.0:
+            raise ParameterError('dual_mass_flywheel.primary_fraction', fraction,
+                                 'must lie strictly between 0 and 1')
+        flywheel = Inertia('flywheel', inertia['flywheel']).value
+        head = [
+            Coupling('dmf_spring', _staged_damper(d, 'dmf_spring', sigma_c, stopper),
+                     {'flywheel_primary': 1.0, 'flywheel_secondary': -1.0}),
+            Coupling('clutch_damper', LinearShaft(_number(d, 'clutch_stiffness_n_m_per_rad')),
+                     {'flywheel_secondary': 1.0, 'hub': -1.0}),
+        ]
+        masses = [Inertia('flywheel_primary', fraction * flywheel),
+                  Inertia('flywheel_secondary', (1.0 - fraction) * flywheel)]
+        return Driveline('dmf', tuple(masses + rest), tuple(head + tail), 'flywheel_primary',
+                         drag_signs)
+
+    def engine_map(self) -> EngineMap:
+        """Return the engine torque tables (Tables 2 and 5)."""
+        d = self.data
+        wot = {s: _profile(*e) for s, e in _by_speed(d, 'engine.wot').items()}
+        reference = {s: _profile(*e) for s, e in _by_speed(d, 'engine.coast_reference').items()}
+        return EngineMap(wot, _profile(_get(d, 'engine.idle'), 'engine.idle'), reference,
+                         int(_number(d, 'engine.cylinders')), int(_number(d, 'engine.strokes')))
+
+    def drag_table(self) -> DragTable:
+        """Return the drag torque table (Table 3) [N·m]."""
+        table = {}
+        for speed, (entry, path) in _by_speed(self.data, 'drag_torques').items():
+            if not isinstance(entry, Mapping):
+                raise ParameterError(path, entry, 'must map inertia names to drags [N m]')
+            table[speed] = {name: _number(entry, name) for name in entry}
+            for name, value in table[speed].items():
+                if value < 0.0:
+                    raise ParameterError(f'{path}.{name}', value,
+                                         'drag magnitudes must not be negative '
+                                         '(their directions are in drag_signs)')
+        return DragTable(table)
+
+    def damping_defaults(self) -> float:
+        """Return the default damping ratio zeta."""
+        zeta = _number(self.data, 'damping.ratio')
+        if zeta < 0.0:
+            raise ParameterError('damping.ratio', zeta, 'must not be negative')
+        return zeta
+
+
+def load_preset(name: str, *, inertia_reading: str = 'corrected',
+                overrides: Union[Mapping, None] = None) -> Preset:
+    """Load a shipped preset by name, or a preset file by path.
+
+    :param name: one of :data:`PRESET_NAMES`, or the path of a YAML preset file
+    :param inertia_reading: ``corrected`` (default) or ``as_printed``
+    :param overrides: extra values merged over the preset (paper units)
+    :raises UnknownPresetError: if ``name`` is neither a preset nor a file
+    :raises ConfigError: if a file cannot be read or parsed
+    :raises ParameterError: if a value is invalid
+    """
+    if inertia_reading not in INERTIA_READINGS:
+        raise ParameterError('inertia_reading', inertia_reading,
+                             f'must be one of {list(INERTIA_READINGS)}')
+    common = read_yaml(f'presets/{_COMMON_FILE}', _shipped_text(_COMMON_FILE))
+    if name in PRESET_NAMES:
+        specific = read_yaml(f'presets/{name}.yaml', _shipped_text(f'{name}.yaml'))
+    elif str(name).endswith(('.yaml', '.yml')) or Path(name).is_file():
+        specific = read_yaml(name)
+    else:
+        raise UnknownPresetError(f'unknown preset {name!r}; choose one of '
+                                 f'{", ".join(PRESET_NAMES)} or give a YAML file path')
+    data = _merge(_merge(common, specific), overrides or {})
+    description = str(data.get('description', name))
+    return Preset(str(name), description, inertia_reading, data)
