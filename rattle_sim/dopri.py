@@ -105,8 +105,8 @@ def integrate(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, st
     ysample = np.empty(n2)
     deriv = np.empty(n2)
     forces = np.empty(n)
-    kernels.relative_rhs(t, y, k1, forces, mobility, engine_gain,
-                             drag_accel, couplings, clutch_tables, excitation)
+    kernels.relative_rhs(t, y, k1, forces, mobility, engine_gain, drag_accel, couplings,
+                         clutch_tables, excitation)
     stats[STAT_NFEV] += 1
     n_samples = 0
     k_next = k_first

@@ -96,7 +96,7 @@ class TorqueProfile:
 
 
 def difference(later: TorqueProfile, earlier: TorqueProfile) -> TorqueProfile:
-    """Return the effective profile ``later - earlier`` as a complex difference (Eq. 31).
+    """Return the effective profile, later minus earlier, phasor by phasor (Eq. 31).
 
     :param later: the profile after the change, e.g. idle at 700 rpm
     :param earlier: the profile before it, e.g. WOT at 3000 rpm

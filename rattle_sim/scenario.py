@@ -128,7 +128,7 @@ def build_scenario(preset: Union[str, Preset], condition: str = 'wot', rpm: floa
     lo = max(engine.speed_range[0], drags.speed_range[0])
     hi = min(engine.speed_range[1], drags.speed_range[1])
     if not lo <= rpm <= hi:
-        notes.append(f'engine speed {rpm:g} rpm clamped to the tables\' range [{lo:g}, {hi:g}]')
+        notes.append(f'engine speed {rpm:g} rpm clamped to the table range [{lo:g}, {hi:g}]')
         rpm = min(max(rpm, lo), hi)
     profile = engine.profile(rpm, throttle)
     drag_torques = driveline.drag_vector(drags.at(rpm))
@@ -142,3 +142,60 @@ def build_scenario(preset: Union[str, Preset], condition: str = 'wot', rpm: floa
                     driveline, driveline.assemble(coefficients), profile,
                     engine.omega(rpm), drag_torques, forces, deflections, stiffness,
                     coefficients, zeta, tuple(notes))
+
+
+def describe(scenario: Scenario) -> dict:
+    """Return the fully resolved SI parameter set of ``scenario`` (JSON/YAML-ready)."""
+    from rattle_sim.couplings import ClutchDamper, GearMesh
+    from rattle_sim.operating_point import effective_masses
+
+    d = scenario.driveline
+    masses = effective_masses(scenario.model)
+    couplings = {}
+    for j, c in enumerate(d.couplings):
+        law = c.law
+        entry = {'type': type(law).__name__, 'row': {k: float(v) for k, v in c.row.items()}}
+        if isinstance(law, ClutchDamper):
+            entry.update({
+                'stiffness_n_m_per_rad': list(law.stiffness),
+                'hysteresis_n_m': list(law.hysteresis),
+                'positive_angles_rad': list(law.positive_angles),
+                'negative_angles_rad': list(law.negative_angles),
+                'preload_positive_n_m': law.preload_positive,
+                'preload_negative_n_m': law.preload_negative,
+                'preload_angle_rad': law.preload_angle,
+                'stopper_stiffness_n_m_per_rad': law.stopper_stiffness,
+                'stopper_positive_rad': law.stopper_positive,
+                'stopper_negative_rad': law.stopper_negative,
+                'smoothing': law.sigma})
+        elif isinstance(law, GearMesh):
+            entry.update({'stiffness_n_per_m': law.stiffness, 'backlash_m': law.backlash,
+                          'smoothing_per_m': law.sigma})
+        else:
+            entry['stiffness_n_m_per_rad'] = law.stiffness
+        unit = 'm' if c.is_mesh else 'rad'
+        entry.update({
+            'effective_mass': float(masses[j]),
+            'linear_stiffness': float(scenario.stiffness[j]),
+            'damping': float(scenario.damping[j]),
+            'damping_ratio': float(scenario.damping[j] / (2.0 * math.sqrt(
+                scenario.stiffness[j] * masses[j]))) if scenario.stiffness[j] > 0 else None,
+            'static_force': float(scenario.static_forces[j]),
+            f'static_deflection_{unit}': float(scenario.static_deflections[j])})
+        couplings[c.name] = entry
+    p = scenario.profile
+    return {
+        'preset': scenario.preset.name, 'description': scenario.preset.description,
+        'inertia_reading': scenario.preset.inertia_reading, 'condition': scenario.condition,
+        'rpm': scenario.rpm, 'throttle': scenario.throttle, 'firing_hz': scenario.firing_hz,
+        'damping_ratio': scenario.damping_ratio,
+        'inertias_kg_m2': {i.name: i.value for i in d.inertias},
+        'engine_inertia': d.engine_inertia,
+        'engine_torque': {'mean_n_m': p.mean, 'harmonics': [
+            {'order': i + 1, 'amplitude_n_m': a, 'phase_rad': ph}
+            for i, (a, ph) in enumerate(zip(p.amplitudes, p.phases))]},
+        'drag_torques_n_m': {name: float(v) for name, v in
+                             zip(d.inertia_names, scenario.drag_torques) if v != 0.0},
+        'couplings': couplings,
+        'notes': list(scenario.notes),
+    }

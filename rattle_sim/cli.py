@@ -1,0 +1,372 @@
+"""The ``rattle-sim`` command line: thin verbs over the numerical core.
+
+Every subcommand returns an exit code: 0 on success, 1 when a run fails, 2
+for bad arguments or parameters (with a one-line message naming the field).
+"""
+
+import argparse
+import json
+import math
+import sys
+from typing import Sequence, Union
+
+import numpy as np
+import yaml
+
+from rattle_sim import __version__, units
+from rattle_sim.errors import RattleSimError
+from rattle_sim.presets import CONDITIONS, INERTIA_READINGS, PRESET_NAMES
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+
+
+def _stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f'must be a finite positive number, got {text!r}')
+    return value
+
+
+def _ratio(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not math.isfinite(value) or value < 0.0:
+        raise argparse.ArgumentTypeError(f'must be a finite number >= 0, got {text!r}')
+    return value
+
+
+def _add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required: bool = True,
+                            default_condition: str = 'wot') -> None:
+    parser.add_argument('--preset', required=preset_required, metavar='P',
+                        help=f'preset name ({", ".join(PRESET_NAMES)}) or a YAML preset file')
+    parser.add_argument('--condition', choices=CONDITIONS, default=default_condition,
+                        help='wot: wide-open throttle; coast: tip-out with the clutch stopper '
+                             f'(default: {default_condition})')
+    parser.add_argument('--rpm', type=_positive_float, default=None, metavar='R',
+                        help='engine speed [rev/min] (default: 1800 for wot, 3000 for coast)')
+    parser.add_argument('--damping-ratio', type=_ratio, default=None, metavar='Z',
+                        help="damping ratio per coupling (default: the preset's, 0.05; the "
+                             'unloaded mesh uses 0.2 Z)')
+    parser.add_argument('--inertia-reading', choices=INERTIA_READINGS, default='corrected',
+                        help='corrected: swap the two mislabelled inertias (MODEL_NOTES §2); '
+                             'as_printed: use the labels as printed')
+
+
+def _scenario(args: argparse.Namespace):
+    from rattle_sim.scenario import build_scenario
+    rpm = args.rpm if args.rpm is not None else (1800.0 if args.condition == 'wot' else 3000.0)
+    scenario = build_scenario(args.preset, args.condition, rpm,
+                              damping_ratio=args.damping_ratio,
+                              inertia_reading=args.inertia_reading)
+    for note in scenario.notes:
+        _stderr(f'warning: {note}')
+    return scenario
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f'not JSON serializable: {type(value).__name__}')
+
+
+def _print_json(data) -> None:
+    print(json.dumps(data, indent=2, default=_json_default))
+
+
+def _damping_line(scenario) -> str:
+    names = scenario.driveline.coupling_names
+    parts = [f'{name}={c:.4g}' for name, c in zip(names, scenario.damping)]
+    return f'damping (zeta={scenario.damping_ratio:g}): ' + ', '.join(parts)
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    """Print the fully resolved SI parameter set."""
+    from rattle_sim.scenario import describe
+    data = describe(_scenario(args))
+    if args.format == 'json':
+        _print_json(data)
+    else:
+        print(yaml.safe_dump(json.loads(json.dumps(data, default=_json_default)),
+                             sort_keys=False), end='')
+    return EXIT_OK
+
+
+def cmd_modes(args: argparse.Namespace) -> int:
+    """Print natural frequencies and mode shapes; optionally plot them with the mobility."""
+    from rattle_sim.linear import mobility, modes
+    scenario = _scenario(args)
+    result = modes(scenario)
+    if args.json:
+        data = result.to_dict()
+        data.update({'preset': scenario.preset.name, 'condition': scenario.condition,
+                     'rpm': scenario.rpm})
+        _print_json(data)
+    else:
+        print(f'{scenario.preset.name}, {scenario.condition} at {scenario.rpm:g} rpm '
+              f'(clutch stage stiffness '
+              f'{units.nm_per_rad_to_kgfm_per_deg(scenario.stiffness[0]):.4g} kgf m/deg)')
+        names = result.inertia_names
+        print(f"{'mode':>4} {'f [Hz]':>10}  {'dominant coupling':<18} " +
+              ' '.join(f'{n[:12]:>12}' for n in names))
+        for i, f in enumerate(result.frequencies_hz):
+            shape = ' '.join(f'{v:12.4f}' for v in result.shapes[:, i])
+            print(f'{i + 1:4d} {f:10.2f}  {result.dominant_coupling(i):<18} {shape}')
+    if args.plot:
+        from rattle_sim.plots import plot_modes
+        freqs = np.logspace(0, 4, 800)
+        path = plot_modes(result, freqs, mobility(scenario, freqs), args.plot,
+                          title=f'{scenario.preset.name} {scenario.condition} '
+                                f'{scenario.rpm:g} rpm')
+        _stderr(f'wrote {path}')
+    return EXIT_OK
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+
+    def report(fraction: float, message: str) -> None:
+        _stderr(f'[{100.0 * min(fraction, 1.0):5.1f} %] {message}')
+    return report
+
+
+def _steady(args: argparse.Namespace):
+    from rattle_sim.simulate import SteadyState
+    return SteadyState(cycles=args.cycles, tolerance=args.tolerance,
+                       max_duration_s=args.max_duration)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Simulate one scenario to steady state (or for a fixed duration) and report."""
+    from rattle_sim.reproduce import worst_impact
+    from rattle_sim.simulate import simulate, warm_up
+    scenario = _scenario(args)
+    if not args.quiet:
+        _stderr(_damping_line(scenario))
+    jit_s = warm_up()
+    if not args.quiet:
+        _stderr(f'JIT ready in {jit_s:.2f} s')
+    result = simulate(scenario, duration_s=args.duration, steady=_steady(args), rtol=args.rtol,
+                      sample_rate_hz=args.sample_rate, progress=_progress(args.quiet))
+    data = result.to_dict()
+    data['impact'] = worst_impact(result.engaged.impact, result.unloaded.impact)
+    data['jit_ready_s'] = jit_s
+    if args.json:
+        _print_json(data)
+    else:
+        print(f'{scenario.preset.name}, {scenario.condition} at {scenario.rpm:g} rpm: '
+              f'{"converged" if result.converged else "NOT converged"} after '
+              f'{result.simulated_s:.3f} s simulated in {result.wall_s:.2f} s '
+              f'(real-time factor {result.real_time_factor:.1f})')
+        for name, m in (('engaged', result.engaged), ('unloaded', result.unloaded)):
+            print(f'  {name:9s} P-P {m.pp_acceleration_m_s2:10.4g} m/s^2  {m.impact:13s} '
+                  f'out of contact {100 * m.out_of_contact_fraction:5.1f} %  '
+                  f'impacts/cycle {m.impacts_per_cycle:.2f}')
+        lo, hi = result.clutch_deflection_range_rad
+        print(f'  clutch twist {np.degrees(lo):.3f} .. {np.degrees(hi):.3f} deg, torque '
+              f'{result.clutch_torque_range_nm[0]:.1f} .. {result.clutch_torque_range_nm[1]:.1f}'
+              ' N m')
+        print(f'  solver: DOPRI5 rtol {result.rtol:g}, {result.nstep} steps, '
+              f'{result.nreject} rejected, {result.nfev} RHS evaluations, samples at '
+              f'{result.sample_rate_hz:g} Hz')
+    if args.plot:
+        from rattle_sim.plots import plot_rattle
+        clutch = 'dmf_spring' if 'dmf_spring' in result.layout.names else 'clutch_damper'
+        path = plot_rattle(result.samples, result.layout,
+                           (scenario.half_backlash('engaged_mesh'),
+                            scenario.half_backlash('unloaded_mesh')), args.plot,
+                           title=f'{scenario.preset.name} {scenario.condition} '
+                                 f'{scenario.rpm:g} rpm (last {result.window_s:.3f} s)',
+                           clutch=clutch)
+        _stderr(f'wrote {path}')
+    return EXIT_OK
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Run every cell of the paper's Tables 4, 6 and 8 and compare."""
+    from rattle_sim.reproduce import markdown_table, reproduce
+    from rattle_sim.simulate import warm_up
+    warm_up()
+
+    def progress(i, total, cell):
+        if not args.quiet:
+            _stderr(f'[{i + 1}/{total}] {cell.preset} {cell.condition} {cell.rpm:g} rpm')
+    records = reproduce(progress=progress, steady=_steady(args))
+    if args.json:
+        _print_json(records)
+    if args.markdown or not args.json:
+        print(markdown_table(records))
+    return EXIT_OK
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Benchmark real-time factor, work and accuracy on every reproduce cell."""
+    from rattle_sim.bench import run_bench, sample_rate_study
+    report = run_bench(duration_s=args.duration, accuracy=not args.no_accuracy,
+                       profile=not args.no_profile,
+                       progress=None if args.json else print)
+    if args.sample_rates:
+        report['sample_rate_study'] = sample_rate_study()
+    if args.json:
+        _print_json(report)
+        return EXIT_OK
+    print(f"worst real-time factor {report['worst_real_time_factor']:.1f} "
+          f"({report['worst_cell']}); goal >= {report['rtf_goal']:g}: "
+          f"{'met' if report['rtf_goal_met'] else 'NOT met'}")
+    if report['worst_accuracy_error'] is not None:
+        print(f'accuracy: worst P-P error vs rtol {1e-10:g} on no-impact cells '
+              f"{100 * report['worst_accuracy_error']:.3f} %; goal <= "
+              f"{100 * report['accuracy_goal']:g} %: "
+              f"{'met' if report['accuracy_goal_met'] else 'NOT met'}")
+    for cell in report['cells']:
+        profile = cell.get('step_profile')
+        if profile:
+            print(f"  steps {cell['preset']:16s} {cell['condition']:5s} {cell['rpm']:5.0f}: "
+                  f"{profile['steps_per_s']:8.0f}/s, clutch stick "
+                  f"{100 * profile['clutch_stick']:4.1f} %, gear impacts "
+                  f"{100 * profile['gear_impacts']:4.1f} %, other "
+                  f"{100 * profile['other']:4.1f} %")
+    for row in report.get('sample_rate_study', []):
+        print(f"  sample rate {row['sample_rate_hz']:8.0f} Hz: P-P engaged "
+              f"{row['engaged_pp_m_s2']:.5g}, unloaded {row['unloaded_pp_m_s2']:.5g} m/s^2")
+    return EXIT_OK
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Offline overview: the clutch_a modes and a summary of every preset."""
+    from rattle_sim.linear import modes
+    from rattle_sim.scenario import build_scenario
+    for condition, rpm in (('wot', 1800.0), ('coast', 3000.0)):
+        result = modes(build_scenario('clutch_a', condition, rpm))
+        i = result.mode_of('clutch_damper')
+        print(f'clutch_a {condition:5s} {rpm:g} rpm: clutch mode '
+              f'{result.frequencies_hz[i]:.1f} Hz; all modes ' +
+              ', '.join(f'{f:.1f}' for f in result.frequencies_hz) + ' Hz')
+    print()
+    print(f"{'preset':16s} {'condition':9s} {'rpm':>5s} {'T_C static':>12s} "
+          f"{'twist':>9s} {'stage k':>14s} {'clutch mode':>12s}")
+    for name in PRESET_NAMES:
+        for condition, rpm in (('wot', 1800.0), ('wot', 3000.0), ('coast', 3000.0)):
+            s = build_scenario(name, condition, rpm)
+            m = modes(s)
+            j = 1 if s.driveline.name == 'dmf' else 0
+            print(f'{name:16s} {condition:9s} {rpm:5.0f} '
+                  f'{units.nm_to_kgfm(s.static_forces[j]):8.2f} kgfm '
+                  f'{np.degrees(s.static_deflections[0]):7.2f}° '
+                  f'{units.nm_per_rad_to_kgfm_per_deg(s.stiffness[0]):7.3f} kgfm/° '
+                  f'{m.frequencies_hz[m.mode_of(s.driveline.coupling_names[0])]:9.1f} Hz')
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``rattle-sim``."""
+    parser = argparse.ArgumentParser(
+        prog='rattle-sim',
+        description='Driveline gear-rattle simulator after Yoon & Kim (2015): a 6-DOF '
+                    '(7-DOF with a dual-mass flywheel) torsional model with a multi-staged '
+                    'clutch damper, gear backlash and drag torques, under WOT and coast.',
+        epilog="Units are SI inside; presets are in the paper's units (kgf m, deg). "
+               'See the README for the model notes.')
+    parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+
+    p = sub.add_parser('params', help='print the fully resolved SI parameter set',
+                       description='Print every resolved parameter in SI, with each '
+                                   "coupling's damping coefficient and static operating point.")
+    _add_scenario_arguments(p)
+    p.add_argument('--format', choices=('yaml', 'json'), default='yaml', help='output format')
+    p.set_defaults(func=cmd_params)
+
+    p = sub.add_parser('modes', help='natural frequencies, mode shapes and mobility',
+                       description='Linearise at the static operating point (the clutch in '
+                                   'the stage it sits in) and solve K v = w^2 M v.')
+    _add_scenario_arguments(p)
+    p.add_argument('--json', action='store_true',
+                   help='print JSON (key natural_frequencies_hz, sorted, in Hz)')
+    p.add_argument('--plot', metavar='FILE.png', help='draw mode shapes and mobility (Fig. 5)')
+    p.set_defaults(func=cmd_modes)
+
+    def add_steady(p):
+        p.add_argument('--cycles', type=int, default=20, metavar='N',
+                       help='firing cycles per steady-state window (default: 20)')
+        p.add_argument('--tolerance', type=_positive_float, default=0.01,
+                       help="agreement of successive windows' P-P (default: 0.01)")
+        p.add_argument('--max-duration', type=_positive_float, default=6.0, metavar='S',
+                       help='stop unconverged after S simulated seconds (default: 6)')
+        p.add_argument('--quiet', action='store_true', help='no progress on stderr')
+
+    p = sub.add_parser('run', help='simulate one scenario and report rattle metrics',
+                       description='Integrate from the static operating point with DOPRI5 '
+                                   'until the P-P accelerations of successive windows agree, '
+                                   'or for --duration seconds; report P-P and impact types.')
+    _add_scenario_arguments(p)
+    p.add_argument('--duration', type=_positive_float, default=None, metavar='S',
+                   help='fixed simulated duration [s] instead of steady-state detection')
+    p.add_argument('--rtol', type=_positive_float, default=1e-6,
+                   help='integrator relative tolerance (default: 1e-6)')
+    p.add_argument('--sample-rate', type=_positive_float, default=1e5, metavar='HZ',
+                   help='output sample rate [Hz] (default: 100000)')
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--plot', metavar='FILE.png',
+                   help='draw clutch torque and gear relative motions (Fig. 7)')
+    add_steady(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser('reproduce', help="the paper's Tables 4, 6 and 8 beside the model",
+                       description='Simulate every cell of Tables 4, 6 and 8 to steady state '
+                                   "and print the paper's and the simulated values.")
+    p.add_argument('--json', action='store_true', help='print the cells as JSON')
+    p.add_argument('--markdown', action='store_true', help='print a markdown table')
+    add_steady(p)
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser('bench', help='real-time factor, work counters and accuracy',
+                       description='Benchmark every reproduce cell on one core with a warm JIT.')
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--duration', type=_positive_float, default=1.0, metavar='S',
+                   help='simulated seconds per cell (default: 1)')
+    p.add_argument('--no-accuracy', action='store_true', help='skip the rtol 1e-10 reference')
+    p.add_argument('--no-profile', action='store_true', help='skip the step profile')
+    p.add_argument('--sample-rates', action='store_true',
+                   help='also show P-P convergence with rising sample rate')
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser('demo', help='the main job (see the README)',
+                       description='Offline overview of the model: modes and a summary of '
+                                   'every preset.')
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: Union[Sequence[str], None] = None) -> int:
+    """Run ``rattle-sim``; return the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except RattleSimError as exc:
+        _stderr(f'rattle-sim: error: {exc}')
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        _stderr('rattle-sim: interrupted')
+        return 130
+    except RuntimeError as exc:
+        _stderr(f'rattle-sim: failed: {exc}')
+        return EXIT_FAILURE
+
+
+if __name__ == '__main__':
+    sys.exit(main())

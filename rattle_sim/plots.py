@@ -1,0 +1,119 @@
+"""Figures in the style of the paper: modes and mobility (Fig. 5), rattle runs (Figs. 7, 14).
+
+Plotting is a separate step over data returned by the analyses; figures are
+drawn with matplotlib's object API (no global pyplot state) and saved as PNG.
+"""
+
+from pathlib import Path
+from typing import Sequence, Union
+
+from matplotlib.figure import Figure
+import numpy as np
+
+from rattle_sim import units
+from rattle_sim.linear import Modes
+from rattle_sim.simulate import SampleLayout
+
+#: Figure resolution [dots per inch].
+DPI = 110
+
+
+def plot_modes(modes: Modes, frequencies_hz: np.ndarray, mobility: np.ndarray,
+               path: Union[str, Path], *, title: str = '') -> Path:
+    """Draw mode shapes (a) and the unloaded-gear mobility (b), as in Fig. 5.
+
+    :param modes: the linear modes
+    :param frequencies_hz: mobility frequencies [Hz]
+    :param mobility: complex mobility at those frequencies [rad/(s·N·m)]
+    :param path: output PNG path
+    :param title: figure title
+    """
+    fig = Figure(figsize=(11, 4.5), dpi=DPI)
+    ax_a, ax_b = fig.subplots(1, 2)
+    x = np.arange(len(modes.inertia_names))
+    for i, f in enumerate(modes.frequencies_hz):
+        label = f'{f:.1f} Hz ({modes.dominant_coupling(i)})'
+        ax_a.plot(x, modes.shapes[:, i], marker='o', label=label)
+    ax_a.set_xticks(x, modes.inertia_names, rotation=30, ha='right')
+    ax_a.set_ylabel('normalised mode shape')
+    ax_a.set_title('(a) mode shapes')
+    ax_a.axhline(0.0, color='0.6', linewidth=0.8)
+    ax_a.legend(fontsize=7)
+    ax_b.loglog(frequencies_hz, np.abs(mobility))
+    for f in modes.frequencies_hz:
+        if f > frequencies_hz[0]:
+            ax_b.axvline(f, color='0.8', linewidth=0.8, linestyle=':')
+    ax_b.set_xlabel('frequency [Hz]')
+    ax_b.set_ylabel('|Y| [rad/(s N m)]')
+    ax_b.set_title('(b) mobility at the unloaded gear')
+    ax_b.grid(True, which='both', alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_rattle(rows: np.ndarray, layout: SampleLayout, half_backlash: Sequence[float],
+                path: Union[str, Path], *, title: str = '', clutch: str = 'clutch_damper') -> Path:
+    """Draw a run as in Figs. 7 and 14: clutch torque loop and gear relative motions.
+
+    (a) clutch torque against clutch twist; (b) engaged and (c) unloaded
+    relative displacement against time, with the backlash limits +-b/2.
+
+    :param rows: sample rows (see :class:`SampleLayout`)
+    :param layout: their column layout
+    :param half_backlash: b/2 of the engaged and unloaded meshes [m]
+    :param path: output PNG path
+    :param title: figure title
+    :param clutch: the coupling drawn in (a)
+    """
+    fig = Figure(figsize=(12, 4.2), dpi=DPI)
+    ax_a, ax_b, ax_c = fig.subplots(1, 3)
+    twist = np.degrees(rows[:, layout.column(clutch, 'delta')])
+    torque = rows[:, layout.column(clutch, 'force')]
+    ax_a.plot(twist, torque, linewidth=0.6)
+    ax_a.set_xlabel(f'{clutch} twist [deg]')
+    ax_a.set_ylabel('clutch torque T_C [N m]')
+    ax_a.set_title('(a) clutch torque')
+    ax_a.grid(True, alpha=0.3)
+    t = rows[:, 0]
+    for ax, name, hb, label in ((ax_b, 'engaged_mesh', half_backlash[0], '(b) engaged pair'),
+                                (ax_c, 'unloaded_mesh', half_backlash[1], '(c) unloaded pair')):
+        ax.plot(t, rows[:, layout.column(name, 'delta')] * 1e3, linewidth=0.6)
+        for level in (hb, -hb):
+            ax.axhline(level * 1e3, color='red', linestyle=':', linewidth=1.0)
+        ax.set_xlabel('time [s]')
+        ax.set_ylabel('relative displacement [mm]')
+        ax.set_title(label)
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_clutch_curve(law, path: Union[str, Path], *, title: str = '') -> Path:
+    """Draw a clutch damper's torque curve and hysteresis loop, as in Fig. 2."""
+    fig = Figure(figsize=(6, 4.2), dpi=DPI)
+    ax = fig.subplots()
+    lo = -(law.negative_angles[-1] * 1.15 + 0.01)
+    hi = law.positive_angles[-1] * 1.15 + 0.01
+    delta = np.linspace(lo, hi, 2001)
+    for rate, style in ((1.0, '-'), (-1.0, '--')):
+        ax.plot(np.degrees(delta), units.nm_to_kgfm(law.torque(delta, rate)), style,
+                linewidth=1.0, label='loading' if rate > 0 else 'unloading')
+    ax.set_xlabel('twist [deg]')
+    ax.set_ylabel('torque [kgf m]')
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _save(fig: Figure, path: Union[str, Path]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    return path
