@@ -1,0 +1,277 @@
+"""Live simulation: the driveline under inputs that change while it runs.
+
+This is the ROS-free core of the node.  :class:`LiveSimulation` owns an
+:class:`~rattle_sim.simulate.Integrator` and rebuilds its load (engine
+excitation and drags) from the current throttle, engine speed and optional
+torque-profile override before every chunk, so a tip-in or tip-out applies
+from the next integration step with the state carried over (paper §4.3).
+:class:`Pacer` keeps simulated time in step with wall time times a real-time
+factor, catching up late ticks without drift.  :class:`RattleWindow` keeps
+the recent samples and reports P-P and impact types over the last window.
+"""
+
+from collections import deque
+from dataclasses import dataclass
+import math
+import threading
+import time
+from typing import Union
+
+import numpy as np
+
+from rattle_sim.engine import blend, TorqueProfile
+from rattle_sim.errors import ParameterError
+from rattle_sim.metrics import gear_metrics, GearMetrics
+from rattle_sim.presets import load_preset
+from rattle_sim.scenario import build_scenario, condition_for_throttle, Scenario
+from rattle_sim.simulate import DEFAULT_RTOL, DEFAULT_SAMPLE_RATE_HZ, Integrator
+
+
+def parse_torque_profile(values) -> TorqueProfile:
+    """Return a profile from ``[T_M, T_1..T_n, phi_1..phi_n]`` [N·m, rad].
+
+    :raises ParameterError: on a wrong length, NaN/inf or a negative amplitude
+    """
+    values = [float(v) for v in values]
+    if len(values) % 2 != 1:
+        raise ParameterError('engine_torque_profile', len(values),
+                             'needs an odd length: [T_M, T_1..T_n, phi_1..phi_n]')
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            raise ParameterError(f'engine_torque_profile[{i}]', v, 'must be finite')
+    n = (len(values) - 1) // 2
+    profile = TorqueProfile(values[0], values[1:1 + n], values[1 + n:])
+    return profile
+
+
+@dataclass
+class LiveInputs:
+    """The operator's inputs, as last received.
+
+    :param throttle: target throttle in [0, 1]
+    :param rpm: engine speed [rev/min]
+    :param wot_override: a WOT profile replacing the table, or None
+    """
+
+    throttle: float
+    rpm: float
+    wot_override: Union[TorqueProfile, None] = None
+
+
+class LiveSimulation:
+    """A driveline integrated in chunks under live inputs.
+
+    The driveline always includes the coast stopper (it is hardware; in WOT
+    the clutch never reaches it).  Damping is resolved once, at the initial
+    operating point, and stays fixed.
+
+    :param preset: preset name or file path
+    :param rpm: initial engine speed [rev/min]
+    :param throttle: initial throttle in [0, 1]
+    :param damping_ratio: damping ratio zeta, or None for the preset's
+    :param ramp_s: time for the throttle to travel 0 -> 1 [s]; 0 is abrupt
+    :param rtol: integrator relative tolerance
+    :param sample_rate_hz: internal output sample rate [Hz]
+    """
+
+    def __init__(self, preset: str, *, rpm: float = 1800.0, throttle: float = 1.0,
+                 damping_ratio: Union[float, None] = None, ramp_s: float = 0.0,
+                 rtol: float = DEFAULT_RTOL,
+                 sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ) -> None:
+        self.preset = load_preset(preset)
+        self.engine = self.preset.engine_map()
+        self.drags = self.preset.drag_table()
+        self.speed_range = (max(self.engine.speed_range[0], self.drags.speed_range[0]),
+                            min(self.engine.speed_range[1], self.drags.speed_range[1]))
+        rpm, _ = self.clamp_rpm(rpm)
+        self.scenario: Scenario = build_scenario(self.preset, 'coast', rpm, throttle=throttle,
+                                                 damping_ratio=damping_ratio)
+        self.integrator = Integrator(self.scenario, rtol=rtol, sample_rate_hz=sample_rate_hz)
+        self.inputs = LiveInputs(throttle, rpm)
+        self.throttle = float(throttle)
+        self.ramp_s = float(ramp_s)
+        self._lock = threading.Lock()
+
+    # Inputs (thread-safe) ------------------------------------------------------------------
+
+    def clamp_rpm(self, rpm: float) -> tuple:
+        """Return ``(rpm clamped to the tables' range, whether it was clamped)``."""
+        lo, hi = self.speed_range
+        clamped = min(max(float(rpm), lo), hi)
+        return clamped, clamped != float(rpm)
+
+    def set_throttle(self, throttle: float) -> None:
+        """Set the target throttle in [0, 1]; it applies from the next chunk."""
+        if not math.isfinite(throttle) or not 0.0 <= throttle <= 1.0:
+            raise ParameterError('throttle', throttle, 'must lie in [0, 1]')
+        with self._lock:
+            self.inputs.throttle = float(throttle)
+
+    def set_engine_speed(self, rpm: float) -> bool:
+        """Set the engine speed [rev/min]; return True if it had to be clamped."""
+        if not math.isfinite(rpm) or rpm <= 0.0:
+            raise ParameterError('engine_speed', rpm, 'must be a finite positive speed [rpm]')
+        rpm, clamped = self.clamp_rpm(rpm)
+        with self._lock:
+            self.inputs.rpm = rpm
+        return clamped
+
+    def set_wot_profile(self, profile: Union[TorqueProfile, None]) -> None:
+        """Override the WOT torque profile (None restores the table)."""
+        with self._lock:
+            self.inputs.wot_override = profile
+
+    def set_ramp(self, ramp_s: float) -> None:
+        """Set the throttle ramp time [s] (0 is an abrupt change)."""
+        if not math.isfinite(ramp_s) or ramp_s < 0.0:
+            raise ParameterError('throttle_ramp_s', ramp_s, 'must be finite and >= 0')
+        self.ramp_s = float(ramp_s)
+
+    # Load ----------------------------------------------------------------------------------
+
+    @property
+    def t(self) -> float:
+        """Return the simulated time [s]."""
+        return self.integrator.t
+
+    @property
+    def condition(self) -> str:
+        """Return ``wot``, ``coast`` or ``mixed`` for the effective throttle."""
+        return condition_for_throttle(self.throttle)
+
+    @property
+    def firing_hz(self) -> float:
+        """Return the current firing frequency [Hz]."""
+        return self.engine.omega(self.inputs.rpm) / (2.0 * math.pi)
+
+    def profile(self) -> TorqueProfile:
+        """Return the engine torque profile for the current inputs."""
+        rpm = self.inputs.rpm
+        wot = self.inputs.wot_override or self.engine.wot_profile(rpm)
+        coast = self.engine.coast_profile(rpm)
+        if self.throttle >= 1.0:
+            return wot
+        if self.throttle <= 0.0:
+            return coast
+        return blend(wot, coast, self.throttle)
+
+    def _update_load(self, dt: float) -> None:
+        with self._lock:
+            target = self.inputs.throttle
+            rpm = self.inputs.rpm
+        if self.ramp_s > 0.0:
+            step = dt / self.ramp_s
+            self.throttle += max(-step, min(step, target - self.throttle))
+        else:
+            self.throttle = target
+        excitation = self.profile().excitation(self.engine.omega(rpm))
+        drags = self.scenario.driveline.drag_vector(self.drags.at(rpm))
+        self.integrator.set_load(excitation, self.scenario.model.drag_accel(drags))
+
+    def advance(self, t_end: float) -> np.ndarray:
+        """Apply the current inputs and integrate to ``t_end`` [s]; return the new samples."""
+        self._update_load(max(t_end - self.t, 0.0))
+        return self.integrator.advance(t_end)
+
+
+class Pacer:
+    """Soft real-time pacing of simulated time against the wall clock.
+
+    Tick ``k`` is due at wall time ``anchor + k * period / rtf``.  A late tick
+    runs at once and the following ones catch up, so time never drifts; a
+    tick that starts more than one period late counts as a missed deadline.
+
+    :param period_s: simulated time per tick [s]
+    :param real_time_factor: simulated seconds per wall second; 0 runs free
+    """
+
+    def __init__(self, period_s: float, real_time_factor: float = 1.0) -> None:
+        self.period_s = float(period_s)
+        self.real_time_factor = float(real_time_factor)
+        self.missed = 0
+        self._anchor_wall = time.monotonic()
+        self._anchor_sim = 0.0
+        self._history = deque(maxlen=4096)
+
+    def reset(self, sim_time: float, *, period_s: Union[float, None] = None,
+              real_time_factor: Union[float, None] = None) -> None:
+        """Re-anchor at ``sim_time`` (after a change of rate or period)."""
+        if period_s is not None:
+            self.period_s = float(period_s)
+        if real_time_factor is not None:
+            self.real_time_factor = float(real_time_factor)
+        self._anchor_wall = time.monotonic()
+        self._anchor_sim = sim_time
+
+    def wait_for(self, sim_time: float, stop: threading.Event) -> bool:
+        """Sleep until tick ``sim_time`` is due; return False if ``stop`` was set."""
+        if self.real_time_factor <= 0.0:
+            return not stop.is_set()
+        due = self._anchor_wall + (sim_time - self._anchor_sim) / self.real_time_factor
+        now = time.monotonic()
+        if due > now:
+            if stop.wait(due - now):
+                return False
+        elif now - due > self.period_s / self.real_time_factor:
+            self.missed += 1
+        return not stop.is_set()
+
+    def record(self, sim_time: float) -> None:
+        """Note that ``sim_time`` was reached now (for the achieved real-time factor)."""
+        self._history.append((time.monotonic(), sim_time))
+
+    def achieved_factor(self, span_s: float = 1.0) -> float:
+        """Return simulated / wall time over about the last ``span_s`` wall seconds."""
+        if len(self._history) < 2:
+            return 0.0
+        wall_end, sim_end = self._history[-1]
+        for wall, sim in self._history:
+            if wall_end - wall <= span_s:
+                break
+        if wall_end - wall <= 0.0:
+            return 0.0
+        return (sim_end - sim) / (wall_end - wall)
+
+
+class RattleWindow:
+    """Recent mesh samples and their rattle metrics over the last window.
+
+    :param layout: sample layout of the integrator
+    :param half_backlash: b/2 of the engaged and unloaded meshes [m]
+    :param window_s: window length [s]
+    """
+
+    def __init__(self, layout, half_backlash: tuple, window_s: float) -> None:
+        self.layout = layout
+        self.half_backlash = half_backlash
+        self.window_s = float(window_s)
+        self._columns = [layout.column(name, q) for name in ('engaged_mesh', 'unloaded_mesh')
+                         for q in ('delta', 'accel')]
+        self._chunks = deque()
+
+    def add(self, rows: np.ndarray) -> None:
+        """Append new sample rows and drop those older than the window."""
+        if not len(rows):
+            return
+        self._chunks.append(rows[:, [0] + self._columns].copy())
+        t_end = rows[-1, 0]
+        while self._chunks and self._chunks[0][-1, 0] < t_end - self.window_s:
+            self._chunks.popleft()
+
+    def metrics(self, firing_hz: float) -> Union[tuple, None]:
+        """Return (engaged, unloaded) :class:`GearMetrics` over the window, or None."""
+        if not self._chunks:
+            return None
+        data = np.concatenate(self._chunks)
+        data = data[data[:, 0] >= data[-1, 0] - self.window_s]
+        cycles = (data[-1, 0] - data[0, 0]) * firing_hz
+        result = []
+        for k, hb in enumerate(self.half_backlash):
+            result.append(gear_metrics(data[:, 1 + 2 * k], data[:, 2 + 2 * k], hb, cycles))
+        return tuple(result)
+
+
+def worst(metrics: tuple) -> GearMetrics:
+    """Return the gear pair whose impact type is the most severe."""
+    from rattle_sim.metrics import IMPACT_TYPES
+    return max(metrics, key=lambda m: IMPACT_TYPES.index(m.impact))

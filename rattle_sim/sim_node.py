@@ -1,0 +1,338 @@
+"""The ``rattle_sim`` ROS 2 node: the driveline in soft real time under live inputs.
+
+A thin layer over :mod:`rattle_sim.live`: parameters map into the live
+simulation, topics into its inputs, and its state into standard messages.
+The integration runs on its own thread (the compiled integrator releases
+the GIL), paced against the wall clock; the executor thread serves the
+subscriptions, parameters and diagnostics.
+
+Topics (all stamps are simulation time):
+
+* ``/driveline/joint_states`` (sensor_msgs/JointState), one entry per coupling:
+  position = relative displacement [rad or m], velocity = its rate,
+  effort = coupling torque [N·m] or mesh force [N];
+* ``/driveline/mesh_accelerations`` (std_msgs/Float64MultiArray):
+  [engaged, unloaded] relative mesh acceleration [m/s²];
+* ``/clock`` (rosgraph_msgs/Clock);
+* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray), about 1 Hz.
+
+Inputs: ``/throttle`` (std_msgs/Float64, 0..1), ``/engine_speed``
+(std_msgs/Float64, rpm), ``/engine_torque_profile`` (std_msgs/Float64MultiArray,
+[T_M, T_1..T_n, phi_1..phi_n] in N·m and rad; empty restores the table).
+"""
+
+import math
+import sys
+import threading
+import time
+from typing import Union
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterType, SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+
+from rattle_sim.errors import RattleSimError
+from rattle_sim.live import LiveSimulation, Pacer, parse_torque_profile, RattleWindow, worst
+from rattle_sim.metrics import NO_IMPACT
+from rattle_sim.presets import PRESET_NAMES
+from rattle_sim.simulate import IntegrationError, warm_up
+
+NODE_NAME = 'rattle_sim'
+
+#: Seconds between two repeats of the same input warning.
+WARN_THROTTLE_S = 2.0
+
+
+def _range(lo: float, hi: float) -> list:
+    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+
+
+#: name: (default, description, range or None, read-only)
+PARAMETERS = {
+    'preset': ('clutch_a', f'driveline preset: {", ".join(PRESET_NAMES)}, or a YAML file path',
+               None, True),
+    'engine_rpm': (1800.0, 'engine speed [rev/min]; tables are interpolated, outside them '
+                   'clamped', _range(1800.0, 3000.0), False),
+    'throttle': (1.0, 'initial throttle: 1 = WOT torque, 0 = coast torque (Eqs. 30-31)',
+                 _range(0.0, 1.0), False),
+    'throttle_ramp_s': (0.0, "time for the throttle to travel 0 -> 1 [s]; 0 is the paper's "
+                        'abrupt tip-out', _range(0.0, 60.0), False),
+    'damping_ratio': (0.05, 'damping ratio per coupling (unloaded mesh 0.2x), resolved at '
+                      'start', _range(0.0, 1.0), True),
+    'real_time_factor': (1.0, 'simulated seconds per wall second; 0 runs as fast as possible',
+                         _range(0.0, 1000.0), False),
+    'publish_rate_hz': (1000.0, 'rate of joint states, mesh accelerations and /clock '
+                        '[Hz of simulated time]', _range(1.0, 10000.0), False),
+    'duration_s': (0.0, 'simulated time after which the node stops [s]; 0 runs until shutdown',
+                   _range(0.0, 1.0e9), False),
+    'diagnostics_window_cycles': (20, 'firing cycles in the P-P / impact-type window', 'int',
+                                  False),
+}
+
+
+def to_time(t: float) -> Time:
+    """Return a builtin_interfaces/Time for ``t`` seconds."""
+    sec = int(math.floor(t))
+    return Time(sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+
+
+class SimNode(Node):
+    """ROS 2 node running the rattle simulation in soft real time."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        for name, (default, description, limits, read_only) in PARAMETERS.items():
+            descriptor = ParameterDescriptor(description=description, read_only=read_only)
+            if limits == 'int':
+                descriptor.integer_range = [IntegerRange(from_value=1, to_value=1000, step=1)]
+            elif limits is not None:
+                descriptor.floating_point_range = limits
+            self.declare_parameter(name, default, descriptor)
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        problem = self._check(p)
+        if problem:
+            raise RattleSimError(problem)
+        self.sim = LiveSimulation(p['preset'], rpm=p['engine_rpm'], throttle=p['throttle'],
+                                  damping_ratio=p['damping_ratio'], ramp_s=p['throttle_ramp_s'])
+        scenario = self.sim.scenario
+        self.names = list(scenario.driveline.coupling_names)
+        self.layout = self.sim.integrator.layout
+        self.window = RattleWindow(self.layout, (scenario.half_backlash('engaged_mesh'),
+                                                 scenario.half_backlash('unloaded_mesh')),
+                                   p['diagnostics_window_cycles'] / self.sim.firing_hz)
+        self.duration_s = p['duration_s']
+        self.pacer = Pacer(1.0 / p['publish_rate_hz'], p['real_time_factor'])
+        self.jit_s = warm_up()
+        self._stop = threading.Event()
+        self._window_lock = threading.Lock()
+        self._last_warning = {}
+        self.finished = False
+
+        self.pub_joints = self.create_publisher(JointState, '/driveline/joint_states', 10)
+        self.pub_accel = self.create_publisher(Float64MultiArray,
+                                               '/driveline/mesh_accelerations', 10)
+        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Float64, '/throttle', self._on_throttle, 10)
+        self.create_subscription(Float64, '/engine_speed', self._on_engine_speed, 10)
+        self.create_subscription(Float64MultiArray, '/engine_torque_profile',
+                                 self._on_torque_profile, 10)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+        damping = ', '.join(f'{n}={c:.4g}' for n, c in zip(self.names, scenario.damping))
+        self.get_logger().info(
+            f'{scenario.preset.name} at {self.sim.inputs.rpm:g} rpm, throttle '
+            f'{self.sim.throttle:g}; damping (zeta={scenario.damping_ratio:g}): {damping}; '
+            f'JIT ready in {self.jit_s:.2f} s')
+        self._thread = threading.Thread(target=self._run, name='rattle_sim_integrator',
+                                        daemon=True)
+        self._thread.start()
+
+    # Validation -----------------------------------------------------------------------------
+
+    @staticmethod
+    def _check(values: dict) -> Union[str, None]:
+        """Return why a set of parameter values is invalid, or None."""
+        for name, value in values.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                return f'{name} = {value!r}: must be finite'
+        if 'preset' in values:
+            preset = values['preset']
+            if preset not in PRESET_NAMES and not str(preset).endswith(('.yaml', '.yml')):
+                return (f'preset = {preset!r}: unknown; choose one of '
+                        f'{", ".join(PRESET_NAMES)} or a YAML file path')
+        return None
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        values = {}
+        for param in params:
+            if param.name not in PARAMETERS:
+                continue
+            expected = PARAMETERS[param.name][0]
+            value = param.value
+            if isinstance(expected, float) and param.type_ == ParameterType.PARAMETER_INTEGER:
+                value = float(value)
+            if isinstance(expected, float) and not isinstance(value, float):
+                return SetParametersResult(successful=False,
+                                           reason=f'{param.name} must be a number')
+            values[param.name] = value
+        problem = self._check(values)
+        if problem:
+            return SetParametersResult(successful=False, reason=problem)
+        try:
+            self._apply(values)
+        except RattleSimError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, values: dict) -> None:
+        if 'throttle' in values:
+            self.sim.set_throttle(values['throttle'])
+        if 'engine_rpm' in values:
+            self.sim.set_engine_speed(values['engine_rpm'])
+        if 'throttle_ramp_s' in values:
+            self.sim.set_ramp(values['throttle_ramp_s'])
+        if 'duration_s' in values:
+            self.duration_s = values['duration_s']
+        if 'real_time_factor' in values or 'publish_rate_hz' in values:
+            rate = values.get('publish_rate_hz')
+            self.pacer.reset(self.sim.t, period_s=None if rate is None else 1.0 / rate,
+                             real_time_factor=values.get('real_time_factor'))
+        if 'diagnostics_window_cycles' in values:
+            with self._window_lock:
+                self.window.window_s = values['diagnostics_window_cycles'] / self.sim.firing_hz
+
+    # Inputs ---------------------------------------------------------------------------------
+
+    def _warn(self, topic: str, message: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warning.get(topic, -math.inf) >= WARN_THROTTLE_S:
+            self._last_warning[topic] = now
+            self.get_logger().warning(f'{topic}: {message}; keeping the last good input')
+
+    def _on_throttle(self, msg: Float64) -> None:
+        try:
+            self.sim.set_throttle(msg.data)
+        except RattleSimError as exc:
+            self._warn('/throttle', f'rejected {exc}')
+
+    def _on_engine_speed(self, msg: Float64) -> None:
+        try:
+            if self.sim.set_engine_speed(msg.data):
+                lo, hi = self.sim.speed_range
+                self._warn('/engine_speed', f'{msg.data:g} rpm is outside the tables '
+                           f'[{lo:g}, {hi:g}] rpm: clamped')
+        except RattleSimError as exc:
+            self._warn('/engine_speed', f'rejected {exc}')
+
+    def _on_torque_profile(self, msg: Float64MultiArray) -> None:
+        try:
+            profile = parse_torque_profile(msg.data) if len(msg.data) else None
+        except RattleSimError as exc:
+            self._warn('/engine_torque_profile', f'rejected {exc}')
+            return
+        self.sim.set_wot_profile(profile)
+
+    # Integration thread ---------------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except IntegrationError as exc:
+            self.get_logger().error(f'integration failed: {exc}')
+        finally:
+            self.finished = True
+
+    def _loop(self) -> None:
+        self.pacer.reset(0.0)
+        self._publish(None)  # the initial (static) state, at once
+        while not self._stop.is_set():
+            period = self.pacer.period_s
+            t_next = self.sim.t + period
+            if self.duration_s > 0.0:
+                t_next = min(t_next, self.duration_s)
+            if not self.pacer.wait_for(t_next, self._stop):
+                break
+            rows = self.sim.advance(t_next)
+            self.pacer.record(self.sim.t)
+            with self._window_lock:
+                self.window.add(rows)
+            self._publish(rows)
+            if self.duration_s > 0.0 and self.sim.t >= self.duration_s - 1e-12:
+                self.get_logger().info(f'reached duration_s = {self.duration_s:g} s')
+                self._publish_diagnostics()
+                self._stop.set()
+                self.context.try_shutdown()
+
+    def _publish(self, rows) -> None:
+        y = self.sim.integrator.y
+        n = len(self.names)
+        stamp = to_time(self.sim.t)
+        if rows is not None and len(rows):
+            last = rows[-1]
+            forces = [float(v) for v in last[1 + 3 * n:1 + 4 * n]]
+            accel = [float(last[self.layout.column('engaged_mesh', 'accel')]),
+                     float(last[self.layout.column('unloaded_mesh', 'accel')])]
+        else:
+            forces = [float(f) for f in self.sim.scenario.static_forces]
+            accel = [0.0, 0.0]
+        joints = JointState()
+        joints.header.stamp = stamp
+        joints.name = self.names
+        joints.position = [float(v) for v in y[:n]]
+        joints.velocity = [float(v) for v in y[n:]]
+        joints.effort = forces
+        self.pub_joints.publish(joints)
+        msg = Float64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label='engaged_mesh,unloaded_mesh', size=2,
+                                              stride=2)]
+        msg.data = accel
+        self.pub_accel.publish(msg)
+        self.pub_clock.publish(Clock(clock=stamp))
+
+    # Diagnostics ----------------------------------------------------------------------------
+
+    def _publish_diagnostics(self) -> None:
+        with self._window_lock:
+            metrics = self.window.metrics(self.sim.firing_hz)
+        status = DiagnosticStatus(name='rattle_sim: driveline', hardware_id=NODE_NAME)
+        values = {'condition': self.sim.condition, 'throttle': f'{self.sim.throttle:.3f}',
+                  'engine_rpm': f'{self.sim.inputs.rpm:g}',
+                  'sim_time_s': f'{self.sim.t:.4f}',
+                  'real_time_factor': f'{self.pacer.achieved_factor():.3f}',
+                  'missed_deadlines': str(self.pacer.missed)}
+        if metrics is None:
+            status.level = DiagnosticStatus.OK
+            status.message = 'starting'
+        else:
+            for label, m in zip(('engaged', 'unloaded'), metrics):
+                values[f'{label}_impact'] = m.impact
+                values[f'{label}_pp_acceleration_m_s2'] = f'{m.pp_acceleration_m_s2:.6g}'
+                values[f'{label}_impacts_per_cycle'] = f'{m.impacts_per_cycle:.3f}'
+            w = worst(metrics)
+            rattling = w.impact != NO_IMPACT
+            status.level = DiagnosticStatus.WARN if rattling else DiagnosticStatus.OK
+            status.message = f'rattle: {w.impact}' if rattling else 'no-impact'
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = to_time(self.sim.t)
+        self.pub_diag.publish(array)
+
+    def destroy_node(self) -> None:
+        """Stop the integration thread, then destroy the node."""
+        self._stop.set()
+        if getattr(self, '_thread', None) is not None and self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Run the node until shutdown (SIGINT/SIGTERM) or ``duration_s``; return the exit code."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RattleSimError as exc:
+        print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
