@@ -21,6 +21,8 @@ Inputs: ``/throttle`` (std_msgs/Float64, 0..1), ``/engine_speed``
 [T_M, T_1..T_n, phi_1..phi_n] in N·m and rad; empty restores the table).
 """
 
+from functools import partial
+import json
 import math
 import sys
 import threading
@@ -29,20 +31,25 @@ from typing import Union
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from rattle_sim.errors import RattleSimError
 from rattle_sim.live import LiveSimulation, Pacer, parse_torque_profile, RattleWindow, worst
 from rattle_sim.metrics import NO_IMPACT
 from rattle_sim.presets import PRESET_NAMES
-from rattle_sim.simulate import IntegrationError, warm_up
+from rattle_sim.scenario import describe
+from rattle_sim.recording import BagRecorder
+from rattle_sim.simulate import DEFAULT_SAMPLE_RATE_HZ, IntegrationError, warm_up
 
 NODE_NAME = 'rattle_sim'
 
@@ -74,6 +81,24 @@ PARAMETERS = {
                    _range(0.0, 1.0e9), False),
     'diagnostics_window_cycles': (20, 'firing cycles in the P-P / impact-type window', 'int',
                                   False),
+    'record_path': ('', "directory of a new rosbag2 (MCAP) bag to record; '' records nothing",
+                    None, True),
+    'record_rate_hz': (DEFAULT_SAMPLE_RATE_HZ, 'rate of the recorded integrator samples on '
+                       '/driveline/state [Hz]; must divide the internal '
+                       f'{DEFAULT_SAMPLE_RATE_HZ:g} Hz', _range(1.0, DEFAULT_SAMPLE_RATE_HZ),
+                       True),
+}
+
+#: Message types of the recorded topics.
+TYPES = {
+    '/driveline/joint_states': 'sensor_msgs/msg/JointState',
+    '/driveline/mesh_accelerations': 'std_msgs/msg/Float64MultiArray',
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/throttle': 'std_msgs/msg/Float64',
+    '/engine_speed': 'std_msgs/msg/Float64',
+    '/engine_torque_profile': 'std_msgs/msg/Float64MultiArray',
+    '/rattle_sim/description': 'std_msgs/msg/String',
 }
 
 
@@ -110,6 +135,10 @@ class SimNode(Node):
         self.duration_s = p['duration_s']
         self.pacer = Pacer(1.0 / p['publish_rate_hz'], p['real_time_factor'])
         self.jit_s = warm_up()
+        self.recorder = BagRecorder(p['record_path']) if p['record_path'] else None
+        self.record_every = int(round(DEFAULT_SAMPLE_RATE_HZ / p['record_rate_hz']))
+        self.record_columns = self.layout.column_names() + ['throttle', 'engine_rpm', 'firing_hz']
+        self._wall_start = time.monotonic()
         self._stop = threading.Event()
         self._window_lock = threading.Lock()
         self._last_warning = {}
@@ -120,6 +149,11 @@ class SimNode(Node):
                                                '/driveline/mesh_accelerations', 10)
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_description = self.create_publisher(String, '/rattle_sim/description', latched)
+        description = String(data=json.dumps(describe(scenario), default=float))
+        self.pub_description.publish(description)
+        self._record('/rattle_sim/description', description)
         self.create_subscription(Float64, '/throttle', self._on_throttle, 10)
         self.create_subscription(Float64, '/engine_speed', self._on_engine_speed, 10)
         self.create_subscription(Float64MultiArray, '/engine_torque_profile',
@@ -131,7 +165,8 @@ class SimNode(Node):
         self.get_logger().info(
             f'{scenario.preset.name} at {self.sim.inputs.rpm:g} rpm, throttle '
             f'{self.sim.throttle:g}; damping (zeta={scenario.damping_ratio:g}): {damping}; '
-            f'JIT ready in {self.jit_s:.2f} s')
+            f'JIT ready in {self.jit_s:.2f} s' +
+            (f'; recording to {self.recorder.path}' if self.recorder else ''))
         self._thread = threading.Thread(target=self._run, name='rattle_sim_integrator',
                                         daemon=True)
         self._thread.start()
@@ -149,6 +184,11 @@ class SimNode(Node):
             if preset not in PRESET_NAMES and not str(preset).endswith(('.yaml', '.yml')):
                 return (f'preset = {preset!r}: unknown; choose one of '
                         f'{", ".join(PRESET_NAMES)} or a YAML file path')
+        if 'record_rate_hz' in values:
+            ratio = DEFAULT_SAMPLE_RATE_HZ / values['record_rate_hz']
+            if abs(ratio - round(ratio)) > 1e-9:
+                return (f"record_rate_hz = {values['record_rate_hz']!r}: must divide the "
+                        f'internal sample rate {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
         return None
 
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -198,13 +238,20 @@ class SimNode(Node):
             self._last_warning[topic] = now
             self.get_logger().warning(f'{topic}: {message}; keeping the last good input')
 
+    def _record(self, topic: str, msg) -> None:
+        if getattr(self, 'recorder', None) is not None:
+            self.recorder.write(topic, TYPES[topic], int(round(self.sim.t * 1e9)),
+                                partial(serialize_message, msg))
+
     def _on_throttle(self, msg: Float64) -> None:
+        self._record('/throttle', msg)
         try:
             self.sim.set_throttle(msg.data)
         except RattleSimError as exc:
             self._warn('/throttle', f'rejected {exc}')
 
     def _on_engine_speed(self, msg: Float64) -> None:
+        self._record('/engine_speed', msg)
         try:
             if self.sim.set_engine_speed(msg.data):
                 lo, hi = self.sim.speed_range
@@ -214,6 +261,7 @@ class SimNode(Node):
             self._warn('/engine_speed', f'rejected {exc}')
 
     def _on_torque_profile(self, msg: Float64MultiArray) -> None:
+        self._record('/engine_torque_profile', msg)
         try:
             profile = parse_torque_profile(msg.data) if len(msg.data) else None
         except RattleSimError as exc:
@@ -276,7 +324,27 @@ class SimNode(Node):
                                               stride=2)]
         msg.data = accel
         self.pub_accel.publish(msg)
-        self.pub_clock.publish(Clock(clock=stamp))
+        clock = Clock(clock=stamp)
+        self.pub_clock.publish(clock)
+        if self.recorder is not None:
+            self._record('/driveline/joint_states', joints)
+            self._record('/driveline/mesh_accelerations', msg)
+            self._record('/clock', clock)
+            if rows is not None and len(rows):
+                self._record_state(rows)
+
+    def _record_state(self, rows) -> None:
+        """Queue the chunk's integrator samples (with throttle and speed) for the bag."""
+        picked = rows[np.round(rows[:, 0] * DEFAULT_SAMPLE_RATE_HZ).astype(np.int64)
+                      % self.record_every == 0]
+        if not len(picked):
+            return
+        extra = np.empty((len(picked), 3))
+        extra[:, 0] = self.sim.throttle
+        extra[:, 1] = self.sim.inputs.rpm
+        extra[:, 2] = self.sim.firing_hz
+        self.recorder.write_state(int(round(picked[-1, 0] * 1e9)),
+                                  np.hstack((picked, extra)), self.record_columns)
 
     # Diagnostics ----------------------------------------------------------------------------
 
@@ -305,12 +373,31 @@ class SimNode(Node):
         array = DiagnosticArray(status=[status])
         array.header.stamp = to_time(self.sim.t)
         self.pub_diag.publish(array)
+        self._record('/diagnostics', array)
+
+    def summary(self) -> str:
+        """Return a one-line account of the run so far."""
+        wall = time.monotonic() - self._wall_start
+        line = (f'simulated {self.sim.t:.3f} s in {wall:.3f} s wall (real-time factor '
+                f'{self.sim.t / wall if wall > 0 else 0.0:.3f}), missed deadlines '
+                f'{self.pacer.missed}')
+        if self.recorder is not None:
+            line += (f', recorded {self.recorder.written} messages to {self.recorder.path}'
+                     f' ({self.recorder.dropped} dropped)')
+        return line
 
     def destroy_node(self) -> None:
-        """Stop the integration thread, then destroy the node."""
+        """Stop the integration thread, finalize the recording, then destroy the node."""
         self._stop.set()
         if getattr(self, '_thread', None) is not None and self._thread.is_alive():
             self._thread.join(timeout=5.0)
+        recorder = getattr(self, 'recorder', None)
+        if recorder is not None:
+            recorder.close()
+            if recorder.error:
+                self.get_logger().error(f'recording error: {recorder.error}')
+        if hasattr(self, 'sim'):
+            self.get_logger().info(self.summary())
         super().destroy_node()
 
 

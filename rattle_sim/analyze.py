@@ -1,0 +1,201 @@
+"""``rattle-analyze``: offline rattle analysis of a recorded bag.
+
+The recording's high-rate state topic holds every integrator sample with the
+effective throttle, so the run is split into segments of one condition (WOT,
+coast or mixed).  Each segment is cut into windows of N firing cycles ending
+at the segment's end; the metrics are those of the last window, as in
+``rattle-sim run``, and the segment counts as converged when its last two
+windows' P-P agree.  Bags that were never closed are read too.
+"""
+
+import argparse
+import json
+from pathlib import Path
+import sys
+from typing import Sequence, Union
+
+import numpy as np
+
+from rattle_sim.bag_reader import BagError, decode, is_finalized, iter_messages, read_state
+from rattle_sim.errors import RattleSimError
+from rattle_sim.metrics import gear_metrics, relative_change
+from rattle_sim.scenario import condition_for_throttle
+from rattle_sim.simulate import SampleLayout
+
+#: Default firing cycles per window, as ``rattle-sim run``.
+DEFAULT_CYCLES = 20
+
+#: Default agreement of the last two windows for a converged segment.
+DEFAULT_TOLERANCE = 0.01
+
+#: Backlash assumed when the bag carries no description [m].
+DEFAULT_HALF_BACKLASH = 0.05e-3
+
+
+def read_description(bag: Union[str, Path]) -> Union[dict, None]:
+    """Return the node's parameter description recorded in the bag, or None."""
+    for m in iter_messages(bag, topics=['/rattle_sim/description']):
+        return json.loads(decode(m).data)
+    return None
+
+
+def _half_backlash(description: Union[dict, None], name: str) -> float:
+    try:
+        return 0.5 * float(description['couplings'][name]['backlash_m'])
+    except (TypeError, KeyError):
+        return DEFAULT_HALF_BACKLASH
+
+
+def split_segments(throttle: np.ndarray) -> list:
+    """Return ``[(start, stop, condition)]`` index ranges of constant condition."""
+    conditions = [condition_for_throttle(v) for v in throttle]
+    segments = []
+    start = 0
+    for i in range(1, len(conditions) + 1):
+        if i == len(conditions) or conditions[i] != conditions[start]:
+            segments.append((start, i, conditions[start]))
+            start = i
+    return segments
+
+
+def analyze_rows(rows: np.ndarray, columns: list, *, half_backlash=(DEFAULT_HALF_BACKLASH,) * 2,
+                 cycles: int = DEFAULT_CYCLES, tolerance: float = DEFAULT_TOLERANCE) -> list:
+    """Return the metrics of every condition segment of recorded state ``rows``.
+
+    :param rows: state samples, shape (m, len(columns)), sorted by time
+    :param columns: column names (``t``, ``<coupling>.<quantity>``, ``throttle``,
+        ``firing_hz``)
+    :param half_backlash: b/2 of the engaged and unloaded meshes [m]
+    :param cycles: firing cycles per window
+    :param tolerance: agreement of the last two windows for convergence
+    """
+    col = {name: i for i, name in enumerate(columns)}
+    t = rows[:, col['t']]
+    results = []
+    for start, stop, condition in split_segments(rows[:, col['throttle']]):
+        seg = rows[start:stop]
+        firing_hz = float(np.median(seg[:, col['firing_hz']]))
+        window_s = cycles / firing_hz
+        t_end = t[stop - 1]
+        duration = t_end - t[start]
+        windows = []
+        k = 0
+        while t_end - (k + 1) * window_s >= t[start] - 1e-12 and k < 2:
+            mask = (seg[:, 0] > t_end - (k + 1) * window_s) & (seg[:, 0] <= t_end - k * window_s)
+            windows.append(seg[mask])
+            k += 1
+        last = windows[0] if windows else seg
+        metrics = {}
+        for label, name, hb in (('engaged', 'engaged_mesh', half_backlash[0]),
+                                ('unloaded', 'unloaded_mesh', half_backlash[1])):
+            n_cycles = (last[-1, 0] - last[0, 0]) * firing_hz if len(last) > 1 else 0.0
+            metrics[label] = gear_metrics(last[:, col[f'{name}.delta']],
+                                          last[:, col[f'{name}.accel']], hb, n_cycles)
+        converged = False
+        if len(windows) == 2:
+            converged = all(relative_change(
+                np.ptp(windows[0][:, col[f'{name}.accel']]),
+                np.ptp(windows[1][:, col[f'{name}.accel']])) <= tolerance
+                for name in ('engaged_mesh', 'unloaded_mesh'))
+        clutch = 'clutch_damper.delta'
+        results.append({
+            'condition': condition, 'start_s': float(t[start]), 'end_s': float(t_end),
+            'steady': len(windows) == 2, 'converged': converged,
+            'engaged': metrics['engaged'].to_dict(), 'unloaded': metrics['unloaded'].to_dict(),
+            'clutch': {'deflection_min_rad': float(last[:, col[clutch]].min()),
+                       'deflection_max_rad': float(last[:, col[clutch]].max())},
+            'simulated_s': float(duration), 'wall_s': None, 'real_time_factor': None,
+            'window_s': window_s, 'rpm': float(np.median(seg[:, col['engine_rpm']])),
+            'samples': int(stop - start), '_window': last})
+    return results
+
+
+def analyze_bag(bag: Union[str, Path], *, cycles: int = DEFAULT_CYCLES,
+                tolerance: float = DEFAULT_TOLERANCE) -> dict:
+    """Analyse a recorded bag; return ``{'bag', 'finalized', 'preset', 'segments'}``."""
+    rows, columns = read_state(bag)
+    description = read_description(bag)
+    half = (_half_backlash(description, 'engaged_mesh'),
+            _half_backlash(description, 'unloaded_mesh'))
+    segments = analyze_rows(rows, columns, half_backlash=half, cycles=cycles,
+                            tolerance=tolerance)
+    return {'bag': str(bag), 'finalized': is_finalized(bag),
+            'preset': description.get('preset') if description else None,
+            'half_backlash_m': list(half), 'columns': columns, 'segments': segments}
+
+
+def plot_segments(report: dict, directory: Union[str, Path]) -> list:
+    """Draw each segment's last window in the style of Figs. 7 and 14; return the paths."""
+    from rattle_sim.plots import plot_rattle
+    columns = report['columns']
+    names = tuple(dict.fromkeys(c.split('.')[0] for c in columns if '.' in c))
+    layout = SampleLayout(names)
+    paths = []
+    for k, seg in enumerate(report['segments']):
+        window = seg['_window']
+        rows = window[:, :layout.width]
+        path = Path(directory) / f'segment_{k:02d}_{seg["condition"]}.png'
+        clutch = 'dmf_spring' if 'dmf_spring' in names else 'clutch_damper'
+        paths.append(plot_rattle(rows, layout, report['half_backlash_m'], path, clutch=clutch,
+                                 title=f'{report["preset"] or "bag"}: {seg["condition"]} '
+                                       f'{seg["start_s"]:.2f}-{seg["end_s"]:.2f} s '
+                                       f'(last {seg["window_s"]:.3f} s)'))
+    return paths
+
+
+def _public(report: dict) -> dict:
+    out = dict(report)
+    out['segments'] = [{k: v for k, v in s.items() if not k.startswith('_')}
+                       for s in report['segments']]
+    return out
+
+
+def format_table(report: dict) -> str:
+    """Return a human-readable table of the segments."""
+    state = 'finalized' if report['finalized'] else \
+        'NOT finalized: read up to the last complete record'
+    lines = [f"bag {report['bag']} ({state}), preset {report['preset'] or 'unknown'}",
+             f"{'#':>2} {'condition':9s} {'from [s]':>9s} {'to [s]':>8s} {'steady':>6s} "
+             f"{'engaged P-P':>12s} {'impact':13s} {'unloaded P-P':>13s} {'impact':13s}"]
+    for k, s in enumerate(report['segments']):
+        lines.append(f"{k:2d} {s['condition']:9s} {s['start_s']:9.3f} {s['end_s']:8.3f} "
+                     f"{'yes' if s['steady'] else 'no':>6s} "
+                     f"{s['engaged']['pp_acceleration_m_s2']:12.4g} {s['engaged']['impact']:13s} "
+                     f"{s['unloaded']['pp_acceleration_m_s2']:13.4g} "
+                     f"{s['unloaded']['impact']:13s}")
+    return '\n'.join(lines)
+
+
+def main(argv: Union[Sequence[str], None] = None) -> int:
+    """Run ``rattle-analyze``; return the exit code."""
+    parser = argparse.ArgumentParser(
+        prog='rattle-analyze',
+        description='Offline rattle analysis of a rattle_sim bag: split it by condition '
+                    '(WOT / coast) using the recorded throttle and report, per segment, the '
+                    'P-P mesh accelerations and impact types over its last window. Bags left '
+                    'unfinished by a crash are read up to their last complete record.')
+    parser.add_argument('bag', help='bag directory (or its .mcap file)')
+    parser.add_argument('--json', action='store_true', help='print JSON')
+    parser.add_argument('--plot', metavar='DIR', help='write one PNG per segment into DIR')
+    parser.add_argument('--cycles', type=int, default=DEFAULT_CYCLES, metavar='N',
+                        help=f'firing cycles per window (default: {DEFAULT_CYCLES})')
+    args = parser.parse_args(argv)
+    if args.cycles < 1:
+        parser.error('--cycles must be >= 1')
+    try:
+        report = analyze_bag(args.bag, cycles=args.cycles)
+    except (BagError, RattleSimError) as exc:
+        print(f'rattle-analyze: error: {exc}', file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(_public(report), indent=2))
+    else:
+        print(format_table(report))
+    if args.plot:
+        for path in plot_segments(report, args.plot):
+            print(f'wrote {path}', file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

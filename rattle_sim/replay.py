@@ -1,0 +1,127 @@
+"""``rattle-replay``: republish a recorded bag with its original timing.
+
+Messages are published as recorded (raw CDR) on their topics, paced by
+their log times scaled by ``--rate``; ``/clock`` carries the recorded time,
+so a subscriber with ``use_sim_time`` sees what the node published.
+"""
+
+import argparse
+from importlib import import_module
+import sys
+import time
+from typing import Sequence, Union
+
+from rattle_sim.bag_reader import BagError, iter_messages
+
+#: Depth of the replay publishers' queues.
+QUEUE_DEPTH = 1000
+
+
+def message_class(msgtype: str):
+    """Return the rclpy message class of ``pkg/msg/Name``."""
+    package, kind, name = msgtype.split('/')
+    return getattr(import_module(f'{package}.{kind}'), name)
+
+
+def load(bag: str, topics: Union[Sequence[str], None]) -> list:
+    """Return the bag's messages (optionally only ``topics``), sorted by log time."""
+    messages = list(iter_messages(bag, topics=topics))
+    messages.sort(key=lambda m: m.log_time_ns)
+    return messages
+
+
+def replay(node, messages: list, *, rate: float = 1.0, loop: bool = False,
+           should_stop=lambda: False, clock_from_log: bool = True) -> int:
+    """Publish ``messages`` through ``node``; return how many were published.
+
+    :param node: an rclpy node that owns the publishers
+    :param messages: bag messages sorted by log time
+    :param rate: playback speed factor (2 plays twice as fast)
+    :param loop: start over at the end, until ``should_stop()``
+    :param should_stop: callable polled between messages
+    :param clock_from_log: publish ``/clock`` from log times when the bag has none
+    """
+    from rosgraph_msgs.msg import Clock
+
+    from rattle_sim.sim_node import to_time
+
+    publishers = {}
+    for m in messages:
+        if m.topic not in publishers:
+            publishers[m.topic] = node.create_publisher(message_class(m.msgtype), m.topic,
+                                                        QUEUE_DEPTH)
+    clock = None
+    if clock_from_log and '/clock' not in publishers:
+        clock = node.create_publisher(Clock, '/clock', QUEUE_DEPTH)
+    count = 0
+    if not messages:
+        return 0
+    while True:
+        start_wall = time.monotonic()
+        t0 = messages[0].log_time_ns
+        last_clock = None
+        for m in messages:
+            if should_stop():
+                return count
+            due = start_wall + (m.log_time_ns - t0) * 1e-9 / rate
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            if clock is not None and m.log_time_ns != last_clock:
+                clock.publish(Clock(clock=to_time(m.log_time_ns * 1e-9)))
+                last_clock = m.log_time_ns
+            publishers[m.topic].publish(m.data)
+            count += 1
+        if not loop:
+            return count
+
+
+def main(argv: Union[Sequence[str], None] = None) -> int:
+    """Run ``rattle-replay``; return the exit code."""
+    parser = argparse.ArgumentParser(
+        prog='rattle-replay',
+        description='Republish the topics of a rattle_sim bag with their original timing '
+                    '(scaled by --rate), with /clock from the recorded time.')
+    parser.add_argument('bag', help='bag directory (or its .mcap file)')
+    parser.add_argument('--rate', type=float, default=1.0,
+                        help='playback speed factor (default: 1)')
+    parser.add_argument('--loop', action='store_true', help='play again from the start')
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC',
+                        help='replay only these topics (default: all)')
+    args, ros_args = parser.parse_known_args(argv)
+    if not args.rate > 0.0:
+        parser.error('--rate must be positive')
+    try:
+        messages = load(args.bag, args.topics)
+    except BagError as exc:
+        print(f'rattle-replay: error: {exc}', file=sys.stderr)
+        return 2
+    if not messages:
+        print('rattle-replay: error: no messages to replay', file=sys.stderr)
+        return 2
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=[sys.argv[0]] + ros_args)
+    node = rclpy.create_node('rattle_replay')
+    count = 0
+    try:
+        span = (messages[-1].log_time_ns - messages[0].log_time_ns) * 1e-9
+        node.get_logger().info(f'replaying {len(messages)} messages ({span:.3f} s) from '
+                               f'{args.bag} at rate {args.rate:g}')
+        time.sleep(0.5)  # let subscribers discover the publishers
+        count = replay(node, messages, rate=args.rate, loop=args.loop,
+                       should_stop=lambda: not rclpy.ok())
+        node.get_logger().info(f'published {count} messages')
+        time.sleep(0.2)  # let the last messages leave
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
