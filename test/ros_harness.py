@@ -1,0 +1,143 @@
+"""Topic-level test harness: the installed node in a subprocess, probed with rclpy.
+
+Every test gets its own ``ROS_DOMAIN_ID`` and discovery stays on localhost, so
+tests neither see each other nor send traffic beyond the loopback interface.
+Waiting is done by spinning with a deadline, never by bare sleeps.
+"""
+
+import itertools
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Callable, Union
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+_domains = itertools.count((os.getpid() * 7) % 60)
+
+#: Repository root.
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def next_domain_id() -> int:
+    """Return a ROS domain id unused by earlier tests of this run (1..100)."""
+    return 1 + next(_domains) % 100
+
+
+def ros_env(domain_id: int) -> dict:
+    """Return the environment of a ROS process on ``domain_id``, discovery on localhost."""
+    env = dict(os.environ)
+    env.update({'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                'RCUTILS_LOGGING_BUFFERED_STREAM': '0', 'PYTHONUNBUFFERED': '1'})
+    env.setdefault('NUMBA_CACHE_DIR', str(ROOT / '.numba_cache'))
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    return env
+
+
+def executable(name: str) -> str:
+    """Return the path of an installed console script (next to this interpreter)."""
+    path = Path(sys.executable).parent / name
+    if not path.exists():
+        raise FileNotFoundError(f'{name} is not installed next to {sys.executable}')
+    return str(path)
+
+
+class NodeProcess:
+    """The ``sim_node`` executable in a subprocess.
+
+    :param domain_id: ROS domain of the process
+    :param params: ROS parameters, passed as ``-p name:=value``
+    """
+
+    def __init__(self, domain_id: int, params: Union[dict, None] = None,
+                 command: str = 'sim_node') -> None:
+        args = [executable(command), '--ros-args']
+        for name, value in (params or {}).items():
+            args += ['-p', f'{name}:={value}']
+        self.log_path = Path(os.environ.get('TMPDIR', '/tmp')) / \
+            f'rattle_node_{domain_id}_{os.getpid()}_{time.monotonic_ns()}.log'
+        self._log = open(self.log_path, 'wb')
+        self.started = time.monotonic()
+        self.proc = subprocess.Popen(args, env=ros_env(domain_id), stdout=self._log,
+                                     stderr=subprocess.STDOUT)
+
+    def output(self) -> str:
+        """Return everything the process printed so far."""
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(errors='replace')
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
+        """Send ``sig`` and return the exit code (kills after ``timeout``)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+    def wait(self, timeout: float) -> int:
+        """Wait for the process to exit by itself; return its exit code."""
+        try:
+            return self.proc.wait(timeout)
+        finally:
+            self._log.close()
+
+
+class Probe:
+    """An rclpy node in its own context that records what it receives.
+
+    :param domain_id: ROS domain to join
+    """
+
+    def __init__(self, domain_id: int) -> None:
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(f'probe_{os.getpid()}', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.received = {}
+
+    def subscribe(self, topic: str, msg_type, depth: int = 1000) -> list:
+        """Record every ``(receive time, message)`` on ``topic``; return the list."""
+        box = self.received.setdefault(topic, [])
+        self.node.create_subscription(msg_type, topic,
+                                      lambda m: box.append((time.monotonic(), m)), depth)
+        return box
+
+    def publisher(self, topic: str, msg_type):
+        """Return a publisher on ``topic``."""
+        return self.node.create_publisher(msg_type, topic, 10)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``predicate()`` holds or ``timeout`` seconds pass; return it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return predicate()
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin for ``seconds`` (collecting messages)."""
+        self.spin_until(lambda: False, seconds)
+
+    def close(self) -> None:
+        """Destroy the node and shut its context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def diagnostics_values(array_msg) -> dict:
+    """Return the key/values of the first status of a DiagnosticArray."""
+    return {kv.key: kv.value for kv in array_msg.status[0].values}
