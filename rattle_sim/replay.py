@@ -30,29 +30,41 @@ def load(bag: str, topics: Union[Sequence[str], None]) -> list:
     return messages
 
 
-def replay(node, messages: list, *, rate: float = 1.0, loop: bool = False,
-           should_stop=lambda: False, clock_from_log: bool = True) -> int:
-    """Publish ``messages`` through ``node``; return how many were published.
+def make_publishers(node, messages: list, *, clock_from_log: bool = True) -> dict:
+    """Create one publisher per recorded topic (plus ``/clock`` if the bag has none).
 
-    :param node: an rclpy node that owns the publishers
-    :param messages: bag messages sorted by log time
-    :param rate: playback speed factor (2 plays twice as fast)
-    :param loop: start over at the end, until ``should_stop()``
-    :param should_stop: callable polled between messages
-    :param clock_from_log: publish ``/clock`` from log times when the bag has none
+    :param node: an rclpy node that will own the publishers
+    :param messages: the bag messages to be replayed
+    :param clock_from_log: add a ``/clock`` publisher fed from log times if needed
+    :return: ``{topic: publisher}``
     """
     from rosgraph_msgs.msg import Clock
-
-    from rattle_sim.sim_node import to_time
 
     publishers = {}
     for m in messages:
         if m.topic not in publishers:
             publishers[m.topic] = node.create_publisher(message_class(m.msgtype), m.topic,
                                                         QUEUE_DEPTH)
-    clock = None
     if clock_from_log and '/clock' not in publishers:
-        clock = node.create_publisher(Clock, '/clock', QUEUE_DEPTH)
+        publishers[None] = node.create_publisher(Clock, '/clock', QUEUE_DEPTH)
+    return publishers
+
+
+def replay(publishers: dict, messages: list, *, rate: float = 1.0, loop: bool = False,
+           should_stop=lambda: False) -> int:
+    """Publish ``messages`` with their recorded timing; return how many were published.
+
+    :param publishers: from :func:`make_publishers`; key None is a synthetic ``/clock``
+    :param messages: bag messages sorted by log time
+    :param rate: playback speed factor (2 plays twice as fast)
+    :param loop: start over at the end, until ``should_stop()``
+    :param should_stop: callable polled between messages
+    """
+    from rosgraph_msgs.msg import Clock
+
+    from rattle_sim.sim_node import to_time
+
+    clock = publishers.get(None)
     count = 0
     if not messages:
         return 0
@@ -88,6 +100,9 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     parser.add_argument('--loop', action='store_true', help='play again from the start')
     parser.add_argument('--topics', nargs='+', metavar='TOPIC',
                         help='replay only these topics (default: all)')
+    parser.add_argument('--delay', type=float, default=1.0, metavar='S',
+                        help='seconds to wait after creating the publishers, for discovery '
+                             '(default: 1)')
     args, ros_args = parser.parse_known_args(argv)
     if not args.rate > 0.0:
         parser.error('--rate must be positive')
@@ -110,8 +125,9 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
         span = (messages[-1].log_time_ns - messages[0].log_time_ns) * 1e-9
         node.get_logger().info(f'replaying {len(messages)} messages ({span:.3f} s) from '
                                f'{args.bag} at rate {args.rate:g}')
-        time.sleep(0.5)  # let subscribers discover the publishers
-        count = replay(node, messages, rate=args.rate, loop=args.loop,
+        publishers = make_publishers(node, messages)
+        time.sleep(max(args.delay, 0.0))  # let subscribers discover the publishers
+        count = replay(publishers, messages, rate=args.rate, loop=args.loop,
                        should_stop=lambda: not rclpy.ok())
         node.get_logger().info(f'published {count} messages')
         time.sleep(0.2)  # let the last messages leave

@@ -47,8 +47,8 @@ from rattle_sim.errors import RattleSimError
 from rattle_sim.live import LiveSimulation, Pacer, parse_torque_profile, RattleWindow, worst
 from rattle_sim.metrics import NO_IMPACT
 from rattle_sim.presets import PRESET_NAMES
-from rattle_sim.scenario import describe
 from rattle_sim.recording import BagRecorder
+from rattle_sim.scenario import describe
 from rattle_sim.simulate import DEFAULT_SAMPLE_RATE_HZ, IntegrationError, warm_up
 
 NODE_NAME = 'rattle_sim'

@@ -4,11 +4,11 @@ import math
 import signal
 
 from diagnostic_msgs.msg import DiagnosticArray
+import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
-import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -38,7 +38,7 @@ def _stamp(msg) -> float:
 
 
 def test_joint_states_have_documented_names_and_sizes(domain, probe):
-    """JointState carries one entry per coupling, with position, velocity and effort."""
+    """The JointState carries one entry per coupling, with position, velocity and effort."""
     states = probe.subscribe('/driveline/joint_states', JointState)
     accel = probe.subscribe('/driveline/mesh_accelerations', Float64MultiArray)
     node = NodeProcess(domain, {'preset': 'clutch_a'})
