@@ -8,6 +8,8 @@ STAMP := $(VENV)/.installed
 
 # Reuse numba's JIT cache across processes and runs.
 export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
+# Keep DDS discovery on the loopback interface (tests and the demo talk only to localhost).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
 .PHONY: venv demo test lint clean
 

@@ -7,6 +7,7 @@ for bad arguments or parameters (with a one-line message naming the field).
 import argparse
 import json
 import math
+from pathlib import Path
 import sys
 from typing import Sequence, Union
 
@@ -246,6 +247,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    """Live demo: WOT, tip-out, coast; record a bag, then analyse it."""
+    from rattle_sim.demo import run_demo
+    return run_demo(preset=args.preset, rpm=args.rpm, runs_dir=Path(args.runs_dir))
+
+
+def cmd_overview(args: argparse.Namespace) -> int:
     """Offline overview: the clutch_a modes and a summary of every preset."""
     from rattle_sim.linear import modes
     from rattle_sim.scenario import build_scenario
@@ -344,10 +351,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help='also show P-P convergence with rising sample rate')
     p.set_defaults(func=cmd_bench)
 
-    p = sub.add_parser('demo', help='the main job (see the README)',
-                       description='Offline overview of the model: modes and a summary of '
-                                   'every preset.')
+    p = sub.add_parser('demo', help='the main job: live node run with a tip-out, recorded '
+                                    'and analysed',
+                       description='Start sim_node (WOT), tip out to coast after about 3 s on '
+                                   '/throttle, stop after about 3 s of coast, record a bag '
+                                   'under runs/ and analyse it.')
+    p.add_argument('--preset', default='clutch_a', help='preset (default: clutch_a)')
+    p.add_argument('--rpm', type=_positive_float, default=1800.0,
+                   help='engine speed [rev/min] (default: 1800)')
+    p.add_argument('--runs-dir', default='runs', help='where bags and plots go (default: runs)')
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser('overview', help='offline overview: modes and a summary of every preset',
+                       description='Clutch modes in WOT and coast and the static operating '
+                                   'point of every preset.')
+    p.set_defaults(func=cmd_overview)
     return parser
 
 

@@ -91,6 +91,7 @@ class LiveSimulation:
         self.throttle = float(throttle)
         self.ramp_s = float(ramp_s)
         self._lock = threading.Lock()
+        self._load_key = None
 
     # Inputs (thread-safe) ------------------------------------------------------------------
 
@@ -164,6 +165,10 @@ class LiveSimulation:
             self.throttle += max(-step, min(step, target - self.throttle))
         else:
             self.throttle = target
+        key = (self.throttle, rpm, id(self.inputs.wot_override))
+        if key == self._load_key:
+            return
+        self._load_key = key
         excitation = self.profile().excitation(self.engine.omega(rpm))
         drags = self.scenario.driveline.drag_vector(self.drags.at(rpm))
         self.integrator.set_load(excitation, self.scenario.model.drag_accel(drags))

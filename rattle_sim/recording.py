@@ -115,8 +115,8 @@ class BagRecorder:
         return True
 
     def write_state(self, timestamp_ns: int, rows: np.ndarray, columns: list) -> bool:
-        """Queue a batch of integrator samples on :data:`STATE_TOPIC`."""
-        rows = np.array(rows, dtype=np.float64, copy=True)
+        """Queue a batch of integrator samples on :data:`STATE_TOPIC` (``rows`` is kept)."""
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
         return self.write(STATE_TOPIC, STATE_TYPE, timestamp_ns,
                           lambda: state_batch_cdr(self.store, rows, columns))
 

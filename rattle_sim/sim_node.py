@@ -56,6 +56,9 @@ NODE_NAME = 'rattle_sim'
 #: Seconds between two repeats of the same input warning.
 WARN_THROTTLE_S = 2.0
 
+#: Recorded integrator samples per /driveline/state message.
+STATE_BATCH_ROWS = 1000
+
 
 def _range(lo: float, hi: float) -> list:
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
@@ -138,6 +141,8 @@ class SimNode(Node):
         self.recorder = BagRecorder(p['record_path']) if p['record_path'] else None
         self.record_every = int(round(DEFAULT_SAMPLE_RATE_HZ / p['record_rate_hz']))
         self.record_columns = self.layout.column_names() + ['throttle', 'engine_rpm', 'firing_hz']
+        self._pending_state = []
+        self._pending_rows = 0
         self._wall_start = time.monotonic()
         self._stop = threading.Event()
         self._window_lock = threading.Lock()
@@ -333,18 +338,27 @@ class SimNode(Node):
             if rows is not None and len(rows):
                 self._record_state(rows)
 
-    def _record_state(self, rows) -> None:
-        """Queue the chunk's integrator samples (with throttle and speed) for the bag."""
-        picked = rows[np.round(rows[:, 0] * DEFAULT_SAMPLE_RATE_HZ).astype(np.int64)
-                      % self.record_every == 0]
-        if not len(picked):
-            return
-        extra = np.empty((len(picked), 3))
-        extra[:, 0] = self.sim.throttle
-        extra[:, 1] = self.sim.inputs.rpm
-        extra[:, 2] = self.sim.firing_hz
-        self.recorder.write_state(int(round(picked[-1, 0] * 1e9)),
-                                  np.hstack((picked, extra)), self.record_columns)
+    def _record_state(self, rows, *, flush: bool = False) -> None:
+        """Collect the chunk's integrator samples (with throttle and speed) for the bag.
+
+        Samples are batched into one message per :data:`STATE_BATCH_ROWS` rows.
+        """
+        if rows is not None and len(rows):
+            if self.record_every > 1:
+                index = np.round(rows[:, 0] * DEFAULT_SAMPLE_RATE_HZ).astype(np.int64)
+                rows = rows[index % self.record_every == 0]
+            batch = np.empty((len(rows), rows.shape[1] + 3))
+            batch[:, :rows.shape[1]] = rows
+            batch[:, -3] = self.sim.throttle
+            batch[:, -2] = self.sim.inputs.rpm
+            batch[:, -1] = self.sim.firing_hz
+            self._pending_state.append(batch)
+            self._pending_rows += len(batch)
+        if self._pending_state and (flush or self._pending_rows >= STATE_BATCH_ROWS):
+            batch = np.concatenate(self._pending_state)
+            self._pending_state, self._pending_rows = [], 0
+            self.recorder.write_state(int(round(batch[-1, 0] * 1e9)), batch,
+                                      self.record_columns)
 
     # Diagnostics ----------------------------------------------------------------------------
 
@@ -393,6 +407,7 @@ class SimNode(Node):
             self._thread.join(timeout=5.0)
         recorder = getattr(self, 'recorder', None)
         if recorder is not None:
+            self._record_state(None, flush=True)
             recorder.close()
             if recorder.error:
                 self.get_logger().error(f'recording error: {recorder.error}')
