@@ -216,6 +216,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     """Benchmark real-time factor, work and accuracy on every reproduce cell."""
     from rattle_sim.bench import run_bench, sample_rate_study
+    if args.node:
+        from rattle_sim.node_bench import run_node_bench
+        report = run_node_bench(progress=(lambda m: None) if args.json else print)
+        if args.json:
+            _print_json(report)
+        return EXIT_OK
     report = run_bench(duration_s=args.duration, accuracy=not args.no_accuracy,
                        profile=not args.no_profile,
                        progress=None if args.json else print)
@@ -349,6 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-profile', action='store_true', help='skip the step profile')
     p.add_argument('--sample-rates', action='store_true',
                    help='also show P-P convergence with rising sample rate')
+    p.add_argument('--node', action='store_true',
+                   help='benchmark the ROS node instead: start-up latency and achieved '
+                        'real-time factor with recording on and off')
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser('demo', help='the main job: live node run with a tip-out, recorded '

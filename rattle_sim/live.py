@@ -227,10 +227,11 @@ class Pacer:
 
     def achieved_factor(self, span_s: float = 1.0) -> float:
         """Return simulated / wall time over about the last ``span_s`` wall seconds."""
-        if len(self._history) < 2:
+        history = list(self._history)  # a snapshot: the integration thread appends
+        if len(history) < 2:
             return 0.0
-        wall_end, sim_end = self._history[-1]
-        for wall, sim in self._history:
+        wall_end, sim_end = history[-1]
+        for wall, sim in history:
             if wall_end - wall <= span_s:
                 break
         if wall_end - wall <= 0.0:

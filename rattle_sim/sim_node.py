@@ -59,6 +59,10 @@ WARN_THROTTLE_S = 2.0
 #: Recorded integrator samples per /driveline/state message.
 STATE_BATCH_ROWS = 1000
 
+#: Python's thread switch interval in the node [s].  The default 5 ms would let the
+#: recorder thread hold the GIL for several 1 ms ticks of the integration thread.
+SWITCH_INTERVAL_S = 2e-4
+
 
 def _range(lo: float, hi: float) -> list:
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
@@ -363,6 +367,12 @@ class SimNode(Node):
     # Diagnostics ----------------------------------------------------------------------------
 
     def _publish_diagnostics(self) -> None:
+        try:
+            self._diagnose()
+        except Exception as exc:  # never let a diagnostics failure stop the simulation
+            self.get_logger().error(f'diagnostics failed: {exc!r}')
+
+    def _diagnose(self) -> None:
         with self._window_lock:
             metrics = self.window.metrics(self.sim.firing_hz)
         status = DiagnosticStatus(name='rattle_sim: driveline', hardware_id=NODE_NAME)
@@ -419,6 +429,7 @@ class SimNode(Node):
 def main(args=None) -> int:
     """Run the node until shutdown (SIGINT/SIGTERM) or ``duration_s``; return the exit code."""
     rclpy.init(args=args)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     node = None
     code = 0
     try:

@@ -1,0 +1,98 @@
+"""Benchmarks of the node: start-up latency and real-time headroom, recording on and off.
+
+Runs the installed ``sim_node`` in subprocesses on a private ROS domain with
+discovery on localhost, and reads the node's own end-of-run summary line.
+"""
+
+import os
+from pathlib import Path
+import random
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+_SUMMARY = re.compile(r'simulated ([\d.]+) s in ([\d.]+) s wall \(real-time factor ([\d.]+)\), '
+                      r'missed deadlines (\d+)')
+
+
+def _env(domain: int) -> dict:
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                RCUTILS_LOGGING_BUFFERED_STREAM='0')
+
+
+def _node(params: dict, domain: int) -> subprocess.Popen:
+    command = [str(Path(sys.executable).parent / 'sim_node'), '--ros-args']
+    for k, v in params.items():
+        command += ['-p', f'{k}:={v}']
+    return subprocess.Popen(command, env=_env(domain), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+def startup_latency(repeats: int = 3, preset: str = 'clutch_a') -> list:
+    """Return seconds from process start to the first received JointState, per repeat."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    results = []
+    for _ in range(repeats):
+        domain = random.randint(101, 200)
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        context = Context()
+        rclpy.init(context=context, domain_id=domain)
+        probe = rclpy.create_node('rattle_bench_probe', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe)
+        got = []
+        probe.create_subscription(JointState, '/driveline/joint_states',
+                                  lambda m: got.append(time.monotonic()), 10)
+        executor.spin_once(timeout_sec=0.1)
+        start = time.monotonic()
+        proc = _node({'preset': preset}, domain)
+        while not got and time.monotonic() - start < 60.0:
+            executor.spin_once(timeout_sec=0.01)
+        proc.send_signal(2)
+        proc.communicate(timeout=30)
+        results.append(got[0] - start if got else float('inf'))
+        executor.shutdown()
+        probe.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return results
+
+
+def run_summary(params: dict) -> dict:
+    """Run the node to its ``duration_s`` and return its summary figures."""
+    proc = _node(params, random.randint(101, 200))
+    out, _ = proc.communicate(timeout=600)
+    match = _SUMMARY.search(out)
+    if proc.returncode != 0 or match is None:
+        raise RuntimeError(f'sim_node failed ({proc.returncode}):\n{out}')
+    simulated, wall, factor, missed = match.groups()
+    return {'simulated_s': float(simulated), 'wall_s': float(wall),
+            'real_time_factor': float(factor), 'missed_deadlines': int(missed)}
+
+
+def run_node_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0,
+                   duration_s: float = 5.0, progress=print) -> dict:
+    """Return start-up latency and real-time figures of the node, recording on and off."""
+    latency = startup_latency()
+    progress(f'first JointState after {", ".join(f"{x:.2f}" for x in latency)} s '
+             '(process start to message, warm JIT cache)')
+    report = {'startup_latency_s': latency, 'startup_latency_median_s': statistics.median(latency),
+              'preset': preset, 'rpm': rpm, 'duration_s': duration_s}
+    base = {'preset': preset, 'engine_rpm': rpm, 'duration_s': duration_s}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, extra in (('free_running', {'real_time_factor': 0.0}),
+                             ('free_running_recording', {'real_time_factor': 0.0,
+                                                         'record_path': f'{tmp}/free'}),
+                             ('real_time_recording', {'real_time_factor': 1.0,
+                                                      'record_path': f'{tmp}/rt'})):
+            report[label] = run_summary({**base, **extra})
+            r = report[label]
+            progress(f'{label:24s} achieved real-time factor {r["real_time_factor"]:.2f}, '
+                     f'missed deadlines {r["missed_deadlines"]}')
+    return report
