@@ -36,6 +36,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
+import rclpy.logging
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import serialize_message
@@ -415,14 +416,17 @@ class SimNode(Node):
         self._stop.set()
         if getattr(self, '_thread', None) is not None and self._thread.is_alive():
             self._thread.join(timeout=5.0)
+        # After SIGINT/SIGTERM the context is already shut down, so /rosout is gone: report
+        # through a logger that is not bound to the node.
+        logger = rclpy.logging.get_logger(f'{NODE_NAME}.shutdown')
         recorder = getattr(self, 'recorder', None)
         if recorder is not None:
             self._record_state(None, flush=True)
             recorder.close()
             if recorder.error:
-                self.get_logger().error(f'recording error: {recorder.error}')
+                logger.error(f'recording error: {recorder.error}')
         if hasattr(self, 'sim'):
-            self.get_logger().info(self.summary())
+            logger.info(self.summary())
         super().destroy_node()
 
 
