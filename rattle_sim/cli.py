@@ -121,9 +121,9 @@ def cmd_modes(args: argparse.Namespace) -> int:
               f'{units.nm_per_rad_to_kgfm_per_deg(scenario.stiffness[0]):.4g} kgf m/deg)')
         names = result.inertia_names
         print(f"{'mode':>4} {'f [Hz]':>10}  {'dominant coupling':<18} " +
-              ' '.join(f'{n[:12]:>12}' for n in names))
+              ' '.join(f'{n[:13]:>13}' for n in names))
         for i, f in enumerate(result.frequencies_hz):
-            shape = ' '.join(f'{v:12.4f}' for v in result.shapes[:, i])
+            shape = ' '.join(f'{v:13.4f}' for v in result.shapes[:, i])
             print(f'{i + 1:4d} {f:10.2f}  {result.dominant_coupling(i):<18} {shape}')
     if args.plot:
         from rattle_sim.plots import plot_modes
