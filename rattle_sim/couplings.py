@@ -111,8 +111,8 @@ class ClutchDamper:
                 _check_nonnegative(f'{side}[{i}]', a)
                 if i and a < angles[i - 1]:
                     raise ParameterError(f'{side}[{i}]', a,
-                                         f'transition angles must not decrease '
-                                         f'(previous {angles[i - 1]!r})')
+                                         f'transition angles must not decrease: stage {i + 1} '
+                                         f'ends before stage {i}')
         for name in ('preload_positive', 'preload_negative', 'preload_angle'):
             object.__setattr__(self, name, _check_finite(name, getattr(self, name)))
         object.__setattr__(self, 'sigma', _check_positive('sigma', self.sigma))

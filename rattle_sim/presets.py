@@ -121,6 +121,24 @@ def _negative_side(data: Mapping, path: str) -> list:
     return [-a for a in angles]
 
 
+#: SI field of ClutchDamper -> key of the preset file, for error messages in file terms.
+_DAMPER_KEYS = {'stiffness': 'stiffness_kgfm_per_deg', 'hysteresis': 'hysteresis_kgfm',
+                'positive_angles': 'positive_angles_deg', 'negative_angles': 'negative_angles_deg'}
+
+
+def _in_file_terms(exc: ParameterError, data: Mapping, path: str) -> ParameterError:
+    """Return ``exc`` naming the preset-file key and the value as written there."""
+    name, _, index = exc.field.partition('[')
+    key = _DAMPER_KEYS.get(name)
+    if key is None:
+        return exc.within(path)
+    value = _get(data, f'{path}.{key}', None)
+    if index and isinstance(value, (list, tuple)):
+        i = int(index.rstrip(']'))
+        value = value[i] if i < len(value) else value
+    return ParameterError(f'{path}.{key}' + (f'[{index}' if index else ''), value, exc.reason)
+
+
 def _staged_damper(data: Mapping, path: str, sigma: float,
                    stopper: Union[Mapping, None] = None) -> ClutchDamper:
     preload = _get(data, f'{path}.preload', {}) or {}
@@ -133,21 +151,33 @@ def _staged_damper(data: Mapping, path: str, sigma: float,
                 -_number(stopper, 'negative_angle_deg'))
         if 'positive_angle_deg' in stopper:
             kwargs['stopper_positive'] = units.deg_to_rad(_number(stopper, 'positive_angle_deg'))
+    stiffness = [units.kgfm_per_deg_to_nm_per_rad(k)
+                 for k in _numbers(data, f'{path}.stiffness_kgfm_per_deg')]
+    hysteresis = [units.kgfm_to_nm(h) for h in _numbers(data, f'{path}.hysteresis_kgfm')]
+    positive = [units.deg_to_rad(a) for a in _numbers(data, f'{path}.positive_angles_deg')]
+    negative = [units.deg_to_rad(a)
+                for a in _negative_side(data, f'{path}.negative_angles_deg')]
     try:
-        return ClutchDamper(
-            stiffness=[units.kgfm_per_deg_to_nm_per_rad(k)
-                       for k in _numbers(data, f'{path}.stiffness_kgfm_per_deg')],
-            hysteresis=[units.kgfm_to_nm(h) for h in _numbers(data, f'{path}.hysteresis_kgfm')],
-            positive_angles=[units.deg_to_rad(a)
-                             for a in _numbers(data, f'{path}.positive_angles_deg')],
-            negative_angles=[units.deg_to_rad(a)
-                             for a in _negative_side(data, f'{path}.negative_angles_deg')],
-            preload_positive=units.kgfm_to_nm(_number(preload, 'positive_kgfm', 0.0)),
-            preload_negative=units.kgfm_to_nm(_number(preload, 'negative_kgfm', 0.0)),
-            preload_angle=units.deg_to_rad(_number(preload, 'angle_deg', 0.0)),
-            sigma=sigma, **kwargs)
+        preloads = {name: f(_number(preload, key, 0.0)) for name, key, f in (
+            ('preload_positive', 'positive_kgfm', units.kgfm_to_nm),
+            ('preload_negative', 'negative_kgfm', units.kgfm_to_nm),
+            ('preload_angle', 'angle_deg', units.deg_to_rad))}
     except ParameterError as exc:
-        raise exc.within(path) from None
+        raise exc.within(f'{path}.preload') from None
+    try:
+        return ClutchDamper(stiffness=stiffness, hysteresis=hysteresis,
+                            positive_angles=positive, negative_angles=negative, sigma=sigma,
+                            **preloads, **kwargs)
+    except ParameterError as exc:
+        raise _in_file_terms(exc, data, path) from None
+
+
+def _shaft(data: Mapping, key: str) -> LinearShaft:
+    value = _number(data, key)
+    try:
+        return LinearShaft(value)
+    except ParameterError as exc:
+        raise ParameterError(key, value, exc.reason) from None
 
 
 def _profile(entry: Any, path: str) -> TorqueProfile:
@@ -230,21 +260,27 @@ class Preset:
         inertia = self._inertias()
         r = {k: units.mm_to_m(_number(d, f'gear_radii_mm.{k}'))
              for k in ('engaged_input', 'engaged_output', 'unloaded_input', 'unloaded_output')}
-        mesh = GearMesh(_number(d, 'gear_mesh.stiffness_n_per_m'),
-                        units.mm_to_m(_number(d, 'gear_mesh.backlash_mm')),
-                        _number(d, 'gear_mesh.smoothing_per_m'))
+        try:
+            mesh = GearMesh(_number(d, 'gear_mesh.stiffness_n_per_m'),
+                            units.mm_to_m(_number(d, 'gear_mesh.backlash_mm')),
+                            _number(d, 'gear_mesh.smoothing_per_m'))
+        except ParameterError as exc:
+            key = {'stiffness': 'stiffness_n_per_m', 'backlash': 'backlash_mm',
+                   'sigma': 'smoothing_per_m'}.get(exc.field, exc.field)
+            raise ParameterError(f'gear_mesh.{key}', _get(d, f'gear_mesh.{key}', exc.value),
+                                 exc.reason) from None
         sigma_c = _number(d, 'clutch_smoothing')
         stopper = _get(d, 'coast_stopper', None) if condition == 'coast' else None
         drag_signs = {k: float(v) for k, v in _get(d, 'drag_signs').items()}
         tail = [
-            Coupling('input_shaft', LinearShaft(_number(d, 'input_shaft_stiffness_n_m_per_rad')),
+            Coupling('input_shaft', _shaft(d, 'input_shaft_stiffness_n_m_per_rad'),
                      {'hub': 1.0, 'input_shaft': -1.0}),
             Coupling('engaged_mesh', mesh,
                      {'input_shaft': r['engaged_input'], 'output_shaft': r['engaged_output']}),
             Coupling('unloaded_mesh', mesh,
                      {'input_shaft': r['unloaded_input'], 'unloaded_gear': r['unloaded_output']},
                      damping_scale=_number(d, 'damping.unloaded_mesh_scale')),
-            Coupling('drive_shaft', LinearShaft(_number(d, 'drive_shaft_stiffness_n_m_per_rad')),
+            Coupling('drive_shaft', _shaft(d, 'drive_shaft_stiffness_n_m_per_rad'),
                      {'output_shaft': 1.0, 'vehicle': -1.0}),
         ]
         rest = [Inertia(n, inertia[n]) for n in
@@ -262,7 +298,7 @@ class Preset:
         head = [
             Coupling('dmf_spring', _staged_damper(d, 'dmf_spring', sigma_c, stopper),
                      {'flywheel_primary': 1.0, 'flywheel_secondary': -1.0}),
-            Coupling('clutch_damper', LinearShaft(_number(d, 'clutch_stiffness_n_m_per_rad')),
+            Coupling('clutch_damper', _shaft(d, 'clutch_stiffness_n_m_per_rad'),
                      {'flywheel_secondary': 1.0, 'hub': -1.0}),
         ]
         masses = [Inertia('flywheel_primary', fraction * flywheel),

@@ -87,7 +87,7 @@ def integrate_reference(scenario: Scenario, t_end: float, *, y0: Union[np.ndarra
     dt = 1.0 / sample_rate_hz
     k0 = int(np.ceil(t0 / dt - 1e-9))
     k1 = int(np.floor(t_end / dt + 1e-9))
-    times = np.arange(k0, k1 + 1) * dt
+    times = np.clip(np.arange(k0, k1 + 1) * dt, t0, t_end)
     solution = solve_ivp(fun, (t0, t_end), y0, method=method, t_eval=times, rtol=rtol,
                          atol=absolute_tolerance(scenario, rtol), max_step=max_step)
     if not solution.success:

@@ -16,13 +16,18 @@ cells:
      pp_engaged: 4.96, pp_unloaded: 0.77, impact: no-impact}
   - {table: 6, preset: clutch_a, condition: coast, rpm: 3000,
      pp_engaged: 1052.2, pp_unloaded: 5687.1, impact: double-sided}
-  - {table: 6, preset: clutch_b, condition: coast, rpm: 3000,
-     pp_engaged: 808.5, pp_unloaded: 3961.1, impact: single-sided,
-     known_discrepancy: >-
-       The model gives double-sided impacts: the unloaded gear touches its coast flank for
-       about 0.5 % of the time (0.3-0.6 % for damping ratios 0.03-0.12), in brief contacts
-       that a time plot like Fig. 15(d) hardly shows. The drive-flank rattle, the P-P level
-       below clutch A and the stopper contact all agree with the paper.}
+  - table: 6
+    preset: clutch_b
+    condition: coast
+    rpm: 3000
+    pp_engaged: 808.5
+    pp_unloaded: 3961.1
+    impact: single-sided
+    known_discrepancy: >-
+      The model gives double-sided impacts: the unloaded gear touches its coast flank for
+      about 0.5 % of the time (0.3-0.6 % for damping ratios 0.03-0.12), in brief contacts
+      that a time plot like Fig. 15(d) hardly shows. The drive-flank rattle, the P-P level
+      below clutch A and the stopper contact all agree with the paper.
   - {table: 6, preset: clutch_c, condition: coast, rpm: 3000,
      pp_engaged: 4.67, pp_unloaded: 0.73, impact: no-impact}
   - {table: 6, preset: dmf, condition: coast, rpm: 3000,

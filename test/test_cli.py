@@ -1,0 +1,95 @@
+"""Command-line smoke tests, run in-process through rattle_sim.cli.main."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rattle_sim.cli import main
+
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+SUBCOMMANDS = ('params', 'modes', 'run', 'reproduce', 'bench', 'demo')
+
+
+def _json(capsys: pytest.CaptureFixture, argv: list):
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_modes_json_lists_sorted_frequencies_with_the_60_hz_clutch_mode(
+        capsys: pytest.CaptureFixture) -> None:
+    """`modes --preset clutch_a --json` has sorted natural frequencies, one at 60 Hz +- 2%."""
+    data = _json(capsys, ['modes', '--preset', 'clutch_a', '--json'])
+    freqs = data['natural_frequencies_hz']
+    assert freqs == sorted(freqs) and len(freqs) == 6
+    assert any(abs(f - 60.0) <= 0.02 * 60.0 for f in freqs)
+
+
+def test_params_json_gives_each_couplings_damping_and_static_deflection(
+        capsys: pytest.CaptureFixture) -> None:
+    """`params --format json` reports damping and static deflection of every coupling."""
+    data = _json(capsys, ['params', '--preset', 'clutch_b', '--format', 'json'])
+    couplings = data['couplings']
+    assert list(couplings) == ['clutch_damper', 'input_shaft', 'engaged_mesh', 'unloaded_mesh',
+                               'drive_shaft']
+    for name, entry in couplings.items():
+        assert entry['damping'] > 0.0, name
+        unit = 'm' if name.endswith('_mesh') else 'rad'
+        assert isinstance(entry[f'static_deflection_{unit}'], float), name
+    # WOT: both meshes sit on their drive flank (deflection beyond b/2 = 5e-5 m)
+    assert couplings['engaged_mesh']['static_deflection_m'] > 5e-5
+    assert couplings['unloaded_mesh']['static_deflection_m'] > 5e-5
+
+
+def test_params_yaml_is_the_default_format(capsys: pytest.CaptureFixture) -> None:
+    """`params` without --format prints YAML naming the preset."""
+    import yaml
+    assert main(['params', '--preset', 'dmf', '--condition', 'coast']) == 0
+    data = yaml.safe_load(capsys.readouterr().out)
+    assert data['preset'] == 'dmf' and data['condition'] == 'coast' and data['rpm'] == 3000.0
+
+
+def test_run_json_has_the_documented_keys(capsys: pytest.CaptureFixture) -> None:
+    """`run --duration 0.05 --json` reports P-P, impact types, convergence and timing."""
+    data = _json(capsys, ['run', '--preset', 'clutch_c', '--duration', '0.05', '--json',
+                          '--quiet'])
+    for gear in ('engaged', 'unloaded'):
+        assert isinstance(data[gear]['pp_acceleration_m_s2'], float)
+        assert data[gear]['impact'] in ('no-impact', 'single-sided', 'double-sided')
+    for key in ('converged', 'simulated_s', 'wall_s', 'real_time_factor'):
+        assert key in data
+    assert data['simulated_s'] == pytest.approx(0.05)
+    assert data['real_time_factor'] == pytest.approx(data['simulated_s'] / data['wall_s'])
+
+
+def test_run_plot_writes_a_png(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """`run --plot FILE.png` writes a PNG file."""
+    path = tmp_path / 'run.png'
+    assert main(['run', '--preset', 'clutch_a', '--duration', '0.03', '--quiet',
+                 '--plot', str(path)]) == 0
+    assert path.read_bytes()[:8] == PNG_MAGIC
+    assert str(path) in capsys.readouterr().err
+
+
+def test_modes_plot_writes_a_png(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """`modes --plot FILE.png` writes a PNG file."""
+    path = tmp_path / 'modes.png'
+    assert main(['modes', '--preset', 'clutch_a', '--plot', str(path)]) == 0
+    assert path.read_bytes()[:8] == PNG_MAGIC
+    assert '60.' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize('command', (None,) + SUBCOMMANDS)
+def test_help_of_every_subcommand_exits_0(command: str, capsys: pytest.CaptureFixture) -> None:
+    """`--help` of the program and of each subcommand exits with status 0."""
+    argv = ['--help'] if command is None else [command, '--help']
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 0
+    assert 'usage:' in capsys.readouterr().out
+
+
+def test_reproduce_runs_every_paper_cell(capsys: pytest.CaptureFixture) -> None:
+    """`reproduce --json` returns 0 with one record per paper cell."""
+    records = _json(capsys, ['reproduce', '--json', '--quiet', '--max-duration', '0.2'])
+    assert len(records) == 12

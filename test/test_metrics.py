@@ -1,0 +1,226 @@
+"""Rattle metrics on constructed traces, and steady-state detection with a known decay."""
+
+import math
+from typing import Callable
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from rattle_sim import metrics, simulate as simulate_module
+from rattle_sim.couplings import GearMesh, LinearShaft
+from rattle_sim.driveline import Coupling, Driveline, Inertia
+from rattle_sim.engine import TorqueProfile
+from rattle_sim.metrics import classify_impact, count_impacts, gear_metrics, GearMetrics
+from rattle_sim.scenario import Scenario
+from rattle_sim.simulate import simulate, SteadyState
+
+HALF_B = 5e-5
+T = np.linspace(0.0, 1.0, 20001)
+
+
+def _trace(mean: float, amplitude: float, cycles: float = 10.0) -> np.ndarray:
+    return mean + amplitude * np.sin(2.0 * math.pi * cycles * T)
+
+
+def test_trace_always_on_the_drive_flank_is_no_impact() -> None:
+    """A trace above b/2 throughout is no-impact, never out of contact, without impacts."""
+    delta = _trace(2.0 * HALF_B, 0.9 * HALF_B)
+    assert classify_impact(delta, HALF_B) == metrics.NO_IMPACT
+    assert count_impacts(delta, HALF_B) == 0
+    m = gear_metrics(delta, np.zeros_like(delta), HALF_B, 10.0)
+    assert m.out_of_contact_fraction == 0.0 and m.impacts_per_cycle == 0.0
+
+
+def test_trace_always_on_the_coast_flank_is_no_impact() -> None:
+    """A trace below -b/2 throughout (coast flank) is also no-impact."""
+    delta = _trace(-2.0 * HALF_B, 0.9 * HALF_B)
+    assert classify_impact(delta, HALF_B) == metrics.NO_IMPACT
+    assert count_impacts(delta, HALF_B) == 0
+
+
+def test_trace_dipping_into_the_gap_without_reaching_the_other_flank_is_single_sided() -> None:
+    """Leaving the drive flank but never below -b/2: single-sided, one impact per cycle."""
+    delta = _trace(1.5 * HALF_B, 1.2 * HALF_B, cycles=10.0)
+    assert delta.min() > -HALF_B and delta.min() < HALF_B
+    assert classify_impact(delta, HALF_B) == metrics.SINGLE_SIDED
+    assert count_impacts(delta, HALF_B) == 10
+    assert classify_impact(-delta, HALF_B) == metrics.SINGLE_SIDED
+
+
+def test_trace_crossing_both_flanks_is_double_sided() -> None:
+    """Touching both b/2 and -b/2 is double-sided; each cycle re-enters contact twice."""
+    delta = _trace(0.2 * HALF_B, 2.0 * HALF_B, cycles=7.0)
+    assert classify_impact(delta, HALF_B) == metrics.DOUBLE_SIDED
+    assert count_impacts(delta, HALF_B) == 14
+
+
+def test_count_impacts_counts_each_reentry_from_the_gap() -> None:
+    """A hand-made trace with 2 drive and 2 coast re-entries counts 4 impacts."""
+    b = HALF_B
+    levels = [2, 0, 2, 0, -2, 0, 2, 0, -2, 0.5, 0.3]   # in units of b/2, held 50 samples each
+    delta = np.repeat(np.array(levels) * b, 50)
+    assert count_impacts(delta, b) == 4
+    assert classify_impact(delta, b) == metrics.DOUBLE_SIDED
+
+
+def test_out_of_contact_fraction_of_a_sinusoid_matches_arcsine_law() -> None:
+    """For d0 + a sin(wt) the time fraction below b/2 is 1/2 + arcsin((b/2 - d0)/a)/pi."""
+    d0, a = 1.3 * HALF_B, 0.8 * HALF_B
+    delta = _trace(d0, a, cycles=25.0)[:-1]
+    m = gear_metrics(delta, np.zeros_like(delta), HALF_B, 25.0)
+    expected = 0.5 + math.asin((HALF_B - d0) / a) / math.pi
+    # 800 samples per cycle: each of the two crossings per cycle is placed within a sample
+    assert m.out_of_contact_fraction == pytest.approx(expected, abs=2.0 / 800.0)
+    assert m.impacts_per_cycle == pytest.approx(1.0)
+    assert m.impact == metrics.SINGLE_SIDED
+
+
+def test_peak_to_peak_acceleration_is_max_minus_min() -> None:
+    """P-P is max - min of the acceleration trace."""
+    accel = 3.0 + 7.5 * np.sin(2.0 * math.pi * 4.0 * T)
+    m = gear_metrics(np.full_like(T, 1.0), accel, HALF_B, 4.0)
+    assert m.pp_acceleration_m_s2 == pytest.approx(15.0, rel=1e-8)
+    assert metrics.relative_change(110.0, 100.0) == pytest.approx(10.0 / 110.0)
+    assert metrics.relative_change(0.0, 0.0) == 0.0
+
+
+# --- steady-state detection ----------------------------------------------------------------
+
+def _three_coupling_linear_driveline(soft: bool = False) -> tuple:
+    """Return a 4-inertia linear driveline with the coupling names that simulate() reads.
+
+    The meshes have zero backlash, so they are linear springs k_g (r1 th_1 + r2 th_2).  The
+    stiff variant's mesh modes (4.9 and 6.6 kHz, w h = 3-4 at h = 1e-4 s, past DOPRI5's
+    stability limit) keep the integrator's steps below simulate's 1e-4 s step cap; the soft
+    variant's (<= 600 Hz) let them sit on it.
+    Returns the driveline and (P, M, k, c) written out by hand.
+    """
+    r = 0.04
+    masses = (0.1, 0.01, 0.02, 0.005) if soft else (0.1, 0.01, 0.002, 5e-4)
+    inertias = tuple(Inertia(name, value) for name, value in zip('fhou', masses))
+    k = np.array([800.0, 2.0e6, 1.0e6]) if soft else np.array([800.0, 1.0e9, 5.0e8])
+    c = np.array([1.2, 30.0, 10.0]) if soft else np.array([1.2, 3200.0, 1600.0])
+    couplings = (Coupling('clutch_damper', LinearShaft(k[0]), {'f': 1.0, 'h': -1.0}),
+                 Coupling('engaged_mesh', GearMesh(k[1], 0.0), {'h': r, 'o': r}),
+                 Coupling('unloaded_mesh', GearMesh(k[2], 0.0), {'h': r, 'u': r}))
+    p = np.array([[1.0, -1.0, 0.0, 0.0], [0.0, r, r, 0.0], [0.0, r, 0.0, r]])
+    return Driveline('linear', inertias, couplings, 'f'), (p, np.diag(masses), k, c)
+
+
+def _steady_amplitudes(p: np.ndarray, m: np.ndarray, k: np.ndarray, c: np.ndarray,
+                       omega: float, torque: float) -> np.ndarray:
+    """Return |delta_j| of the harmonic steady state (K - w^2 M + j w C) theta = e_f T."""
+    stiffness, damping = p.T @ np.diag(k) @ p, p.T @ np.diag(c) @ p
+    force = np.zeros(m.shape[0])
+    force[0] = torque
+    theta = scipy.linalg.solve(stiffness - omega ** 2 * m + 1j * omega * damping, force)
+    return np.abs(p @ theta)
+
+
+def test_simulate_converges_to_the_harmonic_steady_state_of_a_linear_driveline(
+        scenario_factory: Callable[..., Scenario]) -> None:
+    """Steady-state detection stops with converged=True at the frequency-response P-P."""
+    driveline, (p, m, k, c) = _three_coupling_linear_driveline()
+    omega, torque = 2.0 * math.pi * 50.0, 40.0
+    scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (torque,), (0.3,)), omega)
+    steady = SteadyState(cycles=10, tolerance=1e-3, max_duration_s=3.0)
+    # The stiff meshes are quasi-static at 50 Hz: their accelerations are residuals
+    # ~(50 Hz / 6 kHz)^2 of the terms that make them up, hence the tight rtol.
+    result = simulate(scenario, steady=steady, rtol=1e-10, sample_rate_hz=20000.0)
+    assert result.converged
+    assert result.simulated_s < steady.max_duration_s
+    window = steady.cycles / 50.0
+    assert result.simulated_s == pytest.approx(len(result.windows) * window, rel=1e-12)
+    amplitude = _steady_amplitudes(p, m, k, c, omega, torque)
+    expected = 2.0 * omega ** 2 * amplitude
+    # sampling a sine at 400 samples per cycle loses at most 1 - cos(pi/400) of its P-P;
+    # the transient left after two windows agreeing to 1e-3 is of that order
+    assert result.engaged.pp_acceleration_m_s2 == pytest.approx(expected[1], rel=2e-3)
+    assert result.unloaded.pp_acceleration_m_s2 == pytest.approx(expected[2], rel=2e-3)
+    last, previous = result.windows[-1], result.windows[-2]
+    assert metrics.relative_change(last['engaged_pp_m_s2'],
+                                   previous['engaged_pp_m_s2']) <= steady.tolerance
+
+
+def _decaying_metrics(p_inf: float, eps: float, tau: float) -> Callable:
+    def fake(scenario, rows, layout, n_cycles):
+        pp = p_inf * (1.0 + eps * math.exp(-rows[-1, 0] / tau))
+        m = GearMetrics(pp, metrics.NO_IMPACT, 0.0, 0.0, 0.0, 0.0)
+        return m, m
+    return fake
+
+
+def _predicted_window(p_inf: float, eps: float, tau: float, window: float,
+                      tolerance: float) -> int:
+    """Return the first window k >= 2 whose P-P is within tolerance of window k-1's."""
+    k = 2
+    while True:
+        a = p_inf * (1.0 + eps * math.exp(-k * window / tau))
+        b = p_inf * (1.0 + eps * math.exp(-(k - 1) * window / tau))
+        if abs(a - b) / max(a, b) <= tolerance:
+            return k
+        k += 1
+
+
+@pytest.mark.parametrize('eps,tau,tolerance', [(2.0, 0.15, 0.01), (0.5, 0.4, 0.002),
+                                               (5.0, 0.05, 0.05)])
+def test_steady_state_stops_at_the_window_predicted_by_a_known_exponential_decay(
+        scenario_factory: Callable[..., Scenario], monkeypatch: pytest.MonkeyPatch,
+        eps: float, tau: float, tolerance: float) -> None:
+    """With window P-P = P (1 + eps exp(-t/tau)), simulate stops at the predicted window."""
+    driveline, (_, _, _, c) = _three_coupling_linear_driveline()
+    omega = 2.0 * math.pi * 50.0
+    scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (1.0,), (0.0,)), omega)
+    monkeypatch.setattr(simulate_module, 'window_metrics', _decaying_metrics(10.0, eps, tau))
+    steady = SteadyState(cycles=5, tolerance=tolerance, max_duration_s=5.0)
+    window = steady.cycles / 50.0
+    expected = _predicted_window(10.0, eps, tau, window, tolerance)
+    assert expected * window < steady.max_duration_s
+    result = simulate(scenario, steady=steady, sample_rate_hz=2000.0)
+    assert result.converged
+    assert len(result.windows) == expected
+    assert result.simulated_s == pytest.approx(expected * window, rel=1e-12)
+
+
+def test_steady_state_gives_up_unconverged_at_max_duration(
+        scenario_factory: Callable[..., Scenario], monkeypatch: pytest.MonkeyPatch) -> None:
+    """A decay too slow for the tolerance stops at max_duration_s with converged=False."""
+    driveline, (_, _, _, c) = _three_coupling_linear_driveline()
+    scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (1.0,), (0.0,)),
+                                2.0 * math.pi * 50.0)
+    monkeypatch.setattr(simulate_module, 'window_metrics', _decaying_metrics(10.0, 1.0, 50.0))
+    result = simulate(scenario, steady=SteadyState(cycles=5, tolerance=1e-4,
+                                                   max_duration_s=0.55),
+                      sample_rate_hz=2000.0)
+    assert not result.converged
+    assert result.simulated_s == 0.55
+    assert len(result.windows) == 6     # five full 0.1 s windows and a last 0.05 s one
+
+
+def test_fixed_duration_run_lasts_exactly_that_long(
+        scenario_factory: Callable[..., Scenario]) -> None:
+    """simulate(duration_s=...) reports simulated_s == duration_s, even mid-window."""
+    driveline, (_, _, _, c) = _three_coupling_linear_driveline()
+    scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (10.0,), (0.0,)),
+                                2.0 * math.pi * 50.0)
+    result = simulate(scenario, duration_s=0.13, steady=SteadyState(cycles=2),
+                      sample_rate_hz=10000.0)
+    assert result.simulated_s == 0.13
+    assert result.samples[-1, 0] == pytest.approx(0.13)
+    assert len(result.windows) == 4     # 0.04, 0.08, 0.12 and the last 0.01 s
+
+
+@pytest.mark.xfail(strict=True, raises=simulate_module.IntegrationError,
+                   reason='BUG: simulate() raises IntegrationError (step size underflow) '
+                          'when steps sit on the 1e-4 s cap and add up to one rounding error '
+                          'short of the end of a window')
+def test_fixed_duration_run_of_a_smooth_driveline_completes(
+        scenario_factory: Callable[..., Scenario]) -> None:
+    """A soft linear driveline (steps on the 1e-4 s cap) runs to duration_s = 0.13 s."""
+    driveline, (_, _, _, c) = _three_coupling_linear_driveline(soft=True)
+    scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (10.0,), (0.0,)),
+                                2.0 * math.pi * 50.0)
+    result = simulate(scenario, duration_s=0.13, steady=SteadyState(cycles=2),
+                      sample_rate_hz=10000.0)
+    assert result.simulated_s == 0.13
