@@ -3,9 +3,18 @@
 This is the paper's integrator (ref. 31): the explicit embedded Runge-Kutta
 pair of Dormand & Prince with FSAL, a PI step-size controller and the
 fourth-order continuous extension of Hairer, Norsett & Wanner for output at
-uniform sample times.  The right-hand side is :func:`kernels.relative_rhs`;
+uniform sample times.  The right-hand side is that of
+:func:`kernels.relative_rhs`, evaluated on the packed model of
+:func:`kernels.pack_model` (one parameter array; the engine phase of each
+stage is rotated from the step's start, see :func:`kernels.rotate_phase`);
 at every output sample it is evaluated once more, so the reported
 accelerations come from the equations of motion, not from differencing.
+
+The error norm is Hairer's RMS norm with the scale
+``atol_i + rtol * max(|y_i|, |ynew_i|, peak_i)``, where ``peak_i`` is the
+running peak of ``|y_i|`` with a memory of :data:`PEAK_MEMORY`: the relative
+tolerance of an oscillating component (a mesh rate, which sets most step
+sizes) refers to its recent amplitude, not to its value at a zero crossing.
 
 Without numba the same code runs as plain Python (slowly); the reference
 path for tests is :mod:`rattle_sim.reference` (scipy ``solve_ivp``).
@@ -40,6 +49,13 @@ FACTOR_MIN = 0.2
 FACTOR_MAX = 10.0
 PI_BETA = 0.04
 
+#: Memory of the running peak |y_i| that the relative tolerance refers to [s]
+#: (the peak decays by exp(-h / PEAK_MEMORY) per step; a few firing cycles).
+PEAK_MEMORY = 0.05
+
+#: Smallest step relative to max(1, |t|) before the integrator gives up.
+MIN_STEP_RELATIVE = 1e-15
+
 #: Status codes returned by :func:`integrate`.
 STATUS_OK = 0
 STATUS_MAX_STEPS = 1
@@ -57,10 +73,9 @@ def sample_fields(n: int) -> int:
 
 
 @njit
-def _write_sample(row, t, y, n, mobility, engine_gain, drag_accel, couplings, clutch_tables,
-                  excitation, deriv, forces):
-    kernels.relative_rhs(t, y, deriv, forces, mobility, engine_gain, drag_accel, couplings,
-                         clutch_tables, excitation)
+def _write_sample(row, t, cos_phase, sin_phase, y, n, model, deriv, forces):
+    """Write the sample row at time t [s] (engine phase given as its cos and sin)."""
+    kernels.packed_rhs_at_phase(cos_phase, sin_phase, y, deriv, forces, model)
     row[0] = t
     for i in range(n):
         row[1 + i] = y[i]
@@ -69,9 +84,29 @@ def _write_sample(row, t, y, n, mobility, engine_gain, drag_accel, couplings, cl
         row[1 + 3 * n + i] = forces[i]
 
 
-@njit
 def integrate(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, stats, max_steps,
-              mobility, engine_gain, drag_accel, couplings, clutch_tables, excitation):
+              mobility, engine_gain, drag_accel, couplings, clutch_tables, excitation,
+              peak=None):
+    """Integrate from ``t`` to ``t_end`` in place; return ``(h_next, n_samples, status)``.
+
+    Packs the model (:func:`kernels.pack_model`) and runs :func:`integrate_packed`;
+    see there for the arguments.  :class:`rattle_sim.simulate.Integrator` packs
+    once per load and calls :func:`integrate_packed` itself.
+
+    :param peak: running peak |y_i| of the error scale, shape (2n,), updated in
+        place (None: start from zeros)
+    """
+    model = kernels.pack_model(mobility, engine_gain, drag_accel, couplings, clutch_tables,
+                               excitation)
+    if peak is None:
+        peak = np.zeros(y.shape[0])
+    return integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples,
+                            stats, max_steps, peak, model)
+
+
+@njit
+def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, stats,
+                     max_steps, peak, model):
     """Integrate from ``t`` to ``t_end`` in place; return ``(h_next, n_samples, status)``.
 
     Samples are taken at the global times ``k * sample_dt`` for
@@ -90,6 +125,8 @@ def integrate(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, st
     :param samples: output rows, shape (>= n_samples, 1 + 4n)
     :param stats: counters [nfev, nstep, nreject], incremented in place
     :param max_steps: the most steps (accepted and rejected) in this call
+    :param peak: running peak |y_i| of the error scale, shape (2n,), updated in place
+    :param model: packed model (:func:`kernels.pack_model`)
     """
     n2 = y.shape[0]
     n = n2 // 2
@@ -105,16 +142,16 @@ def integrate(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, st
     ysample = np.empty(n2)
     deriv = np.empty(n2)
     forces = np.empty(n)
-    kernels.relative_rhs(t, y, k1, forces, mobility, engine_gain, drag_accel, couplings,
-                         clutch_tables, excitation)
+    omega = kernels.packed_omega(model)
+    kernels.packed_rhs(t, y, k1, forces, model)
     stats[STAT_NFEV] += 1
     n_samples = 0
     k_next = k_first
     t_next = k_next * sample_dt
     # A sample due exactly at the start time is written from the initial state.
     if t_next <= t and n_samples < samples.shape[0]:
-        _write_sample(samples[0], t, y, n, mobility, engine_gain, drag_accel, couplings,
-                      clutch_tables, excitation, deriv, forces)
+        _write_sample(samples[0], t, np.cos(omega * t), np.sin(omega * t), y, n, model, deriv,
+                      forces)
         n_samples = 1
         k_next += 1
         t_next = k_next * sample_dt
@@ -128,43 +165,48 @@ def integrate(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, st
         if steps >= max_steps:
             return h, n_samples, STATUS_MAX_STEPS
         steps += 1
+        if h < MIN_STEP_RELATIVE * max(1.0, abs(t)):
+            return h, n_samples, STATUS_STEP_UNDERFLOW
         h_try = h
         last = False
-        if t + h_try >= t_end:
+        # Stretch the step by up to 1 % to land on t_end rather than leave a sliver
+        # (which rounding would otherwise make arbitrarily small).
+        if t + 1.01 * h_try >= t_end:
             h_try = t_end - t
             last = True
-        if h_try < 1e-15 * max(1.0, abs(t)):
-            return h, n_samples, STATUS_STEP_UNDERFLOW
+        # Engine phase at the stage times, rotated from the step's start.
+        phase = omega * t
+        cos0 = np.cos(phase)
+        sin0 = np.sin(phase)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * A21 * k1[i]
-        kernels.relative_rhs(t + C2 * h_try, ytmp, k2, forces, mobility, engine_gain,
-                             drag_accel, couplings, clutch_tables, excitation)
+        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * C2 * h_try)
+        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k2, forces, model)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * (A31 * k1[i] + A32 * k2[i])
-        kernels.relative_rhs(t + C3 * h_try, ytmp, k3, forces, mobility, engine_gain,
-                             drag_accel, couplings, clutch_tables, excitation)
+        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * C3 * h_try)
+        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k3, forces, model)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-        kernels.relative_rhs(t + C4 * h_try, ytmp, k4, forces, mobility, engine_gain,
-                             drag_accel, couplings, clutch_tables, excitation)
+        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * C4 * h_try)
+        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k4, forces, model)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-        kernels.relative_rhs(t + C5 * h_try, ytmp, k5, forces, mobility, engine_gain,
-                             drag_accel, couplings, clutch_tables, excitation)
+        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * C5 * h_try)
+        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k5, forces, model)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
                                       + A65 * k5[i])
-        kernels.relative_rhs(t + h_try, ytmp, k6, forces, mobility, engine_gain,
-                             drag_accel, couplings, clutch_tables, excitation)
+        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * h_try)
+        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k6, forces, model)
         for i in range(n2):
             ynew[i] = y[i] + h_try * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i]
                                       + A76 * k6[i])
-        kernels.relative_rhs(t + h_try, ynew, k7, forces, mobility, engine_gain,
-                             drag_accel, couplings, clutch_tables, excitation)
+        kernels.packed_rhs_at_phase(cos_s, sin_s, ynew, k7, forces, model)
         stats[STAT_NFEV] += 6
         err = 0.0
         for i in range(n2):
-            scale = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
+            scale = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]), peak[i])
             e = h_try * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i]
                          + E7 * k7[i]) / scale
             err += e * e
@@ -191,15 +233,18 @@ def integrate(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, st
                     r5 = h_try * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i]
                                   + D6 * k6[i] + D7 * k7[i])
                     ysample[i] = y[i] + theta * (dy + theta1 * (bspl + theta * (r4 + theta1 * r5)))
-                _write_sample(samples[n_samples], t_next, ysample, n, mobility, engine_gain,
-                              drag_accel, couplings, clutch_tables, excitation, deriv, forces)
+                cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * (t_next - t))
+                _write_sample(samples[n_samples], t_next, cos_s, sin_s, ysample, n, model,
+                              deriv, forces)
                 stats[STAT_NFEV] += 1
                 n_samples += 1
                 k_next += 1
                 t_next = k_next * sample_dt
+            decay = np.exp(-h_try / PEAK_MEMORY)
             for i in range(n2):
                 y[i] = ynew[i]
                 k1[i] = k7[i]
+                peak[i] = max(abs(ynew[i]), decay * peak[i])
             t = t_end if last else t_new
             stats[STAT_NSTEP] += 1
             rejected = False

@@ -17,7 +17,7 @@ from typing import Callable, Union
 
 import numpy as np
 
-from rattle_sim import dopri
+from rattle_sim import dopri, kernels
 from rattle_sim.metrics import gear_metrics, GearMetrics, relative_change
 from rattle_sim.scenario import Scenario
 
@@ -31,9 +31,12 @@ DEFAULT_RTOL = 1e-6
 ANGLE_SCALE = 1e-2
 MESH_SCALE = 1e-6
 
-#: Rate scales that set the absolute tolerances [rad/s, m/s].
+#: Rate scales that set the absolute tolerances [rad/s, m/s].  The mesh rate
+#: floor is what keeps small-amplitude ringing (the DMF cells, P-P ~ 0.1 m/s^2)
+#: within 1 % of the converged P-P; larger motion is governed by the relative
+#: tolerance on the running peak (see :mod:`rattle_sim.dopri`).
 ANGULAR_RATE_SCALE = 1.0
-MESH_RATE_SCALE = 1e-3
+MESH_RATE_SCALE = 1e-4
 
 #: Largest integration step [s].
 DEFAULT_MAX_STEP = 1e-4
@@ -114,10 +117,12 @@ class Integrator:
         self.h = 1e-6
         self.k_next = 0
         self.stats = np.zeros(3, dtype=np.int64)
+        self.peak = np.zeros_like(self.y)
         self.excitation = scenario.excitation
         self.drag_accel = scenario.drag_accel
-        self._integrate = dopri.integrate if compiled else getattr(
-            dopri.integrate, 'py_func', dopri.integrate)
+        self._pack()
+        self._integrate = dopri.integrate_packed if compiled else getattr(
+            dopri.integrate_packed, 'py_func', dopri.integrate_packed)
 
     @property
     def sample_rate_hz(self) -> float:
@@ -128,6 +133,14 @@ class Integrator:
         """Change the engine excitation and drags from the next step on."""
         self.excitation = np.ascontiguousarray(excitation, dtype=float)
         self.drag_accel = np.ascontiguousarray(drag_accel, dtype=float)
+        if not kernels.pack_load(self.packed, self.drag_accel, self.excitation):
+            self._pack()
+
+    def _pack(self) -> None:
+        """Rebuild the packed model of the compiled integrator from the current load."""
+        m = self.model
+        self.packed = kernels.pack_model(m.mobility, m.engine_gain, self.drag_accel,
+                                         m.couplings, m.clutch_tables, self.excitation)
 
     def advance(self, t_end: float) -> np.ndarray:
         """Integrate to ``t_end`` [s] and return the new sample rows, shape (m, width)."""
@@ -136,11 +149,9 @@ class Integrator:
         capacity = int(np.floor(t_end / self.sample_dt)) - self.k_next + 2
         rows = np.empty((max(capacity, 1), self.layout.width))
         budget = int(MAX_STEPS_PER_SECOND * (t_end - self.t)) + 10_000
-        m = self.model
         h, count, status = self._integrate(
             self.t, self.y, t_end, self.h, self.rtol, self.atol, self.max_step, self.sample_dt,
-            self.k_next, rows, self.stats, budget, m.mobility, m.engine_gain, self.drag_accel,
-            m.couplings, m.clutch_tables, self.excitation)
+            self.k_next, rows, self.stats, budget, self.peak, self.packed)
         if status != dopri.STATUS_OK:
             what = 'step budget exhausted' if status == dopri.STATUS_MAX_STEPS else \
                 'step size underflow'
@@ -316,10 +327,8 @@ def simulate(scenario: Scenario, *, duration_s: Union[float, None] = None,
     engaged, unloaded = window_metrics(scenario, rows, layout,
                                        (rows[-1, 0] - rows[0, 0]) * scenario.firing_hz
                                        if len(rows) > 1 else 0.0)
-    i = layout.names.index('clutch_damper')
     d = rows[:, layout.column('clutch_damper', 'delta')] if len(rows) else np.zeros(1)
     f = rows[:, layout.column('clutch_damper', 'force')] if len(rows) else np.zeros(1)
-    del i
     return RunResult(scenario, engaged, unloaded, (float(d.min()), float(d.max())),
                      (float(f.min()), float(f.max())), converged, integrator.t, wall, rows,
                      layout, windows, integrator.nfev, integrator.nstep, integrator.nreject,

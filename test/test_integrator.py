@@ -185,10 +185,6 @@ def test_integrator_output_is_independent_of_how_the_run_is_chunked(
     np.testing.assert_allclose(parts[:, 1], rows[:, 1], rtol=0.0, atol=1e-9 * X0)
 
 
-@pytest.mark.xfail(strict=True, raises=pytest.fail.Exception,
-                   reason='BUG: dopri.integrate returns STATUS_STEP_UNDERFLOW when the '
-                          'accumulated t ends one rounding error short of t_end (remaining '
-                          'step < 1e-15 t)')
 def test_run_whose_steps_sum_to_t_end_up_to_rounding_completes(
         scenario_factory: Callable[..., Scenario]) -> None:
     """Steps pinned at h_max = 0.01 from t = 0.05 to 0.1 finish instead of failing."""

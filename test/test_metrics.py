@@ -211,10 +211,6 @@ def test_fixed_duration_run_lasts_exactly_that_long(
     assert len(result.windows) == 4     # 0.04, 0.08, 0.12 and the last 0.01 s
 
 
-@pytest.mark.xfail(strict=True, raises=simulate_module.IntegrationError,
-                   reason='BUG: simulate() raises IntegrationError (step size underflow) '
-                          'when steps sit on the 1e-4 s cap and add up to one rounding error '
-                          'short of the end of a window')
 def test_fixed_duration_run_of_a_smooth_driveline_completes(
         scenario_factory: Callable[..., Scenario]) -> None:
     """A soft linear driveline (steps on the 1e-4 s cap) runs to duration_s = 0.13 s."""
