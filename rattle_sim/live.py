@@ -242,6 +242,9 @@ class Pacer:
 class RattleWindow:
     """Recent mesh samples and their rattle metrics over the last window.
 
+    Appending a chunk only copies its mesh columns; the metrics are computed
+    on demand over the window, with :func:`rattle_sim.metrics.gear_metrics`.
+
     :param layout: sample layout of the integrator
     :param half_backlash: b/2 of the engaged and unloaded meshes [m]
     :param window_s: window length [s]
@@ -251,30 +254,29 @@ class RattleWindow:
         self.layout = layout
         self.half_backlash = half_backlash
         self.window_s = float(window_s)
-        self._columns = [layout.column(name, q) for name in ('engaged_mesh', 'unloaded_mesh')
-                         for q in ('delta', 'accel')]
+        self._columns = [0] + [layout.column(name, q) for name in ('engaged_mesh',
+                                                                   'unloaded_mesh')
+                               for q in ('delta', 'accel')]
         self._chunks = deque()
 
     def add(self, rows: np.ndarray) -> None:
         """Append new sample rows and drop those older than the window."""
         if not len(rows):
             return
-        self._chunks.append(rows[:, [0] + self._columns].copy())
+        self._chunks.append(rows[:, self._columns])
         t_end = rows[-1, 0]
-        while self._chunks and self._chunks[0][-1, 0] < t_end - self.window_s:
+        while len(self._chunks) > 1 and self._chunks[0][-1, 0] < t_end - self.window_s:
             self._chunks.popleft()
 
     def metrics(self, firing_hz: float) -> Union[tuple, None]:
         """Return (engaged, unloaded) :class:`GearMetrics` over the window, or None."""
         if not self._chunks:
             return None
-        data = np.concatenate(self._chunks)
-        data = data[data[:, 0] >= data[-1, 0] - self.window_s]
+        data = np.concatenate(list(self._chunks))
+        data = data[data[:, 0] > data[-1, 0] - self.window_s]
         cycles = (data[-1, 0] - data[0, 0]) * firing_hz
-        result = []
-        for k, hb in enumerate(self.half_backlash):
-            result.append(gear_metrics(data[:, 1 + 2 * k], data[:, 2 + 2 * k], hb, cycles))
-        return tuple(result)
+        return tuple(gear_metrics(data[:, 1 + 2 * k], data[:, 2 + 2 * k], hb, cycles)
+                     for k, hb in enumerate(self.half_backlash))
 
 
 def worst(metrics: tuple) -> GearMetrics:

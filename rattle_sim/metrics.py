@@ -36,6 +36,20 @@ def contact_side(delta: np.ndarray, half_backlash: float) -> np.ndarray:
     return np.where(delta > half_backlash, 1, np.where(delta < -half_backlash, -1, 0))
 
 
+def impact_type(touches_drive: bool, touches_coast: bool, leaves_contact: bool) -> str:
+    """Return the impact type from what a trace did (MODEL_NOTES §9).
+
+    :param touches_drive: some sample lies on the drive flank
+    :param touches_coast: some sample lies on the coast flank
+    :param leaves_contact: some sample lies inside the backlash
+    """
+    if touches_drive and touches_coast:
+        return DOUBLE_SIDED
+    if not leaves_contact:
+        return NO_IMPACT
+    return SINGLE_SIDED
+
+
 def classify_impact(delta: np.ndarray, half_backlash: float) -> str:
     """Return the impact type of a relative-displacement trace (MODEL_NOTES §9).
 
@@ -43,13 +57,7 @@ def classify_impact(delta: np.ndarray, half_backlash: float) -> str:
     :param half_backlash: b/2 [m]
     """
     side = contact_side(delta, half_backlash)
-    touches_drive = bool(np.any(side > 0))
-    touches_coast = bool(np.any(side < 0))
-    if touches_drive and touches_coast:
-        return DOUBLE_SIDED
-    if np.all(side != 0):
-        return NO_IMPACT
-    return SINGLE_SIDED
+    return impact_type(bool(np.any(side > 0)), bool(np.any(side < 0)), bool(np.any(side == 0)))
 
 
 def count_impacts(delta: np.ndarray, half_backlash: float) -> int:

@@ -14,6 +14,7 @@ import sys
 import tempfile
 import time
 
+_FIRST = re.compile(r'first state published ([\d.]+) s after the process started')
 _SUMMARY = re.compile(r'simulated ([\d.]+) s in ([\d.]+) s wall \(real-time factor ([\d.]+)\), '
                       r'missed deadlines (\d+)')
 
@@ -32,7 +33,11 @@ def _node(params: dict, domain: int) -> subprocess.Popen:
 
 
 def startup_latency(repeats: int = 3, preset: str = 'clutch_a') -> list:
-    """Return seconds from process start to the first received JointState, per repeat."""
+    """Return ``(published, received)`` seconds after process start, per repeat.
+
+    *published* is the node's own account of its first JointState; *received*
+    adds DDS discovery and delivery to a probe that was waiting for it.
+    """
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -55,9 +60,14 @@ def startup_latency(repeats: int = 3, preset: str = 'clutch_a') -> list:
         proc = _node({'preset': preset}, domain)
         while not got and time.monotonic() - start < 60.0:
             executor.spin_once(timeout_sec=0.01)
+        deadline = time.monotonic() + 0.5  # let the node log its first-publish line
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
         proc.send_signal(2)
-        proc.communicate(timeout=30)
-        results.append(got[0] - start if got else float('inf'))
+        out, _ = proc.communicate(timeout=30)
+        match = _FIRST.search(out)
+        results.append((float(match.group(1)) if match else float('nan'),
+                        got[0] - start if got else float('inf')))
         executor.shutdown()
         probe.destroy_node()
         rclpy.try_shutdown(context=context)
@@ -80,9 +90,13 @@ def run_node_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0,
                    duration_s: float = 5.0, progress=print) -> dict:
     """Return start-up latency and real-time figures of the node, recording on and off."""
     latency = startup_latency()
-    progress(f'first JointState after {", ".join(f"{x:.2f}" for x in latency)} s '
-             '(process start to message, warm JIT cache)')
-    report = {'startup_latency_s': latency, 'startup_latency_median_s': statistics.median(latency),
+    published = [p for p, _ in latency]
+    received = [r for _, r in latency]
+    progress(f'first JointState published {", ".join(f"{x:.2f}" for x in published)} s after '
+             f'process start (warm JIT cache); received by a waiting subscriber after '
+             f'{", ".join(f"{x:.2f}" for x in received)} s (DDS discovery included)')
+    report = {'first_state_published_s': published, 'first_state_received_s': received,
+              'first_state_published_median_s': statistics.median(published),
               'preset': preset, 'rpm': rpm, 'duration_s': duration_s}
     base = {'preset': preset, 'engine_rpm': rpm, 'duration_s': duration_s}
     with tempfile.TemporaryDirectory() as tmp:

@@ -21,9 +21,9 @@ Inputs: ``/throttle`` (std_msgs/Float64, 0..1), ``/engine_speed``
 [T_M, T_1..T_n, phi_1..phi_n] in N·m and rad; empty restores the table).
 """
 
-from functools import partial
 import json
 import math
+import os
 import sys
 import threading
 import time
@@ -110,6 +110,17 @@ TYPES = {
 }
 
 
+def process_age_s() -> float:
+    """Return seconds since this process started (Linux /proc; NaN elsewhere)."""
+    try:
+        fields = open('/proc/self/stat').read().rsplit(')', 1)[1].split()
+        start = int(fields[19]) / os.sysconf('SC_CLK_TCK')
+        uptime = float(open('/proc/uptime').read().split()[0])
+        return uptime - start
+    except (OSError, ValueError, IndexError):
+        return float('nan')
+
+
 def to_time(t: float) -> Time:
     """Return a builtin_interfaces/Time for ``t`` seconds."""
     sec = int(math.floor(t))
@@ -149,6 +160,7 @@ class SimNode(Node):
         self._pending_state = []
         self._pending_rows = 0
         self._wall_start = time.monotonic()
+        self._wall_end = None
         self._stop = threading.Event()
         self._window_lock = threading.Lock()
         self._last_warning = {}
@@ -251,7 +263,7 @@ class SimNode(Node):
     def _record(self, topic: str, msg) -> None:
         if getattr(self, 'recorder', None) is not None:
             self.recorder.write(topic, TYPES[topic], int(round(self.sim.t * 1e9)),
-                                partial(serialize_message, msg))
+                                serialize_message(msg))
 
     def _on_throttle(self, msg: Float64) -> None:
         self._record('/throttle', msg)
@@ -287,11 +299,14 @@ class SimNode(Node):
         except IntegrationError as exc:
             self.get_logger().error(f'integration failed: {exc}')
         finally:
+            self._wall_end = time.monotonic()
             self.finished = True
 
     def _loop(self) -> None:
         self.pacer.reset(0.0)
         self._publish(None)  # the initial (static) state, at once
+        self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
+                               'process started')
         while not self._stop.is_set():
             period = self.pacer.period_s
             t_next = self.sim.t + period
@@ -399,16 +414,15 @@ class SimNode(Node):
         array.header.stamp = to_time(self.sim.t)
         self.pub_diag.publish(array)
         self._record('/diagnostics', array)
+        if self.recorder is not None:
+            self.recorder.flush()
 
     def summary(self) -> str:
         """Return a one-line account of the run so far."""
-        wall = time.monotonic() - self._wall_start
+        wall = (self._wall_end or time.monotonic()) - self._wall_start
         line = (f'simulated {self.sim.t:.3f} s in {wall:.3f} s wall (real-time factor '
                 f'{self.sim.t / wall if wall > 0 else 0.0:.3f}), missed deadlines '
                 f'{self.pacer.missed}')
-        if self.recorder is not None:
-            line += (f', recorded {self.recorder.written} messages to {self.recorder.path}'
-                     f' ({self.recorder.dropped} dropped)')
         return line
 
     def destroy_node(self) -> None:
@@ -419,14 +433,17 @@ class SimNode(Node):
         # After SIGINT/SIGTERM the context is already shut down, so /rosout is gone: report
         # through a logger that is not bound to the node.
         logger = rclpy.logging.get_logger(f'{NODE_NAME}.shutdown')
+        summary = self.summary() if hasattr(self, 'sim') else None
         recorder = getattr(self, 'recorder', None)
         if recorder is not None:
             self._record_state(None, flush=True)
             recorder.close()
             if recorder.error:
                 logger.error(f'recording error: {recorder.error}')
-        if hasattr(self, 'sim'):
-            logger.info(self.summary())
+            summary += (f', recorded {recorder.written} messages to {recorder.path}'
+                        f' ({recorder.dropped} dropped)')
+        if summary:
+            logger.info(summary)
         super().destroy_node()
 
 

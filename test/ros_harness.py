@@ -63,8 +63,9 @@ class NodeProcess:
             f'rattle_node_{domain_id}_{os.getpid()}_{time.monotonic_ns()}.log'
         self._log = open(self.log_path, 'wb')
         self.started = time.monotonic()
+        # A session of its own, so that kill_group() reaches the node's child processes.
         self.proc = subprocess.Popen(args, env=ros_env(domain_id), stdout=self._log,
-                                     stderr=subprocess.STDOUT)
+                                     stderr=subprocess.STDOUT, start_new_session=True)
 
     def output(self) -> str:
         """Return everything the process printed so far."""
@@ -81,6 +82,13 @@ class NodeProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+    def kill_group(self) -> int:
+        """SIGKILL the node and every process it started (a hard crash); return its code."""
+        os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(20.0)
         self._log.close()
         return self.proc.returncode
 

@@ -4,6 +4,7 @@ import json
 import signal
 import subprocess
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from mcap.reader import make_reader
@@ -193,22 +194,44 @@ def test_offline_analysis_agrees_with_rattle_sim_run(recorded):
         run.unloaded.pp_acceleration_m_s2, rel=0.02)
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-def test_a_bag_is_recovered_after_sigkill(tmp_path):
-    """A node killed with SIGKILL leaves an MCAP without metadata.yaml that still reads."""
+def _record_until(tmp_path, name: str, seconds: int):
+    """Start a recording node (clutch_c) and return it once ``seconds`` are simulated."""
     domain = next_domain_id()
-    bag = tmp_path / 'killed'
+    bag = tmp_path / name
     probe = Probe(domain)
     states = probe.subscribe('/driveline/joint_states', JointState)
     node = NodeProcess(domain, {'preset': 'clutch_c', 'record_path': str(bag)})
     try:
         assert probe.spin_until(lambda: len(states) >= 10, 30.0), node.output()
-        # Wait until well past a flush interval of recorded simulation.
-        assert probe.spin_until(lambda: states[-1][1].header.stamp.sec >= 2, 30.0)
+        assert probe.spin_until(lambda: states[-1][1].header.stamp.sec >= seconds, 30.0)
     finally:
         probe.close()
+    return node, bag
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_bag_is_finalised_when_the_node_is_killed(tmp_path):
+    """SIGKILL of the node alone: its writer process notices and finalises the bag."""
+    node, bag = _record_until(tmp_path, 'killed_node', 2)
     assert node.stop(signal.SIGKILL) == -signal.SIGKILL
+    for _ in range(100):  # the orphaned writer finishes within a flush interval or two
+        if is_finalized(bag):
+            break
+        time.sleep(0.1)
+    assert is_finalized(bag)
+    rows, _ = read_state(bag)
+    assert rows[-1, 0] > 1.0
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['message_count'] == sum(read_topic_counts(bag).values())
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_bag_is_recovered_after_a_hard_crash(tmp_path):
+    """SIGKILL of the node and its writer leaves an MCAP without metadata.yaml that reads."""
+    node, bag = _record_until(tmp_path, 'crashed', 2)
+    assert node.kill_group() == -signal.SIGKILL
     assert not is_finalized(bag)
     rows, columns = read_state(bag)
     assert rows[-1, 0] > 1.0 and columns[0] == 't'
