@@ -92,7 +92,11 @@ def _flush(writer: Writer) -> None:
 
 
 def _writer_main(path: str, inbox, outbox, flush_interval_s: float, parent_pid: int) -> None:
-    """Run in the writer process: write what arrives until told to stop or orphaned."""
+    """Run in the writer process: write what arrives until told to stop or orphaned.
+
+    A watchdog thread finalises the bag if the recording process dies, even
+    while the main loop is blocked on a message that will never complete.
+    """
     store = typestore()
     writer = Writer(Path(path), version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
     try:
@@ -101,6 +105,22 @@ def _writer_main(path: str, inbox, outbox, flush_interval_s: float, parent_pid: 
         outbox.send(('error', f'cannot open bag {path!r}: {exc}'))
         return
     outbox.send(('ready', None))
+    lock = threading.Lock()
+    closed = threading.Event()
+
+    def finish() -> None:
+        with lock:
+            if not closed.is_set():
+                writer.close()
+                closed.set()
+
+    def watchdog() -> None:
+        while not closed.wait(flush_interval_s):
+            if os.getppid() != parent_pid:  # orphaned: the recording process died
+                finish()
+                os._exit(0)
+
+    threading.Thread(target=watchdog, name='rattle_sim_recorder_watchdog', daemon=True).start()
     connections = {}
     written = 0
     error = None
@@ -111,30 +131,31 @@ def _writer_main(path: str, inbox, outbox, flush_interval_s: float, parent_pid: 
         except queue.Empty:
             item = None
         except (EOFError, OSError):
-            break  # the recording process is gone: finalise what we have
+            break
         if item == _STOP:
             break
-        for topic, msgtype, stamp, payload in (item or ()):
-            if error is not None:
-                break
-            try:
-                if isinstance(payload, tuple):  # (rows bytes, shape, columns) of a state batch
-                    raw, shape, columns = payload
-                    payload = state_batch_cdr(store, np.frombuffer(raw).reshape(shape), columns)
-                key = (topic, msgtype)
-                if key not in connections:
-                    connections[key] = writer.add_connection(topic, msgtype, typestore=store)
-                writer.write(connections[key], stamp, payload)
-                written += 1
-            except Exception as exc:  # keep the bag consistent; report once
-                error = f'{topic}: {exc}'
-        if time.monotonic() - last_flush >= flush_interval_s:
-            if error is None:
-                _flush(writer)
-            last_flush = time.monotonic()
-            if os.getppid() != parent_pid:
-                break  # orphaned: the recording process died without closing
-    writer.close()
+        with lock:
+            for topic, msgtype, stamp, payload in (item or ()):
+                if error is not None:
+                    break
+                try:
+                    if isinstance(payload, tuple):  # (rows bytes, shape, columns): state batch
+                        raw, shape, columns = payload
+                        payload = state_batch_cdr(store, np.frombuffer(raw).reshape(shape),
+                                                  columns)
+                    key = (topic, msgtype)
+                    if key not in connections:
+                        connections[key] = writer.add_connection(topic, msgtype,
+                                                                 typestore=store)
+                    writer.write(connections[key], stamp, payload)
+                    written += 1
+                except Exception as exc:  # keep the bag consistent; report once
+                    error = f'{topic}: {exc}'
+            if time.monotonic() - last_flush >= flush_interval_s:
+                if error is None:
+                    _flush(writer)
+                last_flush = time.monotonic()
+    finish()
     try:
         outbox.send(('done', (written, error)))
     except (BrokenPipeError, OSError):
