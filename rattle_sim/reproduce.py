@@ -86,7 +86,9 @@ def reproduce(*, progress: Union[Callable[[int, int, PaperCell], None], None] = 
 
 
 def _pp(value) -> str:
-    return '—' if value is None else f'{value:.4g}'
+    if value is None:
+        return '—'
+    return f'{value:.0f}' if abs(value) >= 1e4 else f'{value:.4g}'
 
 
 def markdown_table(records: list) -> str:
