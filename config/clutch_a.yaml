@@ -1,5 +1,15 @@
+# Parameters of the rattle_sim node for the clutch_a preset.
+# Use: ros2 run rattle_sim sim_node --ros-args --params-file config/clutch_a.yaml
 /rattle_sim:
   ros__parameters:
     preset: clutch_a
     engine_rpm: 1800.0
     throttle: 1.0
+    throttle_ramp_s: 0.0
+    damping_ratio: 0.05
+    real_time_factor: 1.0
+    publish_rate_hz: 1000.0
+    duration_s: 0.0
+    diagnostics_window_cycles: 20
+    record_path: ''
+    record_rate_hz: 100000.0

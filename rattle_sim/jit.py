@@ -7,7 +7,9 @@ called from a numba-compiled function.  Without numba the same functions run
 unchanged, which is the reference (numpy/scipy) path.
 """
 
+import hashlib
 import os
+from pathlib import Path
 
 try:  # pragma: no cover - exercised implicitly
     import numba
@@ -18,6 +20,24 @@ except ImportError:  # pragma: no cover - numba is a pinned dependency
 
 #: True when numba is importable and not disabled with RATTLE_SIM_NO_JIT=1.
 HAVE_NUMBA = numba is not None and os.environ.get('RATTLE_SIM_NO_JIT', '') != '1'
+
+#: Sources whose compiled code is cached together.
+_COMPILED_SOURCES = ('jit.py', 'kernels.py', 'dopri.py', 'reference.py')
+
+
+def source_fingerprint() -> str:
+    """Return a short hash of the compiled modules' sources and the numba version."""
+    digest = hashlib.sha1(str(getattr(numba, '__version__', '')).encode())
+    here = Path(__file__).resolve().parent
+    for name in _COMPILED_SOURCES:
+        digest.update((here / name).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+# numba's on-disk cache checks only the file of each compiled function, not the kernels
+# it inlines from other files; a cache directory per source fingerprint keeps it honest.
+if HAVE_NUMBA and numba.config.CACHE_DIR:
+    numba.config.CACHE_DIR = os.path.join(numba.config.CACHE_DIR, source_fingerprint())
 
 
 def jitable(func=None, *, inline: bool = False):

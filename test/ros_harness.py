@@ -52,11 +52,15 @@ class NodeProcess:
 
     :param domain_id: ROS domain of the process
     :param params: ROS parameters, passed as ``-p name:=value``
+    :param command: the console script to run
+    :param params_file: a ROS parameter file, passed as ``--params-file``
     """
 
     def __init__(self, domain_id: int, params: Union[dict, None] = None,
-                 command: str = 'sim_node') -> None:
+                 command: str = 'sim_node', params_file: Union[str, None] = None) -> None:
         args = [executable(command), '--ros-args']
+        if params_file:
+            args += ['--params-file', params_file]
         for name, value in (params or {}).items():
             args += ['-p', f'{name}:={value}']
         self.log_path = Path(os.environ.get('TMPDIR', '/tmp')) / \

@@ -8,9 +8,11 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
+import yaml
 
-from rattle_sim.sim_node import SimNode
-from ros_harness import next_domain_id
+from rattle_sim.presets import PRESET_NAMES
+from rattle_sim.sim_node import PARAMETERS, SimNode
+from ros_harness import next_domain_id, ROOT
 
 pytestmark = pytest.mark.ros
 
@@ -101,3 +103,19 @@ def test_half_throttle_blends_the_wot_and_coast_phasors(node):
         assert abs(mixed.phasors[i] - expected) < 1e-9 * max(1.0, abs(expected))
     assert sim.condition == 'mixed'
     assert not math.isnan(mixed.mean)
+
+
+@pytest.mark.parametrize('path', sorted((ROOT / 'config').glob('*.yaml')), ids=lambda p: p.name)
+def test_config_files_declare_only_known_parameters_in_ros_form(path):
+    """Each config file is a /rattle_sim ros__parameters file of declared parameters."""
+    data = yaml.safe_load(path.read_text())
+    params = data['/rattle_sim']['ros__parameters']
+    assert params['preset'] == path.stem
+    assert set(params) <= set(PARAMETERS)
+    for name, value in params.items():
+        assert type(value) is type(PARAMETERS[name][0]), name
+
+
+def test_every_preset_has_a_config_file():
+    """config/ holds one parameter file per shipped preset."""
+    assert {p.stem for p in (ROOT / 'config').glob('*.yaml')} == set(PRESET_NAMES)

@@ -1,5 +1,6 @@
 """Topic-level tests of the installed ``sim_node`` executable (subprocess + rclpy probe)."""
 
+import json
 import math
 import signal
 
@@ -12,7 +13,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
-from ros_harness import diagnostics_values, next_domain_id, NodeProcess, Probe
+from ros_harness import diagnostics_values, next_domain_id, NodeProcess, Probe, ROOT
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -192,6 +193,21 @@ def test_a_signal_ends_the_node_with_exit_code_zero(domain, probe, sig):
     assert probe.spin_until(lambda: len(states) >= 5, 30.0), node.output()
     assert node.stop(sig) == 0, node.output()
     assert 'simulated' in node.output()
+
+
+def test_a_params_file_configures_the_node(domain, probe):
+    """--params-file config/dmf.yaml starts the 7-DOF DMF driveline."""
+    from std_msgs.msg import String
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    box = []
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    probe.node.create_subscription(String, '/rattle_sim/description', box.append, latched)
+    node = NodeProcess(domain, None, params_file=str(ROOT / 'config' / 'dmf.yaml'))
+    try:
+        assert probe.spin_until(lambda: box, 30.0), node.output()
+        assert json.loads(box[0].data)['preset'] == 'dmf'
+    finally:
+        assert node.stop() == 0
 
 
 def test_an_unknown_preset_stops_the_node_with_a_clear_error(domain):
