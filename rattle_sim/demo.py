@@ -11,11 +11,9 @@ localhost.
 """
 
 from datetime import datetime
-import os
 from pathlib import Path
 import random
 import subprocess
-import sys
 import time
 
 #: Simulated seconds of WOT before the tip-out, and of coast after it.
@@ -30,33 +28,23 @@ def _say(message: str) -> None:
 def run_demo(*, preset: str = 'clutch_a', rpm: float = 1800.0,
              runs_dir: Path = Path('runs')) -> int:
     """Run the live demo; return the exit code."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
 
     from rattle_sim.analyze import analyze_bag, format_table, plot_segments
+    from rattle_sim.ros_session import ros_environment, Session, sim_node_command
 
     runs_dir.mkdir(parents=True, exist_ok=True)
     stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
     bag = runs_dir / f'demo_{preset}_{stamp}'
     domain = random.randint(1, 100)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               RCUTILS_LOGGING_BUFFERED_STREAM='0')
-    node_exe = Path(sys.executable).parent / 'sim_node'
-    command = [str(node_exe), '--ros-args', '-p', f'preset:={preset}', '-p',
-               f'engine_rpm:={rpm}', '-p', f'duration_s:={WOT_S + COAST_S}', '-p',
-               f'record_path:={bag}']
+    command = sim_node_command({'preset': preset, 'engine_rpm': rpm,
+                                'duration_s': WOT_S + COAST_S, 'record_path': bag})
     _say(f'[demo] starting sim_node ({preset}, {rpm:g} rpm, WOT) on ROS domain {domain}, '
          f'recording to {bag}')
-    node = subprocess.Popen(command, env=env)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    probe = rclpy.create_node('rattle_demo', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(probe)
+    node = subprocess.Popen(command, env=ros_environment(domain))
+    session = Session('rattle_demo', domain)
+    probe = session.node
     sim_time = [0.0]
     probe.create_subscription(Clock, '/clock', lambda m: sim_time.__setitem__(
         0, m.clock.sec + 1e-9 * m.clock.nanosec), 10)
@@ -66,7 +54,7 @@ def run_demo(*, preset: str = 'clutch_a', rpm: float = 1800.0,
     try:
         deadline = time.monotonic() + 120.0
         while node.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
+            session.spin_once(0.01)
             if int(sim_time[0]) != last_report:
                 last_report = int(sim_time[0])
                 _say(f'[demo] simulated {sim_time[0]:.1f} s of {WOT_S + COAST_S:g} s '
@@ -81,9 +69,7 @@ def run_demo(*, preset: str = 'clutch_a', rpm: float = 1800.0,
         node.wait(timeout=30.0)
         raise
     finally:
-        executor.shutdown()
-        probe.destroy_node()
-        rclpy.try_shutdown(context=context)
+        session.close()
         if node.poll() is None:
             node.terminate()
             node.wait(timeout=30.0)

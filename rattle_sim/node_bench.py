@@ -4,32 +4,23 @@ Runs the installed ``sim_node`` in subprocesses on a private ROS domain with
 discovery on localhost, and reads the node's own end-of-run summary line.
 """
 
-import os
-from pathlib import Path
 import random
 import re
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
+
+from rattle_sim.ros_session import ros_environment, Session, sim_node_command
 
 _FIRST = re.compile(r'first state published ([\d.]+) s after the process started')
 _SUMMARY = re.compile(r'simulated ([\d.]+) s in ([\d.]+) s wall \(real-time factor ([\d.]+)\), '
                       r'missed deadlines (\d+)')
 
 
-def _env(domain: int) -> dict:
-    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-                RCUTILS_LOGGING_BUFFERED_STREAM='0')
-
-
 def _node(params: dict, domain: int) -> subprocess.Popen:
-    command = [str(Path(sys.executable).parent / 'sim_node'), '--ros-args']
-    for k, v in params.items():
-        command += ['-p', f'{k}:={v}']
-    return subprocess.Popen(command, env=_env(domain), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(sim_node_command(params), env=ros_environment(domain),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 def startup_latency(repeats: int = 3, preset: str = 'clutch_a') -> list:
@@ -38,39 +29,29 @@ def startup_latency(repeats: int = 3, preset: str = 'clutch_a') -> list:
     *published* is the node's own account of its first JointState; *received*
     adds DDS discovery and delivery to a probe that was waiting for it.
     """
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
     results = []
     for _ in range(repeats):
         domain = random.randint(101, 200)
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        context = Context()
-        rclpy.init(context=context, domain_id=domain)
-        probe = rclpy.create_node('rattle_bench_probe', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(probe)
+        session = Session('rattle_bench_probe', domain)
         got = []
-        probe.create_subscription(JointState, '/driveline/joint_states',
-                                  lambda m: got.append(time.monotonic()), 10)
-        executor.spin_once(timeout_sec=0.1)
+        session.node.create_subscription(JointState, '/driveline/joint_states',
+                                         lambda m: got.append(time.monotonic()), 10)
+        session.spin_once(0.1)
         start = time.monotonic()
         proc = _node({'preset': preset}, domain)
         while not got and time.monotonic() - start < 60.0:
-            executor.spin_once(timeout_sec=0.01)
+            session.spin_once(0.01)
         deadline = time.monotonic() + 0.5  # let the node log its first-publish line
         while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+            session.spin_once(0.05)
         proc.send_signal(2)
         out, _ = proc.communicate(timeout=30)
         match = _FIRST.search(out)
         results.append((float(match.group(1)) if match else float('nan'),
                         got[0] - start if got else float('inf')))
-        executor.shutdown()
-        probe.destroy_node()
-        rclpy.try_shutdown(context=context)
+        session.close()
     return results
 
 
