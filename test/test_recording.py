@@ -211,6 +211,22 @@ def _record_until(tmp_path, name: str, seconds: int):
 
 @pytest.mark.ros
 @pytest.mark.slow
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_finalises_the_recording(tmp_path, sig):
+    """SIGINT and SIGTERM end the node with code 0 and a finalised, complete bag."""
+    node, bag = _record_until(tmp_path, f'signalled_{int(sig)}', 1)
+    assert node.stop(sig) == 0, node.output()
+    assert is_finalized(bag)
+    counts = read_topic_counts(bag)
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['message_count'] == sum(counts.values())
+    rows, _ = read_state(bag)
+    assert rows[-1, 0] >= 1.0
+    assert counts['/driveline/joint_states'] >= 1000
+
+
+@pytest.mark.ros
+@pytest.mark.slow
 def test_a_bag_is_finalised_when_the_node_is_killed(tmp_path):
     """SIGKILL of the node alone: its writer process notices and finalises the bag."""
     node, bag = _record_until(tmp_path, 'killed_node', 2)
