@@ -313,6 +313,11 @@ def relative_rhs(t, y, out, forces, mobility, engine_gain, drag_accel, couplings
     ``g_E = P M^-1 e_E`` and ``g_D = P M^-1 T_D``.  This is exact: the coupling
     forces depend on relative motion only, so the rigid-body mode drops out.
 
+    This is the plain form, on the unpacked arrays, with the harmonics of Eq. 29
+    summed directly: the reference path (scipy, tests).  The compiled integrator
+    evaluates the same equations through :func:`packed_rhs`; tests pin the two
+    together.
+
     :param t: time [s]
     :param y: state [delta (n_c), rate (n_c)]
     :param out: output derivative, same shape as y (written in place)
