@@ -449,7 +449,11 @@ class SimNode(Node):
 
 def main(args=None) -> int:
     """Run the node until shutdown (SIGINT/SIGTERM) or ``duration_s``; return the exit code."""
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as exc:  # rclpy's RCLError: a malformed params file or argument
+        print(f'{NODE_NAME}: error: cannot start: {str(exc).splitlines()[0]}', file=sys.stderr)
+        return 2
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     node = None
     code = 0

@@ -215,3 +215,23 @@ def test_an_unknown_preset_stops_the_node_with_a_clear_error(domain):
     node = NodeProcess(domain, {'preset': 'no_such_clutch'})
     assert node.wait(30.0) == 2
     assert 'no_such_clutch' in node.output()
+
+
+def test_a_malformed_params_file_is_a_clear_error(domain, tmp_path):
+    """A params file that is not YAML stops the node with code 2 and says why."""
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/rattle_sim:\n  ros__parameters:\n    preset: [clutch_a\n')
+    node = NodeProcess(domain, None, params_file=str(bad))
+    assert node.wait(30.0) == 2
+    assert "Couldn't parse params file" in node.output()
+    assert 'Traceback' not in node.output()
+
+
+def test_a_malformed_preset_file_is_a_clear_error(domain, tmp_path):
+    """A preset file with broken YAML stops the node with code 2, naming file and line."""
+    bad = tmp_path / 'mine.yaml'
+    bad.write_text('clutch:\n  stiffness_kgfm_per_deg: [0.1, 0.2\n')
+    node = NodeProcess(domain, {'preset': str(bad)})
+    assert node.wait(30.0) == 2
+    assert 'mine.yaml' in node.output() and 'malformed YAML' in node.output()
+    assert 'Traceback' not in node.output()
