@@ -8,6 +8,7 @@ clutch's stick phases (hysteresis sign flips), to gear impacts, or to the
 rest (mostly gear-mesh ringing).
 """
 
+import statistics
 import time
 from typing import Callable, Union
 
@@ -70,11 +71,15 @@ def step_profile(scenario, *, start_s: float = 0.5, length_s: float = 0.2,
 
 def run_bench(*, duration_s: float = 1.0, rtol: float = DEFAULT_RTOL,
               sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ, accuracy: bool = True,
-              profile: bool = True,
+              profile: bool = True, repeat: int = 3,
               progress: Union[Callable[[str], None], None] = None) -> dict:
     """Benchmark every reproduce cell and return a JSON-ready report.
 
+    Each cell runs ``repeat`` times; its real-time factor is the median run
+    (the best is reported too).  The goal is checked on the median.
+
     :param duration_s: simulated duration per cell [s]
+    :param repeat: runs per cell
     :param rtol: tolerance under test (the default accuracy)
     :param sample_rate_hz: output sample rate [Hz]
     :param accuracy: also run the rtol 1e-10 reference on no-impact cells
@@ -87,12 +92,16 @@ def run_bench(*, duration_s: float = 1.0, rtol: float = DEFAULT_RTOL,
     cells = []
     for cell in paper_cells():
         scenario = build_scenario(cell.preset, cell.condition, cell.rpm)
-        start = time.perf_counter()
-        result = simulate(scenario, duration_s=duration_s, rtol=rtol,
-                          sample_rate_hz=sample_rate_hz)
-        wall = time.perf_counter() - start
+        walls = []
+        for _ in range(max(repeat, 1)):
+            start = time.perf_counter()
+            result = simulate(scenario, duration_s=duration_s, rtol=rtol,
+                              sample_rate_hz=sample_rate_hz)
+            walls.append(time.perf_counter() - start)
+        wall = statistics.median(walls)
         entry = {'preset': cell.preset, 'condition': cell.condition, 'rpm': cell.rpm,
-                 'real_time_factor': duration_s / wall, 'wall_s': wall,
+                 'real_time_factor': duration_s / wall,
+                 'best_real_time_factor': duration_s / min(walls), 'wall_s': wall,
                  'simulated_s': duration_s, 'nstep': result.nstep, 'nreject': result.nreject,
                  'nfev': result.nfev,
                  'engaged_pp_m_s2': result.engaged.pp_acceleration_m_s2,
@@ -112,13 +121,15 @@ def run_bench(*, duration_s: float = 1.0, rtol: float = DEFAULT_RTOL,
             entry['step_profile'] = step_profile(scenario, rtol=rtol)
         cells.append(entry)
         say(f'{cell.preset:16s} {cell.condition:5s} {cell.rpm:5.0f} rpm  '
-            f"RTF {entry['real_time_factor']:6.1f}  steps {result.nstep:7d}  "
+            f"RTF {entry['real_time_factor']:5.1f} (best {entry['best_real_time_factor']:5.1f})"
+            f'  steps {result.nstep:7d}  '
             f'rejected {result.nreject:6d}  nfev {result.nfev:8d}')
     worst = min(cells, key=lambda c: c['real_time_factor'])
     errors = [max(c['accuracy']['engaged_rel_error'], c['accuracy']['unloaded_rel_error'])
               for c in cells if 'accuracy' in c]
     return {
         'rtol': rtol, 'sample_rate_hz': sample_rate_hz, 'duration_s': duration_s,
+        'repeat': repeat,
         'jit_ready_s': jit_s, 'cells': cells,
         'worst_real_time_factor': worst['real_time_factor'],
         'worst_cell': f"{worst['preset']} {worst['condition']} {worst['rpm']:.0f}",

@@ -223,6 +223,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             _print_json(report)
         return EXIT_OK
     report = run_bench(duration_s=args.duration, accuracy=not args.no_accuracy,
+                       repeat=args.repeat,
                        profile=not args.no_profile,
                        progress=None if args.json else print)
     if args.sample_rates:
@@ -230,7 +231,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(report)
         return EXIT_OK
-    print(f"worst real-time factor {report['worst_real_time_factor']:.1f} "
+    print(f"worst real-time factor (median of {report['repeat']} runs) "
+          f"{report['worst_real_time_factor']:.1f} "
           f"({report['worst_cell']}); goal >= {report['rtf_goal']:g}: "
           f"{'met' if report['rtf_goal_met'] else 'NOT met'}")
     if report['worst_accuracy_error'] is not None:
@@ -351,6 +353,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print JSON')
     p.add_argument('--duration', type=_positive_float, default=1.0, metavar='S',
                    help='simulated seconds per cell (default: 1)')
+    p.add_argument('--repeat', type=int, default=3, metavar='N',
+                   help='runs per cell; the median sets the real-time factor (default: 3)')
     p.add_argument('--no-accuracy', action='store_true', help='skip the rtol 1e-10 reference')
     p.add_argument('--no-profile', action='store_true', help='skip the step profile')
     p.add_argument('--sample-rates', action='store_true',
