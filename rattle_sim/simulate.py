@@ -300,15 +300,16 @@ def simulate(scenario: Scenario, *, duration_s: Union[float, None] = None,
     layout = integrator.layout
     windows = []
     converged = False
-    rows = np.empty((0, layout.width))
+    previous = rows = np.empty((0, layout.width))
     start = time.perf_counter()
     k = 0
     while integrator.t < end - 1e-12:
         k += 1
         t_end = min(k * window, end)
-        rows = integrator.advance(t_end)
-        cycles = (t_end - (k - 1) * window) * scenario.firing_hz
-        engaged, unloaded = window_metrics(scenario, rows, layout, cycles)
+        previous, rows = rows, integrator.advance(t_end)
+        if t_end - (k - 1) * window < window * (1.0 - 1e-9):
+            break  # a trailing partial window: it only completes the last full window
+        engaged, unloaded = window_metrics(scenario, rows, layout, steady.cycles)
         windows.append({'t_end_s': t_end, 'engaged_pp_m_s2': engaged.pp_acceleration_m_s2,
                         'unloaded_pp_m_s2': unloaded.pp_acceleration_m_s2})
         if progress is not None:
@@ -324,6 +325,9 @@ def simulate(scenario: Scenario, *, duration_s: Union[float, None] = None,
                 break
             converged = agree
     wall = time.perf_counter() - start
+    # The metrics cover the last full window's length, ending where the run ended.
+    rows = np.concatenate((previous, rows))
+    rows = rows[rows[:, 0] > integrator.t - window * (1.0 + 1e-9)] if len(rows) else rows
     engaged, unloaded = window_metrics(scenario, rows, layout,
                                        (rows[-1, 0] - rows[0, 0]) * scenario.firing_hz
                                        if len(rows) > 1 else 0.0)
