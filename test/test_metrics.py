@@ -195,7 +195,8 @@ def test_steady_state_gives_up_unconverged_at_max_duration(
                       sample_rate_hz=2000.0)
     assert not result.converged
     assert result.simulated_s == 0.55
-    assert len(result.windows) == 6     # five full 0.1 s windows and a last 0.05 s one
+    assert len(result.windows) == 5     # five full 0.1 s windows; the last 0.05 s is no window
+    assert result.samples[-1, 0] - result.samples[0, 0] == pytest.approx(0.1, abs=1e-3)
 
 
 def test_fixed_duration_run_lasts_exactly_that_long(
@@ -208,7 +209,9 @@ def test_fixed_duration_run_lasts_exactly_that_long(
                       sample_rate_hz=10000.0)
     assert result.simulated_s == 0.13
     assert result.samples[-1, 0] == pytest.approx(0.13)
-    assert len(result.windows) == 4     # 0.04, 0.08, 0.12 and the last 0.01 s
+    assert len(result.windows) == 3     # 0.04, 0.08 and 0.12 s; the last 0.01 s is no window
+    # The metrics cover one full window (0.04 s) ending at 0.13 s, not the 0.01 s remainder.
+    assert result.samples[0, 0] == pytest.approx(0.09, abs=2e-4)
 
 
 def test_fixed_duration_run_of_a_smooth_driveline_completes(
