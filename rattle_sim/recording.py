@@ -1,9 +1,10 @@
 """Recording rosbag2 bags (metadata version 9, MCAP storage) through rosbags.
 
-:class:`BagRecorder` hands messages to a writer *process*, so that
-serialization to disk never competes with the integration thread for the
-interpreter lock.  Producers pass a topic, a type, a timestamp and CDR
-bytes (or a batch of integrator samples, serialized in the writer).
+:class:`BagRecorder` hands messages to a writer *process*
+(``python -m rattle_sim.recording``), so that writing to disk never competes
+with the integration thread for the interpreter lock.  Producers pass a
+topic, a type, a timestamp and CDR bytes (or a batch of integrator samples,
+serialized in the writer).
 
 Safety:
 
@@ -13,13 +14,14 @@ Safety:
   ``metadata.yaml``, no MCAP summary) still holds everything up to the last
   flush; :mod:`rattle_sim.bag_reader` reads such bags;
 * if the recording process dies without closing the recorder (SIGKILL, a
-  crash), the writer notices and finalises the bag itself.
+  crash), the writer's input ends and it finalises the bag itself.
 """
 
-import multiprocessing
-import os
 from pathlib import Path
+import pickle
 import queue
+import subprocess
+import sys
 import threading
 import time
 from typing import Union
@@ -42,11 +44,8 @@ STATE_TYPE = 'std_msgs/msg/Float64MultiArray'
 #: Messages handed to the writer process in one queue item.
 BATCH_SIZE = 64
 
-#: Seconds to wait for the writer process to open the bag, and to finish it.
-START_TIMEOUT_S = 30.0
+#: Seconds to wait for the writer process to finish the bag.
 CLOSE_TIMEOUT_S = 120.0
-
-_STOP = 'stop'
 
 
 class RecordingError(RattleSimError):
@@ -91,87 +90,89 @@ def _flush(writer: Writer) -> None:
         bio.flush()
 
 
-def _writer_main(path: str, inbox, outbox, flush_interval_s: float, parent_pid: int) -> None:
-    """Run in the writer process: write what arrives until told to stop or orphaned.
+def _read_batches(stream, inbox: queue.Queue) -> None:
+    """Unpickle batches from ``stream`` into ``inbox``; end with None at EOF or breakage."""
+    try:
+        while True:
+            inbox.put(pickle.load(stream))
+    except (EOFError, pickle.UnpicklingError, OSError, ValueError):
+        pass  # the recording process closed the pipe, or died mid-message
+    inbox.put(None)
 
-    A watchdog thread finalises the bag if the recording process dies, even
-    while the main loop is blocked on a message that will never complete.
+
+def write_bag(path: str, flush_interval_s: float, stream, report) -> int:
+    """Write the batches arriving on ``stream`` into a new bag; return an exit code.
+
+    This is the writer process's main loop (``python -m rattle_sim.recording``).
+    It finalises the bag when the stream ends, whether the recorder closed it
+    or the recording process died.
+
+    :param path: bag directory to create
+    :param flush_interval_s: how often pending data is forced to disk [s]
+    :param stream: binary stream of pickled batches of (topic, type, stamp, payload)
+    :param report: binary stream for the ('error', message) or ('done', (written, error))
     """
     store = typestore()
     writer = Writer(Path(path), version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
     try:
         writer.open()
     except Exception as exc:  # rosbags raises its own error types
-        outbox.send(('error', f'cannot open bag {path!r}: {exc}'))
-        return
-    outbox.send(('ready', None))
-    lock = threading.Lock()
-    closed = threading.Event()
-
-    def finish() -> None:
-        with lock:
-            if not closed.is_set():
-                writer.close()
-                closed.set()
-
-    def watchdog() -> None:
-        while not closed.wait(flush_interval_s):
-            if os.getppid() != parent_pid:  # orphaned: the recording process died
-                finish()
-                os._exit(0)
-
-    threading.Thread(target=watchdog, name='rattle_sim_recorder_watchdog', daemon=True).start()
+        pickle.dump(('error', f'cannot open bag {path!r}: {exc}'), report)
+        report.flush()
+        return 1
+    inbox = queue.Queue()
+    threading.Thread(target=_read_batches, args=(stream, inbox), daemon=True).start()
     connections = {}
     written = 0
     error = None
     last_flush = time.monotonic()
     while True:
         try:
-            item = inbox.get(timeout=flush_interval_s)
+            batch = inbox.get(timeout=flush_interval_s)
         except queue.Empty:
-            item = None
-        except (EOFError, OSError):
+            batch = ()
+        if batch is None:
             break
-        if item == _STOP:
-            break
-        with lock:
-            for topic, msgtype, stamp, payload in (item or ()):
-                if error is not None:
-                    break
-                try:
-                    if isinstance(payload, tuple):  # (rows bytes, shape, columns): state batch
-                        raw, shape, columns = payload
-                        payload = state_batch_cdr(store, np.frombuffer(raw).reshape(shape),
-                                                  columns)
-                    key = (topic, msgtype)
-                    if key not in connections:
-                        connections[key] = writer.add_connection(topic, msgtype,
-                                                                 typestore=store)
-                    writer.write(connections[key], stamp, payload)
-                    written += 1
-                except Exception as exc:  # keep the bag consistent; report once
-                    error = f'{topic}: {exc}'
-            if time.monotonic() - last_flush >= flush_interval_s:
-                if error is None:
-                    _flush(writer)
-                last_flush = time.monotonic()
-    finish()
+        for topic, msgtype, stamp, payload in batch:
+            if error is not None:
+                break
+            try:
+                if isinstance(payload, tuple):  # (rows bytes, shape, columns): a state batch
+                    raw, shape, columns = payload
+                    payload = state_batch_cdr(store, np.frombuffer(raw).reshape(shape), columns)
+                key = (topic, msgtype)
+                if key not in connections:
+                    connections[key] = writer.add_connection(topic, msgtype, typestore=store)
+                writer.write(connections[key], stamp, payload)
+                written += 1
+            except Exception as exc:  # keep the bag consistent; report once
+                error = f'{topic}: {exc}'
+        if time.monotonic() - last_flush >= flush_interval_s:
+            if error is None:
+                _flush(writer)
+            last_flush = time.monotonic()
+    writer.close()
     try:
-        outbox.send(('done', (written, error)))
+        pickle.dump(('done', (written, error)), report)
+        report.flush()
     except (BrokenPipeError, OSError):
         pass
+    return 0
 
 
 class BagRecorder:
     """A rosbag2 (v9, MCAP) writer running in its own process.
 
+    Messages are collected in batches of :data:`BATCH_SIZE`; a feeder thread
+    pickles each batch into the writer process's standard input.
+
     :param path: bag directory to create; must not exist
     :param flush_interval_s: how often pending data is forced to disk [s]
-    :param max_queue: messages buffered before producers are told to drop
+    :param max_batches: batches buffered before producers are told to drop
     """
 
     def __init__(self, path: Union[str, Path], *, flush_interval_s: float = 0.5,
-                 max_queue: int = 100_000) -> None:
+                 max_batches: int = 2000) -> None:
         self.path = Path(path)
         if self.path.exists():
             raise RecordingError(f'record path {str(self.path)!r} already exists; '
@@ -179,22 +180,13 @@ class BagRecorder:
         if not self.path.parent.is_dir():
             raise RecordingError(f'record path {str(self.path)!r}: parent directory '
                                  'does not exist')
-        context = multiprocessing.get_context('spawn')
-        self._queue = context.Queue(maxsize=max_queue)
-        receive, send = context.Pipe(duplex=False)
-        self._results = receive
-        self._process = context.Process(
-            target=_writer_main, name='rattle_sim_recorder', daemon=False,
-            args=(str(self.path), self._queue, send, float(flush_interval_s), os.getpid()))
-        self._process.start()
-        send.close()
-        if not self._results.poll(START_TIMEOUT_S):
-            self._process.kill()
-            raise RecordingError(f'the bag writer for {str(self.path)!r} did not start')
-        status, detail = self._results.recv()
-        if status != 'ready':
-            self._process.join()
-            raise RecordingError(detail)
+        self._process = subprocess.Popen(
+            [sys.executable, '-m', 'rattle_sim.recording', str(self.path),
+             str(float(flush_interval_s))], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        self._batches = queue.Queue(maxsize=max_batches)
+        self._feeder = threading.Thread(target=self._feed, name='rattle_sim_recorder_feed',
+                                        daemon=True)
+        self._feeder.start()
         self.queued = 0
         self.written = 0
         self.dropped = 0
@@ -202,6 +194,23 @@ class BagRecorder:
         self._closed = False
         self._pending = []
         self._lock = threading.Lock()
+
+    def _feed(self) -> None:
+        stream = self._process.stdin
+        while True:
+            batch = self._batches.get()
+            if batch is None:
+                break
+            try:
+                pickle.dump(batch, stream, protocol=pickle.HIGHEST_PROTOCOL)
+                stream.flush()
+            except (BrokenPipeError, OSError) as exc:
+                self.error = f'the bag writer stopped: {exc}'
+                break
+        try:
+            stream.close()
+        except OSError:
+            pass
 
     def write(self, topic: str, msgtype: str, timestamp_ns: int, payload) -> None:
         """Queue one message (thread-safe); batches go to the writer :data:`BATCH_SIZE` at once.
@@ -220,6 +229,12 @@ class BagRecorder:
             if len(self._pending) >= BATCH_SIZE:
                 self._hand_over()
 
+    def write_state(self, timestamp_ns: int, rows: np.ndarray, columns: list) -> None:
+        """Queue a batch of integrator samples on :data:`STATE_TOPIC`."""
+        rows = np.ascontiguousarray(rows, dtype=np.float64)
+        self.write(STATE_TOPIC, STATE_TYPE, timestamp_ns,
+                   (rows.tobytes(), rows.shape, list(columns)))
+
     def flush(self) -> None:
         """Hand what is pending to the writer now."""
         with self._lock:
@@ -230,16 +245,10 @@ class BagRecorder:
             return
         batch, self._pending = self._pending, []
         try:
-            self._queue.put_nowait(batch)
+            self._batches.put_nowait(batch)
             self.queued += len(batch)
         except queue.Full:
             self.dropped += len(batch)
-
-    def write_state(self, timestamp_ns: int, rows: np.ndarray, columns: list) -> None:
-        """Queue a batch of integrator samples on :data:`STATE_TOPIC`."""
-        rows = np.ascontiguousarray(rows, dtype=np.float64)
-        self.write(STATE_TOPIC, STATE_TYPE, timestamp_ns,
-                   (rows.tobytes(), rows.shape, list(columns)))
 
     def close(self) -> None:
         """Write what is queued, then finalise the bag (MCAP summary and metadata.yaml)."""
@@ -248,13 +257,24 @@ class BagRecorder:
                 return
             self._hand_over()
             self._closed = True
-        self._queue.put(_STOP)
-        if self._results.poll(CLOSE_TIMEOUT_S):
-            status, detail = self._results.recv()
-            if status == 'done':
-                self.written, self.error = detail
+        self._batches.put(None)
+        self._feeder.join()
+        try:
+            status, detail = pickle.load(self._process.stdout)
+        except (EOFError, pickle.UnpicklingError, OSError):
+            status, detail = 'error', 'the bag writer ended without a report'
+        self._process.wait(timeout=CLOSE_TIMEOUT_S)
+        if status == 'done':
+            self.written, error = detail
+            self.error = self.error or error
         else:
-            self.error = 'the bag writer did not finish in time'
-        self._process.join(timeout=10.0)
-        self._queue.close()
-        self._queue.join_thread()
+            self.error = detail
+
+
+def _main(argv: list) -> int:
+    """Entry point of the writer process: ``python -m rattle_sim.recording PATH FLUSH_S``."""
+    return write_bag(argv[0], float(argv[1]), sys.stdin.buffer, sys.stdout.buffer)
+
+
+if __name__ == '__main__':
+    sys.exit(_main(sys.argv[1:]))
