@@ -18,7 +18,7 @@ import numpy as np
 
 from rattle_sim.bag_reader import BagError, decode, is_finalized, iter_messages, read_state
 from rattle_sim.errors import RattleSimError
-from rattle_sim.metrics import gear_metrics, relative_change
+from rattle_sim.metrics import format_pp, gear_metrics, relative_change
 from rattle_sim.scenario import condition_for_throttle
 from rattle_sim.simulate import SampleLayout
 
@@ -160,8 +160,9 @@ def format_table(report: dict) -> str:
     for k, s in enumerate(report['segments']):
         lines.append(f"{k:2d} {s['condition']:9s} {s['start_s']:9.3f} {s['end_s']:8.3f} "
                      f"{'yes' if s['steady'] else 'no':>6s} "
-                     f"{s['engaged']['pp_acceleration_m_s2']:12.4g} {s['engaged']['impact']:13s} "
-                     f"{s['unloaded']['pp_acceleration_m_s2']:13.4g} "
+                     f"{format_pp(s['engaged']['pp_acceleration_m_s2']):>12s} "
+                     f"{s['engaged']['impact']:13s} "
+                     f"{format_pp(s['unloaded']['pp_acceleration_m_s2']):>13s} "
                      f"{s['unloaded']['impact']:13s}")
     return '\n'.join(lines)
 

@@ -28,7 +28,7 @@ def _say(message: str) -> None:
 def run_demo(*, preset: str = 'clutch_a', rpm: float = 1800.0,
              runs_dir: Path = Path('runs')) -> int:
     """Run the live demo; return the exit code."""
-    from rosgraph_msgs.msg import Clock
+    from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64
 
     from rattle_sim.analyze import analyze_bag, format_table, plot_segments
@@ -44,25 +44,30 @@ def run_demo(*, preset: str = 'clutch_a', rpm: float = 1800.0,
          f'recording to {bag}')
     node = subprocess.Popen(command, env=ros_environment(domain))
     session = Session('rattle_demo', domain)
-    probe = session.node
-    sim_time = [0.0]
-    probe.create_subscription(Clock, '/clock', lambda m: sim_time.__setitem__(
-        0, m.clock.sec + 1e-9 * m.clock.nanosec), 10)
-    throttle = probe.create_publisher(Float64, '/throttle', 10)
+    # Simulated time from the 1 Hz diagnostics, advanced by the wall clock in between
+    # (the node runs at real_time_factor 1): cheaper than following the 1 kHz /clock.
+    anchor = {}
+
+    def on_diagnostics(msg) -> None:
+        values = {kv.key: kv.value for kv in msg.status[0].values}
+        anchor['sim'], anchor['wall'] = float(values['sim_time_s']), time.monotonic()
+        _say(f"[demo] simulated {anchor['sim']:.1f} s of {WOT_S + COAST_S:g} s "
+             f"({values['condition']}): unloaded mesh {values.get('unloaded_impact', '...')}")
+
+    session.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+    throttle = session.node.create_publisher(Float64, '/throttle', 10)
     tipped = False
-    last_report = -1
     try:
         deadline = time.monotonic() + 120.0
         while node.poll() is None and time.monotonic() < deadline:
-            session.spin_once(0.01)
-            if int(sim_time[0]) != last_report:
-                last_report = int(sim_time[0])
-                _say(f'[demo] simulated {sim_time[0]:.1f} s of {WOT_S + COAST_S:g} s '
-                     f'({"coast" if tipped else "WOT"})')
-            if not tipped and sim_time[0] >= WOT_S:
+            session.spin_once(0.005)
+            if tipped or not anchor:
+                continue
+            sim_time = anchor['sim'] + time.monotonic() - anchor['wall']
+            if sim_time >= WOT_S:
                 throttle.publish(Float64(data=0.0))
                 tipped = True
-                _say(f'[demo] tip-out at t = {sim_time[0]:.3f} s: /throttle <- 0.0')
+                _say(f'[demo] tip-out at t = {sim_time:.3f} s: /throttle <- 0.0')
         code = node.wait(timeout=30.0)
     except KeyboardInterrupt:
         node.send_signal(2)

@@ -109,6 +109,13 @@ def gear_metrics(delta: np.ndarray, accel: np.ndarray, half_backlash: float,
         displacement_max_m=float(np.max(delta)) if np.size(delta) else 0.0)
 
 
+def format_pp(value) -> str:
+    """Return a P-P value [m/s²] for tables: 4 significant digits, no exponent ('—' if None)."""
+    if value is None:
+        return '—'
+    return f'{value:.0f}' if abs(value) >= 1e4 else f'{value:.4g}'
+
+
 def relative_change(new: float, old: float) -> float:
     """Return |new - old| / max(|new|, |old|), or 0 when both are zero."""
     scale = max(abs(new), abs(old))

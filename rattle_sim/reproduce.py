@@ -4,7 +4,7 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Callable, Union
 
-from rattle_sim.metrics import IMPACT_TYPES
+from rattle_sim.metrics import format_pp, IMPACT_TYPES
 from rattle_sim.presets import read_yaml
 from rattle_sim.scenario import build_scenario
 from rattle_sim.simulate import simulate
@@ -85,12 +85,6 @@ def reproduce(*, progress: Union[Callable[[int, int, PaperCell], None], None] = 
     return records
 
 
-def _pp(value) -> str:
-    if value is None:
-        return '—'
-    return f'{value:.0f}' if abs(value) >= 1e4 else f'{value:.4g}'
-
-
 def markdown_table(records: list) -> str:
     """Return the side-by-side table as GitHub markdown."""
     lines = ['| Table | Preset | Condition | rpm | Engaged P-P paper / sim [m/s²] '
@@ -102,10 +96,10 @@ def markdown_table(records: list) -> str:
                                                    else 'no')
         lines.append(
             f"| {p['table']} | {r['preset']} | {r['condition']} | {r['rpm']:.0f} "
-            f"| {_pp(p['engaged']['pp_acceleration_m_s2'])} / "
-            f"{_pp(s['engaged']['pp_acceleration_m_s2'])} "
-            f"| {_pp(p['unloaded']['pp_acceleration_m_s2'])} / "
-            f"{_pp(s['unloaded']['pp_acceleration_m_s2'])} "
+            f"| {format_pp(p['engaged']['pp_acceleration_m_s2'])} / "
+            f"{format_pp(s['engaged']['pp_acceleration_m_s2'])} "
+            f"| {format_pp(p['unloaded']['pp_acceleration_m_s2'])} / "
+            f"{format_pp(s['unloaded']['pp_acceleration_m_s2'])} "
             f"| {p['impact']} | {s['impact']} | {agrees} |")
     notes = [r for r in records if r['known_discrepancy'] and not r['impact_agrees']]
     for r in notes:
