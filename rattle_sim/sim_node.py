@@ -165,6 +165,7 @@ class SimNode(Node):
         self._window_lock = threading.Lock()
         self._last_warning = {}
         self.finished = False
+        self.failed = False
 
         self.pub_joints = self.create_publisher(JointState, '/driveline/joint_states', 10)
         self.pub_accel = self.create_publisher(Float64MultiArray,
@@ -296,8 +297,12 @@ class SimNode(Node):
     def _run(self) -> None:
         try:
             self._loop()
-        except IntegrationError as exc:
-            self.get_logger().error(f'integration failed: {exc}')
+        except Exception as exc:  # an integration failure, or publishing during shutdown
+            if self.context.ok() and not self._stop.is_set():
+                what = str(exc) if isinstance(exc, IntegrationError) else repr(exc)
+                self.get_logger().error(f'simulation stopped: {what}; shutting down')
+                self.failed = True
+                self.context.try_shutdown()
         finally:
             self._wall_end = time.monotonic()
             self.finished = True
@@ -447,8 +452,36 @@ class SimNode(Node):
         super().destroy_node()
 
 
+def help_text() -> str:
+    """Return the ``sim_node --help`` text: what it does, its parameters and topics."""
+    lines = ['usage: sim_node [-h] [--ros-args -p NAME:=VALUE ... | --params-file FILE]', '',
+             'Run the rattle_sim driveline (Yoon & Kim 2015) in soft real time as the ROS 2 '
+             f'node "{NODE_NAME}".', '', 'parameters:']
+    for name, (default, description, limits, read_only) in PARAMETERS.items():
+        if limits == 'int':
+            bounds = ' [1, 1000]'
+        elif limits:
+            bounds = f' [{limits[0].from_value:g}, {limits[0].to_value:g}]'
+        else:
+            bounds = ''
+        lines.append(f'  {name} (default {default!r}{bounds}{", read-only" if read_only else ""})')
+        lines.append(f'      {description}')
+    lines += ['', 'topics:']
+    inputs = ('/throttle', '/engine_speed', '/engine_torque_profile')
+    lines += [f'  {topic} ({msgtype}, {"subscribed" if topic in inputs else "published"})'
+              for topic, msgtype in TYPES.items()]
+    lines.append('  /driveline/state (std_msgs/msg/Float64MultiArray, recorded only)')
+    lines += ['', 'example: sim_node --ros-args -p preset:=clutch_c -p engine_rpm:=3000.0']
+    return '\n'.join(lines)
+
+
 def main(args=None) -> int:
     """Run the node until shutdown (SIGINT/SIGTERM) or ``duration_s``; return the exit code."""
+    argv = sys.argv[1:] if args is None else list(args)
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if '-h' in own or '--help' in own:
+        print(help_text())
+        return 0
     try:
         rclpy.init(args=args)
     except RuntimeError as exc:  # rclpy's RCLError: a malformed params file or argument
@@ -468,6 +501,8 @@ def main(args=None) -> int:
     finally:
         if node is not None:
             node.destroy_node()
+            if node.failed:
+                code = 1
         rclpy.try_shutdown()
     return code
 

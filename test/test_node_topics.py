@@ -193,6 +193,21 @@ def test_a_signal_ends_the_node_with_exit_code_zero(domain, probe, sig):
     assert probe.spin_until(lambda: len(states) >= 5, 30.0), node.output()
     assert node.stop(sig) == 0, node.output()
     assert 'simulated' in node.output()
+    assert 'Traceback' not in node.output()
+
+
+def test_help_lists_every_parameter_and_exits():
+    """sim_node --help explains the parameters and topics and exits 0 without starting."""
+    import subprocess
+
+    from rattle_sim.sim_node import PARAMETERS
+    from ros_harness import executable
+    result = subprocess.run([executable('sim_node'), '--help'], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0
+    for name in PARAMETERS:
+        assert name in result.stdout
+    assert '/driveline/joint_states' in result.stdout and '/throttle' in result.stdout
 
 
 def test_a_params_file_configures_the_node(domain, probe):
