@@ -151,6 +151,7 @@ class SimNode(Node):
         self.window = RattleWindow(self.layout, (scenario.half_backlash('engaged_mesh'),
                                                  scenario.half_backlash('unloaded_mesh')),
                                    p['diagnostics_window_cycles'] / self.sim.firing_hz)
+        self.window_cycles = p['diagnostics_window_cycles']
         self.duration_s = p['duration_s']
         self.pacer = Pacer(1.0 / p['publish_rate_hz'], p['real_time_factor'])
         self.jit_s = warm_up()
@@ -250,8 +251,7 @@ class SimNode(Node):
             self.pacer.reset(self.sim.t, period_s=None if rate is None else 1.0 / rate,
                              real_time_factor=values.get('real_time_factor'))
         if 'diagnostics_window_cycles' in values:
-            with self._window_lock:
-                self.window.window_s = values['diagnostics_window_cycles'] / self.sim.firing_hz
+            self.window_cycles = values['diagnostics_window_cycles']
 
     # Inputs ---------------------------------------------------------------------------------
 
@@ -395,6 +395,8 @@ class SimNode(Node):
 
     def _diagnose(self) -> None:
         with self._window_lock:
+            # The window spans a number of firing cycles, so it follows the engine speed.
+            self.window.window_s = self.window_cycles / self.sim.firing_hz
             metrics = self.window.metrics(self.sim.firing_hz)
         status = DiagnosticStatus(name='rattle_sim: driveline', hardware_id=NODE_NAME)
         values = {'condition': self.sim.condition, 'throttle': f'{self.sim.throttle:.3f}',
