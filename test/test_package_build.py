@@ -89,4 +89,17 @@ def test_colcon_build_installs_executables_index_marker_and_config(tmp_path: Pat
     assert (share / PACKAGE / 'package.xml').is_file()
     assert list((share / PACKAGE / 'config').glob('*.yaml'))
 
+    # The installed tree runs on its own: its scripts import the installed package and its
+    # presets (what `ros2 run` would start after `source install/setup.bash`).
+    site = next(prefix.glob('lib/python3*/site-packages'))
+    env = dict(os.environ, PYTHONPATH=str(site))
+    for args in (['sim_node', '--help'], ['rattle-sim', 'modes', '--preset', 'dmf', '--json']):
+        run = subprocess.run([sys.executable, str(lib / args[0])] + args[1:], env=env,
+                             capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert run.returncode == 0, run.stderr
+    assert 'natural_frequencies_hz' in run.stdout
+    probe = subprocess.run([sys.executable, '-c', 'import rattle_sim; print(rattle_sim.__file__)'],
+                           env=env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert probe.stdout.strip().startswith(str(site))
+
     assert _build_artifacts(REPO) == artifacts_before, 'colcon wrote into the source tree'
