@@ -33,7 +33,7 @@ def contact_side(delta: np.ndarray, half_backlash: float) -> np.ndarray:
     :param half_backlash: b/2 [m]
     """
     delta = np.asarray(delta, dtype=float)
-    return np.where(delta > half_backlash, 1, np.where(delta < -half_backlash, -1, 0))
+    return (delta > half_backlash).astype(np.int8) - (delta < -half_backlash).astype(np.int8)
 
 
 def impact_type(touches_drive: bool, touches_coast: bool, leaves_contact: bool) -> str:
@@ -50,20 +50,26 @@ def impact_type(touches_drive: bool, touches_coast: bool, leaves_contact: bool) 
     return SINGLE_SIDED
 
 
+def _impact_of_sides(side: np.ndarray) -> str:
+    return impact_type(bool(np.any(side > 0)), bool(np.any(side < 0)), bool(np.any(side == 0)))
+
+
+def _entries(side: np.ndarray) -> int:
+    return int(np.count_nonzero((side[1:] != 0) & (side[:-1] == 0)))
+
+
 def classify_impact(delta: np.ndarray, half_backlash: float) -> str:
     """Return the impact type of a relative-displacement trace (MODEL_NOTES §9).
 
     :param delta: relative mesh displacement [m]
     :param half_backlash: b/2 [m]
     """
-    side = contact_side(delta, half_backlash)
-    return impact_type(bool(np.any(side > 0)), bool(np.any(side < 0)), bool(np.any(side == 0)))
+    return _impact_of_sides(contact_side(delta, half_backlash))
 
 
 def count_impacts(delta: np.ndarray, half_backlash: float) -> int:
     """Return the number of impacts: entries into contact from the gap, on either flank."""
-    side = contact_side(delta, half_backlash)
-    return int(np.count_nonzero((side[1:] != 0) & (side[:-1] == 0)))
+    return _entries(contact_side(delta, half_backlash))
 
 
 @dataclass(frozen=True)
@@ -99,12 +105,12 @@ def gear_metrics(delta: np.ndarray, accel: np.ndarray, half_backlash: float,
     :param half_backlash: b/2 [m]
     :param n_cycles: number of firing cycles the window spans
     """
-    side = contact_side(delta, half_backlash)
+    side = contact_side(delta, half_backlash)  # computed once for every contact statistic
     return GearMetrics(
         pp_acceleration_m_s2=peak_to_peak(accel),
-        impact=classify_impact(delta, half_backlash),
+        impact=_impact_of_sides(side),
         out_of_contact_fraction=float(np.mean(side == 0)) if side.size else 0.0,
-        impacts_per_cycle=count_impacts(delta, half_backlash) / n_cycles if n_cycles > 0 else 0.0,
+        impacts_per_cycle=_entries(side) / n_cycles if n_cycles > 0 else 0.0,
         displacement_min_m=float(np.min(delta)) if np.size(delta) else 0.0,
         displacement_max_m=float(np.max(delta)) if np.size(delta) else 0.0)
 
