@@ -117,7 +117,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
         _print_json(data)
     else:
         print(f'{scenario.preset.name}, {scenario.condition} at {scenario.rpm:g} rpm '
-              f'(clutch stage stiffness '
+              f'({scenario.driveline.coupling_names[0]} stage stiffness '
               f'{units.nm_per_rad_to_kgfm_per_deg(scenario.stiffness[0]):.4g} kgf m/deg)')
         names = result.inertia_names
         print(f"{'mode':>4} {'f [Hz]':>10}  {'dominant coupling':<18} " +
@@ -394,6 +394,9 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     except KeyboardInterrupt:
         _stderr('rattle-sim: interrupted')
         return 130
+    except BrokenPipeError:  # output piped into e.g. head, which has closed
+        sys.stderr.close()
+        return EXIT_OK
     except RuntimeError as exc:
         _stderr(f'rattle-sim: failed: {exc}')
         return EXIT_FAILURE
