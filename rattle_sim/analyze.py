@@ -47,15 +47,18 @@ def _half_backlash(description: Union[dict, None], name: str) -> float:
 
 
 def split_segments(throttle: np.ndarray) -> list:
-    """Return ``[(start, stop, condition)]`` index ranges of constant condition."""
-    conditions = [condition_for_throttle(v) for v in throttle]
-    segments = []
-    start = 0
-    for i in range(1, len(conditions) + 1):
-        if i == len(conditions) or conditions[i] != conditions[start]:
-            segments.append((start, i, conditions[start]))
-            start = i
-    return segments
+    """Return ``[(start, stop, condition)]`` index ranges of constant condition.
+
+    The condition of each sample follows :func:`condition_for_throttle`: WOT at
+    throttle 1, coast at 0, mixed in between.
+    """
+    throttle = np.asarray(throttle, dtype=float)
+    if not throttle.size:
+        return []
+    code = np.where(throttle >= 1.0, 1, np.where(throttle <= 0.0, -1, 0))
+    edges = np.concatenate(([0], np.flatnonzero(np.diff(code)) + 1, [len(code)]))
+    return [(int(a), int(b), condition_for_throttle(float(throttle[a])))
+            for a, b in zip(edges[:-1], edges[1:])]
 
 
 def analyze_rows(rows: np.ndarray, columns: list, *, half_backlash=(DEFAULT_HALF_BACKLASH,) * 2,
