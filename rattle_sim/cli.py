@@ -152,7 +152,7 @@ def _steady(args: argparse.Namespace):
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario to steady state (or for a fixed duration) and report."""
-    from rattle_sim.reproduce import worst_impact
+    from rattle_sim.metrics import worst_impact
     from rattle_sim.simulate import simulate, warm_up
     scenario = _scenario(args)
     if not args.quiet:

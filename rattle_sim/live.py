@@ -21,7 +21,7 @@ import numpy as np
 
 from rattle_sim.engine import blend, TorqueProfile
 from rattle_sim.errors import ParameterError
-from rattle_sim.metrics import gear_metrics, GearMetrics
+from rattle_sim.metrics import gear_metrics
 from rattle_sim.presets import load_preset
 from rattle_sim.scenario import build_scenario, condition_for_throttle, Scenario
 from rattle_sim.simulate import DEFAULT_RTOL, DEFAULT_SAMPLE_RATE_HZ, Integrator
@@ -277,9 +277,3 @@ class RattleWindow:
         cycles = (data[-1, 0] - data[0, 0]) * firing_hz
         return tuple(gear_metrics(data[:, 1 + 2 * k], data[:, 2 + 2 * k], hb, cycles)
                      for k, hb in enumerate(self.half_backlash))
-
-
-def worst(metrics: tuple) -> GearMetrics:
-    """Return the gear pair whose impact type is the most severe."""
-    from rattle_sim.metrics import IMPACT_TYPES
-    return max(metrics, key=lambda m: IMPACT_TYPES.index(m.impact))

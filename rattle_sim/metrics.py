@@ -36,6 +36,11 @@ def contact_side(delta: np.ndarray, half_backlash: float) -> np.ndarray:
     return (delta > half_backlash).astype(np.int8) - (delta < -half_backlash).astype(np.int8)
 
 
+def worst_impact(*impacts: str) -> str:
+    """Return the most severe of the given impact types."""
+    return max(impacts, key=IMPACT_TYPES.index)
+
+
 def impact_type(touches_drive: bool, touches_coast: bool, leaves_contact: bool) -> str:
     """Return the impact type from what a trace did (MODEL_NOTES §9).
 

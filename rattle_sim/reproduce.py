@@ -4,7 +4,7 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Callable, Union
 
-from rattle_sim.metrics import format_pp, IMPACT_TYPES
+from rattle_sim.metrics import format_pp, worst_impact
 from rattle_sim.presets import read_yaml
 from rattle_sim.scenario import build_scenario
 from rattle_sim.simulate import simulate
@@ -47,11 +47,6 @@ def paper_cells() -> list:
     return [PaperCell(c['table'], c['preset'], c['condition'], float(c['rpm']),
                       c.get('pp_engaged'), c.get('pp_unloaded'), c['impact'],
                       c.get('known_discrepancy')) for c in data['cells']]
-
-
-def worst_impact(*impacts: str) -> str:
-    """Return the most severe of the given impact types."""
-    return max(impacts, key=IMPACT_TYPES.index)
 
 
 def run_cell(cell: PaperCell, **options) -> dict:

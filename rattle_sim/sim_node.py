@@ -45,8 +45,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from rattle_sim.errors import RattleSimError
-from rattle_sim.live import LiveSimulation, Pacer, parse_torque_profile, RattleWindow, worst
-from rattle_sim.metrics import NO_IMPACT
+from rattle_sim.live import LiveSimulation, Pacer, parse_torque_profile, RattleWindow
+from rattle_sim.metrics import NO_IMPACT, worst_impact
 from rattle_sim.presets import PRESET_NAMES
 from rattle_sim.recording import BagRecorder
 from rattle_sim.scenario import describe
@@ -412,10 +412,10 @@ class SimNode(Node):
                 values[f'{label}_impact'] = m.impact
                 values[f'{label}_pp_acceleration_m_s2'] = f'{m.pp_acceleration_m_s2:.6g}'
                 values[f'{label}_impacts_per_cycle'] = f'{m.impacts_per_cycle:.3f}'
-            w = worst(metrics)
-            rattling = w.impact != NO_IMPACT
+            impact = worst_impact(*(m.impact for m in metrics))
+            rattling = impact != NO_IMPACT
             status.level = DiagnosticStatus.WARN if rattling else DiagnosticStatus.OK
-            status.message = f'rattle: {w.impact}' if rattling else 'no-impact'
+            status.message = f'rattle: {impact}' if rattling else 'no-impact'
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = to_time(self.sim.t)
