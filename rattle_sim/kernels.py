@@ -218,18 +218,6 @@ def clutch_torque(delta, rate, table):
 
 
 @jitable
-def mesh_contact(delta, half_backlash, sigma):
-    """Return the smoothed contact indicator of a gear mesh (0 in the gap, 1 in contact).
-
-    :param delta: relative mesh displacement [m]
-    :param half_backlash: b/2 [m]
-    :param sigma: smoothing factor sigma_g [1/m]
-    """
-    return smooth_step(sigma * (delta - half_backlash)) + \
-        smooth_step(-sigma * (delta + half_backlash))
-
-
-@jitable
 def mesh_force(delta, rate, stiffness, damping, half_backlash, sigma):
     """Return the gear mesh force with backlash [N].
 
