@@ -10,7 +10,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    package_data={package_name: ['presets/*.yaml', 'presets/*.yml', 'py.typed']},
+    package_data={package_name: ['data/*.yaml', 'data/studies/*.yaml', 'py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -25,10 +25,10 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'sim_node = rattle_sim.sim_node:main',
-            'rattle-sim = rattle_sim.cli:main',
-            'rattle-analyze = rattle_sim.analyze:main',
-            'rattle-replay = rattle_sim.replay:main',
+            'sim_node = rattle_sim.ros.node:main',
+            'rattle-sim = rattle_sim.tools.cli:main',
+            'rattle-analyze = rattle_sim.tools.analyze:main',
+            'rattle-replay = rattle_sim.ros.replay:main',
         ],
     },
 )

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from rattle_sim.analyze import analyze_rows, split_segments
-from rattle_sim.simulate import SampleLayout
+from rattle_sim.solve.simulate import SampleLayout
+from rattle_sim.tools.analyze import analyze_rows, split_segments
 
 HB = 0.05e-3
 

@@ -1,11 +1,11 @@
-"""Command-line smoke tests, run in-process through rattle_sim.cli.main."""
+"""Command-line smoke tests, run in-process through rattle_sim.tools.cli.main."""
 
 import json
 from pathlib import Path
 
 import pytest
 
-from rattle_sim.cli import main
+from rattle_sim.tools.cli import main
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 SUBCOMMANDS = ('params', 'modes', 'run', 'reproduce', 'bench', 'demo')

@@ -1,20 +1,30 @@
 """The numerical core imports, runs and plots without rclpy (STYLE principle 1)."""
 
+import pkgutil
 import subprocess
 import sys
 
-CORE = ['units', 'errors', 'couplings', 'kernels', 'driveline', 'engine', 'presets',
-        'operating_point', 'scenario', 'linear', 'dopri', 'simulate', 'reference', 'metrics',
-        'reproduce', 'bench', 'live', 'recording', 'bag_reader', 'analyze', 'plots', 'cli',
-        'ros_session']
+import rattle_sim
+
+#: Modules that are the ROS shell (they import rclpy by design).
+ROS_SHELL = {'rattle_sim.ros.node', 'rattle_sim.ros.replay', 'rattle_sim.tools.demo',
+             'rattle_sim.tools.node_bench', 'rattle_sim.tools.ros_session'}
+
+
+def core_modules() -> list:
+    """Return every module of the package outside the ROS shell."""
+    found = pkgutil.walk_packages(rattle_sim.__path__, prefix='rattle_sim.')
+    return sorted(m.name for m in found if m.name not in ROS_SHELL)
 
 
 def test_core_modules_do_not_import_rclpy():
     """Importing every core module (and running a short simulation) loads no rclpy."""
+    modules = core_modules()
+    assert 'rattle_sim.solve.simulate' in modules and 'rattle_sim.ros.bag_reader' in modules
     code = ('import sys\n'
-            + ''.join(f'import rattle_sim.{m}\n' for m in CORE)
-            + 'from rattle_sim.scenario import build_scenario\n'
-            'from rattle_sim.simulate import simulate\n'
+            + ''.join(f'import {m}\n' for m in modules)
+            + 'from rattle_sim.model.scenario import build_scenario\n'
+            'from rattle_sim.solve.simulate import simulate\n'
             "simulate(build_scenario('clutch_c'), duration_s=0.01)\n"
             "bad = sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy')\n"
             'assert not bad, bad\n')

@@ -11,8 +11,8 @@ from typing import Sequence, Union
 import numpy as np
 import pytest
 
-from rattle_sim.couplings import ClutchDamper, GearMesh
-from rattle_sim.presets import load_preset
+from rattle_sim.model.couplings import ClutchDamper, GearMesh
+from rattle_sim.model.presets import load_preset
 
 G = 9.80665
 DEG = math.pi / 180.0

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from rattle_sim.couplings import ClutchDamper, GearMesh, LinearShaft
-from rattle_sim.scenario import build_scenario
+from rattle_sim.model.couplings import ClutchDamper, GearMesh, LinearShaft
+from rattle_sim.model.scenario import build_scenario
 
 I_F, I_H, I_IE, I_OU, I_OG, I_VE2 = 0.138, 5.76e-3, 4.53e-3, 5.23e-4, 7.80e-3, 3.27
 R_IE, R_OE, R_IU, R_OU = 35.5e-3, 46.0e-3, 45.9e-3, 35.6e-3

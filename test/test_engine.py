@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from rattle_sim.engine import firing_frequency, TorqueProfile
-from rattle_sim.presets import load_preset
-from rattle_sim.scenario import build_scenario
+from rattle_sim.model.engine import firing_frequency, TorqueProfile
+from rattle_sim.model.presets import load_preset
+from rattle_sim.model.scenario import build_scenario
 
 # Table 5, "effective component" column: T_M, T_p1..T_p6 [N·m], phi_p1..phi_p6 [rad].
 TABLE_5_MEAN = -170.3
@@ -64,7 +64,7 @@ def test_coast_profile_as_a_time_signal_is_idle_minus_wot_3000() -> None:
 
 def test_packed_excitation_evaluates_eq29() -> None:
     """The kernels' packed excitation gives T_M + sum T_pi cos(i Omega t + phi_pi)."""
-    from rattle_sim import kernels
+    from rattle_sim.solve import kernels
     profile = TorqueProfile(168.9, (251.5, 106.9, 29.8, 24.2, 18.0),
                             (-1.93, -2.58, 2.16, 0.72, -0.09))
     omega = 2.0 * math.pi * 60.0

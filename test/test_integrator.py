@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from rattle_sim import dopri
-from rattle_sim.couplings import ClutchDamper, LinearShaft
-from rattle_sim.driveline import Coupling, Driveline, Inertia
-from rattle_sim.engine import TorqueProfile
-from rattle_sim.scenario import Scenario
-from rattle_sim.simulate import IntegrationError, Integrator
+from rattle_sim.model.couplings import ClutchDamper, LinearShaft
+from rattle_sim.model.driveline import Coupling, Driveline, Inertia
+from rattle_sim.model.engine import TorqueProfile
+from rattle_sim.model.scenario import Scenario
+from rattle_sim.solve import dopri
+from rattle_sim.solve.simulate import IntegrationError, Integrator
 
 # The oscillator: engine on inertia a, shaft k, damper c between a and b.
 I_1, I_2 = 0.2, 0.05

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from rattle_sim.linear import mobility, modes, stiffness_matrix
-from rattle_sim.scenario import build_scenario
+from rattle_sim.model.linear import mobility, modes, stiffness_matrix
+from rattle_sim.model.scenario import build_scenario
 
 G = 9.80665
 KGFM_PER_DEG = G * 180.0 / math.pi

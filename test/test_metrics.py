@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from rattle_sim import metrics, simulate as simulate_module
-from rattle_sim.couplings import GearMesh, LinearShaft
-from rattle_sim.driveline import Coupling, Driveline, Inertia
-from rattle_sim.engine import TorqueProfile
-from rattle_sim.metrics import classify_impact, count_impacts, gear_metrics, GearMetrics
-from rattle_sim.scenario import Scenario
-from rattle_sim.simulate import simulate, SteadyState
+from rattle_sim.model.couplings import GearMesh, LinearShaft
+from rattle_sim.model.driveline import Coupling, Driveline, Inertia
+from rattle_sim.model.engine import TorqueProfile
+from rattle_sim.model.scenario import Scenario
+from rattle_sim.solve import simulate as simulate_module
+from rattle_sim.solve import trace as metrics
+from rattle_sim.solve.simulate import simulate, SteadyState
+from rattle_sim.solve.trace import classify_impact, count_impacts, gear_metrics, GearMetrics
 
 HALF_B = 5e-5
 T = np.linspace(0.0, 1.0, 20001)

@@ -10,8 +10,8 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 import yaml
 
-from rattle_sim.presets import PRESET_NAMES
-from rattle_sim.sim_node import PARAMETERS, SimNode
+from rattle_sim.model.presets import PRESET_NAMES
+from rattle_sim.ros.node import PARAMETERS, SimNode
 from ros_harness import next_domain_id, ROOT
 
 pytestmark = pytest.mark.ros

@@ -200,7 +200,7 @@ def test_help_lists_every_parameter_and_exits():
     """sim_node --help explains the parameters and topics and exits 0 without starting."""
     import subprocess
 
-    from rattle_sim.sim_node import PARAMETERS
+    from rattle_sim.ros.node import PARAMETERS
     from ros_harness import executable
     result = subprocess.run([executable('sim_node'), '--help'], capture_output=True, text=True,
                             timeout=60)

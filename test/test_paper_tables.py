@@ -1,7 +1,7 @@
 """The paper's result tables (Tables 4, 6, 8) against the simulation, cell by cell.
 
 Table 4 is transcribed from the paper's text; Table 6's P-P values are an image in the
-seed text and are taken as transcribed in rattle_sim/presets/paper_tables.yaml; the impact
+seed text and are taken as transcribed in rattle_sim/data/paper_tables.yaml; the impact
 types of Tables 6 and 8 are those stated in §4.3 and §5 (MODEL_NOTES §9).
 """
 
@@ -9,8 +9,8 @@ from typing import NamedTuple, Union
 
 import pytest
 
-from rattle_sim.reproduce import paper_cells, PaperCell, run_cell
-from rattle_sim.simulate import SteadyState
+from rattle_sim.solve.simulate import SteadyState
+from rattle_sim.tools.reproduce import paper_cells, PaperCell, run_cell
 
 
 class Cell(NamedTuple):

@@ -16,9 +16,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 import yaml
 
-from rattle_sim.analyze import analyze_bag
-from rattle_sim.bag_reader import is_finalized, read_state, read_topic_counts
-from rattle_sim.recording import BagRecorder, RecordingError, state_batch_cdr, typestore
+from rattle_sim.ros.bag_reader import is_finalized, read_state, read_topic_counts
+from rattle_sim.ros.recording import BagRecorder, RecordingError, state_batch_cdr, typestore
+from rattle_sim.tools.analyze import analyze_bag
 from ros_harness import diagnostics_values, executable, next_domain_id, NodeProcess, Probe
 from ros_harness import ros_env
 
@@ -127,7 +127,7 @@ def test_every_recorded_topic_survives_write_then_read(recorded):
     """
     from rclpy.serialization import deserialize_message
 
-    from rattle_sim.replay import message_class
+    from rattle_sim.ros.replay import message_class
     seen = {}
     with AnyReader([recorded['bag']], default_typestore=typestore()) as reader:
         for connection, _, raw in reader.messages():
@@ -181,8 +181,8 @@ def test_offline_pp_equals_the_nodes_own_diagnostics(recorded):
 @pytest.mark.slow
 def test_offline_analysis_agrees_with_rattle_sim_run(recorded):
     """The recorded run's metrics agree with an offline ``rattle-sim run`` within 2 %."""
-    from rattle_sim.scenario import build_scenario
-    from rattle_sim.simulate import simulate, SteadyState
+    from rattle_sim.model.scenario import build_scenario
+    from rattle_sim.solve.simulate import simulate, SteadyState
     report = analyze_bag(recorded['bag'], cycles=60)
     (segment,) = report['segments']
     run = simulate(build_scenario('clutch_a', 'wot', 1800.0), duration_s=5.0,

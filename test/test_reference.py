@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from rattle_sim.metrics import classify_impact, peak_to_peak
-from rattle_sim.reference import integrate_reference
-from rattle_sim.scenario import build_scenario
-from rattle_sim.simulate import Integrator
+from rattle_sim.model.scenario import build_scenario
+from rattle_sim.solve.reference import integrate_reference
+from rattle_sim.solve.simulate import Integrator
+from rattle_sim.solve.trace import classify_impact, peak_to_peak
 
 MESHES = ('engaged_mesh', 'unloaded_mesh')
 

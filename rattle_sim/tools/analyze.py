@@ -16,11 +16,11 @@ from typing import Sequence, Union
 
 import numpy as np
 
-from rattle_sim.bag_reader import BagError, decode, is_finalized, iter_messages, read_state
 from rattle_sim.errors import RattleSimError
-from rattle_sim.metrics import format_pp, gear_metrics, relative_change
-from rattle_sim.scenario import condition_for_throttle
-from rattle_sim.simulate import SampleLayout
+from rattle_sim.model.scenario import condition_for_throttle
+from rattle_sim.ros.bag_reader import BagError, decode, is_finalized, iter_messages, read_state
+from rattle_sim.solve.simulate import SampleLayout
+from rattle_sim.solve.trace import format_pp, gear_metrics, relative_change
 
 #: Default firing cycles per window, as ``rattle-sim run``.
 DEFAULT_CYCLES = 20
@@ -129,7 +129,7 @@ def analyze_bag(bag: Union[str, Path], *, cycles: int = DEFAULT_CYCLES,
 
 def plot_segments(report: dict, directory: Union[str, Path]) -> list:
     """Draw each segment's last window in the style of Figs. 7 and 14; return the paths."""
-    from rattle_sim.plots import plot_rattle
+    from rattle_sim.tools.plots import plot_rattle
     columns = report['columns']
     names = tuple(dict.fromkeys(c.split('.')[0] for c in columns if '.' in c))
     layout = SampleLayout(names)

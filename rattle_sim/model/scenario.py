@@ -12,11 +12,11 @@ from typing import Mapping, Union
 
 import numpy as np
 
-from rattle_sim import operating_point as op
-from rattle_sim.driveline import Driveline, RelativeModel
-from rattle_sim.engine import TorqueProfile
 from rattle_sim.errors import ParameterError
-from rattle_sim.presets import CONDITIONS, load_preset, Preset
+from rattle_sim.model import operating_point as op
+from rattle_sim.model.driveline import Driveline, RelativeModel
+from rattle_sim.model.engine import TorqueProfile
+from rattle_sim.model.presets import CONDITIONS, load_preset, Preset
 
 
 @dataclass(frozen=True)
@@ -146,8 +146,8 @@ def build_scenario(preset: Union[str, Preset], condition: str = 'wot', rpm: floa
 
 def describe(scenario: Scenario) -> dict:
     """Return the fully resolved SI parameter set of ``scenario`` (JSON/YAML-ready)."""
-    from rattle_sim.couplings import ClutchDamper, GearMesh
-    from rattle_sim.operating_point import effective_masses
+    from rattle_sim.model.couplings import ClutchDamper, GearMesh
+    from rattle_sim.model.operating_point import effective_masses
 
     d = scenario.driveline
     masses = effective_masses(scenario.model)

@@ -21,23 +21,37 @@ except ImportError:  # pragma: no cover - numba is a pinned dependency
 #: True when numba is importable and not disabled with RATTLE_SIM_NO_JIT=1.
 HAVE_NUMBA = numba is not None and os.environ.get('RATTLE_SIM_NO_JIT', '') != '1'
 
-#: Sources whose compiled code is cached together.
-_COMPILED_SOURCES = ('jit.py', 'kernels.py', 'dopri.py', 'reference.py')
+#: Package folders whose sources hold compiled code (kernels, laws, engines).
+_COMPILED_FOLDERS = ('solve', 'model')
 
 
 def source_fingerprint() -> str:
     """Return a short hash of the compiled modules' sources and the numba version."""
     digest = hashlib.sha1(str(getattr(numba, '__version__', '')).encode())
-    here = Path(__file__).resolve().parent
-    for name in _COMPILED_SOURCES:
-        digest.update((here / name).read_bytes())
+    package = Path(__file__).resolve().parents[1]
+    for folder in _COMPILED_FOLDERS:
+        for path in sorted((package / folder).rglob('*.py')):
+            digest.update(path.relative_to(package).as_posix().encode())
+            digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
+
+
+def default_cache_dir() -> Path:
+    """Return the per-user JIT cache folder, used when NUMBA_CACHE_DIR is not set.
+
+    ``$XDG_CACHE_HOME/rattle_sim/numba`` (default ``~/.cache/rattle_sim/numba``): a
+    ``ros2 run`` from an install tree then never writes into that tree, and only the
+    first start after an upgrade compiles.
+    """
+    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    return Path(base) / 'rattle_sim' / 'numba'
 
 
 # numba's on-disk cache checks only the file of each compiled function, not the kernels
 # it inlines from other files; a cache directory per source fingerprint keeps it honest.
-if HAVE_NUMBA and numba.config.CACHE_DIR:
-    numba.config.CACHE_DIR = os.path.join(numba.config.CACHE_DIR, source_fingerprint())
+if HAVE_NUMBA:
+    numba.config.CACHE_DIR = os.path.join(numba.config.CACHE_DIR or str(default_cache_dir()),
+                                          source_fingerprint())
 
 
 def jitable(func=None, *, inline: bool = False):

@@ -14,11 +14,11 @@ from typing import Callable, Union
 
 import numpy as np
 
-from rattle_sim.metrics import contact_side, NO_IMPACT, relative_change
-from rattle_sim.reproduce import paper_cells
-from rattle_sim.scenario import build_scenario
-from rattle_sim.simulate import DEFAULT_RTOL, DEFAULT_SAMPLE_RATE_HZ, Integrator, simulate
-from rattle_sim.simulate import warm_up
+from rattle_sim.model.scenario import build_scenario
+from rattle_sim.solve.simulate import DEFAULT_RTOL, DEFAULT_SAMPLE_RATE_HZ, Integrator, simulate
+from rattle_sim.solve.simulate import warm_up
+from rattle_sim.solve.trace import contact_side, NO_IMPACT, relative_change
+from rattle_sim.tools.reproduce import paper_cells
 
 #: Tolerance of the accuracy reference.
 REFERENCE_RTOL = 1e-10

@@ -10,9 +10,9 @@ from typing import Sequence, Union
 from matplotlib.figure import Figure
 import numpy as np
 
-from rattle_sim import units
-from rattle_sim.linear import Modes
-from rattle_sim.simulate import SampleLayout
+from rattle_sim.model import units
+from rattle_sim.model.linear import Modes
+from rattle_sim.solve.simulate import SampleLayout
 
 #: Figure resolution [dots per inch].
 DPI = 110

@@ -17,9 +17,10 @@ from typing import Callable, Union
 
 import numpy as np
 
-from rattle_sim import dopri, kernels
-from rattle_sim.metrics import gear_metrics, GearMetrics, relative_change
-from rattle_sim.scenario import Scenario
+from rattle_sim.model.scenario import Scenario
+from rattle_sim.solve import dopri
+from rattle_sim.solve import kernels
+from rattle_sim.solve.trace import gear_metrics, GearMetrics, relative_change
 
 #: Default output sample rate [Hz]; resolves the ~4.5 kHz impact ringing (see README).
 DEFAULT_SAMPLE_RATE_HZ = 100_000.0
@@ -34,7 +35,7 @@ MESH_SCALE = 1e-6
 #: Rate scales that set the absolute tolerances [rad/s, m/s].  The mesh rate
 #: floor is what keeps small-amplitude ringing (the DMF cells, P-P ~ 0.1 m/s^2)
 #: within 1 % of the converged P-P; larger motion is governed by the relative
-#: tolerance on the running peak (see :mod:`rattle_sim.dopri`).
+#: tolerance on the running peak (see :mod:`rattle_sim.solve.dopri`).
 ANGULAR_RATE_SCALE = 1.0
 MESH_RATE_SCALE = 1e-4
 
@@ -179,7 +180,7 @@ class Integrator:
 
 def warm_up() -> float:
     """Compile (or load from cache) the integrator; return the time it took [s]."""
-    from rattle_sim.scenario import build_scenario
+    from rattle_sim.model.scenario import build_scenario
     start = time.perf_counter()
     integrator = Integrator(build_scenario('clutch_c', 'wot', 1800.0), sample_rate_hz=1e4)
     integrator.advance(1e-4)

@@ -1,7 +1,7 @@
 """Coupling laws: multi-staged clutch damper, gear mesh with backlash, linear shaft.
 
 Each law is a frozen dataclass in SI units, validated once on construction.
-The force itself is evaluated by the pure kernels of :mod:`rattle_sim.kernels`
+The force itself is evaluated by the pure kernels of :mod:`rattle_sim.solve.kernels`
 on the packed form returned by :meth:`pack`, so that Python, numpy and the
 compiled integrator all share one definition.
 """
@@ -12,8 +12,8 @@ from typing import Sequence, Union
 
 import numpy as np
 
-from rattle_sim import kernels
 from rattle_sim.errors import ParameterError
+from rattle_sim.solve import kernels
 
 #: Default clutch smoothing factor sigma_c [1/rad and s/rad] (paper §3.2).
 DEFAULT_SIGMA_CLUTCH = 1.0e3

@@ -13,8 +13,8 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from rattle_sim.couplings import ClutchDamper, GearMesh
-from rattle_sim.driveline import Driveline, RelativeModel
+from rattle_sim.model.couplings import ClutchDamper, GearMesh
+from rattle_sim.model.driveline import Driveline, RelativeModel
 
 #: Deflection tolerance of the static solution [rad or m].
 STATIC_XTOL = 1e-15

@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 
 from rattle_sim.errors import RattleSimError
-from rattle_sim.recording import STATE_TOPIC, typestore
+from rattle_sim.ros.recording import STATE_TOPIC, typestore
 
 
 class BagError(RattleSimError):

@@ -18,9 +18,9 @@ from typing import Mapping, Union
 
 import numpy as np
 
-from rattle_sim import kernels
-from rattle_sim.couplings import ClutchDamper, CouplingLaw, GearMesh, LinearShaft
 from rattle_sim.errors import ParameterError
+from rattle_sim.model.couplings import ClutchDamper, CouplingLaw, GearMesh, LinearShaft
+from rattle_sim.solve import kernels
 
 
 @dataclass(frozen=True)

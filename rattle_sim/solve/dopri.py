@@ -17,13 +17,13 @@ tolerance of an oscillating component (a mesh rate, which sets most step
 sizes) refers to its recent amplitude, not to its value at a zero crossing.
 
 Without numba the same code runs as plain Python (slowly); the reference
-path for tests is :mod:`rattle_sim.reference` (scipy ``solve_ivp``).
+path for tests is :mod:`rattle_sim.solve.reference` (scipy ``solve_ivp``).
 """
 
 import numpy as np
 
-from rattle_sim import kernels
-from rattle_sim.jit import njit
+from rattle_sim.solve import kernels
+from rattle_sim.solve.jit import njit
 
 # Butcher tableau of DOPRI5.
 C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
@@ -90,7 +90,7 @@ def integrate(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, st
     """Integrate from ``t`` to ``t_end`` in place; return ``(h_next, n_samples, status)``.
 
     Packs the model (:func:`kernels.pack_model`) and runs :func:`integrate_packed`;
-    see there for the arguments.  :class:`rattle_sim.simulate.Integrator` packs
+    see there for the arguments.  :class:`rattle_sim.solve.simulate.Integrator` packs
     once per load and calls :func:`integrate_packed` itself.
 
     :param peak: running peak |y_i| of the error scale, shape (2n,), updated in

@@ -11,7 +11,7 @@ import subprocess
 import tempfile
 import time
 
-from rattle_sim.ros_session import ros_environment, Session, sim_node_command
+from rattle_sim.tools.ros_session import ros_environment, Session, sim_node_command
 
 _FIRST = re.compile(r'first state published ([\d.]+) s after the process started')
 _SUMMARY = re.compile(r'simulated ([\d.]+) s in ([\d.]+) s wall \(real-time factor ([\d.]+)\), '

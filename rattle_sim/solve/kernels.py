@@ -2,11 +2,11 @@
 
 Every function here is a pure function of scalar arguments and packed
 arrays, written in the subset of Python that numba compiles (see
-:mod:`rattle_sim.jit`).  The same code runs as plain Python (the reference
-path) and inlined in the compiled integrator.  :mod:`rattle_sim.couplings`
+:mod:`rattle_sim.solve.jit`).  The same code runs as plain Python (the reference
+path) and inlined in the compiled integrator.  :mod:`rattle_sim.model.couplings`
 vectorizes them for arrays.
 
-The packed layouts are built by :mod:`rattle_sim.driveline`:
+The packed layouts are built by :mod:`rattle_sim.model.driveline`:
 
 *clutch table* (1-D float array, one per multi-staged coupling)::
 
@@ -51,7 +51,7 @@ import math
 
 import numpy as np
 
-from rattle_sim.jit import jitable
+from rattle_sim.solve.jit import jitable
 
 #: Coupling kinds in the packed coupling-parameter table.
 KIND_LINEAR = 0

@@ -1,7 +1,7 @@
 """Live simulation: the driveline under inputs that change while it runs.
 
 This is the ROS-free core of the node.  :class:`LiveSimulation` owns an
-:class:`~rattle_sim.simulate.Integrator` and rebuilds its load (engine
+:class:`~rattle_sim.solve.simulate.Integrator` and rebuilds its load (engine
 excitation and drags) from the current throttle, engine speed and optional
 torque-profile override before every chunk, so a tip-in or tip-out applies
 from the next integration step with the state carried over (paper §4.3).
@@ -19,12 +19,12 @@ from typing import Union
 
 import numpy as np
 
-from rattle_sim.engine import blend, TorqueProfile
 from rattle_sim.errors import ParameterError
-from rattle_sim.metrics import gear_metrics
-from rattle_sim.presets import load_preset
-from rattle_sim.scenario import build_scenario, condition_for_throttle, Scenario
-from rattle_sim.simulate import DEFAULT_RTOL, DEFAULT_SAMPLE_RATE_HZ, Integrator
+from rattle_sim.model.engine import blend, TorqueProfile
+from rattle_sim.model.presets import load_preset
+from rattle_sim.model.scenario import build_scenario, condition_for_throttle, Scenario
+from rattle_sim.solve.simulate import DEFAULT_RTOL, DEFAULT_SAMPLE_RATE_HZ, Integrator
+from rattle_sim.solve.trace import gear_metrics
 
 
 def parse_torque_profile(values) -> TorqueProfile:
@@ -243,7 +243,7 @@ class RattleWindow:
     """Recent mesh samples and their rattle metrics over the last window.
 
     Appending a chunk only copies its mesh columns; the metrics are computed
-    on demand over the window, with :func:`rattle_sim.metrics.gear_metrics`.
+    on demand over the window, with :func:`rattle_sim.solve.trace.gear_metrics`.
 
     :param layout: sample layout of the integrator
     :param half_backlash: b/2 of the engaged and unloaded meshes [m]

@@ -31,8 +31,8 @@ def run_demo(*, preset: str = 'clutch_a', rpm: float = 1800.0,
     from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64
 
-    from rattle_sim.analyze import analyze_bag, format_table, plot_segments
-    from rattle_sim.ros_session import ros_environment, Session, sim_node_command
+    from rattle_sim.tools.analyze import analyze_bag, format_table, plot_segments
+    from rattle_sim.tools.ros_session import ros_environment, Session, sim_node_command
 
     runs_dir.mkdir(parents=True, exist_ok=True)
     stamp = datetime.now().strftime('%Y%m%d_%H%M%S')

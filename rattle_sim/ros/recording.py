@@ -1,7 +1,7 @@
 """Recording rosbag2 bags (metadata version 9, MCAP storage) through rosbags.
 
 :class:`BagRecorder` hands messages to a writer *process*
-(``python -m rattle_sim.recording``), so that writing to disk never competes
+(``python -m rattle_sim.ros.recording``), so that writing to disk never competes
 with the integration thread for the interpreter lock.  Producers pass a
 topic, a type, a timestamp and CDR bytes (or a batch of integrator samples,
 serialized in the writer).
@@ -12,7 +12,7 @@ Safety:
 * every ``flush_interval_s`` the writer closes the pending MCAP chunk and
   flushes the file, so that a bag whose writer is killed (no
   ``metadata.yaml``, no MCAP summary) still holds everything up to the last
-  flush; :mod:`rattle_sim.bag_reader` reads such bags;
+  flush; :mod:`rattle_sim.ros.bag_reader` reads such bags;
 * if the recording process dies without closing the recorder (SIGKILL, a
   crash), the writer's input ends and it finalises the bag itself.
 """
@@ -103,7 +103,7 @@ def _read_batches(stream, inbox: queue.Queue) -> None:
 def write_bag(path: str, flush_interval_s: float, stream, report) -> int:
     """Write the batches arriving on ``stream`` into a new bag; return an exit code.
 
-    This is the writer process's main loop (``python -m rattle_sim.recording``).
+    This is the writer process's main loop (``python -m rattle_sim.ros.recording``).
     It finalises the bag when the stream ends, whether the recorder closed it
     or the recording process died.
 
@@ -181,7 +181,7 @@ class BagRecorder:
             raise RecordingError(f'record path {str(self.path)!r}: parent directory '
                                  'does not exist')
         self._process = subprocess.Popen(
-            [sys.executable, '-m', 'rattle_sim.recording', str(self.path),
+            [sys.executable, '-m', 'rattle_sim.ros.recording', str(self.path),
              str(float(flush_interval_s))], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
         self._batches = queue.Queue(maxsize=max_batches)
         self._feeder = threading.Thread(target=self._feed, name='rattle_sim_recorder_feed',
@@ -272,7 +272,7 @@ class BagRecorder:
 
 
 def _main(argv: list) -> int:
-    """Entry point of the writer process: ``python -m rattle_sim.recording PATH FLUSH_S``."""
+    """Entry point of the writer process: ``python -m rattle_sim.ros.recording PATH FLUSH_S``."""
     return write_bag(argv[0], float(argv[1]), sys.stdin.buffer, sys.stdout.buffer)
 
 

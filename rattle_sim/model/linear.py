@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from rattle_sim.scenario import Scenario
+from rattle_sim.model.scenario import Scenario
 
 #: Frequencies below this are reported as rigid-body modes [Hz].
 RIGID_BODY_HZ = 1e-3

@@ -12,10 +12,10 @@ from typing import Union
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from rattle_sim import kernels
-from rattle_sim.jit import njit
-from rattle_sim.scenario import Scenario
-from rattle_sim.simulate import absolute_tolerance, SampleLayout
+from rattle_sim.model.scenario import Scenario
+from rattle_sim.solve import kernels
+from rattle_sim.solve.jit import njit
+from rattle_sim.solve.simulate import absolute_tolerance, SampleLayout
 
 
 @njit
@@ -62,7 +62,7 @@ def integrate_reference(scenario: Scenario, t_end: float, *, y0: Union[np.ndarra
     """Integrate ``scenario`` with scipy and return ``(rows, layout, solution)``.
 
     Samples are at ``k / sample_rate_hz`` for every k with t0 <= t <= t_end,
-    as in :class:`rattle_sim.simulate.Integrator`.
+    as in :class:`rattle_sim.solve.simulate.Integrator`.
 
     :param scenario: the scenario
     :param t_end: end time [s]

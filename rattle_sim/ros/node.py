@@ -1,6 +1,6 @@
 """The ``rattle_sim`` ROS 2 node: the driveline in soft real time under live inputs.
 
-A thin layer over :mod:`rattle_sim.live`: parameters map into the live
+A thin layer over :mod:`rattle_sim.live.simulation`: parameters map into the live
 simulation, topics into its inputs, and its state into standard messages.
 The integration runs on its own thread (the compiled integrator releases
 the GIL), paced against the wall clock; the executor thread serves the
@@ -45,12 +45,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from rattle_sim.errors import RattleSimError
-from rattle_sim.live import LiveSimulation, Pacer, parse_torque_profile, RattleWindow
-from rattle_sim.metrics import NO_IMPACT, worst_impact
-from rattle_sim.presets import PRESET_NAMES
-from rattle_sim.recording import BagRecorder
-from rattle_sim.scenario import describe
-from rattle_sim.simulate import DEFAULT_SAMPLE_RATE_HZ, IntegrationError, warm_up
+from rattle_sim.live.simulation import LiveSimulation, Pacer, parse_torque_profile, RattleWindow
+from rattle_sim.model.presets import PRESET_NAMES
+from rattle_sim.model.scenario import describe
+from rattle_sim.ros.recording import BagRecorder
+from rattle_sim.solve.simulate import DEFAULT_SAMPLE_RATE_HZ, IntegrationError, warm_up
+from rattle_sim.solve.trace import NO_IMPACT, worst_impact
 
 NODE_NAME = 'rattle_sim'
 

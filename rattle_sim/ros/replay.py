@@ -11,7 +11,7 @@ import sys
 import time
 from typing import Sequence, Union
 
-from rattle_sim.bag_reader import BagError, iter_messages
+from rattle_sim.ros.bag_reader import BagError, iter_messages
 
 #: Depth of the replay publishers' queues.
 QUEUE_DEPTH = 1000
@@ -62,7 +62,7 @@ def replay(publishers: dict, messages: list, *, rate: float = 1.0, loop: bool = 
     """
     from rosgraph_msgs.msg import Clock
 
-    from rattle_sim.sim_node import to_time
+    from rattle_sim.ros.node import to_time
 
     clock = publishers.get(None)
     count = 0

@@ -4,10 +4,10 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Callable, Union
 
-from rattle_sim.metrics import format_pp, worst_impact
-from rattle_sim.presets import read_yaml
-from rattle_sim.scenario import build_scenario
-from rattle_sim.simulate import simulate
+from rattle_sim.model.presets import read_yaml
+from rattle_sim.model.scenario import build_scenario
+from rattle_sim.solve.simulate import simulate
+from rattle_sim.solve.trace import format_pp, worst_impact
 
 
 @dataclass(frozen=True)
@@ -41,9 +41,9 @@ class PaperCell:
 
 def paper_cells() -> list:
     """Return the paper's result cells (Tables 4, 6 and 8) from the shipped data file."""
-    text = resources.files('rattle_sim').joinpath('presets', 'paper_tables.yaml').read_text(
+    text = resources.files('rattle_sim').joinpath('data', 'paper_tables.yaml').read_text(
         'utf-8')
-    data = read_yaml('presets/paper_tables.yaml', text)
+    data = read_yaml('data/paper_tables.yaml', text)
     return [PaperCell(c['table'], c['preset'], c['condition'], float(c['rpm']),
                       c.get('pp_engaged'), c.get('pp_unloaded'), c['impact'],
                       c.get('known_discrepancy')) for c in data['cells']]
@@ -53,7 +53,7 @@ def run_cell(cell: PaperCell, **options) -> dict:
     """Simulate one cell to steady state and return the side-by-side record.
 
     :param cell: the paper's cell
-    :param options: passed to :func:`rattle_sim.simulate.simulate`
+    :param options: passed to :func:`rattle_sim.solve.simulate.simulate`
     """
     result = simulate(build_scenario(cell.preset, cell.condition, cell.rpm), **options)
     simulated = result.to_dict()
@@ -69,7 +69,7 @@ def reproduce(*, progress: Union[Callable[[int, int, PaperCell], None], None] = 
     """Run every cell; return the list of side-by-side records.
 
     :param progress: optional callback(index, total, cell) before each cell
-    :param options: passed to :func:`rattle_sim.simulate.simulate`
+    :param options: passed to :func:`rattle_sim.solve.simulate.simulate`
     """
     cells = paper_cells()
     records = []

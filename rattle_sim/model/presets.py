@@ -1,6 +1,6 @@
 """Presets: the paper's configurations as YAML data, turned into SI dataclasses.
 
-``presets/driveline.yaml`` holds the data every configuration shares (§2,
+``data/driveline.yaml`` holds the data every configuration shares (§2,
 Tables 2-3); each preset file (``clutch_a.yaml`` ...) adds its clutch or
 dual-mass flywheel and may override any shared value.  Files are in the
 paper's units (kgf·m, kgf·m/deg, deg, mm); they are converted to SI here and
@@ -15,11 +15,11 @@ from typing import Any, Mapping, Union
 
 import yaml
 
-from rattle_sim import units
-from rattle_sim.couplings import ClutchDamper, GearMesh, LinearShaft
-from rattle_sim.driveline import Coupling, Driveline, Inertia
-from rattle_sim.engine import DragTable, EngineMap, TorqueProfile
 from rattle_sim.errors import ConfigError, ParameterError, UnknownPresetError
+from rattle_sim.model import units
+from rattle_sim.model.couplings import ClutchDamper, GearMesh, LinearShaft
+from rattle_sim.model.driveline import Coupling, Driveline, Inertia
+from rattle_sim.model.engine import DragTable, EngineMap, TorqueProfile
 
 #: The presets shipped with rattle_sim.
 PRESET_NAMES = ('clutch_a', 'clutch_b', 'clutch_c', 'clutch_modified', 'dmf')
@@ -64,7 +64,7 @@ def read_yaml(source: Union[str, Path], text: Union[str, None] = None) -> dict:
 
 
 def _shipped_text(filename: str) -> str:
-    return resources.files('rattle_sim').joinpath('presets', filename).read_text('utf-8')
+    return resources.files('rattle_sim').joinpath('data', filename).read_text('utf-8')
 
 
 def _merge(base: dict, override: Mapping) -> dict:
@@ -350,9 +350,9 @@ def load_preset(name: str, *, inertia_reading: str = 'corrected',
     if inertia_reading not in INERTIA_READINGS:
         raise ParameterError('inertia_reading', inertia_reading,
                              f'must be one of {list(INERTIA_READINGS)}')
-    common = read_yaml(f'presets/{_COMMON_FILE}', _shipped_text(_COMMON_FILE))
+    common = read_yaml(f'data/{_COMMON_FILE}', _shipped_text(_COMMON_FILE))
     if name in PRESET_NAMES:
-        specific = read_yaml(f'presets/{name}.yaml', _shipped_text(f'{name}.yaml'))
+        specific = read_yaml(f'data/{name}.yaml', _shipped_text(f'{name}.yaml'))
     elif str(name).endswith(('.yaml', '.yml')) or Path(name).is_file():
         specific = read_yaml(name)
     else:

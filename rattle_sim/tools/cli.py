@@ -14,9 +14,10 @@ from typing import Sequence, Union
 import numpy as np
 import yaml
 
-from rattle_sim import __version__, units
+from rattle_sim import __version__
 from rattle_sim.errors import RattleSimError
-from rattle_sim.presets import CONDITIONS, INERTIA_READINGS, PRESET_NAMES
+from rattle_sim.model import units
+from rattle_sim.model.presets import CONDITIONS, INERTIA_READINGS, PRESET_NAMES
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -65,7 +66,7 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required:
 
 
 def _scenario(args: argparse.Namespace):
-    from rattle_sim.scenario import build_scenario
+    from rattle_sim.model.scenario import build_scenario
     rpm = args.rpm if args.rpm is not None else (1800.0 if args.condition == 'wot' else 3000.0)
     scenario = build_scenario(args.preset, args.condition, rpm,
                               damping_ratio=args.damping_ratio,
@@ -95,7 +96,7 @@ def _damping_line(scenario) -> str:
 
 def cmd_params(args: argparse.Namespace) -> int:
     """Print the fully resolved SI parameter set."""
-    from rattle_sim.scenario import describe
+    from rattle_sim.model.scenario import describe
     data = describe(_scenario(args))
     if args.format == 'json':
         _print_json(data)
@@ -107,7 +108,7 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 def cmd_modes(args: argparse.Namespace) -> int:
     """Print natural frequencies and mode shapes; optionally plot them with the mobility."""
-    from rattle_sim.linear import mobility, modes
+    from rattle_sim.model.linear import mobility, modes
     scenario = _scenario(args)
     result = modes(scenario)
     if args.json:
@@ -126,7 +127,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
             shape = ' '.join(f'{v:13.4f}' for v in result.shapes[:, i])
             print(f'{i + 1:4d} {f:10.2f}  {result.dominant_coupling(i):<18} {shape}')
     if args.plot:
-        from rattle_sim.plots import plot_modes
+        from rattle_sim.tools.plots import plot_modes
         freqs = np.logspace(0, 4, 800)
         path = plot_modes(result, freqs, mobility(scenario, freqs), args.plot,
                           title=f'{scenario.preset.name} {scenario.condition} '
@@ -145,15 +146,15 @@ def _progress(quiet: bool):
 
 
 def _steady(args: argparse.Namespace):
-    from rattle_sim.simulate import SteadyState
+    from rattle_sim.solve.simulate import SteadyState
     return SteadyState(cycles=args.cycles, tolerance=args.tolerance,
                        max_duration_s=args.max_duration)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario to steady state (or for a fixed duration) and report."""
-    from rattle_sim.metrics import worst_impact
-    from rattle_sim.simulate import simulate, warm_up
+    from rattle_sim.solve.simulate import simulate, warm_up
+    from rattle_sim.solve.trace import worst_impact
     scenario = _scenario(args)
     if not args.quiet:
         _stderr(_damping_line(scenario))
@@ -184,7 +185,7 @@ def cmd_run(args: argparse.Namespace) -> int:
               f'{result.nreject} rejected, {result.nfev} RHS evaluations, samples at '
               f'{result.sample_rate_hz:g} Hz')
     if args.plot:
-        from rattle_sim.plots import plot_rattle
+        from rattle_sim.tools.plots import plot_rattle
         clutch = 'dmf_spring' if 'dmf_spring' in result.layout.names else 'clutch_damper'
         path = plot_rattle(result.samples, result.layout,
                            (scenario.half_backlash('engaged_mesh'),
@@ -198,8 +199,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run every cell of the paper's Tables 4, 6 and 8 and compare."""
-    from rattle_sim.reproduce import markdown_table, reproduce
-    from rattle_sim.simulate import warm_up
+    from rattle_sim.solve.simulate import warm_up
+    from rattle_sim.tools.reproduce import markdown_table, reproduce
     warm_up()
 
     def progress(i, total, cell):
@@ -215,9 +216,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Benchmark real-time factor, work and accuracy on every reproduce cell."""
-    from rattle_sim.bench import run_bench, sample_rate_study
+    from rattle_sim.tools.bench import run_bench, sample_rate_study
     if args.node:
-        from rattle_sim.node_bench import run_node_bench
+        from rattle_sim.tools.node_bench import run_node_bench
         report = run_node_bench(progress=(lambda m: None) if args.json else print)
         if args.json:
             _print_json(report)
@@ -256,14 +257,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Live demo: WOT, tip-out, coast; record a bag, then analyse it."""
-    from rattle_sim.demo import run_demo
+    from rattle_sim.tools.demo import run_demo
     return run_demo(preset=args.preset, rpm=args.rpm, runs_dir=Path(args.runs_dir))
 
 
 def cmd_overview(args: argparse.Namespace) -> int:
     """Offline overview: the clutch_a modes and a summary of every preset."""
-    from rattle_sim.linear import modes
-    from rattle_sim.scenario import build_scenario
+    from rattle_sim.model.linear import modes
+    from rattle_sim.model.scenario import build_scenario
     for condition, rpm in (('wot', 1800.0), ('coast', 3000.0)):
         result = modes(build_scenario('clutch_a', condition, rpm))
         i = result.mode_of('clutch_damper')

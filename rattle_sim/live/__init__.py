@@ -1,0 +1,4 @@
+"""The ROS-free live simulation behind the node.
+
+Inputs that change while it runs, and real-time pacing.
+"""

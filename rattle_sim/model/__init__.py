@@ -1,0 +1,5 @@
+"""The driveline model.
+
+Units, coupling laws, the driveline, presets, the engine, scenarios, the static
+operating point and linear analysis.
+"""

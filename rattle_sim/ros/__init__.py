@@ -1,0 +1,1 @@
+"""The ROS 2 layer: the node, recording, bag reading and replay."""
