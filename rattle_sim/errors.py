@@ -1,15 +1,51 @@
-"""Errors raised by rattle_sim."""
+"""Errors raised by rattle_sim, and the exit code of each, in one place.
+
+Every error the package raises derives from :class:`RattleSimError`.  Bad input
+(a preset, params, study or targets file, a command-line value, a topic
+message, a bag that cannot be read) is an :class:`InputError`: the tools print
+its one-line message and exit with :data:`EXIT_USAGE`.  A run that fails for
+another reason is a :class:`SimulationError` or a :class:`RecordingError`
+(:data:`EXIT_FAILURE`).
+"""
+
+__all__ = [
+    'EXIT_FAILURE', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_RATTLE', 'EXIT_TRUNCATED',
+    'EXIT_USAGE', 'BagError', 'ConfigError', 'InputError', 'ParameterError', 'RattleSimError',
+    'RecordingError', 'SimulationError', 'UnknownPresetError', 'exit_code',
+]
+
+#: Success.
+EXIT_OK = 0
+#: A run failed (integration, recording, a worker).
+EXIT_FAILURE = 1
+#: Bad input: one line on stderr names the field and the value.
+EXIT_USAGE = 2
+#: ``design-check``: the clutch rattles somewhere in the operating range.
+EXIT_RATTLE = 3
+#: ``rattle-analyze`` / ``rattle-replay``: the bag is truncated (analysed up to its end).
+EXIT_TRUNCATED = 4
+#: Interrupted by SIGINT (128 + 2, as a shell reports it).
+EXIT_INTERRUPTED = 130
 
 
 class RattleSimError(Exception):
     """Base class of every error raised by rattle_sim."""
 
+    #: Exit code of a command-line tool that stops on this error.
+    exit_code = EXIT_FAILURE
 
-class ParameterError(RattleSimError, ValueError):
+
+class InputError(RattleSimError, ValueError):
+    """Bad input: a file, a value or a message that rattle_sim refuses."""
+
+    exit_code = EXIT_USAGE
+
+
+class ParameterError(InputError):
     """A parameter failed validation.
 
-    :param field: dotted name of the offending field, e.g. ``clutch.stiffness[2]``
-    :param value: the rejected value
+    :param field: dotted path of the offending field, e.g. ``clutch.stiffness_kgfm_per_deg[2]``
+    :param value: the rejected value, as written by the user
     :param reason: why it was rejected
     """
 
@@ -17,14 +53,15 @@ class ParameterError(RattleSimError, ValueError):
         self.field = field
         self.value = value
         self.reason = reason
-        super().__init__(f'{field} = {value!r}: {reason}')
+        super().__init__(f'{field} = {_short(value)}: {reason}')
 
     def within(self, prefix: str) -> 'ParameterError':
-        """Return the same error with its field name prefixed by ``prefix.``."""
-        return ParameterError(f'{prefix}.{self.field}', self.value, self.reason)
+        """Return the same error with its field path prefixed by ``prefix.``."""
+        return ParameterError(f'{prefix}.{self.field}' if self.field else prefix, self.value,
+                              self.reason)
 
 
-class ConfigError(RattleSimError, ValueError):
+class ConfigError(InputError):
     """A configuration file could not be read or parsed."""
 
 
@@ -34,3 +71,28 @@ class UnknownPresetError(ConfigError, KeyError):
     def __str__(self) -> str:
         """Return the message without KeyError's quoting."""
         return str(self.args[0]) if self.args else ''
+
+
+class BagError(InputError):
+    """A bag could not be found or read."""
+
+
+class SimulationError(RattleSimError):
+    """A simulation failed: step underflow, a step budget, non-finite values, a bad mode."""
+
+
+class RecordingError(RattleSimError):
+    """A recording could not be started or written."""
+
+
+def _short(value: object, limit: int = 80) -> str:
+    """Return ``repr(value)`` cut to ``limit`` characters, so that a message stays one line."""
+    text = repr(value).replace('\n', ' ')
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+def exit_code(exc: BaseException) -> int:
+    """Return the exit code of a tool that stops on ``exc``."""
+    if isinstance(exc, KeyboardInterrupt):
+        return EXIT_INTERRUPTED
+    return getattr(exc, 'exit_code', EXIT_FAILURE)

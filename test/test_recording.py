@@ -16,8 +16,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 import yaml
 
+from rattle_sim.errors import RecordingError
 from rattle_sim.ros.bag_reader import is_finalized, read_state, read_topic_counts
-from rattle_sim.ros.recording import BagRecorder, RecordingError, state_batch_cdr, typestore
+from rattle_sim.ros.recording import BagRecorder, state_batch_cdr, typestore
 from rattle_sim.tools.analyze import analyze_bag
 from ros_harness import diagnostics_values, executable, next_domain_id, NodeProcess, Probe
 from ros_harness import ros_env

@@ -15,12 +15,8 @@ from mcap.reader import NonSeekingReader
 import numpy as np
 import yaml
 
-from rattle_sim.errors import RattleSimError
+from rattle_sim.errors import BagError
 from rattle_sim.ros.recording import STATE_TOPIC, typestore
-
-
-class BagError(RattleSimError):
-    """A bag could not be found or read."""
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
-from rattle_sim.errors import RattleSimError
+from rattle_sim.errors import RecordingError
 
 #: Metadata version written (rosbag2 on Jazzy reads 9).
 BAG_VERSION = 9
@@ -46,10 +46,6 @@ BATCH_SIZE = 64
 
 #: Seconds to wait for the writer process to finish the bag.
 CLOSE_TIMEOUT_S = 120.0
-
-
-class RecordingError(RattleSimError):
-    """A recording could not be started or written."""
 
 
 def typestore():

@@ -11,7 +11,8 @@ import sys
 import time
 from typing import Sequence, Union
 
-from rattle_sim.ros.bag_reader import BagError, iter_messages
+from rattle_sim.errors import BagError
+from rattle_sim.ros.bag_reader import iter_messages
 
 #: Depth of the replay publishers' queues.
 QUEUE_DEPTH = 1000

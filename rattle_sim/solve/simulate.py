@@ -17,6 +17,7 @@ from typing import Callable, Union
 
 import numpy as np
 
+from rattle_sim.errors import SimulationError
 from rattle_sim.model.scenario import Scenario
 from rattle_sim.solve import dopri
 from rattle_sim.solve import kernels
@@ -46,8 +47,8 @@ DEFAULT_MAX_STEP = 1e-4
 MAX_STEPS_PER_SECOND = 20_000_000
 
 
-class IntegrationError(RuntimeError):
-    """The integrator failed (step underflow or step budget exhausted)."""
+#: The integrator failed (step underflow or step budget exhausted).
+IntegrationError = SimulationError
 
 
 @dataclass(frozen=True)

@@ -15,13 +15,9 @@ import numpy as np
 import yaml
 
 from rattle_sim import __version__
-from rattle_sim.errors import RattleSimError
+from rattle_sim.errors import exit_code, EXIT_INTERRUPTED, EXIT_OK, RattleSimError
 from rattle_sim.model import units
 from rattle_sim.model.presets import CONDITIONS, INERTIA_READINGS, PRESET_NAMES
-
-EXIT_OK = 0
-EXIT_FAILURE = 1
-EXIT_USAGE = 2
 
 
 def _stderr(message: str) -> None:
@@ -391,16 +387,13 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
         return args.func(args)
     except RattleSimError as exc:
         _stderr(f'rattle-sim: error: {exc}')
-        return EXIT_USAGE
+        return exit_code(exc)
     except KeyboardInterrupt:
         _stderr('rattle-sim: interrupted')
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # output piped into e.g. head, which has closed
         sys.stderr.close()
         return EXIT_OK
-    except RuntimeError as exc:
-        _stderr(f'rattle-sim: failed: {exc}')
-        return EXIT_FAILURE
 
 
 if __name__ == '__main__':
