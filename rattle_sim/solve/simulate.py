@@ -17,7 +17,7 @@ from typing import Callable, Union
 
 import numpy as np
 
-from rattle_sim.errors import SimulationError
+from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.model.scenario import Scenario
 from rattle_sim.solve import dopri
 from rattle_sim.solve import kernels
@@ -275,8 +275,16 @@ def window_metrics(scenario: Scenario, rows: np.ndarray, layout: SampleLayout,
     return tuple(result)
 
 
-def simulate(scenario: Scenario, *, duration_s: Union[float, None] = None,
-             steady: SteadyState = SteadyState(), rtol: float = DEFAULT_RTOL,
+#: Names of the engines that :func:`simulate` can run.
+ENGINE_NAMES = ('dopri5',)
+
+#: The engine :func:`simulate` uses unless told otherwise.
+DEFAULT_ENGINE = 'dopri5'
+
+
+def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
+             duration_s: Union[float, None] = None, steady: SteadyState = SteadyState(),
+             rtol: float = DEFAULT_RTOL,
              sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ, compiled: bool = True,
              progress: Union[Callable[[float, str], None], None] = None) -> RunResult:
     """Simulate ``scenario`` from its static point and return the steady-state metrics.
@@ -286,6 +294,7 @@ def simulate(scenario: Scenario, *, duration_s: Union[float, None] = None,
     agree within ``steady.tolerance`` or at ``steady.max_duration_s``.
 
     :param scenario: the resolved scenario
+    :param engine: one of :data:`ENGINE_NAMES`
     :param duration_s: fixed simulated duration [s], or None for steady-state detection
     :param steady: window and convergence options
     :param rtol: integrator relative tolerance
@@ -293,6 +302,8 @@ def simulate(scenario: Scenario, *, duration_s: Union[float, None] = None,
     :param compiled: use the numba-compiled integrator
     :param progress: optional callback(fraction done, message)
     """
+    if engine not in ENGINE_NAMES:
+        raise ParameterError('engine', engine, f'must be one of {list(ENGINE_NAMES)}')
     integrator = Integrator(scenario, rtol=rtol, sample_rate_hz=sample_rate_hz,
                             compiled=compiled)
     window = steady.cycles / scenario.firing_hz
