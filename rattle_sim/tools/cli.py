@@ -213,6 +213,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     """Benchmark real-time factor, work and accuracy on every reproduce cell."""
     from rattle_sim.tools.bench import run_bench, sample_rate_study
+    if args.study:
+        from rattle_sim.studies.bench import format_study_bench, run_study_bench
+        report = run_study_bench(progress=None if args.json else print)
+        if args.json:
+            _print_json(report)
+        else:
+            print(format_study_bench(report))
+        return EXIT_OK
     if args.node:
         from rattle_sim.tools.node_bench import run_node_bench
         report = run_node_bench(progress=(lambda m: None) if args.json else print)
@@ -281,6 +289,91 @@ def cmd_overview(args: argparse.Namespace) -> int:
                   f'{units.nm_per_rad_to_kgfm_per_deg(s.stiffness[0]):7.3f} kgfm/° '
                   f'{m.frequencies_hz[m.mode_of(s.driveline.coupling_names[0])]:9.1f} Hz')
     return EXIT_OK
+
+
+def _study_options(args: argparse.Namespace) -> dict:
+    return {'out': args.out, 'workers': args.workers, 'scheduler': args.scheduler,
+            'engine': args.engine, 'duration_s': args.duration,
+            'stream': None if args.quiet else sys.stderr, 'plots': not args.no_plots}
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """Run a design study on Dask; list the built-in studies; or report the guidelines."""
+    from rattle_sim.errors import EXIT_FAILURE, InputError
+    from rattle_sim.studies import api
+    from rattle_sim.studies.runner import StudyInterrupted
+    if args.list:
+        print(api.list_text())
+        return EXIT_OK
+    try:
+        if args.guidelines:
+            from rattle_sim.studies.guidelines import format_report
+            options = _study_options(args)
+            findings, runs = api.run_guidelines(args.study, **options)
+            if args.json:
+                _print_json({'guidelines': [f.to_dict() for f in findings],
+                             'studies': {r.spec.name: str(r.outcome.out) for r in runs}})
+            else:
+                engines = sorted({c.settings.engine for r in runs for c in r.cells})
+                print(format_report(findings, engine=', '.join(engines)))
+            return EXIT_OK
+        if not args.study:
+            raise InputError('study: give a STUDY (a study file or a built-in name), '
+                             '--list or --guidelines')
+        study = api.run(args.study, resume=args.resume, **_study_options(args))
+    except StudyInterrupted as exc:
+        o = exc.outcome
+        _stderr(f'rattle-sim: interrupted: {len(o.records)} of {o.total} cells done, kept in '
+                f'{o.out}; rerun with --resume to finish')
+        return EXIT_INTERRUPTED
+    if args.json:
+        _print_json(study.outcome.to_dict())
+    else:
+        print(api.summary(study))
+    return EXIT_FAILURE if study.outcome.failed else EXIT_OK
+
+
+def cmd_design_check(args: argparse.Namespace) -> int:
+    """Check a clutch: rattle-free (exit 0) or rattling (exit 3), and guideline violations."""
+    from rattle_sim.errors import EXIT_FAILURE, EXIT_RATTLE
+    from rattle_sim.studies import api
+    from rattle_sim.studies.design_check import format_check
+    from rattle_sim.studies.runner import StudyInterrupted
+    try:
+        check, study = api.run_design_check(args.preset, resume=args.resume,
+                                            **_study_options(args))
+    except StudyInterrupted as exc:
+        _stderr(f'rattle-sim: interrupted; finished cells kept in {exc.outcome.out}')
+        return EXIT_INTERRUPTED
+    if args.json:
+        data = check.to_dict()
+        data['out'] = str(study.outcome.out)
+        _print_json(data)
+    else:
+        print(format_check(check))
+        for path in study.figures:
+            print(f'figure: {path}')
+    if check.failed:
+        return EXIT_FAILURE
+    return EXIT_OK if check.rattle_free else EXIT_RATTLE
+
+
+def _add_study_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--out', metavar='DIR', default=None,
+                   help='output folder (default: studies/<name>/)')
+    p.add_argument('--workers', type=int, default=None, metavar='N',
+                   help='worker processes of the local Dask cluster (default: one per core)')
+    p.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                   help='use an existing Dask cluster, e.g. tcp://host:8786 (see the README)')
+    p.add_argument('--engine', default=None, metavar='NAME',
+                   help='integration engine, one of rattle_sim.solve.simulate.ENGINE_NAMES '
+                        "(default: the study's, else DEFAULT_ENGINE)")
+    p.add_argument('--duration', type=_positive_float, default=None, metavar='S',
+                   help="fixed simulated seconds per cell (default: the study's, else run "
+                        'each cell to steady state)')
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--no-plots', action='store_true', help='draw no figures')
+    p.add_argument('--quiet', action='store_true', help='no progress line on stderr')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -359,6 +452,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--node', action='store_true',
                    help='benchmark the ROS node instead: start-up latency and achieved '
                         'real-time factor with recording on and off')
+    p.add_argument('--study', action='store_true',
+                   help='benchmark studies instead: cells per minute of the fixed 24-cell '
+                        'study with 1 and 2 Dask workers, and the scaling')
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser('demo', help='the main job: live node run with a tip-out, recorded '
@@ -376,6 +472,35 @@ def build_parser() -> argparse.ArgumentParser:
                        description='Clutch modes in WOT and coast and the static operating '
                                    'point of every preset.')
     p.set_defaults(func=cmd_overview)
+
+    p = sub.add_parser('study', help='a design study on Dask: a factorial over preset paths, '
+                                     'speeds and conditions',
+                       description='Run every cell of a study file (or a built-in study) on '
+                                   'Dask distributed, store one row per cell in '
+                                   'results.parquet / results.csv under --out, and draw the '
+                                   'rattle map and one-factor curves. Exit 1 if a cell failed.')
+    p.add_argument('study', nargs='?', metavar='STUDY',
+                   help='a study YAML file or a built-in study name (see --list)')
+    p.add_argument('--list', action='store_true', help='list the built-in studies')
+    p.add_argument('--guidelines', action='store_true',
+                   help="judge the paper's five design guidelines on the built-in studies "
+                        '(or only on STUDY), reusing stored results')
+    p.add_argument('--resume', action='store_true',
+                   help='reuse the finished cells in --out; compute only the missing ones')
+    _add_study_arguments(p)
+    p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser('design-check', help='is a clutch rattle-free? which guidelines does '
+                                            'it violate?',
+                       description='Run a clutch at WOT and coast over 1800-3000 rpm (a study '
+                                   'on Dask), say where it rattles and which design '
+                                   'guidelines it violates. Exit 0: rattle-free; 3: it '
+                                   'rattles; 1: a cell failed.')
+    p.add_argument('preset', metavar='PRESET', help='a preset YAML file or a preset name')
+    p.add_argument('--resume', action='store_true',
+                   help='reuse the finished cells in --out; compute only the missing ones')
+    _add_study_arguments(p)
+    p.set_defaults(func=cmd_design_check)
     return parser
 
 
