@@ -242,3 +242,48 @@ def test_design_check_of_clutch_a_exits_3_and_names_the_violated_guidelines(
                                                                        ('coast', 3000.0)}
     numbers = {v['guideline'] for v in check['violations']}
     assert {3, 5} <= numbers
+
+
+def test_a_study_runs_on_an_existing_cluster_given_by_scheduler(tmp_path: Path) -> None:
+    """`--scheduler tcp://...` runs the cells on a `dask scheduler` + `dask worker` cluster."""
+    dask = Path(sys.executable).with_name('dask')
+    scheduler_file = tmp_path / 'scheduler.json'
+    scheduler = subprocess.Popen([str(dask), 'scheduler', '--host', '127.0.0.1', '--port', '0',
+                                  '--no-dashboard', '--scheduler-file', str(scheduler_file)],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                 start_new_session=True)
+    worker = None
+    try:
+        deadline = time.monotonic() + 60.0
+        while not scheduler_file.exists() or not scheduler_file.read_text():
+            assert time.monotonic() < deadline and scheduler.poll() is None
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())['address']
+        worker = subprocess.Popen([str(dask), 'worker', address, '--nworkers', '1',
+                                   '--nthreads', '1', '--no-dashboard'],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  start_new_session=True)
+        proc = subprocess.run([str(RATTLE_SIM), 'study', str(_eight_cells(tmp_path)),
+                               '--scheduler', address, '--out', str(tmp_path / 'out'),
+                               '--json', '--no-plots'],
+                              capture_output=True, text=True, timeout=180)
+        assert proc.returncode == 0, proc.stderr
+        data = json.loads(proc.stdout)
+        assert (data['computed'], data['failed']) == (8, 0)
+        assert f'{address}, 1 worker' in proc.stderr
+    finally:
+        for process in (worker, scheduler):
+            if process is not None and process.poll() is None:
+                os.killpg(process.pid, signal.SIGTERM)
+                process.wait(timeout=30)
+
+
+def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path: Path) -> None:
+    """A scheduler that does not answer fails in one line (exit 1), with no traceback."""
+    env = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT='2s')
+    proc = subprocess.run([str(RATTLE_SIM), 'study', str(_eight_cells(tmp_path)),
+                           '--scheduler', 'tcp://127.0.0.1:9', '--out', str(tmp_path / 'o')],
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 1
+    assert 'Traceback' not in proc.stderr
+    assert 'cannot reach the Dask scheduler at tcp://127.0.0.1:9' in proc.stderr

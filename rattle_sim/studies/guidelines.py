@@ -206,7 +206,7 @@ def _groups(predicate: Callable[[Cell, dict], Optional[bool]], recommended: str,
             pp_no = statistics.median(_unloaded(r) for r in no)
             impact_yes, impact_no = _worst(yes), _worst(no)
             result.append(Comparison(
-                point, f'{recommended} ({_count(yes)}, median)', f'{other} ({_count(no)})',
+                point, f'{recommended} ({_count(yes)})', f'{other} ({_count(no)})',
                 pp_yes, pp_no, impact_yes, impact_no,
                 _outcome(pp_yes, pp_no, impact_yes, impact_no)))
         return result
@@ -214,7 +214,11 @@ def _groups(predicate: Callable[[Cell, dict], Optional[bool]], recommended: str,
 
 
 def _count(records: Sequence[dict]) -> str:
-    return f'{len(records)} cell' + ('s' if len(records) != 1 else '')
+    """Return ``3 cells, 1 rattles, median`` (how many, how many leave contact)."""
+    n = len(records)
+    rattling = sum(r['impact'] != 'no-impact' for r in records)
+    return (f'{n} cell' + ('s' if n != 1 else '') + f', {rattling} rattl'
+            + ('es' if rattling == 1 else 'e') + (', median' if n > 1 else ''))
 
 
 def _no_transition_in_range(cell: Cell, record: dict) -> Optional[bool]:

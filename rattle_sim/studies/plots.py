@@ -91,10 +91,10 @@ def _save(fig: Figure, path: Union[str, Path]) -> Path:
     return path
 
 
-def _impact_legend(ax) -> None:
+def _impact_legend(fig: Figure) -> None:
     handles = [Line2D([], [], linestyle='', marker=m, color='0.3', markersize=7, label=name)
                for name, m in IMPACT_MARKERS.items()]
-    ax.legend(handles=handles, fontsize=7, loc='best')
+    fig.legend(handles=handles, fontsize=8, loc='outside lower center', ncols=len(handles))
 
 
 def plot_rattle_map(records: Sequence[dict], path: Union[str, Path], *, title: str = '',
@@ -137,7 +137,7 @@ def plot_rattle_map(records: Sequence[dict], path: Union[str, Path], *, title: s
         ax.set_yticks(range(len(labels)), labels, fontsize=8)
         ax.set_ylim(-0.6, len(labels) - 0.4)
         ax.grid(True, alpha=0.3)
-    _impact_legend(axes[-1])
+    _impact_legend(fig)
     if mappable is not None:
         bar = fig.colorbar(mappable, ax=list(axes), pad=0.02)
         bar.set_label('unloaded pair P-P [m/s²]')
@@ -172,7 +172,7 @@ def plot_one_factor(records: Sequence[dict], key: str, path: Union[str, Path], *
         for x in xs:
             if _text(x) not in categories:
                 categories.append(_text(x))
-    curves: Dict[Tuple, List[dict]] = {}
+    curves: Dict[Tuple, List[dict]] = {}  # at most MAX_CURVES are drawn
     for r in records:
         point = (r['inputs']['condition'], r['inputs']['rpm'], _label(r, others) if others
                  else '')
@@ -206,10 +206,16 @@ def plot_one_factor(records: Sequence[dict], key: str, path: Union[str, Path], *
                           fontsize=8)
         ax.grid(True, which='both', alpha=0.3)
     axes[0].legend(fontsize=7, loc='best')
-    _impact_legend(axes[1])
+    _impact_legend(fig)
     if title:
         fig.suptitle(title)
     return _save(fig, path)
+
+
+def _curves(records: Sequence[dict], key: str) -> int:
+    others = [k for k in varied(records) if k != key]
+    return len({(r['inputs']['condition'], r['inputs']['rpm'],
+                 _label(r, others) if others else '') for r in records})
 
 
 def _slug(key: str) -> str:
@@ -237,6 +243,8 @@ def plot_study(records: Sequence[dict], out: Union[str, Path], *, name: str = ''
         paths.append(plot_rattle_map(records, Path(out) / 'rattle_map.png',
                                      title=f'{name}: unloaded pair P-P and impact type'))
     for key in varied(records):
+        if _curves(records, key) > MAX_CURVES:
+            continue  # too many operating points for one panel: the rattle map shows them
         paths.append(plot_one_factor(records, key, Path(out) / f'one_factor_{_slug(key)}.png',
                                      title=f'{name}: P-P against {key}'))
     return paths

@@ -44,9 +44,6 @@ RETRIES = 1
 #: Worker deaths a cell may cause on the local cluster before it is reported as failed.
 ALLOWED_FAILURES = 1
 
-#: Seconds to wait for an external scheduler.
-CONNECT_TIMEOUT_S = 10
-
 
 def default_workers() -> int:
     """Return the number of cores this process may use (one worker process per core)."""
@@ -143,7 +140,9 @@ def dask_client(*, workers: Optional[int] = None,
     import distributed
     if scheduler:
         try:
-            client = distributed.Client(scheduler, timeout=f'{CONNECT_TIMEOUT_S}s')
+            # Dask's own setting bounds the wait: distributed.comm.timeouts.connect (30 s),
+            # e.g. DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=5s.
+            client = distributed.Client(scheduler)
         except ValueError as exc:
             raise InputError(f'--scheduler {scheduler}: {exc}') from None
         except (OSError, TimeoutError) as exc:
@@ -162,8 +161,11 @@ def dask_client(*, workers: Optional[int] = None,
     # workers restarted later), so Ctrl-C reaches only this process.
     with _interrupts_ignored(), dask.config.set(
             {'distributed.scheduler.allowed-failures': ALLOWED_FAILURES}):
+        # No dashboard (it needs bokeh); the scheduler's own HTTP server (health, metrics)
+        # takes a free local port, so that concurrent studies do not collide on 8787.
         cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                            dashboard_address=None,
+                                           scheduler_kwargs={'dashboard_address': '127.0.0.1:0'},
                                            silence_logs=logging.CRITICAL)
         client = distributed.Client(cluster)
         client.register_plugin(_worker_plugin())
@@ -241,6 +243,11 @@ def run_study(cells: List[Cell], *, name: str, out: Union[str, Path], study_text
         else:
             groups.setdefault(cell.hash, []).append(cell)
     progress = Progress(name, len(cells), reused, stream=stream)
+    stale = len(set(done) - {cell.hash for cell in cells})
+    if stale:
+        progress.note(f'[{name}] {stale} stored cell{"s" if stale != 1 else ""} of {out} '
+                      'match no cell of this study (other inputs, settings or code): '
+                      'dropped from the table')
     outcome = StudyOutcome([], len(cells), 0, reused, 0, Path(out), 0.0)
     try:
         if groups:
