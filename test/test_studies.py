@@ -146,6 +146,17 @@ def _kill_after(proc: subprocess.Popen, out: Path, cells: int, sig: int) -> None
     os.killpg(proc.pid, sig)
 
 
+def _assert_group_gone(pgid: int) -> None:
+    deadline = time.monotonic() + 10.0
+    while True:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return
+        assert time.monotonic() < deadline, 'worker processes outlived the study'
+        time.sleep(0.05)
+
+
 def _done(out: Path) -> int:
     from rattle_sim.studies.store import ResultStore
     return len(ResultStore(out).done())
@@ -166,6 +177,7 @@ def test_a_killed_study_resumes_computing_only_the_missing_cells(tmp_path: Path)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == EXIT_INTERRUPTED, err
     assert 'Traceback' not in err and 'rerun with --resume' in err
+    _assert_group_gone(proc.pid)  # the cluster's worker processes were shut down too
     first = _done(out)
     assert 2 <= first < total
     proc = _start(study, out, '--resume')
@@ -228,6 +240,16 @@ def test_the_guideline_report_runs_on_a_small_built_in_study(tmp_path: Path) -> 
         b'\x89PNG'
 
 
+def test_design_check_of_the_dmf_exits_0_as_rattle_free(tmp_path: Path) -> None:
+    """The dual-mass flywheel (Table 6: no impact) passes the check: exit 0, no violation."""
+    proc = subprocess.run([str(RATTLE_SIM), 'design-check', 'dmf', '--duration', '0.3',
+                           '--workers', '2', '--out', str(tmp_path / 'check'), '--quiet',
+                           '--no-plots'], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.startswith('design check of dmf: rattle-free (26 cells)')
+    assert 'guidelines violated: none' in proc.stdout
+
+
 def test_design_check_of_clutch_a_exits_3_and_names_the_violated_guidelines(
         tmp_path: Path) -> None:
     """Clutch A rattles (exit 3); it touches its coast stopper and is asymmetric."""
@@ -263,6 +285,9 @@ def test_a_study_runs_on_an_existing_cluster_given_by_scheduler(tmp_path: Path) 
                                    '--nthreads', '1', '--no-dashboard'],
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                   start_new_session=True)
+        import distributed
+        with distributed.Client(address, timeout='30s') as probe:
+            probe.wait_for_workers(1, timeout=60)
         proc = subprocess.run([str(RATTLE_SIM), 'study', str(_eight_cells(tmp_path)),
                                '--scheduler', address, '--out', str(tmp_path / 'out'),
                                '--json', '--no-plots'],
@@ -287,3 +312,4 @@ def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path: Path) -> None:
     assert proc.returncode == 1
     assert 'Traceback' not in proc.stderr
     assert 'cannot reach the Dask scheduler at tcp://127.0.0.1:9' in proc.stderr
+    assert not (tmp_path / 'o' / 'journal.jsonl').exists()  # a rerun needs no --resume

@@ -20,7 +20,6 @@ from dataclasses import asdict, dataclass, field, is_dataclass
 from functools import lru_cache
 import hashlib
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any, Mapping, Optional
@@ -267,8 +266,3 @@ def error_record(cell: Cell, message: str) -> dict:
     record.update(labels(cell))
     record['error'] = message
     return record
-
-
-def finite_or_none(value: Any) -> Any:
-    """Return ``value``, or None for a non-finite float (JSON has no NaN)."""
-    return None if isinstance(value, float) and not math.isfinite(value) else value

@@ -256,7 +256,7 @@ def run_study(cells: List[Cell], *, name: str, out: Union[str, Path], study_text
             else:
                 with dask_client(workers=workers, scheduler=scheduler) as own:
                     _compute(own, groups, store, progress, outcome)
-        elif stream is not None:
+        else:
             progress.note(f'[{name}] all {len(cells)} cells reused from {out}')
     except KeyboardInterrupt:
         progress.end()
@@ -265,6 +265,9 @@ def run_study(cells: List[Cell], *, name: str, out: Union[str, Path], study_text
         outcome.records = [store.records[i] for i in sorted(store.records)]
         outcome.wall_s = time.monotonic() - start
         raise StudyInterrupted(outcome) from None
+    except BaseException:
+        store.close()  # e.g. an unreachable scheduler: keep what is done, leave no stub
+        raise
     store.close()
     outcome.records = [store.records[i] for i in sorted(store.records)]
     outcome.wall_s = time.monotonic() - start
@@ -280,6 +283,9 @@ def _compute(client, groups: Dict[str, List[Cell]], store: ResultStore, progress
     progress.begin(f'[{progress.name}] {progress.total} cells: {todo} to compute'
                    + (f', {progress.reused} reused' if progress.reused else '')
                    + f'; {outcome.cluster}')
+    if not client.scheduler_info().get('workers'):
+        progress.note(f'[{progress.name}] the scheduler has no workers yet: the cells wait '
+                      'for the first one (start one with: dask worker ADDRESS)')
     futures = {client.submit(run_cell, group[0], pure=False, retries=RETRIES): digest
                for digest, group in groups.items()}
     try:

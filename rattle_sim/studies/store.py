@@ -176,9 +176,11 @@ class ResultStore:
     def add(self, record: dict, *, journal: bool = True) -> None:
         """Add one cell's record; journal it at once, and rewrite the table now and then.
 
-        :param record: the cell's record (``index`` identifies the cell)
+        :param record: the cell's record (``index`` identifies the cell); NaN and inf are
+            kept as None, as JSON has them
         :param journal: append it to the journal (False for records reused from the store)
         """
+        record = _finite(record)
         self.records[record['index']] = record
         if journal and self._journal is not None:
             self._journal.write(dumps(record) + '\n')
@@ -198,10 +200,15 @@ class ResultStore:
                  lambda p: frame.drop(columns=['record']).to_csv(p, index=False))
 
     def close(self) -> None:
-        """Write the table, then fold the journal into it (remove the journal)."""
+        """Write the table, then fold the journal into it (remove the journal).
+
+        With no records yet the journal goes only if it is empty (a resumed store's older
+        journal is kept until its cells are in a table).
+        """
         self.write()
         if self._journal is not None:
             self._journal.close()
             self._journal = None
-        if self.records and self.journal_path.exists():
+        if self.journal_path.exists() and (self.records or
+                                           not self.journal_path.stat().st_size):
             self.journal_path.unlink()
