@@ -7,7 +7,10 @@ names the field path and the value as the user wrote it, or a
 :class:`~rattle_sim.errors.ConfigError` for a file that cannot be read.
 """
 
+import difflib
 from pathlib import Path
+import re
+import typing
 from typing import Any, Sequence, Type, TypeVar, Union
 
 import pydantic
@@ -46,14 +49,91 @@ def validate(schema: Type[Schema], data: Any, *, source: Union[str, None] = None
     try:
         return schema.model_validate(data)
     except pydantic.ValidationError as exc:
-        error = exc.errors(include_url=False)[0]
-        path = field_path([p for p in (prefix,) if p] + list(error['loc']))
-        reason = error['msg']
+        errors = exc.errors(include_url=False)
+        # A misspelt key also makes the right one missing: name the misspelling first.
+        error = next((e for e in errors if e['type'] == 'extra_forbidden'), errors[0])
+        location = [part for part in error['loc'] if part != '[key]']
+        path = field_path([p for p in (prefix,) if p] + location)
+        value = None if error['type'] == 'missing' else error.get('input')
+        reason = _REASONS.get(error['type'], error['msg'])
         if reason.startswith('Value error, '):
             reason = reason[len('Value error, '):]
+        if reason.startswith('Input should be '):
+            reason = 'must be ' + reason[len('Input should be '):]
+        if error['type'] == 'extra_forbidden':
+            reason += _key_hint(schema, location)
         if source:
             path = f'{source}: {path}' if path else str(source)
-        raise ParameterError(path, error.get('input'), reason) from None
+        raise ParameterError(path, value, reason) from None
+
+
+#: Plain reasons for pydantic's error types (the others keep pydantic's message).
+_REASONS = {
+    'missing': 'is missing',
+    'extra_forbidden': 'unknown key',
+    'model_type': 'must be a mapping',
+    'model_attributes_type': 'must be a mapping',
+    'dict_type': 'must be a mapping',
+    'list_type': 'must be a list',
+    'tuple_type': 'must be a list',
+    'string_type': 'must be a string',
+}
+
+
+def _key_hint(schema: Type[pydantic.BaseModel], location: Sequence[Union[str, int]]) -> str:
+    """Return '; did you mean ...' (or the keys allowed) for an unknown key at ``location``."""
+    node: Any = schema
+    for part in location[:-1]:
+        node = _child(node, part)
+    node = _unwrap(node)
+    if not (isinstance(node, type) and issubclass(node, pydantic.BaseModel)):
+        return ''
+    allowed = list(node.model_fields)
+    close = difflib.get_close_matches(str(location[-1]), allowed, n=1)
+    if close:
+        return f'; did you mean {close[0]!r}?'
+    return f'; expected one of {", ".join(allowed)}'
+
+
+def _unwrap(node: Any) -> Any:
+    """Return the type inside ``Annotated[...]`` and ``Optional[...]``."""
+    while True:
+        origin = typing.get_origin(node)
+        if origin is typing.Annotated:
+            node = typing.get_args(node)[0]
+        elif origin is Union:
+            members = [a for a in typing.get_args(node) if a is not type(None)]
+            node = members[0] if len(members) == 1 else None
+        else:
+            return node
+
+
+def _child(node: Any, part: Union[str, int]) -> Any:
+    """Return the type found at ``part`` inside the type ``node`` (None if unknown)."""
+    node = _unwrap(node)
+    if isinstance(node, type) and issubclass(node, pydantic.BaseModel):
+        field = node.model_fields.get(part) if isinstance(part, str) else None
+        return None if field is None else field.annotation
+    origin, args = typing.get_origin(node), typing.get_args(node)
+    if origin in (list, tuple, set, frozenset) and args:
+        return args[0]
+    if origin is dict and len(args) == 2:
+        return args[1]
+    return None
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading ``1e4`` and ``2.7e8`` as numbers (YAML 1.2).
+
+    PyYAML follows YAML 1.1, whose floats need a dot and a signed exponent, so it
+    reads ``2.7e8`` as the string '2.7e8'.
+    """
+
+
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$'),
+    list('-+0123456789.'))
 
 
 def read_yaml(source: Union[str, Path], text: Union[str, None] = None) -> Any:
@@ -66,7 +146,7 @@ def read_yaml(source: Union[str, Path], text: Union[str, None] = None) -> Any:
     try:
         if text is None:
             text = Path(source).read_text(encoding='utf-8')
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_Loader)  # a SafeLoader: no arbitrary objects
     except UnicodeDecodeError as exc:
         raise ConfigError(f'{source}: not a UTF-8 text file (byte {exc.start}: '
                           f'{exc.object[exc.start:exc.start + 1]!r})') from None
@@ -76,9 +156,9 @@ def read_yaml(source: Union[str, Path], text: Union[str, None] = None) -> Any:
         raise ConfigError(f'{source}: cannot read: {exc.strerror or exc}') from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
-        where = f' line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        where = f': line {mark.line + 1}, column {mark.column + 1}' if mark else ''
         problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
-        raise ConfigError(f'{source}:{where}: malformed YAML: {problem}') from None
+        raise ConfigError(f'{source}{where}: malformed YAML: {problem}') from None
     except (ValueError, RecursionError) as exc:  # e.g. a NUL byte, absurd nesting
         raise ConfigError(f'{source}: malformed YAML: {str(exc).splitlines()[0]}') from None
     return {} if data is None else data

@@ -23,6 +23,7 @@ from rattle_sim.errors import ParameterError
 from rattle_sim.model.engine import blend, TorqueProfile
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario, condition_for_throttle, Scenario
+from rattle_sim.model.schema import torque_profile_values
 from rattle_sim.solve.simulate import DEFAULT_RTOL, DEFAULT_SAMPLE_RATE_HZ, Integrator
 from rattle_sim.solve.trace import gear_metrics
 
@@ -30,18 +31,13 @@ from rattle_sim.solve.trace import gear_metrics
 def parse_torque_profile(values) -> TorqueProfile:
     """Return a profile from ``[T_M, T_1..T_n, phi_1..phi_n]`` [N·m, rad].
 
-    :raises ParameterError: on a wrong length, NaN/inf or a negative amplitude
+    The values pass the bounds of a preset's torque tables (:mod:`rattle_sim.model.schema`).
+
+    :raises ParameterError: on a wrong length, or naming the element that is NaN/inf, out
+        of bounds or a negative amplitude
     """
-    values = [float(v) for v in values]
-    if len(values) % 2 != 1:
-        raise ParameterError('engine_torque_profile', len(values),
-                             'needs an odd length: [T_M, T_1..T_n, phi_1..phi_n]')
-    for i, v in enumerate(values):
-        if not math.isfinite(v):
-            raise ParameterError(f'engine_torque_profile[{i}]', v, 'must be finite')
-    n = (len(values) - 1) // 2
-    profile = TorqueProfile(values[0], values[1:1 + n], values[1 + n:])
-    return profile
+    data = torque_profile_values(values)
+    return TorqueProfile(data.mean, data.amplitudes, data.phases)
 
 
 @dataclass

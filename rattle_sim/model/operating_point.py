@@ -13,6 +13,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
+from rattle_sim.errors import ParameterError
 from rattle_sim.model.couplings import ClutchDamper, GearMesh
 from rattle_sim.model.driveline import Driveline, RelativeModel
 
@@ -49,14 +50,25 @@ def _invert(law, force: float) -> float:
         if _elastic(law, lo) <= force <= _elastic(law, hi):
             break
         lo, hi = 2.0 * lo, 2.0 * hi
-    else:  # pragma: no cover - only with pathological (zero-stiffness) laws
-        raise ValueError(f'cannot bracket the static deflection for force {force!r}')
+    else:  # only with a law whose elastic force saturates (a zero-stiffness last stage)
+        raise ParameterError('', float(force), 'no static deflection carries this mean load: '
+                             f'the elastic force stays within [{_elastic(law, lo):.6g}, '
+                             f'{_elastic(law, hi):.6g}]')
     return brentq(lambda x: _elastic(law, x) - force, lo, hi, xtol=STATIC_XTOL, maxiter=500)
 
 
 def static_deflections(driveline: Driveline, forces: np.ndarray) -> np.ndarray:
-    """Return the static deflection of each coupling [rad or m] under ``forces``."""
-    return np.array([_invert(c.law, f) for c, f in zip(driveline.couplings, forces)])
+    """Return the static deflection of each coupling [rad or m] under ``forces``.
+
+    :raises ParameterError: naming the coupling whose law cannot carry its static force
+    """
+    result = []
+    for c, f in zip(driveline.couplings, forces):
+        try:
+            result.append(_invert(c.law, f))
+        except ParameterError as exc:
+            raise exc.within(c.name) from None
+    return np.array(result)
 
 
 def linear_stiffness(driveline: Driveline, deflections: np.ndarray) -> np.ndarray:

@@ -13,13 +13,13 @@ import math
 from pathlib import Path
 from typing import Any, Mapping, Union
 
-import yaml
-
+from rattle_sim import validation
 from rattle_sim.errors import ConfigError, ParameterError, UnknownPresetError
 from rattle_sim.model import units
 from rattle_sim.model.couplings import ClutchDamper, GearMesh, LinearShaft
 from rattle_sim.model.driveline import Coupling, Driveline, Inertia
 from rattle_sim.model.engine import DragTable, EngineMap, TorqueProfile
+from rattle_sim.model.schema import speed_key, validate_preset
 
 #: The presets shipped with rattle_sim.
 PRESET_NAMES = ('clutch_a', 'clutch_b', 'clutch_c', 'clutch_modified', 'dmf')
@@ -44,19 +44,7 @@ def read_yaml(source: Union[str, Path], text: Union[str, None] = None) -> dict:
     :param source: file path (read unless ``text`` is given); used in messages
     :param text: the YAML text, if already read
     """
-    try:
-        if text is None:
-            text = Path(source).read_text(encoding='utf-8')
-        data = yaml.safe_load(text)
-    except OSError as exc:
-        raise ConfigError(f'{source}: cannot read: {exc.strerror or exc}') from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f' line {mark.line + 1}, column {mark.column + 1}' if mark else ''
-        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
-        raise ConfigError(f'{source}:{where}: malformed YAML: {problem}') from None
-    if data is None:
-        data = {}
+    data = validation.read_yaml(source, text)
     if not isinstance(data, dict):
         raise ConfigError(f'{source}: expected a mapping at the top level, '
                           f'got {type(data).__name__}')
@@ -197,9 +185,10 @@ def _by_speed(data: Mapping, path: str) -> dict:
         raise ParameterError(path, table, 'must map engine speeds [rpm] to entries')
     result = {}
     for speed, entry in table.items():
-        if isinstance(speed, bool) or not isinstance(speed, (int, float)) or speed <= 0:
-            raise ParameterError(path, speed, 'keys must be positive engine speeds [rpm]')
-        result[float(speed)] = (entry, f'{path}.{speed}')
+        try:
+            result[speed_key(speed)] = (entry, f'{path}.{speed}')
+        except ValueError:
+            raise ParameterError(path, speed, 'keys must be engine speeds [rpm]') from None
     return result
 
 
@@ -351,13 +340,22 @@ def load_preset(name: str, *, inertia_reading: str = 'corrected',
         raise ParameterError('inertia_reading', inertia_reading,
                              f'must be one of {list(INERTIA_READINGS)}')
     common = read_yaml(f'data/{_COMMON_FILE}', _shipped_text(_COMMON_FILE))
+    source = None
     if name in PRESET_NAMES:
         specific = read_yaml(f'data/{name}.yaml', _shipped_text(f'{name}.yaml'))
-    elif str(name).endswith(('.yaml', '.yml')) or Path(name).is_file():
-        specific = read_yaml(name)
+    elif str(name).endswith(('.yaml', '.yml')) or Path(name).exists():
+        source = str(name)
+        specific = read_yaml(source)
+        if not specific:
+            raise ConfigError(f'{source}: empty preset file: it needs at least its clutch '
+                              '(or dmf_spring)')
     else:
         raise UnknownPresetError(f'unknown preset {name!r}; choose one of '
                                  f'{", ".join(PRESET_NAMES)} or give a YAML file path')
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise ParameterError('overrides', overrides, 'must be a mapping')
     data = _merge(_merge(common, specific), overrides or {})
+    # One schema, before anything is converted to SI or constructed.
+    validate_preset(data, source=source)
     description = str(data.get('description', name))
     return Preset(str(name), description, inertia_reading, data)

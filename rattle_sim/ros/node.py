@@ -27,7 +27,6 @@ import os
 import sys
 import threading
 import time
-from typing import Union
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -46,8 +45,8 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
 from rattle_sim.errors import RattleSimError
 from rattle_sim.live.simulation import LiveSimulation, Pacer, parse_torque_profile, RattleWindow
-from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.scenario import describe
+from rattle_sim.ros.parameters import check_parameters, PARAMETER_SPECS
 from rattle_sim.ros.recording import BagRecorder
 from rattle_sim.solve.simulate import DEFAULT_SAMPLE_RATE_HZ, IntegrationError, warm_up
 from rattle_sim.solve.trace import NO_IMPACT, worst_impact
@@ -69,33 +68,10 @@ def _range(lo: float, hi: float) -> list:
     return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
 
 
-#: name: (default, description, range or None, read-only)
-PARAMETERS = {
-    'preset': ('clutch_a', f'driveline preset: {", ".join(PRESET_NAMES)}, or a YAML file path',
-               None, True),
-    'engine_rpm': (1800.0, 'engine speed [rev/min]; tables are interpolated, outside them '
-                   'clamped', _range(1800.0, 3000.0), False),
-    'throttle': (1.0, 'initial throttle: 1 = WOT torque, 0 = coast torque (Eqs. 30-31)',
-                 _range(0.0, 1.0), False),
-    'throttle_ramp_s': (0.0, "time for the throttle to travel 0 -> 1 [s]; 0 is the paper's "
-                        'abrupt tip-out', _range(0.0, 60.0), False),
-    'damping_ratio': (0.05, 'damping ratio per coupling (unloaded mesh 0.2x), resolved at '
-                      'start', _range(0.0, 1.0), True),
-    'real_time_factor': (1.0, 'simulated seconds per wall second; 0 runs as fast as possible',
-                         _range(0.0, 1000.0), False),
-    'publish_rate_hz': (1000.0, 'rate of joint states, mesh accelerations and /clock '
-                        '[Hz of simulated time]', _range(1.0, 10000.0), False),
-    'duration_s': (0.0, 'simulated time after which the node stops [s]; 0 runs until shutdown',
-                   _range(0.0, 1.0e9), False),
-    'diagnostics_window_cycles': (20, 'firing cycles in the P-P / impact-type window', 'int',
-                                  False),
-    'record_path': ('', "directory of a new rosbag2 (MCAP) bag to record; '' records nothing",
-                    None, True),
-    'record_rate_hz': (DEFAULT_SAMPLE_RATE_HZ, 'rate of the recorded integrator samples on '
-                       '/driveline/state [Hz]; must divide the internal '
-                       f'{DEFAULT_SAMPLE_RATE_HZ:g} Hz', _range(1.0, DEFAULT_SAMPLE_RATE_HZ),
-                       True),
-}
+#: name: (default, description, range or None, read-only), from rattle_sim.ros.parameters
+PARAMETERS = {s.name: (s.default, s.description,
+                       'int' if s.kind is int else _range(*s.range) if s.range else None,
+                       s.read_only) for s in PARAMETER_SPECS}
 
 #: Message types of the recorded topics.
 TYPES = {
@@ -197,23 +173,8 @@ class SimNode(Node):
 
     # Validation -----------------------------------------------------------------------------
 
-    @staticmethod
-    def _check(values: dict) -> Union[str, None]:
-        """Return why a set of parameter values is invalid, or None."""
-        for name, value in values.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                return f'{name} = {value!r}: must be finite'
-        if 'preset' in values:
-            preset = values['preset']
-            if preset not in PRESET_NAMES and not str(preset).endswith(('.yaml', '.yml')):
-                return (f'preset = {preset!r}: unknown; choose one of '
-                        f'{", ".join(PRESET_NAMES)} or a YAML file path')
-        if 'record_rate_hz' in values:
-            ratio = DEFAULT_SAMPLE_RATE_HZ / values['record_rate_hz']
-            if abs(ratio - round(ratio)) > 1e-9:
-                return (f"record_rate_hz = {values['record_rate_hz']!r}: must divide the "
-                        f'internal sample rate {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
-        return None
+    #: Return why a set of parameter values is invalid, or None.
+    _check = staticmethod(check_parameters)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         values = {}

@@ -6,17 +6,18 @@ for bad arguments or parameters (with a one-line message naming the field).
 
 import argparse
 import json
-import math
 from pathlib import Path
 import sys
-from typing import Sequence, Union
+from typing import Callable, Sequence, Union
 
 import numpy as np
+import pydantic
 import yaml
 
 from rattle_sim import __version__
-from rattle_sim.errors import exit_code, EXIT_INTERRUPTED, EXIT_OK, RattleSimError
-from rattle_sim.model import units
+from rattle_sim.errors import (
+    exit_code, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParameterError, RattleSimError)
+from rattle_sim.model import schema, units
 from rattle_sim.model.presets import CONDITIONS, INERTIA_READINGS, PRESET_NAMES
 
 
@@ -24,24 +25,37 @@ def _stderr(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f'must be a finite positive number, got {text!r}')
-    return value
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr, with exit code 2."""
+
+    def error(self, message: str):
+        """Print ``prog: error: message`` on one line and exit with EXIT_USAGE."""
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
 
 
-def _ratio(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not math.isfinite(value) or value < 0.0:
-        raise argparse.ArgumentTypeError(f'must be a finite number >= 0, got {text!r}')
-    return value
+def _value(kind) -> Callable[[str], object]:
+    """Return an argparse ``type=`` that parses a value of the schema type ``kind``.
+
+    The bounds are those of :mod:`rattle_sim.model.schema`, the one source of each.
+    """
+    adapter = pydantic.TypeAdapter(kind)
+
+    def parse(text: str):
+        value = text
+        for read in (int, float):
+            try:
+                value = read(text)
+                break
+            except ValueError:
+                pass
+        try:
+            return adapter.validate_python(value)
+        except pydantic.ValidationError as exc:
+            reason = exc.errors(include_url=False)[0]['msg']
+            reason = reason[len('Value error, '):] if reason.startswith('Value error, ') \
+                else reason
+            raise argparse.ArgumentTypeError(f'{reason}, got {text!r}') from None
+    return parse
 
 
 def _add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required: bool = True,
@@ -51,9 +65,10 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required:
     parser.add_argument('--condition', choices=CONDITIONS, default=default_condition,
                         help='wot: wide-open throttle; coast: tip-out with the clutch stopper '
                              f'(default: {default_condition})')
-    parser.add_argument('--rpm', type=_positive_float, default=None, metavar='R',
+    parser.add_argument('--rpm', type=_value(schema.EngineSpeedRpm), default=None, metavar='R',
                         help='engine speed [rev/min] (default: 1800 for wot, 3000 for coast)')
-    parser.add_argument('--damping-ratio', type=_ratio, default=None, metavar='Z',
+    parser.add_argument('--damping-ratio', type=_value(schema.DampingRatio), default=None,
+                        metavar='Z',
                         help="damping ratio per coupling (default: the preset's, 0.05; the "
                              'unloaded mesh uses 0.2 Z)')
     parser.add_argument('--inertia-reading', choices=INERTIA_READINGS, default='corrected',
@@ -147,11 +162,24 @@ def _steady(args: argparse.Namespace):
                        max_duration_s=args.max_duration)
 
 
+def _check_window(args: argparse.Namespace, scenario) -> None:
+    """Refuse a window of more samples than :data:`~rattle_sim.model.schema.WINDOW_SAMPLES_MAX`."""
+    window_s = min(args.cycles / scenario.firing_hz,
+                   args.duration if args.duration is not None else args.max_duration)
+    samples = window_s * args.sample_rate
+    if samples > schema.WINDOW_SAMPLES_MAX:
+        raise ParameterError('--cycles', args.cycles, f'a window of {window_s:.4g} s at '
+                             f'--sample-rate {args.sample_rate:g} Hz holds {samples:.3g} '
+                             f'samples, more than {schema.WINDOW_SAMPLES_MAX:g}; lower '
+                             '--cycles or --sample-rate')
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario to steady state (or for a fixed duration) and report."""
     from rattle_sim.solve.simulate import simulate, warm_up
     from rattle_sim.solve.trace import worst_impact
     scenario = _scenario(args)
+    _check_window(args, scenario)
     if not args.quiet:
         _stderr(_damping_line(scenario))
     jit_s = warm_up()
@@ -285,7 +313,7 @@ def cmd_overview(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``rattle-sim``."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog='rattle-sim',
         description='Driveline gear-rattle simulator after Yoon & Kim (2015): a 6-DOF '
                     '(7-DOF with a dual-mass flywheel) torsional model with a multi-staged '
@@ -312,11 +340,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_modes)
 
     def add_steady(p):
-        p.add_argument('--cycles', type=int, default=20, metavar='N',
+        p.add_argument('--cycles', type=_value(schema.WindowCycles), default=20, metavar='N',
                        help='firing cycles per steady-state window (default: 20)')
-        p.add_argument('--tolerance', type=_positive_float, default=0.01,
+        p.add_argument('--tolerance', type=_value(schema.Tolerance), default=0.01,
                        help="agreement of successive windows' P-P (default: 0.01)")
-        p.add_argument('--max-duration', type=_positive_float, default=6.0, metavar='S',
+        p.add_argument('--max-duration', type=_value(schema.SimulatedDuration), default=6.0,
+                       metavar='S',
                        help='stop unconverged after S simulated seconds (default: 6)')
         p.add_argument('--quiet', action='store_true', help='no progress on stderr')
 
@@ -325,11 +354,12 @@ def build_parser() -> argparse.ArgumentParser:
                                    'until the P-P accelerations of successive windows agree, '
                                    'or for --duration seconds; report P-P and impact types.')
     _add_scenario_arguments(p)
-    p.add_argument('--duration', type=_positive_float, default=None, metavar='S',
+    p.add_argument('--duration', type=_value(schema.SimulatedDuration), default=None,
+                   metavar='S',
                    help='fixed simulated duration [s] instead of steady-state detection')
-    p.add_argument('--rtol', type=_positive_float, default=1e-6,
+    p.add_argument('--rtol', type=_value(schema.RelativeTolerance), default=1e-6,
                    help='integrator relative tolerance (default: 1e-6)')
-    p.add_argument('--sample-rate', type=_positive_float, default=1e5, metavar='HZ',
+    p.add_argument('--sample-rate', type=_value(schema.SampleRateHz), default=1e5, metavar='HZ',
                    help='output sample rate [Hz] (default: 100000)')
     p.add_argument('--json', action='store_true', help='print JSON')
     p.add_argument('--plot', metavar='FILE.png',
@@ -348,9 +378,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('bench', help='real-time factor, work counters and accuracy',
                        description='Benchmark every reproduce cell on one core with a warm JIT.')
     p.add_argument('--json', action='store_true', help='print JSON')
-    p.add_argument('--duration', type=_positive_float, default=1.0, metavar='S',
+    p.add_argument('--duration', type=_value(schema.SimulatedDuration), default=1.0,
+                   metavar='S',
                    help='simulated seconds per cell (default: 1)')
-    p.add_argument('--repeat', type=int, default=3, metavar='N',
+    p.add_argument('--repeat', type=_value(schema.Repeat), default=3, metavar='N',
                    help='runs per cell; the median sets the real-time factor (default: 3)')
     p.add_argument('--no-accuracy', action='store_true', help='skip the rtol 1e-10 reference')
     p.add_argument('--no-profile', action='store_true', help='skip the step profile')
@@ -367,7 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    '/throttle, stop after about 3 s of coast, record a bag '
                                    'under runs/ and analyse it.')
     p.add_argument('--preset', default='clutch_a', help='preset (default: clutch_a)')
-    p.add_argument('--rpm', type=_positive_float, default=1800.0,
+    p.add_argument('--rpm', type=_value(schema.EngineSpeedRpm), default=1800.0,
                    help='engine speed [rev/min] (default: 1800)')
     p.add_argument('--runs-dir', default='runs', help='where bags and plots go (default: runs)')
     p.set_defaults(func=cmd_demo)

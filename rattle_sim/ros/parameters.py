@@ -1,0 +1,153 @@
+"""The node's parameters: one schema for names, defaults, descriptions, ranges and checks.
+
+ROS-free (no rclpy): the node declares its ROS parameters from
+:data:`PARAMETER_SPECS` and validates values with :func:`validate_parameters`,
+which returns the typed set or raises one
+:class:`~rattle_sim.errors.ParameterError` naming the parameter, the value and
+the reason.  Types follow ROS parameter typing: a float parameter takes an int
+(``engine_rpm: 2000`` is 2000.0), never a bool or a string; an int parameter
+takes only an int.  Ranges shared with other boundaries come from
+:mod:`rattle_sim.model.schema`.
+"""
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional, Tuple, Union
+
+import annotated_types
+import pydantic
+from pydantic import ConfigDict, Field, field_validator
+
+from rattle_sim.errors import ParameterError
+from rattle_sim.model.presets import PRESET_NAMES
+from rattle_sim.model.schema import DAMPING_RATIO_MAX, WINDOW_CYCLES_MAX, WINDOW_CYCLES_MIN
+from rattle_sim.solve.simulate import DEFAULT_SAMPLE_RATE_HZ
+from rattle_sim.validation import validate
+
+__all__ = ['NodeParameters', 'PARAMETER_SPECS', 'ParameterSpec', 'check_parameters',
+           'validate_parameters']
+
+#: Tolerance of "divides the internal sample rate" for record_rate_hz.
+_DIVIDES_TOLERANCE = 1e-9
+
+
+def _read_only() -> dict:
+    return {'read_only': True}
+
+
+class NodeParameters(pydantic.BaseModel):
+    """The node's parameter set, typed and checked (ranges inclusive)."""
+
+    model_config = ConfigDict(strict=True, allow_inf_nan=False, extra='forbid', frozen=True)
+
+    preset: str = Field(
+        'clutch_a', json_schema_extra=_read_only(),
+        description=f'driveline preset: {", ".join(PRESET_NAMES)}, or a YAML file path')
+    engine_rpm: float = Field(
+        1800.0, ge=1800.0, le=3000.0,
+        description='engine speed [rev/min]; tables are interpolated, outside them clamped')
+    throttle: float = Field(
+        1.0, ge=0.0, le=1.0,
+        description='initial throttle: 1 = WOT torque, 0 = coast torque (Eqs. 30-31)')
+    throttle_ramp_s: float = Field(
+        0.0, ge=0.0, le=60.0,
+        description="time for the throttle to travel 0 -> 1 [s]; 0 is the paper's abrupt "
+                    'tip-out')
+    damping_ratio: float = Field(
+        0.05, ge=0.0, le=DAMPING_RATIO_MAX, json_schema_extra=_read_only(),
+        description='damping ratio per coupling (unloaded mesh 0.2x), resolved at start')
+    real_time_factor: float = Field(
+        1.0, ge=0.0, le=1000.0,
+        description='simulated seconds per wall second; 0 runs as fast as possible')
+    publish_rate_hz: float = Field(
+        1000.0, ge=1.0, le=10000.0,
+        description='rate of joint states, mesh accelerations and /clock [Hz of simulated '
+                    'time]')
+    duration_s: float = Field(
+        0.0, ge=0.0, le=1.0e9,
+        description='simulated time after which the node stops [s]; 0 runs until shutdown')
+    diagnostics_window_cycles: int = Field(
+        20, ge=WINDOW_CYCLES_MIN, le=WINDOW_CYCLES_MAX,
+        description='firing cycles in the P-P / impact-type window')
+    record_path: str = Field(
+        '', json_schema_extra=_read_only(),
+        description="directory of a new rosbag2 (MCAP) bag to record; '' records nothing")
+    record_rate_hz: float = Field(
+        DEFAULT_SAMPLE_RATE_HZ, ge=1.0, le=DEFAULT_SAMPLE_RATE_HZ, json_schema_extra=_read_only(),
+        description='rate of the recorded integrator samples on /driveline/state [Hz]; must '
+                    f'divide the internal {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
+
+    @field_validator('preset')
+    @classmethod
+    def _known_preset(cls, value: str) -> str:
+        if value not in PRESET_NAMES and not value.endswith(('.yaml', '.yml')):
+            raise ValueError(f'unknown; choose one of {", ".join(PRESET_NAMES)} or a YAML '
+                             'file path')
+        return value
+
+    @field_validator('record_rate_hz')
+    @classmethod
+    def _divides_sample_rate(cls, value: float) -> float:
+        ratio = DEFAULT_SAMPLE_RATE_HZ / value
+        if abs(ratio - round(ratio)) > _DIVIDES_TOLERANCE:
+            raise ValueError(f'must divide the internal sample rate {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
+        return value
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """What the node needs to declare one ROS parameter.
+
+    :param name: parameter name
+    :param default: default value; its type is the parameter's type (str, float or int)
+    :param description: one-line description, with units
+    :param range: inclusive ``(from, to)``, or None
+    :param read_only: whether it may change after start-up
+    """
+
+    name: str
+    default: Union[str, float, int]
+    description: str
+    range: Optional[Tuple[Union[float, int], Union[float, int]]]
+    read_only: bool
+
+    @property
+    def kind(self) -> type:
+        """Return the parameter's type: str, float or int."""
+        return type(self.default)
+
+
+def _spec(name: str, field: Any) -> ParameterSpec:
+    lo = next((m.ge for m in field.metadata if isinstance(m, annotated_types.Ge)), None)
+    hi = next((m.le for m in field.metadata if isinstance(m, annotated_types.Le)), None)
+    extra = field.json_schema_extra or {}
+    return ParameterSpec(name, field.default, field.description,
+                         None if lo is None else (lo, hi), bool(extra.get('read_only')))
+
+
+#: Every parameter of the node, in declaration order.
+PARAMETER_SPECS = tuple(_spec(name, field) for name, field in NodeParameters.model_fields.items())
+
+
+def validate_parameters(values: Mapping[str, Any], *,
+                        base: Optional[NodeParameters] = None) -> NodeParameters:
+    """Return ``base`` (default: the defaults) updated by ``values``, validated.
+
+    :param values: ``{name: value}``, all or some of the parameters
+    :param base: the current set, for an update of some parameters
+    :raises ParameterError: naming the first bad (or unknown) parameter, its value and why
+    """
+    for name, value in values.items():
+        if name not in NodeParameters.model_fields:
+            raise ParameterError(name, value, 'unknown parameter; choose from '
+                                 f'{", ".join(NodeParameters.model_fields)}')
+    current = (base or NodeParameters()).model_dump()
+    return validate(NodeParameters, {**current, **values})
+
+
+def check_parameters(values: Mapping[str, Any]) -> Optional[str]:
+    """Return why ``values`` (some or all parameters) are invalid, or None."""
+    try:
+        validate_parameters(values)
+    except ParameterError as exc:
+        return str(exc)
+    return None
