@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 
-from rattle_sim.solve.simulate import SampleLayout
+from rattle_sim.solve.trace import SampleLayout, TraceSpec
 from rattle_sim.tools.analyze import analyze_rows, split_segments
 
 HB = 0.05e-3
+ROLES = {'engaged_mesh': 'engaged_mesh', 'unloaded_mesh': 'unloaded_mesh',
+         'clutch': 'clutch_damper', 'damper': 'clutch_damper'}
 
 
 def test_segments_follow_the_recorded_throttle():
@@ -20,7 +22,7 @@ def test_segments_follow_the_recorded_throttle():
 def _recording(rate_hz: float = 10_000.0, firing_hz: float = 60.0):
     """Return rows of 1 s WOT (always in contact) then 1 s coast (rattling both flanks)."""
     names = ('clutch_damper', 'input_shaft', 'engaged_mesh', 'unloaded_mesh', 'drive_shaft')
-    layout = SampleLayout(names)
+    layout = SampleLayout(names, ROLES)
     columns = layout.column_names() + ['throttle', 'engine_rpm', 'firing_hz']
     t = np.arange(1, int(2 * rate_hz) + 1) / rate_hz
     rows = np.zeros((len(t), len(columns)))
@@ -35,13 +37,13 @@ def _recording(rate_hz: float = 10_000.0, firing_hz: float = 60.0):
     rows[:, layout.column('engaged_mesh', 'delta')] = 2 * HB
     rows[:, layout.column('unloaded_mesh', 'accel')] = np.where(wot, 3.0, 50.0) * np.cos(phase)
     rows[:, layout.column('engaged_mesh', 'accel')] = 1.0 * np.cos(phase)
-    return rows, columns
+    return rows, TraceSpec(layout, (HB, HB))
 
 
 def test_each_segment_reports_its_last_window():
     """P-P, impact type and impacts per cycle per segment equal the constructed traces."""
-    rows, columns = _recording()
-    wot, coast = analyze_rows(rows, columns, half_backlash=(HB, HB), cycles=20)
+    rows, spec = _recording()
+    wot, coast = analyze_rows(rows, spec, cycles=20)
     assert (wot['condition'], coast['condition']) == ('wot', 'coast')
     assert wot['unloaded']['impact'] == 'no-impact'
     assert wot['unloaded']['pp_acceleration_m_s2'] == pytest.approx(6.0, rel=1e-3)

@@ -11,7 +11,7 @@ from typing import Sequence, Union
 import numpy as np
 import pytest
 
-from rattle_sim.model.couplings import ClutchDamper, GearMesh
+from rattle_sim.model.laws import ClutchDamper, GearMesh
 from rattle_sim.model.presets import load_preset
 
 G = 9.80665
@@ -140,7 +140,7 @@ def test_two_stage_stiffness_torque_matches_piecewise_eq5_away_from_transitions(
     grid = _grid_away_from([phi_p1, -phi_n1], 1e-3, span=0.3)
     expected = np.array([eq5(d) for d in grid])
     np.testing.assert_allclose(law.stiffness_torque(grid), expected, rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose(law.elastic_torque(grid), expected, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(law.elastic(grid), expected, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(law.torque(grid, 0.0), expected, rtol=1e-12, atol=1e-9)
 
 
@@ -310,7 +310,7 @@ def test_preload_angle_shifts_the_whole_clutch_curve_eq21() -> None:
     widths = np.array([piecewise_width(d, hh, pos, neg) for d in shifted])
     np.testing.assert_allclose(law.stiffness_torque(grid), stiff, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(law.preload_torque(grid), preload, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(law.elastic_torque(grid), stiff + preload, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(law.elastic(grid), stiff + preload, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(law.torque(grid, 1.0) - law.torque(grid, -1.0), widths,
                                rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(law.torque(grid, 1.0), stiff + preload + 0.5 * widths,
@@ -355,13 +355,13 @@ def test_clutch_a_coast_stopper_is_four_times_k_c4_beyond_minus_8_51_deg() -> No
     assert law.stopper_negative == pytest.approx(8.51 * DEG, rel=1e-12)
     assert law.stopper_positive is None
     d1, d2 = -10.0 * DEG, -12.0 * DEG
-    slope = float(law.elastic_torque(d2) - law.elastic_torque(d1)) / (d2 - d1)
+    slope = float(law.elastic(d2) - law.elastic(d1)) / (d2 - d1)
     assert slope == pytest.approx(k_stop, rel=1e-9)
     assert law.stage_stiffness(-10.0 * DEG) == pytest.approx(k_stop, rel=1e-12)
     # Between the stage-4 end (-8.5 deg) and the stopper the slope is still k_C4.
     assert law.stage_stiffness(-8.505 * DEG) == pytest.approx(3.27 * KGFM_PER_DEG, rel=1e-12)
     # The positive side keeps stage 4 without a stopper.
-    slope_pos = float(law.elastic_torque(30.0 * DEG) - law.elastic_torque(25.0 * DEG)) / (
+    slope_pos = float(law.elastic(30.0 * DEG) - law.elastic(25.0 * DEG)) / (
         5.0 * DEG)
     assert slope_pos == pytest.approx(3.27 * KGFM_PER_DEG, rel=1e-9)
     for d in (-9.0 * DEG, -15.0 * DEG):
@@ -385,5 +385,5 @@ def test_wot_driveline_has_no_stopper(preset: str) -> None:
     assert law.stopper_stiffness is None
     k_last = TABLE_1[preset]['k'][-1] * KGFM_PER_DEG
     far = -(abs(TABLE_1[preset]['neg'][-1]) + 5.0) * DEG
-    slope = float(law.elastic_torque(far - 0.02) - law.elastic_torque(far)) / -0.02
+    slope = float(law.elastic(far - 0.02) - law.elastic(far)) / -0.02
     assert slope == pytest.approx(k_last, rel=1e-9)

@@ -10,8 +10,9 @@ import math
 import numpy as np
 import pytest
 
-from rattle_sim.model.couplings import ClutchDamper, GearMesh, LinearShaft
+from rattle_sim.model.laws import ClutchDamper, GearMesh, LinearShaft
 from rattle_sim.model.scenario import build_scenario
+from rattle_sim.solve.rhs import evaluate, pack_model
 
 I_F, I_H, I_IE, I_OU, I_OG, I_VE2 = 0.138, 5.76e-3, 4.53e-3, 5.23e-4, 7.80e-3, 3.27
 R_IE, R_OE, R_IU, R_OU = 35.5e-3, 46.0e-3, 45.9e-3, 35.6e-3
@@ -110,7 +111,7 @@ def test_dmf_preset_assembles_to_seven_dof() -> None:
     ('clutch_b', 'coast', 3000.0), ('dmf', 'wot', 1800.0), ('dmf', 'coast', 3000.0)])
 def test_relative_equations_equal_the_absolute_equations_projected_by_p(
         preset: str, condition: str, rpm: float) -> None:
-    """P theta'' (absolute, by hand) equals RelativeModel.rhs at (P theta, P theta')."""
+    """P theta'' (absolute, by hand) equals the one RHS at (P theta, P theta') (Eqs. 25-28)."""
     scenario = build_scenario(preset, condition, rpm)
     driveline = scenario.driveline
     dual = driveline.n_dof == 7
@@ -120,6 +121,7 @@ def test_relative_equations_equal_the_absolute_equations_projected_by_p(
     e_engine[0] = 1.0
     drags = _drags(dual, rpm)
     laws = [c.law for c in driveline.couplings]
+    model = pack_model(scenario.model, scenario.excitation, scenario.drag_accel)
     rigid = np.linalg.svd(p)[2][-1]           # the null vector of P
     p_plus = np.linalg.pinv(p)
     rng = np.random.default_rng(20150101 + len(preset) + int(rpm))
@@ -134,7 +136,7 @@ def test_relative_equations_equal_the_absolute_equations_projected_by_p(
         theta_ddot = m_inv * (-p.T @ forces + e_engine * _engine_torque(scenario, t) + drags)
         expected = p @ theta_ddot
         y = np.concatenate((d_abs, r_abs))
-        got = scenario.model.rhs(t, y, scenario.excitation, scenario.drag_accel)
+        got, _ = evaluate(model, t, y)
         np.testing.assert_allclose(got[:driveline.n_couplings], r_abs, rtol=1e-15)
         scale = np.abs(p) @ (m_inv * (np.abs(p.T) @ np.abs(forces) + np.abs(drags)
                                       + np.abs(e_engine) * 1e3))

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from rattle_sim.model.engine import firing_frequency, TorqueProfile
+from rattle_sim.model.engine import engine_torque, firing_frequency, TorqueProfile
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario
 
@@ -63,8 +63,7 @@ def test_coast_profile_as_a_time_signal_is_idle_minus_wot_3000() -> None:
 
 
 def test_packed_excitation_evaluates_eq29() -> None:
-    """The kernels' packed excitation gives T_M + sum T_pi cos(i Omega t + phi_pi)."""
-    from rattle_sim.solve import kernels
+    """The packed excitation gives T_M + sum T_pi cos(i Omega t + phi_pi) (Table 2, 1800 rpm)."""
     profile = TorqueProfile(168.9, (251.5, 106.9, 29.8, 24.2, 18.0),
                             (-1.93, -2.58, 2.16, 0.72, -0.09))
     omega = 2.0 * math.pi * 60.0
@@ -72,7 +71,29 @@ def test_packed_excitation_evaluates_eq29() -> None:
     for t in np.linspace(0.0, 0.05, 37):
         expected = 168.9 + sum(a * math.cos(i * omega * t + p) for i, (a, p) in
                                enumerate(zip(profile.amplitudes, profile.phases), start=1))
-        assert kernels.engine_torque(t, packed) == pytest.approx(expected, rel=1e-12, abs=1e-9)
+        assert engine_torque(t, packed) == pytest.approx(expected, rel=1e-12, abs=1e-9)
+
+
+@pytest.mark.parametrize('n', [1, 6, 60, 200])
+def test_engine_torque_is_eq29_for_any_number_of_harmonics(n: int) -> None:
+    """T_E matches Eq. 29 summed directly (math.cos per term) to 1e-12 of its amplitude sum.
+
+    T_E is periodic in Omega t, so one firing period covers every phase (and keeps the
+    reference's own argument rounding, i Omega t, below 2e-13 rad).  A power-basis form
+    of the same sum (Chebyshev polynomials in cos Omega t) loses ~1e6 N m at 60
+    harmonics; the rotation recurrence stays at rounding level.
+    """
+    rng = np.random.default_rng(n)
+    amplitudes = rng.uniform(0.0, 600.0, n)
+    phases = rng.uniform(-math.pi, math.pi, n)
+    profile = TorqueProfile(150.0, tuple(amplitudes), tuple(phases))
+    omega = 2.0 * math.pi * 100.0
+    times = rng.uniform(0.0, 2.0 * math.pi / omega, 400)
+    got = engine_torque(times, profile.excitation(omega))
+    expected = [150.0 + math.fsum(a * math.cos(i * (omega * t) + p) for i, (a, p) in
+                                  enumerate(zip(amplitudes, phases), start=1)) for t in times]
+    scale = 150.0 + amplitudes.sum()
+    np.testing.assert_allclose(got, expected, rtol=0.0, atol=1e-12 * scale)
 
 
 @pytest.mark.parametrize('rpm,hz', [(1800.0, 60.0), (3000.0, 100.0), (700.0, 700.0 / 30.0)])

@@ -12,12 +12,15 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from rattle_sim.model.couplings import ClutchDamper, LinearShaft
 from rattle_sim.model.driveline import Coupling, Driveline, Inertia
 from rattle_sim.model.engine import TorqueProfile
+from rattle_sim.model.laws import ClutchDamper, LinearShaft
 from rattle_sim.model.scenario import Scenario
+from rattle_sim.errors import SimulationError
 from rattle_sim.solve import dopri
-from rattle_sim.solve.simulate import IntegrationError, Integrator
+from rattle_sim.solve.dopri import DopriStepper
+from rattle_sim.solve.engines import EngineOptions
+from rattle_sim.solve.rhs import pack_model
 
 # The oscillator: engine on inertia a, shaft k, damper c between a and b.
 I_1, I_2 = 0.2, 0.05
@@ -61,22 +64,21 @@ def _oscillator(factory: Callable[..., Scenario]) -> Scenario:
     return factory(driveline, [C], TorqueProfile(T_M, (T_P,), (PHI,)), OMEGA, [X0])
 
 
-def _integrator(scenario: Scenario, **options) -> Integrator:
-    integrator = Integrator(scenario, **options)
+def _integrator(scenario: Scenario, *, max_step: float = dopri.DEFAULT_MAX_STEP,
+                **options) -> DopriStepper:
+    integrator = DopriStepper(scenario, EngineOptions(**options), max_step=max_step)
     integrator.y[1] = V0
     return integrator
 
 
 def _fixed_step_end_state(scenario: Scenario, h: float, t_end: float) -> np.ndarray:
     """Integrate with every step accepted (huge rtol) and h_max = h: a fixed-step DOPRI5."""
-    m = scenario.model
+    model = pack_model(scenario.model, scenario.excitation, np.zeros(1))
     y = np.array([X0, V0])
-    samples = np.empty((1, dopri.sample_fields(1)))
+    samples = np.empty((1, 5))
     stats = np.zeros(3, dtype=np.int64)
-    _, _, status = dopri.integrate(0.0, y, t_end, h, 1e12, np.array([1e10, 1e10]), h, 1e9, 1,
-                                   samples, stats, 10 ** 7, m.mobility, m.engine_gain,
-                                   np.zeros(1), m.couplings, m.clutch_tables,
-                                   scenario.excitation)
+    _, _, status = dopri.integrate_packed(0.0, y, t_end, h, 1e12, np.array([1e10, 1e10]), h,
+                                          1e9, 1, samples, stats, 10 ** 7, np.zeros(2), model)
     assert status == dopri.STATUS_OK
     assert stats[dopri.STAT_NSTEP] == round(t_end / h)
     assert stats[dopri.STAT_NREJECT] == 0
@@ -159,7 +161,7 @@ def test_dopri5_work_at_rtol_1e8_is_bounded(scenario_factory: Callable[..., Scen
 
 def test_pure_python_integrator_matches_compiled_and_closed_form(
         scenario_factory: Callable[..., Scenario]) -> None:
-    """Integrator(compiled=False) runs the same DOPRI5 in Python with the same result."""
+    """DopriStepper(compiled=False) runs the same DOPRI5 in Python with the same result."""
     scenario = _oscillator(scenario_factory)
     runs = []
     for compiled in (True, False):
@@ -193,7 +195,7 @@ def test_run_whose_steps_sum_to_t_end_up_to_rounding_completes(
     integrator.advance(0.05)
     try:
         integrator.advance(0.1)
-    except IntegrationError as exc:
+    except SimulationError as exc:
         pytest.fail(str(exc))
     assert integrator.t == 0.1
 
@@ -221,7 +223,8 @@ def test_undamped_linear_chain_conserves_energy(
     driveline = Driveline('chain', inertias, couplings, 'a')
     scenario = scenario_factory(driveline, [0.0, 0.0, 0.0], TorqueProfile(0.0, (), ()), 100.0,
                                 [0.02, -0.01, 0.03])
-    integrator = Integrator(scenario, rtol=1e-10, sample_rate_hz=200.0, max_step=1.0)
+    integrator = DopriStepper(scenario, EngineOptions(rtol=1e-10, sample_rate_hz=200.0),
+                              max_step=1.0)
     integrator.y[3:] = [1.5, -2.0, 0.7]
 
     def potential(j: int, d: float) -> float:
@@ -247,7 +250,8 @@ def test_undamped_chain_with_hysteresis_free_staged_clutch_conserves_energy(
     driveline = Driveline('staged', inertias, couplings, 'a')
     scenario = scenario_factory(driveline, [0.0, 0.0], TorqueProfile(0.0, (), ()), 100.0,
                                 [0.06, 0.0])
-    integrator = Integrator(scenario, rtol=1e-10, sample_rate_hz=200.0, max_step=1.0)
+    integrator = DopriStepper(scenario, EngineOptions(rtol=1e-10, sample_rate_hz=200.0),
+                              max_step=1.0)
     integrator.y[2:] = [0.5, -1.0]
 
     def potential(j: int, d: float) -> float:

@@ -7,12 +7,14 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from rattle_sim.model.couplings import GearMesh, LinearShaft
 from rattle_sim.model.driveline import Coupling, Driveline, Inertia
 from rattle_sim.model.engine import TorqueProfile
+from rattle_sim.model.laws import GearMesh, LinearShaft
+from rattle_sim.model.linear import slowest_decay_s
 from rattle_sim.model.scenario import Scenario
 from rattle_sim.solve import simulate as simulate_module
 from rattle_sim.solve import trace as metrics
+from rattle_sim.solve.engines import EngineOptions
 from rattle_sim.solve.simulate import simulate, SteadyState
 from rattle_sim.solve.trace import classify_impact, count_impacts, gear_metrics, GearMetrics
 
@@ -88,8 +90,12 @@ def test_peak_to_peak_acceleration_is_max_minus_min() -> None:
 
 # --- steady-state detection ----------------------------------------------------------------
 
+ROLES = {'engaged_mesh': 'engaged_mesh', 'unloaded_mesh': 'unloaded_mesh',
+         'clutch': 'clutch_damper', 'damper': 'clutch_damper'}
+
+
 def _three_coupling_linear_driveline(soft: bool = False) -> tuple:
-    """Return a 4-inertia linear driveline with the coupling names that simulate() reads.
+    """Return a 4-inertia linear driveline with the roles that simulate() reads.
 
     The meshes have zero backlash, so they are linear springs k_g (r1 th_1 + r2 th_2).  The
     stiff variant's mesh modes (4.9 and 6.6 kHz, w h = 3-4 at h = 1e-4 s, past DOPRI5's
@@ -106,7 +112,8 @@ def _three_coupling_linear_driveline(soft: bool = False) -> tuple:
                  Coupling('engaged_mesh', GearMesh(k[1], 0.0), {'h': r, 'o': r}),
                  Coupling('unloaded_mesh', GearMesh(k[2], 0.0), {'h': r, 'u': r}))
     p = np.array([[1.0, -1.0, 0.0, 0.0], [0.0, r, r, 0.0], [0.0, r, 0.0, r]])
-    return Driveline('linear', inertias, couplings, 'f'), (p, np.diag(masses), k, c)
+    return Driveline('linear', inertias, couplings, 'f', roles=ROLES), \
+        (p, np.diag(masses), k, c)
 
 
 def _steady_amplitudes(p: np.ndarray, m: np.ndarray, k: np.ndarray, c: np.ndarray,
@@ -119,82 +126,147 @@ def _steady_amplitudes(p: np.ndarray, m: np.ndarray, k: np.ndarray, c: np.ndarra
     return np.abs(p @ theta)
 
 
+def test_slowest_decay_time_is_that_of_the_closed_form_damped_mode(
+        scenario_factory: Callable[..., Scenario]) -> None:
+    """A 2-inertia shaft with damper c decays with 1/sigma = 2 m_eff / c (underdamped)."""
+    driveline = Driveline('pair', (Inertia('a', 0.2), Inertia('b', 0.05)),
+                          (Coupling('clutch_damper', LinearShaft(100.0), {'a': 1.0, 'b': -1.0}),),
+                          'a')
+    scenario = scenario_factory(driveline, [0.05], TorqueProfile(0.0, (), ()), 100.0)
+    m_eff = 1.0 / (1.0 / 0.2 + 1.0 / 0.05)
+    assert slowest_decay_s(scenario) == pytest.approx(2.0 * m_eff / 0.05, rel=1e-9)
+
+
 def test_simulate_converges_to_the_harmonic_steady_state_of_a_linear_driveline(
         scenario_factory: Callable[..., Scenario]) -> None:
-    """Steady-state detection stops with converged=True at the frequency-response P-P."""
+    """Steady-state detection stops as quiet, at the frequency-response P-P."""
     driveline, (p, m, k, c) = _three_coupling_linear_driveline()
     omega, torque = 2.0 * math.pi * 50.0, 40.0
     scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (torque,), (0.3,)), omega)
-    steady = SteadyState(cycles=10, tolerance=1e-3, max_duration_s=3.0)
+    decay = slowest_decay_s(scenario)
+    steady = SteadyState(cycles=10, tolerance=1e-3, max_duration_s=30.0)
     # The stiff meshes are quasi-static at 50 Hz: their accelerations are residuals
     # ~(50 Hz / 6 kHz)^2 of the terms that make them up, hence the tight rtol.
-    result = simulate(scenario, steady=steady, rtol=1e-10, sample_rate_hz=20000.0)
-    assert result.converged
-    assert result.simulated_s < steady.max_duration_s
+    result = simulate(scenario, steady=steady,
+                      options=EngineOptions(rtol=1e-10, sample_rate_hz=20000.0))
+    assert result.converged and result.steady_kind == 'quiet'
+    assert result.steady.decay_s == pytest.approx(decay)
+    assert decay <= result.simulated_s < steady.max_duration_s
     window = steady.cycles / 50.0
     assert result.simulated_s == pytest.approx(len(result.windows) * window, rel=1e-12)
     amplitude = _steady_amplitudes(p, m, k, c, omega, torque)
     expected = 2.0 * omega ** 2 * amplitude
-    # sampling a sine at 400 samples per cycle loses at most 1 - cos(pi/400) of its P-P;
-    # the transient left after two windows agreeing to 1e-3 is of that order
-    assert result.engaged.pp_acceleration_m_s2 == pytest.approx(expected[1], rel=2e-3)
-    assert result.unloaded.pp_acceleration_m_s2 == pytest.approx(expected[2], rel=2e-3)
-    last, previous = result.windows[-1], result.windows[-2]
-    assert metrics.relative_change(last['engaged_pp_m_s2'],
-                                   previous['engaged_pp_m_s2']) <= steady.tolerance
+    # sampling a sine at 400 samples per cycle loses at most 1 - cos(pi/400) = 3e-5 of its
+    # P-P; the transient still to come is below the tolerance
+    assert result.engaged.pp_acceleration_m_s2 == pytest.approx(expected[1], rel=1.5e-3)
+    assert result.unloaded.pp_acceleration_m_s2 == pytest.approx(expected[2], rel=1.5e-3)
 
 
-def _decaying_metrics(p_inf: float, eps: float, tau: float) -> Callable:
-    def fake(scenario, rows, layout, n_cycles):
-        pp = p_inf * (1.0 + eps * math.exp(-rows[-1, 0] / tau))
-        m = GearMetrics(pp, metrics.NO_IMPACT, 0.0, 0.0, 0.0, 0.0)
-        return m, m
+def _fake_windows(pp: Callable[[float], float], impact=metrics.NO_IMPACT) -> Callable:
+    """Return a window_metrics whose P-P at the window's end time t is pp(t)."""
+    def fake(rows, spec, firing_hz):
+        gear = GearMetrics(pp(rows[-1, 0]), impact, 0.0, 0.0, 0.0, 0.0)
+        return metrics.WindowMetrics(gear, gear, (0.0, 0.0), (0.0, 0.0), 0.0,
+                                     float(rows[0, 0]), float(rows[-1, 0]))
     return fake
 
 
-def _predicted_window(p_inf: float, eps: float, tau: float, window: float,
-                      tolerance: float) -> int:
-    """Return the first window k >= 2 whose P-P is within tolerance of window k-1's."""
-    k = 2
+def _predicted_stop(pp: Callable[[float], float], window: float, tau: float,
+                    tolerance: float) -> int:
+    """Return the window count at which the documented quiet criterion first holds twice.
+
+    At window k (end t = k w) the drift D against the window ending at t - tau (rounded
+    down to a window) bounds what is still to come by D / (exp(lag / tau) - 1).
+    """
+    lag = math.ceil(tau / window - 1e-9)
+    agreeing = 0
+    k = 0
     while True:
-        a = p_inf * (1.0 + eps * math.exp(-k * window / tau))
-        b = p_inf * (1.0 + eps * math.exp(-(k - 1) * window / tau))
-        if abs(a - b) / max(a, b) <= tolerance:
-            return k
         k += 1
+        if k <= lag:
+            continue
+        a, b = pp(k * window), pp((k - lag) * window)
+        bound = abs(a - b) / max(a, b) / (math.exp(lag * window / tau) - 1.0)
+        agreeing = agreeing + 1 if bound <= tolerance else 0
+        if agreeing == 2:
+            return k
 
 
 @pytest.mark.parametrize('eps,tau,tolerance', [(2.0, 0.15, 0.01), (0.5, 0.4, 0.002),
-                                               (5.0, 0.05, 0.05)])
-def test_steady_state_stops_at_the_window_predicted_by_a_known_exponential_decay(
+                                               (0.3, 2.0, 0.005), (5.0, 0.05, 0.05)])
+def test_quiet_steady_state_stops_where_the_remaining_drift_is_below_tolerance(
         scenario_factory: Callable[..., Scenario], monkeypatch: pytest.MonkeyPatch,
         eps: float, tau: float, tolerance: float) -> None:
-    """With window P-P = P (1 + eps exp(-t/tau)), simulate stops at the predicted window."""
+    """With window P-P = P (1 + eps exp(-t/tau)), simulate stops at the predicted window.
+
+    The P-P it reports is within the tolerance of P itself.  Adjacent windows of a slow
+    decay (tau = 2 s) agree to 0.5 % long before that: a detector comparing them would
+    stop several per cent early.
+    """
     driveline, (_, _, _, c) = _three_coupling_linear_driveline()
     omega = 2.0 * math.pi * 50.0
     scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (1.0,), (0.0,)), omega)
-    monkeypatch.setattr(simulate_module, 'window_metrics', _decaying_metrics(10.0, eps, tau))
-    steady = SteadyState(cycles=5, tolerance=tolerance, max_duration_s=5.0)
+
+    def pp(t: float) -> float:
+        return 10.0 * (1.0 + eps * math.exp(-t / tau))
+
+    monkeypatch.setattr(simulate_module, 'window_metrics', _fake_windows(pp))
+    steady = SteadyState(cycles=5, tolerance=tolerance, decay_s=tau, max_duration_s=60.0)
     window = steady.cycles / 50.0
-    expected = _predicted_window(10.0, eps, tau, window, tolerance)
+    expected = _predicted_stop(pp, window, tau, tolerance)
     assert expected * window < steady.max_duration_s
-    result = simulate(scenario, steady=steady, sample_rate_hz=2000.0)
-    assert result.converged
+    result = simulate(scenario, steady=steady, options=EngineOptions(sample_rate_hz=2000.0))
+    assert result.converged and result.steady_kind == 'quiet'
     assert len(result.windows) == expected
     assert result.simulated_s == pytest.approx(expected * window, rel=1e-12)
+    assert result.engaged.pp_acceleration_m_s2 == pytest.approx(10.0, rel=tolerance)
+    if tau >= 1.0:  # the adjacent-window test would already have passed, far from P
+        adjacent = next(k for k in range(2, expected) if
+                        metrics.relative_change(pp(k * window), pp((k - 1) * window))
+                        <= tolerance)
+        assert metrics.relative_change(pp(adjacent * window), 10.0) > 3 * tolerance
+
+
+def test_rattling_steady_state_reports_the_mean_and_spread_of_its_windows(
+        scenario_factory: Callable[..., Scenario], monkeypatch: pytest.MonkeyPatch) -> None:
+    """Windows with impacts settle for one decay time, then report statistics of N windows."""
+    driveline, (_, _, _, c) = _three_coupling_linear_driveline()
+    scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (1.0,), (0.0,)),
+                                2.0 * math.pi * 50.0)
+    rng = np.random.default_rng(7)
+    values = {}
+
+    def pp(t: float) -> float:
+        return values.setdefault(round(t, 9), float(rng.uniform(900.0, 1100.0)))
+
+    monkeypatch.setattr(simulate_module, 'window_metrics',
+                        _fake_windows(pp, metrics.DOUBLE_SIDED))
+    steady = SteadyState(cycles=5, decay_s=0.35, statistics_windows=8, max_duration_s=10.0)
+    result = simulate(scenario, steady=steady, options=EngineOptions(sample_rate_hz=2000.0))
+    assert result.converged and result.steady_kind == 'statistical'
+    # windows of 0.1 s: those starting at or after 0.35 s are settled; 8 of them end at 1.2 s
+    assert result.simulated_s == pytest.approx(1.2, rel=1e-12)
+    last = [values[round(0.1 * k, 9)] for k in range(5, 13)]
+    assert result.statistics['windows'] == 8
+    assert result.engaged.pp_acceleration_m_s2 == pytest.approx(np.mean(last), rel=1e-12)
+    spread = result.statistics['engaged_pp_m_s2']
+    assert spread['std'] == pytest.approx(np.std(last, ddof=1), rel=1e-12)
+    assert spread['max'] == pytest.approx(max(last), rel=1e-12)
+    assert result.engaged.impact == metrics.DOUBLE_SIDED
 
 
 def test_steady_state_gives_up_unconverged_at_max_duration(
         scenario_factory: Callable[..., Scenario], monkeypatch: pytest.MonkeyPatch) -> None:
-    """A decay too slow for the tolerance stops at max_duration_s with converged=False."""
+    """A decay too slow for the tolerance stops at max_duration_s, not converged."""
     driveline, (_, _, _, c) = _three_coupling_linear_driveline()
     scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (1.0,), (0.0,)),
                                 2.0 * math.pi * 50.0)
-    monkeypatch.setattr(simulate_module, 'window_metrics', _decaying_metrics(10.0, 1.0, 50.0))
-    result = simulate(scenario, steady=SteadyState(cycles=5, tolerance=1e-4,
+    monkeypatch.setattr(simulate_module, 'window_metrics',
+                        _fake_windows(lambda t: 10.0 * (1.0 + math.exp(-t / 50.0))))
+    result = simulate(scenario, steady=SteadyState(cycles=5, tolerance=1e-4, decay_s=0.2,
                                                    max_duration_s=0.55),
-                      sample_rate_hz=2000.0)
-    assert not result.converged
+                      options=EngineOptions(sample_rate_hz=2000.0))
+    assert not result.converged and result.steady_kind is None
     assert result.simulated_s == 0.55
     assert len(result.windows) == 5     # five full 0.1 s windows; the last 0.05 s is no window
     assert result.samples[-1, 0] - result.samples[0, 0] == pytest.approx(0.1, abs=1e-3)
@@ -207,7 +279,7 @@ def test_fixed_duration_run_lasts_exactly_that_long(
     scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (10.0,), (0.0,)),
                                 2.0 * math.pi * 50.0)
     result = simulate(scenario, duration_s=0.13, steady=SteadyState(cycles=2),
-                      sample_rate_hz=10000.0)
+                      options=EngineOptions(sample_rate_hz=10000.0))
     assert result.simulated_s == 0.13
     assert result.samples[-1, 0] == pytest.approx(0.13)
     assert len(result.windows) == 3     # 0.04, 0.08 and 0.12 s; the last 0.01 s is no window
@@ -222,5 +294,5 @@ def test_fixed_duration_run_of_a_smooth_driveline_completes(
     scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (10.0,), (0.0,)),
                                 2.0 * math.pi * 50.0)
     result = simulate(scenario, duration_s=0.13, steady=SteadyState(cycles=2),
-                      sample_rate_hz=10000.0)
+                      options=EngineOptions(sample_rate_hz=10000.0))
     assert result.simulated_s == 0.13

@@ -1,11 +1,12 @@
-"""The compiled DOPRI5 path against scipy's solve_ivp on the same equations (reference.py)."""
+"""The compiled DOPRI5 engine against scipy's solve_ivp on the same equations (reference.py)."""
 
 import numpy as np
 import pytest
 
 from rattle_sim.model.scenario import build_scenario
 from rattle_sim.solve.reference import integrate_reference
-from rattle_sim.solve.simulate import Integrator
+from rattle_sim.solve.dopri import DopriStepper
+from rattle_sim.solve.engines import EngineOptions
 from rattle_sim.solve.trace import classify_impact, peak_to_peak
 
 MESHES = ('engaged_mesh', 'unloaded_mesh')
@@ -21,7 +22,7 @@ def _by_time(rows: np.ndarray, times: np.ndarray) -> np.ndarray:
 def test_compiled_integrator_and_scipy_rk45_agree_on_pp_and_impact_type(preset: str) -> None:
     """From the same state at 0.3 s, 20 ms of each path agree: P-P within 0.5%, same impacts."""
     scenario = build_scenario(preset, 'wot', 1800.0)
-    integrator = Integrator(scenario, rtol=1e-9)
+    integrator = DopriStepper(scenario, EngineOptions(rtol=1e-9))
     integrator.advance(0.3)
     y0 = integrator.y.copy()
     compiled = integrator.advance(0.32)
@@ -45,13 +46,18 @@ def test_compiled_integrator_and_scipy_rk45_agree_on_pp_and_impact_type(preset: 
 
 @pytest.mark.parametrize('preset', ['clutch_a', 'clutch_c'])
 def test_pure_python_rhs_reference_matches_the_compiled_integrator(preset: str) -> None:
-    """2 ms with the plain-Python right-hand side match the compiled integrator's samples."""
+    """2 ms with the plain-Python right-hand side match the compiled integrator's samples.
+
+    Both paths call the one right-hand side (:mod:`rattle_sim.solve.rhs`), so what is
+    left is the two integrators' error: at rtol 1e-11 within 1e-7 of each signal's peak,
+    across a clutch stick-slip transition (clutch_c).
+    """
     scenario = build_scenario(preset, 'wot', 1800.0)
-    integrator = Integrator(scenario, rtol=1e-9)
+    integrator = DopriStepper(scenario, EngineOptions(rtol=1e-11))
     integrator.advance(0.32)
     y0 = integrator.y.copy()
     compiled = integrator.advance(0.322)
-    reference, layout, _ = integrate_reference(scenario, 0.322, y0=y0, t0=0.32, rtol=1e-9,
+    reference, layout, _ = integrate_reference(scenario, 0.322, y0=y0, t0=0.32, rtol=1e-11,
                                                method='RK45', compiled_rhs=False)
     reference = _by_time(reference, compiled[:, 0])
     for name in layout.names:
@@ -59,7 +65,7 @@ def test_pure_python_rhs_reference_matches_the_compiled_integrator(preset: str) 
             col = layout.column(name, quantity)
             scale = np.max(np.abs(compiled[:, col]))
             np.testing.assert_allclose(reference[:, col], compiled[:, col], rtol=0.0,
-                                       atol=1e-5 * scale + 1e-300,
+                                       atol=1e-7 * scale + 1e-300,
                                        err_msg=f'{name}.{quantity}')
 
 

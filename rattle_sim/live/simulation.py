@@ -1,13 +1,12 @@
 """Live simulation: the driveline under inputs that change while it runs.
 
 This is the ROS-free core of the node.  :class:`LiveSimulation` owns an
-:class:`~rattle_sim.solve.simulate.Integrator` and rebuilds its load (engine
-excitation and drags) from the current throttle, engine speed and optional
-torque-profile override before every chunk, so a tip-in or tip-out applies
-from the next integration step with the state carried over (paper §4.3).
-:class:`Pacer` keeps simulated time in step with wall time times a real-time
-factor, catching up late ticks without drift.  :class:`RattleWindow` keeps
-the recent samples and reports P-P and impact types over the last window.
+engine's stepper (see :mod:`rattle_sim.solve.engines`) and rebuilds its load
+(engine excitation and drags) from the current throttle, engine speed and
+optional torque-profile override before every chunk, so a tip-in or tip-out
+applies from the next integration step with the state carried over (paper
+§4.3).  :class:`Pacer` keeps simulated time in step with wall time times a
+real-time factor, catching up late ticks without drift.
 """
 
 from collections import deque
@@ -23,8 +22,7 @@ from rattle_sim.errors import ParameterError
 from rattle_sim.model.engine import blend, TorqueProfile
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario, condition_for_throttle, Scenario
-from rattle_sim.solve.simulate import DEFAULT_RTOL, DEFAULT_SAMPLE_RATE_HZ, Integrator
-from rattle_sim.solve.trace import gear_metrics
+from rattle_sim.solve.engines import DEFAULT_ENGINE, EngineOptions, make_stepper
 
 
 def parse_torque_profile(values) -> TorqueProfile:
@@ -70,14 +68,13 @@ class LiveSimulation:
     :param throttle: initial throttle in [0, 1]
     :param damping_ratio: damping ratio zeta, or None for the preset's
     :param ramp_s: time for the throttle to travel 0 -> 1 [s]; 0 is abrupt
-    :param rtol: integrator relative tolerance
-    :param sample_rate_hz: internal output sample rate [Hz]
+    :param engine: the engine (see :mod:`rattle_sim.solve.engines`)
+    :param options: the engine's settings (internal sample rate, tolerance)
     """
 
     def __init__(self, preset: str, *, rpm: float = 1800.0, throttle: float = 1.0,
                  damping_ratio: Union[float, None] = None, ramp_s: float = 0.0,
-                 rtol: float = DEFAULT_RTOL,
-                 sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ) -> None:
+                 engine: str = DEFAULT_ENGINE, options: EngineOptions = EngineOptions()) -> None:
         self.preset = load_preset(preset)
         self.engine = self.preset.engine_map()
         self.drags = self.preset.drag_table()
@@ -86,7 +83,7 @@ class LiveSimulation:
         rpm, _ = self.clamp_rpm(rpm)
         self.scenario: Scenario = build_scenario(self.preset, 'coast', rpm, throttle=throttle,
                                                  damping_ratio=damping_ratio)
-        self.integrator = Integrator(self.scenario, rtol=rtol, sample_rate_hz=sample_rate_hz)
+        self.stepper = make_stepper(engine, self.scenario, options)
         self.inputs = LiveInputs(throttle, rpm)
         self.throttle = float(throttle)
         self.ramp_s = float(ramp_s)
@@ -133,7 +130,7 @@ class LiveSimulation:
     @property
     def t(self) -> float:
         """Return the simulated time [s]."""
-        return self.integrator.t
+        return self.stepper.t
 
     @property
     def condition(self) -> str:
@@ -171,12 +168,12 @@ class LiveSimulation:
         self._load_key = key
         excitation = self.profile().excitation(self.engine.omega(rpm))
         drags = self.scenario.driveline.drag_vector(self.drags.at(rpm))
-        self.integrator.set_load(excitation, self.scenario.model.drag_accel(drags))
+        self.stepper.set_load(excitation, self.scenario.model.drag_accel(drags))
 
     def advance(self, t_end: float) -> np.ndarray:
         """Apply the current inputs and integrate to ``t_end`` [s]; return the new samples."""
         self._update_load(max(t_end - self.t, 0.0))
-        return self.integrator.advance(t_end)
+        return self.stepper.advance(t_end)
 
 
 class Pacer:
@@ -237,43 +234,3 @@ class Pacer:
         if wall_end - wall <= 0.0:
             return 0.0
         return (sim_end - sim) / (wall_end - wall)
-
-
-class RattleWindow:
-    """Recent mesh samples and their rattle metrics over the last window.
-
-    Appending a chunk only copies its mesh columns; the metrics are computed
-    on demand over the window, with :func:`rattle_sim.solve.trace.gear_metrics`.
-
-    :param layout: sample layout of the integrator
-    :param half_backlash: b/2 of the engaged and unloaded meshes [m]
-    :param window_s: window length [s]
-    """
-
-    def __init__(self, layout, half_backlash: tuple, window_s: float) -> None:
-        self.layout = layout
-        self.half_backlash = half_backlash
-        self.window_s = float(window_s)
-        self._columns = [0] + [layout.column(name, q) for name in ('engaged_mesh',
-                                                                   'unloaded_mesh')
-                               for q in ('delta', 'accel')]
-        self._chunks = deque()
-
-    def add(self, rows: np.ndarray) -> None:
-        """Append new sample rows and drop those older than the window."""
-        if not len(rows):
-            return
-        self._chunks.append(rows[:, self._columns])
-        t_end = rows[-1, 0]
-        while len(self._chunks) > 1 and self._chunks[0][-1, 0] < t_end - self.window_s:
-            self._chunks.popleft()
-
-    def metrics(self, firing_hz: float) -> Union[tuple, None]:
-        """Return (engaged, unloaded) :class:`GearMetrics` over the window, or None."""
-        if not self._chunks:
-            return None
-        data = np.concatenate(list(self._chunks))
-        data = data[data[:, 0] > data[-1, 0] - self.window_s]
-        cycles = (data[-1, 0] - data[0, 0]) * firing_hz
-        return tuple(gear_metrics(data[:, 1 + 2 * k], data[:, 2 + 2 * k], hb, cycles)
-                     for k, hb in enumerate(self.half_backlash))

@@ -19,8 +19,13 @@ from typing import Mapping, Union
 import numpy as np
 
 from rattle_sim.errors import ParameterError
-from rattle_sim.model.couplings import ClutchDamper, CouplingLaw, GearMesh, LinearShaft
-from rattle_sim.solve import kernels
+from rattle_sim.model.laws import CouplingLaw
+
+__all__ = ['Coupling', 'Driveline', 'Inertia', 'RelativeModel', 'ROLES']
+
+#: Roles a driveline names couplings for: the analysed gear pairs, the clutch (the
+#: coupling that transmits T_C) and the multi-staged torsional damper.
+ROLES = ('engaged_mesh', 'unloaded_mesh', 'clutch', 'damper')
 
 
 @dataclass(frozen=True)
@@ -67,18 +72,9 @@ class Coupling:
     damping: Union[float, None] = None
 
     @property
-    def kind(self) -> int:
-        """Return the kernel kind of the law."""
-        if isinstance(self.law, ClutchDamper):
-            return kernels.KIND_CLUTCH
-        if isinstance(self.law, GearMesh):
-            return kernels.KIND_MESH
-        return kernels.KIND_LINEAR
-
-    @property
-    def is_mesh(self) -> bool:
-        """Return True for a gear mesh (displacement in m, force in N)."""
-        return isinstance(self.law, GearMesh)
+    def translational(self) -> bool:
+        """Return True for a gear mesh (displacement in m, force in N), else rad and N·m."""
+        return self.law.translational
 
 
 @dataclass(frozen=True)
@@ -91,6 +87,8 @@ class Driveline:
     :param engine_inertia: name of the inertia the engine torque acts on
     :param drag_signs: ``{inertia name: +1 or -1}``, the direction in which a
         drag magnitude acts on that inertia (MODEL_NOTES §5)
+    :param roles: ``{role: coupling name}`` for the roles of :data:`ROLES` that
+        the driveline has (the analyses find the gear pairs and the clutch here)
     """
 
     name: str
@@ -98,6 +96,7 @@ class Driveline:
     couplings: tuple
     engine_inertia: str
     drag_signs: Mapping[str, float] = field(default_factory=dict)
+    roles: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         """Check names and the rank of the projection."""
@@ -115,6 +114,12 @@ class Driveline:
         for inertia in self.drag_signs:
             if inertia not in names:
                 raise ParameterError('drag_signs', inertia, f'not one of the inertias {names}')
+        for role, coupling in self.roles.items():
+            if role not in ROLES:
+                raise ParameterError('roles', role, f'not one of the roles {list(ROLES)}')
+            if coupling not in self.coupling_names:
+                raise ParameterError(f'roles.{role}', coupling,
+                                     f'not one of the couplings {self.coupling_names}')
         p = self.projection()
         if np.linalg.matrix_rank(p) != len(self.couplings):
             raise ParameterError('couplings', [c.name for c in self.couplings],
@@ -150,6 +155,14 @@ class Driveline:
     def index(self, name: str) -> int:
         """Return the relative-coordinate index of coupling ``name``."""
         return self.coupling_names.index(name)
+
+    def role(self, role: str) -> Coupling:
+        """Return the coupling that plays ``role`` (one of :data:`ROLES`)."""
+        try:
+            return self.coupling(self.roles[role])
+        except KeyError:
+            raise ParameterError('roles', role, f'the {self.name} driveline names no such '
+                                                f'coupling (it has {dict(self.roles)})') from None
 
     def mass_matrix(self) -> np.ndarray:
         """Return M = diag(I), shape (n_dof, n_dof) [kg·m²]."""
@@ -192,58 +205,42 @@ class Driveline:
 
 @dataclass(frozen=True)
 class RelativeModel:
-    """The packed equations of motion in relative coordinates.
+    """The assembled equations of motion in relative coordinates.
 
     :param driveline: the source driveline
     :param mobility: A = P M^-1 P^T, shape (n, n)
     :param force_map: P M^-1, shape (n, n_dof): generalized torque to ddelta
     :param engine_gain: P M^-1 e_E, shape (n,)
-    :param couplings: packed coupling parameters, shape (n, N_COUPLING_COLS)
-    :param clutch_tables: packed clutch tables, shape (n, L)
+    :param damping: viscous damping of each coupling [N·m·s/rad or N·s/m], shape (n,)
     """
 
     driveline: Driveline
     mobility: np.ndarray
     force_map: np.ndarray
     engine_gain: np.ndarray
-    couplings: np.ndarray
-    clutch_tables: np.ndarray
+    damping: np.ndarray
 
     @classmethod
     def from_driveline(cls, driveline: Driveline, damping: np.ndarray) -> 'RelativeModel':
-        """Assemble the packed model; see :meth:`Driveline.assemble`."""
+        """Assemble the model; see :meth:`Driveline.assemble`."""
+        damping = np.asarray(damping, dtype=float)
+        if damping.shape != (driveline.n_couplings,):
+            raise ParameterError('damping', damping.tolist(),
+                                 f'needs one coefficient per coupling ({driveline.n_couplings})')
         p = driveline.projection()
-        m_inv = np.diag(1.0 / np.diag(driveline.mass_matrix()))
-        force_map = p @ m_inv
-        n = driveline.n_couplings
-        packed = np.zeros((n, kernels.N_COUPLING_COLS))
-        tables = []
-        for j, c in enumerate(driveline.couplings):
-            packed[j, kernels.COL_KIND] = c.kind
-            packed[j, kernels.COL_C] = damping[j]
-            law = c.law
-            if isinstance(law, GearMesh):
-                packed[j, kernels.COL_K] = law.stiffness
-                packed[j, kernels.COL_HALF_B] = 0.5 * law.backlash
-                packed[j, kernels.COL_SIGMA] = law.sigma
-                tables.append(np.zeros(0))
-            elif isinstance(law, LinearShaft):
-                packed[j, kernels.COL_K] = law.stiffness
-                tables.append(np.zeros(0))
-            else:
-                packed[j, kernels.COL_SIGMA] = law.sigma
-                tables.append(law.pack())
-        width = max([kernels.CLUTCH_HEADER] + [len(t) for t in tables])
-        clutch_tables = np.zeros((n, width))
-        for j, t in enumerate(tables):
-            clutch_tables[j, :len(t)] = t
+        force_map = p @ np.diag(1.0 / np.diag(driveline.mass_matrix()))
         return cls(driveline, force_map @ p.T, force_map, force_map @ driveline.engine_vector(),
-                   packed, clutch_tables)
+                   damping)
 
     @property
     def n(self) -> int:
         """Return the number of relative coordinates."""
         return self.mobility.shape[0]
+
+    @property
+    def laws(self) -> tuple:
+        """Return the coupling laws in relative-coordinate order."""
+        return tuple(c.law for c in self.driveline.couplings)
 
     def drag_accel(self, drag_torques: np.ndarray) -> np.ndarray:
         """Return g_D = P M^-1 T_D for generalized drag torques ``drag_torques`` [N·m]."""
@@ -251,20 +248,5 @@ class RelativeModel:
 
     def forces(self, delta: np.ndarray, rate: np.ndarray) -> np.ndarray:
         """Return the coupling forces f(delta, rate) [N·m or N], shape (n,)."""
-        return np.array([kernels.coupling_force(j, delta[j], rate[j], self.couplings,
-                                                self.clutch_tables) for j in range(self.n)])
-
-    def rhs(self, t: float, y: np.ndarray, excitation: np.ndarray,
-            drag_accel: np.ndarray) -> np.ndarray:
-        """Return dy/dt for the state y = [delta, rate] (pure Python path).
-
-        :param t: time [s]
-        :param y: state, shape (2n,)
-        :param excitation: packed engine excitation
-        :param drag_accel: g_D, shape (n,)
-        """
-        out = np.empty(2 * self.n)
-        kernels.relative_rhs(t, np.asarray(y, dtype=float), out, np.empty(self.n),
-                             self.mobility, self.engine_gain, drag_accel, self.couplings,
-                             self.clutch_tables, excitation)
-        return out
+        return np.array([float(law.force(d, r, c)) for law, d, r, c in
+                         zip(self.laws, delta, rate, self.damping)])

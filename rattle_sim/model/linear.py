@@ -7,11 +7,15 @@ solve the generalized symmetric eigenproblem ``K v = w^2 M v``.
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 import scipy.linalg
 
 from rattle_sim.model.scenario import Scenario
+
+__all__ = ['damped_modes', 'damping_matrix', 'mobility', 'Modes', 'modes', 'slowest_decay_s',
+           'stiffness_matrix']
 
 #: Frequencies below this are reported as rigid-body modes [Hz].
 RIGID_BODY_HZ = 1e-3
@@ -111,3 +115,36 @@ def mobility(scenario: Scenario, frequencies_hz: np.ndarray,
         theta = np.linalg.solve(k + 1j * w * c - w * w * m, force)
         result[i] = 1j * w * theta[row]
     return result
+
+
+def damped_modes(scenario: Scenario) -> np.ndarray:
+    """Return the eigenvalues of the damped linearised driveline [1/s].
+
+    In relative coordinates, ``ddelta = -A (diag(k) delta + diag(c) rate)``, so the
+    rigid-body mode is absent by construction.  The clutch sits in its static
+    stage and the viscous damping of each coupling acts (the hysteresis does
+    not: it is not viscous).  Eigenvalues come in conjugate pairs
+    ``-sigma +- j omega_d``.
+    """
+    a = scenario.model.mobility
+    n = a.shape[0]
+    system = np.block([[np.zeros((n, n)), np.eye(n)],
+                       [-a @ np.diag(scenario.stiffness), -a @ np.diag(scenario.damping)]])
+    return np.linalg.eigvals(system)
+
+
+def slowest_decay_s(scenario: Scenario) -> float:
+    """Return the longest decay time 1/sigma of the damped linear modes [s].
+
+    This is the time constant of the slowest transient (in the paper's
+    drivelines the drive-shaft mode near 7.6 Hz, whose modal damping is far
+    below the coupling's own ratio): a steady state needs several of it.
+    Free motions (a coupling of zero stiffness, e.g. a mesh resting inside its
+    backlash: eigenvalue 0) are no transient and are skipped; ``inf`` when some
+    vibration mode is undamped.
+    """
+    eigenvalues = damped_modes(scenario)
+    scale = float(np.max(np.abs(eigenvalues))) if eigenvalues.size else 0.0
+    rates = -np.real(eigenvalues[np.abs(eigenvalues) > 1e-9 * scale])
+    slowest = float(np.min(rates)) if rates.size else math.inf
+    return 1.0 / slowest if slowest > 0.0 else math.inf

@@ -13,8 +13,12 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from rattle_sim.model.couplings import ClutchDamper, GearMesh
+from rattle_sim.errors import ParameterError
 from rattle_sim.model.driveline import Driveline, RelativeModel
+
+__all__ = ['effective_masses', 'linear_stiffness', 'resolve_damping', 'static_deflections',
+           'static_forces']
+
 
 #: Deflection tolerance of the static solution [rad or m].
 STATIC_XTOL = 1e-15
@@ -31,32 +35,41 @@ def static_forces(model: RelativeModel, mean_torque: float,
     return np.linalg.solve(model.mobility, model.engine_gain * mean_torque + drag_accel)
 
 
-def _elastic(law, delta: float) -> float:
-    if isinstance(law, ClutchDamper):
-        return float(law.elastic_torque(delta))
-    if isinstance(law, GearMesh):
-        return float(law.force(delta, 0.0))
-    return law.stiffness * delta
-
-
-def _invert(law, force: float) -> float:
-    if not isinstance(law, (ClutchDamper, GearMesh)):
-        return force / law.stiffness
-    scale = 0.5 * law.backlash + abs(force) / law.stiffness if isinstance(law, GearMesh) \
-        else 0.1
-    lo, hi = -scale, scale
-    for _ in range(200):
-        if _elastic(law, lo) <= force <= _elastic(law, hi):
-            break
-        lo, hi = 2.0 * lo, 2.0 * hi
-    else:  # pragma: no cover - only with pathological (zero-stiffness) laws
-        raise ValueError(f'cannot bracket the static deflection for force {force!r}')
-    return brentq(lambda x: _elastic(law, x) - force, lo, hi, xtol=STATIC_XTOL, maxiter=500)
-
-
 def static_deflections(driveline: Driveline, forces: np.ndarray) -> np.ndarray:
-    """Return the static deflection of each coupling [rad or m] under ``forces``."""
-    return np.array([_invert(c.law, f) for c, f in zip(driveline.couplings, forces)])
+    """Return the static deflection of each coupling [rad or m] under ``forces``.
+
+    Each law's centre line (its elastic force at zero rate) is inverted: first
+    its piecewise-linear limit, exactly, then the smoothed law itself from
+    there (they differ only within a smoothing width of a breakpoint).
+
+    :raises ParameterError: if a coupling cannot carry its static force
+    """
+    result = []
+    for c, f in zip(driveline.couplings, forces):
+        try:
+            guess = c.law.pieces().deflection(f, field='static force')
+        except ParameterError as exc:
+            raise ParameterError(f'couplings.{c.name}', f'{f:.6g} N m or N',
+                                 f'no deflection carries this static load: {exc.reason}'
+                                 ) from None
+        result.append(_refine(c.law, f, guess))
+    return np.array(result)
+
+
+def _refine(law, force: float, guess: float) -> float:
+    """Return the root of the smoothed ``law.elastic(x) = force`` next to ``guess``."""
+    def residual(x: float) -> float:
+        return float(law.elastic(x)) - force
+    if residual(guess) == 0.0:
+        return guess
+    width = 1e-9 * max(1.0, abs(guess))
+    for _ in range(80):
+        lo, hi = guess - width, guess + width
+        if residual(lo) * residual(hi) <= 0.0:
+            return brentq(residual, lo, hi, xtol=STATIC_XTOL, rtol=4 * np.finfo(float).eps,
+                          maxiter=500)
+        width *= 2.0
+    return guess  # the smoothed law never crosses: keep its piecewise-linear limit
 
 
 def linear_stiffness(driveline: Driveline, deflections: np.ndarray) -> np.ndarray:

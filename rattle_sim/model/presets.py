@@ -17,9 +17,9 @@ import yaml
 
 from rattle_sim.errors import ConfigError, ParameterError, UnknownPresetError
 from rattle_sim.model import units
-from rattle_sim.model.couplings import ClutchDamper, GearMesh, LinearShaft
 from rattle_sim.model.driveline import Coupling, Driveline, Inertia
 from rattle_sim.model.engine import DragTable, EngineMap, TorqueProfile
+from rattle_sim.model.laws import ClutchDamper, GearMesh, LinearShaft
 
 #: The presets shipped with rattle_sim.
 PRESET_NAMES = ('clutch_a', 'clutch_b', 'clutch_c', 'clutch_modified', 'dmf')
@@ -31,6 +31,9 @@ CONDITIONS = ('wot', 'coast')
 INERTIA_READINGS = ('corrected', 'as_printed')
 
 _COMMON_FILE = 'driveline.yaml'
+
+#: The analysed gear pairs of every preset driveline.
+_GEAR_ROLES = {'engaged_mesh': 'engaged_mesh', 'unloaded_mesh': 'unloaded_mesh'}
 
 
 def available_presets() -> list:
@@ -289,7 +292,8 @@ class Preset:
             head = [Coupling('clutch_damper', _staged_damper(d, 'clutch', sigma_c, stopper),
                              {'flywheel': 1.0, 'hub': -1.0})]
             return Driveline('smf', tuple([Inertia('flywheel', inertia['flywheel'])] + rest),
-                             tuple(head + tail), 'flywheel', drag_signs)
+                             tuple(head + tail), 'flywheel', drag_signs,
+                             dict(_GEAR_ROLES, clutch='clutch_damper', damper='clutch_damper'))
         fraction = _number(d, 'dual_mass_flywheel.primary_fraction')
         if not 0.0 < fraction < 1.0:
             raise ParameterError('dual_mass_flywheel.primary_fraction', fraction,
@@ -304,7 +308,8 @@ class Preset:
         masses = [Inertia('flywheel_primary', fraction * flywheel),
                   Inertia('flywheel_secondary', (1.0 - fraction) * flywheel)]
         return Driveline('dmf', tuple(masses + rest), tuple(head + tail), 'flywheel_primary',
-                         drag_signs)
+                         drag_signs,
+                         dict(_GEAR_ROLES, clutch='clutch_damper', damper='dmf_spring'))
 
     def engine_map(self) -> EngineMap:
         """Return the engine torque tables (Tables 2 and 5)."""

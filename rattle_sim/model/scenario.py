@@ -146,34 +146,15 @@ def build_scenario(preset: Union[str, Preset], condition: str = 'wot', rpm: floa
 
 def describe(scenario: Scenario) -> dict:
     """Return the fully resolved SI parameter set of ``scenario`` (JSON/YAML-ready)."""
-    from rattle_sim.model.couplings import ClutchDamper, GearMesh
     from rattle_sim.model.operating_point import effective_masses
 
     d = scenario.driveline
     masses = effective_masses(scenario.model)
     couplings = {}
     for j, c in enumerate(d.couplings):
-        law = c.law
-        entry = {'type': type(law).__name__, 'row': {k: float(v) for k, v in c.row.items()}}
-        if isinstance(law, ClutchDamper):
-            entry.update({
-                'stiffness_n_m_per_rad': list(law.stiffness),
-                'hysteresis_n_m': list(law.hysteresis),
-                'positive_angles_rad': list(law.positive_angles),
-                'negative_angles_rad': list(law.negative_angles),
-                'preload_positive_n_m': law.preload_positive,
-                'preload_negative_n_m': law.preload_negative,
-                'preload_angle_rad': law.preload_angle,
-                'stopper_stiffness_n_m_per_rad': law.stopper_stiffness,
-                'stopper_positive_rad': law.stopper_positive,
-                'stopper_negative_rad': law.stopper_negative,
-                'smoothing': law.sigma})
-        elif isinstance(law, GearMesh):
-            entry.update({'stiffness_n_per_m': law.stiffness, 'backlash_m': law.backlash,
-                          'smoothing_per_m': law.sigma})
-        else:
-            entry['stiffness_n_m_per_rad'] = law.stiffness
-        unit = 'm' if c.is_mesh else 'rad'
+        entry = c.law.describe()
+        entry['row'] = {k: float(v) for k, v in c.row.items()}
+        unit = 'm' if c.translational else 'rad'
         entry.update({
             'effective_mass': float(masses[j]),
             'linear_stiffness': float(scenario.stiffness[j]),
@@ -191,6 +172,7 @@ def describe(scenario: Scenario) -> dict:
         'damping_ratio': scenario.damping_ratio,
         'inertias_kg_m2': {i.name: i.value for i in d.inertias},
         'engine_inertia': d.engine_inertia,
+        'roles': dict(d.roles),
         'engine_torque': {'mean_n_m': p.mean, 'harmonics': [
             {'order': i + 1, 'amplitude_n_m': a, 'phase_rad': ph}
             for i, (a, ph) in enumerate(zip(p.amplitudes, p.phases))]},

@@ -44,13 +44,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
-from rattle_sim.errors import RattleSimError
-from rattle_sim.live.simulation import LiveSimulation, Pacer, parse_torque_profile, RattleWindow
+from rattle_sim.errors import RattleSimError, SimulationError
+from rattle_sim.live.simulation import LiveSimulation, Pacer, parse_torque_profile
 from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.scenario import describe
 from rattle_sim.ros.recording import BagRecorder
-from rattle_sim.solve.simulate import DEFAULT_SAMPLE_RATE_HZ, IntegrationError, warm_up
-from rattle_sim.solve.trace import NO_IMPACT, worst_impact
+from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
+from rattle_sim.solve.simulate import warm_up
+from rattle_sim.solve.trace import NO_IMPACT, RollingWindow, TraceSpec
 
 NODE_NAME = 'rattle_sim'
 
@@ -147,10 +148,9 @@ class SimNode(Node):
                                   damping_ratio=p['damping_ratio'], ramp_s=p['throttle_ramp_s'])
         scenario = self.sim.scenario
         self.names = list(scenario.driveline.coupling_names)
-        self.layout = self.sim.integrator.layout
-        self.window = RattleWindow(self.layout, (scenario.half_backlash('engaged_mesh'),
-                                                 scenario.half_backlash('unloaded_mesh')),
-                                   p['diagnostics_window_cycles'] / self.sim.firing_hz)
+        self.layout = self.sim.stepper.layout
+        self.window = RollingWindow(TraceSpec.from_driveline(scenario.driveline),
+                                    p['diagnostics_window_cycles'] / self.sim.firing_hz)
         self.window_cycles = p['diagnostics_window_cycles']
         self.duration_s = p['duration_s']
         self.pacer = Pacer(1.0 / p['publish_rate_hz'], p['real_time_factor'])
@@ -299,7 +299,7 @@ class SimNode(Node):
             self._loop()
         except Exception as exc:  # an integration failure, or publishing during shutdown
             if self.context.ok() and not self._stop.is_set():
-                what = str(exc) if isinstance(exc, IntegrationError) else repr(exc)
+                what = str(exc) if isinstance(exc, SimulationError) else repr(exc)
                 self.get_logger().error(f'simulation stopped: {what}; shutting down')
                 self.failed = True
                 self.context.try_shutdown()
@@ -331,7 +331,7 @@ class SimNode(Node):
                 self.context.try_shutdown()
 
     def _publish(self, rows) -> None:
-        y = self.sim.integrator.y
+        y = self.sim.stepper.y
         n = len(self.names)
         stamp = to_time(self.sim.t)
         if rows is not None and len(rows):
@@ -408,11 +408,11 @@ class SimNode(Node):
             status.level = DiagnosticStatus.OK
             status.message = 'starting'
         else:
-            for label, m in zip(('engaged', 'unloaded'), metrics):
-                values[f'{label}_impact'] = m.impact
+            for label, m in (('engaged', metrics.engaged), ('unloaded', metrics.unloaded)):
+                values[f'{label}_impact'] = m.impact.value
                 values[f'{label}_pp_acceleration_m_s2'] = f'{m.pp_acceleration_m_s2:.6g}'
                 values[f'{label}_impacts_per_cycle'] = f'{m.impacts_per_cycle:.3f}'
-            impact = worst_impact(*(m.impact for m in metrics))
+            impact = metrics.impact
             rattling = impact != NO_IMPACT
             status.level = DiagnosticStatus.WARN if rattling else DiagnosticStatus.OK
             status.message = f'rattle: {impact}' if rattling else 'no-impact'

@@ -3,12 +3,15 @@
 This is the paper's integrator (ref. 31): the explicit embedded Runge-Kutta
 pair of Dormand & Prince with FSAL, a PI step-size controller and the
 fourth-order continuous extension of Hairer, Norsett & Wanner for output at
-uniform sample times.  The right-hand side is that of
-:func:`kernels.relative_rhs`, evaluated on the packed model of
-:func:`kernels.pack_model` (one parameter array; the engine phase of each
-stage is rotated from the step's start, see :func:`kernels.rotate_phase`);
-at every output sample it is evaluated once more, so the reported
-accelerations come from the equations of motion, not from differencing.
+uniform sample times.  The right-hand side is the one of
+:mod:`rattle_sim.solve.rhs`, on its packed model (the engine phase of each
+stage is rotated from the step's start, see :func:`rotate_phase`); at every
+output sample it is evaluated once more, so the reported accelerations come
+from the equations of motion, not from differencing.
+
+This is the smoothed-sigma reference engine (``--engine dopri5``):
+:class:`DopriStepper` is its stepper for :func:`rattle_sim.solve.simulate.simulate`
+and the node.
 
 The error norm is Hairer's RMS norm with the scale
 ``atol_i + rtol * max(|y_i|, |ynew_i|, peak_i)``, where ``peak_i`` is the
@@ -20,10 +23,16 @@ Without numba the same code runs as plain Python (slowly); the reference
 path for tests is :mod:`rattle_sim.solve.reference` (scipy ``solve_ivp``).
 """
 
+import math
+
 import numpy as np
 
-from rattle_sim.solve import kernels
-from rattle_sim.solve.jit import njit
+from rattle_sim.errors import SimulationError
+from rattle_sim.jit import jitable, njit
+from rattle_sim.solve import rhs as equations
+from rattle_sim.solve.trace import fill_row, SampleLayout
+
+__all__ = ['absolute_tolerance', 'DopriStepper', 'integrate_packed', 'rotate_phase']
 
 # Butcher tableau of DOPRI5.
 C2, C3, C4, C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
@@ -66,42 +75,56 @@ STAT_NFEV = 0
 STAT_NSTEP = 1
 STAT_NREJECT = 2
 
+#: Largest rotation angle [rad] for which :func:`rotate_phase` uses its Taylor series.
+SMALL_ANGLE = 0.1
 
-def sample_fields(n: int) -> int:
-    """Return the number of columns of a sample row: t, delta, rate, accel, force."""
-    return 1 + 4 * n
+#: Default relative tolerance.
+DEFAULT_RTOL = 1e-6
+
+#: Displacement scales that set the absolute tolerances [rad, m].
+ANGLE_SCALE = 1e-2
+MESH_SCALE = 1e-6
+
+#: Rate scales that set the absolute tolerances [rad/s, m/s].  The mesh rate
+#: floor is what keeps small-amplitude ringing (the DMF cells, P-P ~ 0.1 m/s^2)
+#: within 1 % of the converged P-P; larger motion is governed by the relative
+#: tolerance on the running peak.
+ANGULAR_RATE_SCALE = 1.0
+MESH_RATE_SCALE = 1e-4
+
+#: Largest integration step [s].
+DEFAULT_MAX_STEP = 1e-4
+
+#: Step budget per second of simulated time, a guard against runaway runs.
+MAX_STEPS_PER_SECOND = 20_000_000
+
+
+@jitable
+def rotate_phase(cos_a, sin_a, angle):
+    """Return ``(cos(a + angle), sin(a + angle))`` from ``cos a``, ``sin a``.
+
+    For ``|angle| <= SMALL_ANGLE`` the cosine and sine of ``angle`` come from
+    their Taylor series to x^8 and x^9 (truncation below 3e-17), else from libm.
+
+    :param cos_a: cos a
+    :param sin_a: sin a
+    :param angle: rotation [rad]
+    """
+    if abs(angle) <= SMALL_ANGLE:
+        x2 = angle * angle
+        c = 1.0 - 0.5 * x2 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)))
+        s = angle * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0))))
+    else:
+        c = math.cos(angle)
+        s = math.sin(angle)
+    return cos_a * c - sin_a * s, sin_a * c + cos_a * s
 
 
 @njit
-def _write_sample(row, t, cos_phase, sin_phase, y, n, model, deriv, forces):
+def _write_sample(row, t, cos_phase, sin_phase, y, model, deriv, forces):
     """Write the sample row at time t [s] (engine phase given as its cos and sin)."""
-    kernels.packed_rhs_at_phase(cos_phase, sin_phase, y, deriv, forces, model)
-    row[0] = t
-    for i in range(n):
-        row[1 + i] = y[i]
-        row[1 + n + i] = y[n + i]
-        row[1 + 2 * n + i] = deriv[n + i]
-        row[1 + 3 * n + i] = forces[i]
-
-
-def integrate(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples, stats, max_steps,
-              mobility, engine_gain, drag_accel, couplings, clutch_tables, excitation,
-              peak=None):
-    """Integrate from ``t`` to ``t_end`` in place; return ``(h_next, n_samples, status)``.
-
-    Packs the model (:func:`kernels.pack_model`) and runs :func:`integrate_packed`;
-    see there for the arguments.  :class:`rattle_sim.solve.simulate.Integrator` packs
-    once per load and calls :func:`integrate_packed` itself.
-
-    :param peak: running peak |y_i| of the error scale, shape (2n,), updated in
-        place (None: start from zeros)
-    """
-    model = kernels.pack_model(mobility, engine_gain, drag_accel, couplings, clutch_tables,
-                               excitation)
-    if peak is None:
-        peak = np.zeros(y.shape[0])
-    return integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samples,
-                            stats, max_steps, peak, model)
+    equations.rhs_at_phase(cos_phase, sin_phase, y, deriv, forces, model)
+    fill_row(row, t, y, deriv, forces)
 
 
 @njit
@@ -111,7 +134,7 @@ def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samp
 
     Samples are taken at the global times ``k * sample_dt`` for
     ``k = k_first, k_first + 1, ...`` up to ``t_end`` and written to
-    consecutive rows of ``samples`` (see :func:`sample_fields`).
+    consecutive rows of ``samples`` (see :class:`rattle_sim.solve.trace.SampleLayout`).
 
     :param t: start time [s]
     :param y: state [delta, rate], shape (2n,), overwritten with y(t_end)
@@ -126,7 +149,7 @@ def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samp
     :param stats: counters [nfev, nstep, nreject], incremented in place
     :param max_steps: the most steps (accepted and rejected) in this call
     :param peak: running peak |y_i| of the error scale, shape (2n,), updated in place
-    :param model: packed model (:func:`kernels.pack_model`)
+    :param model: packed model (:func:`rattle_sim.solve.rhs.pack_model`)
     """
     n2 = y.shape[0]
     n = n2 // 2
@@ -142,15 +165,15 @@ def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samp
     ysample = np.empty(n2)
     deriv = np.empty(n2)
     forces = np.empty(n)
-    omega = kernels.packed_omega(model)
-    kernels.packed_rhs(t, y, k1, forces, model)
+    omega = equations.excitation_omega(model)
+    equations.rhs(t, y, k1, forces, model)
     stats[STAT_NFEV] += 1
     n_samples = 0
     k_next = k_first
     t_next = k_next * sample_dt
     # A sample due exactly at the start time is written from the initial state.
     if t_next <= t and n_samples < samples.shape[0]:
-        _write_sample(samples[0], t, np.cos(omega * t), np.sin(omega * t), y, n, model, deriv,
+        _write_sample(samples[0], t, np.cos(omega * t), np.sin(omega * t), y, model, deriv,
                       forces)
         n_samples = 1
         k_next += 1
@@ -180,29 +203,29 @@ def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samp
         sin0 = np.sin(phase)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * A21 * k1[i]
-        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * C2 * h_try)
-        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k2, forces, model)
+        cos_s, sin_s = rotate_phase(cos0, sin0, omega * C2 * h_try)
+        equations.rhs_at_phase(cos_s, sin_s, ytmp, k2, forces, model)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * (A31 * k1[i] + A32 * k2[i])
-        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * C3 * h_try)
-        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k3, forces, model)
+        cos_s, sin_s = rotate_phase(cos0, sin0, omega * C3 * h_try)
+        equations.rhs_at_phase(cos_s, sin_s, ytmp, k3, forces, model)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * C4 * h_try)
-        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k4, forces, model)
+        cos_s, sin_s = rotate_phase(cos0, sin0, omega * C4 * h_try)
+        equations.rhs_at_phase(cos_s, sin_s, ytmp, k4, forces, model)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * C5 * h_try)
-        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k5, forces, model)
+        cos_s, sin_s = rotate_phase(cos0, sin0, omega * C5 * h_try)
+        equations.rhs_at_phase(cos_s, sin_s, ytmp, k5, forces, model)
         for i in range(n2):
             ytmp[i] = y[i] + h_try * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
                                       + A65 * k5[i])
-        cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * h_try)
-        kernels.packed_rhs_at_phase(cos_s, sin_s, ytmp, k6, forces, model)
+        cos_s, sin_s = rotate_phase(cos0, sin0, omega * h_try)
+        equations.rhs_at_phase(cos_s, sin_s, ytmp, k6, forces, model)
         for i in range(n2):
             ynew[i] = y[i] + h_try * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i]
                                       + A76 * k6[i])
-        kernels.packed_rhs_at_phase(cos_s, sin_s, ynew, k7, forces, model)
+        equations.rhs_at_phase(cos_s, sin_s, ynew, k7, forces, model)
         stats[STAT_NFEV] += 6
         err = 0.0
         for i in range(n2):
@@ -233,8 +256,8 @@ def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samp
                     r5 = h_try * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i]
                                   + D6 * k6[i] + D7 * k7[i])
                     ysample[i] = y[i] + theta * (dy + theta1 * (bspl + theta * (r4 + theta1 * r5)))
-                cos_s, sin_s = kernels.rotate_phase(cos0, sin0, omega * (t_next - t))
-                _write_sample(samples[n_samples], t_next, cos_s, sin_s, ysample, n, model,
+                cos_s, sin_s = rotate_phase(cos0, sin0, omega * (t_next - t))
+                _write_sample(samples[n_samples], t_next, cos_s, sin_s, ysample, model,
                               deriv, forces)
                 stats[STAT_NFEV] += 1
                 n_samples += 1
@@ -255,3 +278,103 @@ def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samp
             rejected = True
             stats[STAT_NREJECT] += 1
     return h, n_samples, STATUS_OK
+
+
+def absolute_tolerance(driveline, rtol: float) -> np.ndarray:
+    """Return the per-component absolute tolerance for ``rtol``, shape (2n,)."""
+    mesh = np.array([c.translational for c in driveline.couplings])
+    disp = np.where(mesh, MESH_SCALE, ANGLE_SCALE)
+    rate = np.where(mesh, MESH_RATE_SCALE, ANGULAR_RATE_SCALE)
+    return rtol * np.concatenate((disp, rate))
+
+
+class DopriStepper:
+    """The smoothed model integrated by compiled DOPRI5: the reference engine's stepper.
+
+    It advances the relative state in place and returns uniformly sampled rows
+    (see :class:`rattle_sim.solve.trace.SampleLayout`); its load (engine
+    excitation and drags) may change between calls, which is how the node
+    switches between WOT and coast live.
+
+    :param scenario: the resolved scenario (model, load, initial state)
+    :param options: :class:`rattle_sim.solve.engines.EngineOptions` (``rtol``,
+        ``sample_rate_hz``, ``compiled``: False runs the same code as plain Python)
+    :param max_step: largest step [s]
+    """
+
+    #: Engine name, as ``--engine`` spells it.
+    name = 'dopri5'
+
+    def __init__(self, scenario, options, *, max_step: float = DEFAULT_MAX_STEP) -> None:
+        rtol, sample_rate_hz, compiled = options.rtol, options.sample_rate_hz, options.compiled
+        self.model = scenario.model
+        self.layout = SampleLayout.from_driveline(scenario.driveline)
+        self.rtol = float(rtol)
+        self.atol = absolute_tolerance(scenario.driveline, rtol)
+        self.sample_dt = 1.0 / float(sample_rate_hz)
+        self.max_step = float(max_step)
+        self.t = 0.0
+        self.y = scenario.initial_state()
+        self.h = 1e-6
+        self.k_next = 0
+        self.stats = np.zeros(3, dtype=np.int64)
+        self.peak = np.zeros_like(self.y)
+        self.set_load(scenario.excitation, scenario.drag_accel)
+        self._integrate = integrate_packed if compiled else getattr(
+            integrate_packed, 'py_func', integrate_packed)
+
+    @property
+    def sample_rate_hz(self) -> float:
+        """Return the output sample rate [Hz]."""
+        return 1.0 / self.sample_dt
+
+    def set_load(self, excitation: np.ndarray, drag_accel: np.ndarray) -> None:
+        """Change the engine excitation and drags from the next step on."""
+        self.packed = equations.pack_model(self.model, excitation, drag_accel)
+
+    def advance(self, t_end: float) -> np.ndarray:
+        """Integrate to ``t_end`` [s] and return the new sample rows, shape (m, width).
+
+        :raises SimulationError: on a step-size underflow or an exhausted step budget
+        """
+        if t_end <= self.t:
+            return np.empty((0, self.layout.width))
+        capacity = int(np.floor(t_end / self.sample_dt)) - self.k_next + 2
+        rows = np.empty((max(capacity, 1), self.layout.width))
+        budget = int(MAX_STEPS_PER_SECOND * (t_end - self.t)) + 10_000
+        h, count, status = self._integrate(
+            self.t, self.y, t_end, self.h, self.rtol, self.atol, self.max_step, self.sample_dt,
+            self.k_next, rows, self.stats, budget, self.peak, self.packed)
+        if status != STATUS_OK or not np.all(np.isfinite(self.y)):
+            what = {STATUS_MAX_STEPS: 'step budget exhausted',
+                    STATUS_STEP_UNDERFLOW: 'step size underflow'}.get(status, 'non-finite state')
+            msg = f'integration failed at t = {self.t:.6f} s: {what}'
+            raise SimulationError(msg)
+        self.t = t_end
+        self.h = h
+        self.k_next += count
+        return rows[:count]
+
+    def counters(self) -> dict:
+        """Return the work done so far: RHS evaluations, accepted and rejected steps."""
+        return {'nfev': int(self.stats[STAT_NFEV]), 'nstep': int(self.stats[STAT_NSTEP]),
+                'nreject': int(self.stats[STAT_NREJECT])}
+
+    def describe(self) -> dict:
+        """Return the engine's settings (JSON-ready)."""
+        return {'method': self.name, 'rtol': self.rtol, 'sample_rate_hz': self.sample_rate_hz}
+
+    @property
+    def nfev(self) -> int:
+        """Return the number of right-hand-side evaluations so far."""
+        return int(self.stats[STAT_NFEV])
+
+    @property
+    def nstep(self) -> int:
+        """Return the number of accepted steps so far."""
+        return int(self.stats[STAT_NSTEP])
+
+    @property
+    def nreject(self) -> int:
+        """Return the number of rejected steps so far."""
+        return int(self.stats[STAT_NREJECT])

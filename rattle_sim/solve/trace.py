@@ -1,23 +1,190 @@
-"""Rattle metrics on sampled traces: P-P acceleration, impact type, contact statistics.
+"""Traces: the sample layout, windows, rattle metrics and the steady-state detector.
 
-Definitions follow MODEL_NOTES §9.  A gear pair is *in contact* on the drive
-flank while ``delta > b/2`` and on the coast flank while ``delta < -b/2``:
+This module owns everything that is read off sampled output, for every
+consumer (``rattle-sim run``, the node's diagnostics, ``rattle-analyze``, the
+benchmarks and the studies):
+
+* the *sample layout* of the rows every engine writes: ``t``, then per
+  coupling its relative displacement, rate, acceleration (from the
+  equations of motion, never by differencing) and force;
+* windows of whole firing cycles, cut from the end of a trace;
+* the metrics of MODEL_NOTES §9: peak-to-peak (P-P) relative mesh
+  acceleration, the impact type and contact statistics per gear pair, the
+  clutch's deflection and torque range and the damper's stopper contact;
+* the steady-state detector (:class:`SteadyStateDetector`).
+
+A gear pair is *in contact* on the drive flank while ``delta > b/2`` and on the
+coast flank while ``delta < -b/2``:
 
 * ``no-impact``: it never leaves contact;
 * ``single-sided``: it leaves contact but touches only one flank;
 * ``double-sided``: it touches both flanks.
 """
 
-from dataclasses import asdict, dataclass
+from collections import deque
+from dataclasses import asdict, dataclass, field
+import enum
+import math
+from typing import Mapping, Sequence, Union
 
 import numpy as np
 
-NO_IMPACT = 'no-impact'
-SINGLE_SIDED = 'single-sided'
-DOUBLE_SIDED = 'double-sided'
+from rattle_sim.jit import jitable
+
+__all__ = [
+    'DOUBLE_SIDED', 'FIELDS', 'fill_row', 'format_pp', 'gear_metrics', 'GearMetrics', 'Impact',
+    'IMPACT_TYPES', 'last_window', 'NO_IMPACT', 'peak_to_peak', 'relative_change',
+    'RollingWindow', 'SampleLayout', 'SINGLE_SIDED', 'SteadyState', 'SteadyStateDetector',
+    'TraceSpec', 'window_metrics', 'WindowMetrics', 'worst_impact', 'classify_impact', 'combine',
+    'contact_side', 'count_impacts', 'spread',
+]
+
+
+class Impact(str, enum.Enum):
+    """Impact type of a gear pair over a window (MODEL_NOTES §9), mildest first."""
+
+    NONE = 'no-impact'
+    SINGLE = 'single-sided'
+    DOUBLE = 'double-sided'
+
+    def __str__(self) -> str:
+        """Return the type's name as the paper writes it."""
+        return self.value
+
+
+NO_IMPACT = Impact.NONE
+SINGLE_SIDED = Impact.SINGLE
+DOUBLE_SIDED = Impact.DOUBLE
 
 #: Impact types from the mildest to the most severe.
-IMPACT_TYPES = (NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED)
+IMPACT_TYPES = tuple(Impact)
+
+#: Quantities recorded per coupling in a sample row, in column order.
+FIELDS = ('delta', 'rate', 'accel', 'force')
+
+#: A sample at most this fraction of a sample interval past a window's start is in it.
+_EDGE = 1e-9
+
+
+@jitable
+def fill_row(row, t, y, deriv, forces):
+    """Write one sample row: t, delta (n), rate (n), accel (n), force (n).
+
+    :param row: the row, shape (1 + 4n,), written in place
+    :param t: time [s]
+    :param y: state [delta, rate], shape (2n,)
+    :param deriv: its derivative [rate, accel], shape (2n,)
+    :param forces: coupling forces, shape (n,)
+    """
+    n = forces.shape[0]
+    row[0] = t
+    for i in range(n):
+        row[1 + i] = y[i]
+        row[1 + n + i] = y[n + i]
+        row[1 + 2 * n + i] = deriv[n + i]
+        row[1 + 3 * n + i] = forces[i]
+
+
+@dataclass(frozen=True)
+class SampleLayout:
+    """Column layout of sample rows: t, then delta, rate, accel and force per coupling.
+
+    :param names: coupling names in relative-coordinate order
+    :param roles: ``{role: coupling name}``, e.g. the analysed gear pairs
+        (see :data:`rattle_sim.model.driveline.ROLES`)
+    """
+
+    names: tuple
+    roles: Mapping[str, str] = field(default_factory=dict)
+
+    @classmethod
+    def from_driveline(cls, driveline) -> 'SampleLayout':
+        """Return the layout of a driveline's couplings and roles."""
+        return cls(tuple(driveline.coupling_names), dict(driveline.roles))
+
+    @classmethod
+    def from_columns(cls, columns: Sequence[str], roles: Mapping[str, str]) -> 'SampleLayout':
+        """Return the layout whose :meth:`column_names` begin ``columns`` (e.g. from a bag)."""
+        names = tuple(dict.fromkeys(c.split('.')[0] for c in columns[1:] if '.' in c))
+        layout = cls(names, dict(roles))
+        if list(columns[:layout.width]) != layout.column_names():
+            msg = f'columns {list(columns[:8])}... are not a sample layout'
+            raise ValueError(msg)
+        return layout
+
+    @property
+    def n(self) -> int:
+        """Return the number of couplings."""
+        return len(self.names)
+
+    @property
+    def width(self) -> int:
+        """Return the number of columns."""
+        return 1 + len(FIELDS) * self.n
+
+    def column(self, name: str, quantity: str) -> int:
+        """Return the column of ``quantity`` (delta, rate, accel, force) of coupling ``name``."""
+        return 1 + FIELDS.index(quantity) * self.n + self.names.index(name)
+
+    def role_column(self, role: str, quantity: str) -> int:
+        """Return the column of ``quantity`` of the coupling that plays ``role``."""
+        return self.column(self.roles[role], quantity)
+
+    def column_names(self) -> list:
+        """Return a label per column, e.g. ``engaged_mesh.accel``."""
+        return ['t'] + [f'{name}.{q}' for q in FIELDS for name in self.names]
+
+
+@dataclass(frozen=True)
+class TraceSpec:
+    """What the metrics need to know about a driveline, besides its samples.
+
+    :param layout: the sample layout (with the roles ``engaged_mesh``,
+        ``unloaded_mesh``, ``clutch`` and, where there is one, ``damper``)
+    :param half_backlash: b/2 of the engaged and unloaded gear pairs [m]
+    :param stopper: the damper's stopper angles ``(negative, positive)`` [rad],
+        each a signed deflection or None (no stopper on that side)
+    """
+
+    layout: SampleLayout
+    half_backlash: tuple
+    stopper: tuple = (None, None)
+
+    @classmethod
+    def from_driveline(cls, driveline) -> 'TraceSpec':
+        """Return the spec of a driveline (its gear pairs, its damper's stopper)."""
+        half = tuple(driveline.role(r).law.half_backlash
+                     for r in ('engaged_mesh', 'unloaded_mesh'))
+        stopper = (None, None)
+        if 'damper' in driveline.roles:
+            law = driveline.role('damper').law
+            neg = getattr(law, 'stopper_negative', None)
+            pos = getattr(law, 'stopper_positive', None)
+            shift = getattr(law, 'preload_angle', 0.0)
+            stopper = (None if neg is None else shift - neg, None if pos is None else shift + pos)
+        return cls(SampleLayout.from_driveline(driveline), half, stopper)
+
+    @classmethod
+    def from_description(cls, columns: Sequence[str], description: Mapping) -> 'TraceSpec':
+        """Return the spec of recorded rows from the node's description (``rattle-sim params``).
+
+        :param columns: the recorded column names
+        :param description: the resolved parameter set recorded with the rows
+        """
+        couplings = description['couplings']
+        roles = description.get('roles') or {'engaged_mesh': 'engaged_mesh',
+                                             'unloaded_mesh': 'unloaded_mesh',
+                                             'clutch': 'clutch_damper'}
+        layout = SampleLayout.from_columns(columns, roles)
+        half = tuple(0.5 * float(couplings[roles[r]]['backlash_m'])
+                     for r in ('engaged_mesh', 'unloaded_mesh'))
+        stopper = (None, None)
+        damper = couplings.get(roles.get('damper', ''), {})
+        shift = float(damper.get('preload_angle_rad') or 0.0)
+        neg, pos = damper.get('stopper_negative_rad'), damper.get('stopper_positive_rad')
+        stopper = (None if neg is None else shift - float(neg),
+                   None if pos is None else shift + float(pos))
+        return cls(layout, half, stopper)
 
 
 def peak_to_peak(values: np.ndarray) -> float:
@@ -36,12 +203,12 @@ def contact_side(delta: np.ndarray, half_backlash: float) -> np.ndarray:
     return (delta > half_backlash).astype(np.int8) - (delta < -half_backlash).astype(np.int8)
 
 
-def worst_impact(*impacts: str) -> str:
+def worst_impact(*impacts: str) -> Impact:
     """Return the most severe of the given impact types."""
-    return max(impacts, key=IMPACT_TYPES.index)
+    return max((Impact(i) for i in impacts), key=IMPACT_TYPES.index)
 
 
-def impact_type(touches_drive: bool, touches_coast: bool, leaves_contact: bool) -> str:
+def impact_type(touches_drive: bool, touches_coast: bool, leaves_contact: bool) -> Impact:
     """Return the impact type from what a trace did (MODEL_NOTES §9).
 
     :param touches_drive: some sample lies on the drive flank
@@ -49,13 +216,13 @@ def impact_type(touches_drive: bool, touches_coast: bool, leaves_contact: bool) 
     :param leaves_contact: some sample lies inside the backlash
     """
     if touches_drive and touches_coast:
-        return DOUBLE_SIDED
+        return Impact.DOUBLE
     if not leaves_contact:
-        return NO_IMPACT
-    return SINGLE_SIDED
+        return Impact.NONE
+    return Impact.SINGLE
 
 
-def _impact_of_sides(side: np.ndarray) -> str:
+def _impact_of_sides(side: np.ndarray) -> Impact:
     return impact_type(bool(np.any(side > 0)), bool(np.any(side < 0)), bool(np.any(side == 0)))
 
 
@@ -63,7 +230,7 @@ def _entries(side: np.ndarray) -> int:
     return int(np.count_nonzero((side[1:] != 0) & (side[:-1] == 0)))
 
 
-def classify_impact(delta: np.ndarray, half_backlash: float) -> str:
+def classify_impact(delta: np.ndarray, half_backlash: float) -> Impact:
     """Return the impact type of a relative-displacement trace (MODEL_NOTES §9).
 
     :param delta: relative mesh displacement [m]
@@ -90,7 +257,7 @@ class GearMetrics:
     """
 
     pp_acceleration_m_s2: float
-    impact: str
+    impact: Impact
     out_of_contact_fraction: float
     impacts_per_cycle: float
     displacement_min_m: float
@@ -98,7 +265,9 @@ class GearMetrics:
 
     def to_dict(self) -> dict:
         """Return a JSON-ready dict."""
-        return asdict(self)
+        data = asdict(self)
+        data['impact'] = self.impact.value
+        return data
 
 
 def gear_metrics(delta: np.ndarray, accel: np.ndarray, half_backlash: float,
@@ -120,6 +289,73 @@ def gear_metrics(delta: np.ndarray, accel: np.ndarray, half_backlash: float,
         displacement_max_m=float(np.max(delta)) if np.size(delta) else 0.0)
 
 
+@dataclass(frozen=True)
+class WindowMetrics:
+    """The metrics of one window of a trace.
+
+    :param engaged: metrics of the engaged gear pair
+    :param unloaded: metrics of the unloaded gear pair
+    :param clutch_deflection_range_rad: (min, max) of the clutch twist [rad]
+    :param clutch_torque_range_nm: (min, max) of the clutch torque [N·m]
+    :param stopper_contact_fraction: fraction of the window the damper spends on its
+        stopper (0 without a stopper)
+    :param start_s: time of the window's first sample [s]
+    :param end_s: time of its last sample [s]
+    """
+
+    engaged: GearMetrics
+    unloaded: GearMetrics
+    clutch_deflection_range_rad: tuple
+    clutch_torque_range_nm: tuple
+    stopper_contact_fraction: float
+    start_s: float
+    end_s: float
+
+    @property
+    def impact(self) -> Impact:
+        """Return the window's impact type: the more severe of the two gear pairs'."""
+        return worst_impact(self.engaged.impact, self.unloaded.impact)
+
+    def pp(self) -> tuple:
+        """Return the (engaged, unloaded) P-P accelerations [m/s²]."""
+        return (self.engaged.pp_acceleration_m_s2, self.unloaded.pp_acceleration_m_s2)
+
+
+def last_window(rows: np.ndarray, length_s: float) -> np.ndarray:
+    """Return the rows of the last ``length_s`` seconds of a trace (times ascending)."""
+    if not len(rows):
+        return rows
+    return rows[rows[:, 0] > rows[-1, 0] - length_s * (1.0 + _EDGE)]
+
+
+def window_metrics(rows: np.ndarray, spec: TraceSpec, firing_hz: float) -> WindowMetrics:
+    """Return the metrics of a window of sample rows.
+
+    :param rows: sample rows in the layout of ``spec`` (at least one)
+    :param spec: the trace spec
+    :param firing_hz: firing frequency [Hz], for impacts per cycle
+    """
+    layout = spec.layout
+    cycles = (rows[-1, 0] - rows[0, 0]) * firing_hz if len(rows) > 1 else 0.0
+    gears = [gear_metrics(rows[:, layout.role_column(role, 'delta')],
+                          rows[:, layout.role_column(role, 'accel')], hb, cycles)
+             for role, hb in zip(('engaged_mesh', 'unloaded_mesh'), spec.half_backlash)]
+    twist = rows[:, layout.role_column('clutch', 'delta')]
+    torque = rows[:, layout.role_column('clutch', 'force')]
+    on_stopper = np.zeros(len(rows), dtype=bool)
+    if 'damper' in layout.roles and any(s is not None for s in spec.stopper):
+        damper = rows[:, layout.role_column('damper', 'delta')]
+        neg, pos = spec.stopper
+        if neg is not None:
+            on_stopper |= damper < neg
+        if pos is not None:
+            on_stopper |= damper > pos
+    return WindowMetrics(gears[0], gears[1], (float(twist.min()), float(twist.max())),
+                         (float(torque.min()), float(torque.max())),
+                         float(on_stopper.mean()) if len(rows) else 0.0,
+                         float(rows[0, 0]), float(rows[-1, 0]))
+
+
 def format_pp(value) -> str:
     """Return a P-P value [m/s²] for tables: 4 significant digits, no exponent ('—' if None)."""
     if value is None:
@@ -131,3 +367,200 @@ def relative_change(new: float, old: float) -> float:
     """Return |new - old| / max(|new|, |old|), or 0 when both are zero."""
     scale = max(abs(new), abs(old))
     return abs(new - old) / scale if scale > 0.0 else 0.0
+
+
+class RollingWindow:
+    """The most recent samples of a live trace, and their metrics on demand.
+
+    Appending a chunk keeps the rows; chunks older than the window are dropped.
+
+    :param spec: the trace spec
+    :param window_s: window length [s]
+    """
+
+    def __init__(self, spec: TraceSpec, window_s: float) -> None:
+        self.spec = spec
+        self.window_s = float(window_s)
+        self._chunks = deque()
+
+    def add(self, rows: np.ndarray) -> None:
+        """Append new sample rows and drop those older than the window."""
+        if not len(rows):
+            return
+        self._chunks.append(rows)
+        t_end = rows[-1, 0]
+        while len(self._chunks) > 1 and self._chunks[0][-1, 0] < t_end - self.window_s:
+            self._chunks.popleft()
+
+    def metrics(self, firing_hz: float) -> Union[WindowMetrics, None]:
+        """Return the metrics over the last window, or None before any sample."""
+        if not self._chunks:
+            return None
+        return window_metrics(last_window(np.concatenate(list(self._chunks)), self.window_s),
+                              self.spec, firing_hz)
+
+
+def combine(windows: Sequence[WindowMetrics]) -> WindowMetrics:
+    """Return the metrics of consecutive windows of equal length taken together.
+
+    The impact type is the most severe, contact fractions and impact rates are
+    averaged, ranges span all windows; the P-P is the mean of the windows' P-P
+    (a rattling trace is chaotic and has no single P-P).
+    """
+    def gear(items: list) -> GearMetrics:
+        return GearMetrics(
+            pp_acceleration_m_s2=float(np.mean([g.pp_acceleration_m_s2 for g in items])),
+            impact=worst_impact(*(g.impact for g in items)),
+            out_of_contact_fraction=float(np.mean([g.out_of_contact_fraction for g in items])),
+            impacts_per_cycle=float(np.mean([g.impacts_per_cycle for g in items])),
+            displacement_min_m=min(g.displacement_min_m for g in items),
+            displacement_max_m=max(g.displacement_max_m for g in items))
+    return WindowMetrics(
+        gear([w.engaged for w in windows]), gear([w.unloaded for w in windows]),
+        (min(w.clutch_deflection_range_rad[0] for w in windows),
+         max(w.clutch_deflection_range_rad[1] for w in windows)),
+        (min(w.clutch_torque_range_nm[0] for w in windows),
+         max(w.clutch_torque_range_nm[1] for w in windows)),
+        float(np.mean([w.stopper_contact_fraction for w in windows])),
+        windows[0].start_s, windows[-1].end_s)
+
+
+def spread(values: Sequence[float]) -> dict:
+    """Return the mean, standard deviation, min and max of window values (JSON-ready)."""
+    values = np.asarray(values, dtype=float)
+    return {'mean': float(values.mean()), 'std': float(values.std(ddof=1)) if values.size > 1
+            else 0.0, 'min': float(values.min()), 'max': float(values.max())}
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """When a trace has reached its steady state (see :class:`SteadyStateDetector`).
+
+    :param cycles: firing cycles per window N
+    :param tolerance: largest remaining drift of a quiet trace's P-P and mean
+        damper deflection, relative (0.005: 0.5 %)
+    :param decay_s: the slowest transient's decay time tau [s]; None takes it from
+        the scenario's damped linear modes (:func:`rattle_sim.model.linear.slowest_decay_s`)
+    :param statistics_windows: windows that a rattling trace's statistics cover
+    :param max_duration_s: give up (unconverged) after this much simulated time [s]
+    """
+
+    cycles: int = 20
+    tolerance: float = 0.005
+    decay_s: Union[float, None] = None
+    statistics_windows: int = 10
+    max_duration_s: float = 40.0
+
+    def __post_init__(self) -> None:
+        """Validate the options."""
+        if int(self.cycles) != self.cycles or self.cycles < 1:
+            raise ValueError(f'cycles must be a whole number >= 1, got {self.cycles!r}')
+        if not 0.0 < self.tolerance < 1.0:
+            raise ValueError(f'tolerance must lie in (0, 1), got {self.tolerance!r}')
+        if self.decay_s is not None and not self.decay_s > 0.0:
+            raise ValueError(f'decay_s must be positive, got {self.decay_s!r}')
+        if self.statistics_windows < 2:
+            raise ValueError(f'statistics_windows must be >= 2, got {self.statistics_windows!r}')
+        if not self.max_duration_s > 0.0:
+            raise ValueError(f'max_duration_s must be positive, got {self.max_duration_s!r}')
+
+
+@dataclass
+class WindowRecord:
+    """What the detector keeps of one window.
+
+    :param metrics: the window's metrics
+    :param damper_mean_rad: mean deflection of the damper over the window [rad]
+    :param damper_range_rad: its max - min over the window [rad]
+    """
+
+    metrics: WindowMetrics
+    damper_mean_rad: float
+    damper_range_rad: float
+
+    def to_dict(self) -> dict:
+        """Return the JSON form listed by ``run --json`` under ``windows``."""
+        return {'t_end_s': self.metrics.end_s,
+                'engaged_pp_m_s2': self.metrics.engaged.pp_acceleration_m_s2,
+                'unloaded_pp_m_s2': self.metrics.unloaded.pp_acceleration_m_s2,
+                'damper_mean_rad': self.damper_mean_rad, 'impact': self.metrics.impact.value}
+
+
+#: Smallest damper range a drift is measured against [rad] (a locked damper has none).
+DAMPER_RANGE_FLOOR = 1e-4
+
+
+class SteadyStateDetector:
+    """Decides, window after window, whether a trace has reached its steady state.
+
+    Two kinds of steady state:
+
+    * *quiet* (no impact in any window of the last decay time): the slowest
+      transient decays like ``exp(-t/tau)``, so a drift ``D`` over the span
+      ``tau`` leaves at most ``D / (e - 1)`` still to come.  The trace is steady
+      when that bound stays below ``tolerance`` for both gear pairs' P-P and for
+      the damper's mean deflection (relative to its range in the window), at two
+      successive windows.  Measured against the window one ``tau`` earlier, a
+      slow drift cannot hide as it can between adjacent windows.
+    * *statistical* (impacts): rattle is chaotic and has no single P-P.  After
+      one ``tau`` of settling the trace is steady once
+      ``statistics_windows`` windows are in; its P-P is reported as their mean
+      and spread.
+
+    :param criterion: the criterion, its decay time resolved
+    :param damper_column: column of the damper's deflection in the rows, or None
+    """
+
+    def __init__(self, criterion: SteadyState,
+                 damper_column: Union[int, None] = None) -> None:
+        if criterion.decay_s is None:
+            raise ValueError('the criterion needs its decay time')
+        self.criterion = criterion
+        self.damper_column = damper_column
+        self.records = []
+        self.kind = None
+        self._agreeing = 0
+
+    def add(self, rows: np.ndarray, metrics: WindowMetrics) -> bool:
+        """Record one full window; return True once the trace is steady.
+
+        :param rows: the window's sample rows
+        :param metrics: their metrics
+        """
+        if self.damper_column is None:
+            mean, extent = 0.0, 0.0
+        else:
+            twist = rows[:, self.damper_column]
+            mean, extent = float(twist.mean()), float(twist.max() - twist.min())
+        self.records.append(WindowRecord(metrics, mean, extent))
+        self.kind = self._decide()
+        return self.kind is not None
+
+    def _decide(self) -> Union[str, None]:
+        c = self.criterion
+        last = self.records[-1]
+        t = last.metrics.end_s
+        span = min(c.decay_s, c.max_duration_s)
+        if t < span - 1e-9:
+            return None
+        recent = [r for r in self.records if r.metrics.start_s >= t - span - 1e-9]
+        past = [r for r in self.records if r.metrics.end_s <= t - span + 1e-9]
+        if any(r.metrics.impact != Impact.NONE for r in recent):
+            self._agreeing = 0
+            settled = [r for r in self.records if r.metrics.start_s >= span - 1e-9]
+            return 'statistical' if len(settled) >= c.statistics_windows else None
+        if not past:
+            return None
+        then = past[-1]
+        bound = 1.0 / (math.e ** ((t - then.metrics.end_s) / c.decay_s) - 1.0)
+        scale = max(last.damper_range_rad, DAMPER_RANGE_FLOOR)
+        drifts = [relative_change(a, b) for a, b in zip(last.metrics.pp(), then.metrics.pp())]
+        drifts.append(abs(last.damper_mean_rad - then.damper_mean_rad) / scale)
+        self._agreeing = self._agreeing + 1 if max(drifts) * bound <= c.tolerance else 0
+        return 'quiet' if self._agreeing >= 2 else None
+
+    def statistics(self) -> tuple:
+        """Return the windows the result covers: the last one (quiet) or the last few."""
+        if self.kind == 'statistical':
+            return self.records[-self.criterion.statistics_windows:]
+        return self.records[-1:]

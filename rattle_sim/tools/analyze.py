@@ -19,8 +19,8 @@ import numpy as np
 from rattle_sim.errors import BagError, RattleSimError
 from rattle_sim.model.scenario import condition_for_throttle
 from rattle_sim.ros.bag_reader import decode, is_finalized, iter_messages, read_state
-from rattle_sim.solve.simulate import SampleLayout
-from rattle_sim.solve.trace import format_pp, gear_metrics, relative_change
+from rattle_sim.solve.trace import format_pp, relative_change, SampleLayout, TraceSpec
+from rattle_sim.solve.trace import window_metrics
 
 #: Default firing cycles per window, as ``rattle-sim run``.
 DEFAULT_CYCLES = 20
@@ -28,22 +28,12 @@ DEFAULT_CYCLES = 20
 #: Default agreement of the last two windows for a converged segment.
 DEFAULT_TOLERANCE = 0.01
 
-#: Backlash assumed when the bag carries no description [m].
-DEFAULT_HALF_BACKLASH = 0.05e-3
-
 
 def read_description(bag: Union[str, Path]) -> Union[dict, None]:
     """Return the node's parameter description recorded in the bag, or None."""
     for m in iter_messages(bag, topics=['/rattle_sim/description']):
         return json.loads(decode(m).data)
     return None
-
-
-def _half_backlash(description: Union[dict, None], name: str) -> float:
-    try:
-        return 0.5 * float(description['couplings'][name]['backlash_m'])
-    except (TypeError, KeyError):
-        return DEFAULT_HALF_BACKLASH
 
 
 def split_segments(throttle: np.ndarray) -> list:
@@ -61,26 +51,25 @@ def split_segments(throttle: np.ndarray) -> list:
             for a, b in zip(edges[:-1], edges[1:])]
 
 
-def analyze_rows(rows: np.ndarray, columns: list, *, half_backlash=(DEFAULT_HALF_BACKLASH,) * 2,
-                 cycles: int = DEFAULT_CYCLES, tolerance: float = DEFAULT_TOLERANCE) -> list:
+def analyze_rows(rows: np.ndarray, spec: TraceSpec, *, cycles: int = DEFAULT_CYCLES,
+                 tolerance: float = DEFAULT_TOLERANCE) -> list:
     """Return the metrics of every condition segment of recorded state ``rows``.
 
-    :param rows: state samples, shape (m, len(columns)), sorted by time
-    :param columns: column names (``t``, ``<coupling>.<quantity>``, ``throttle``,
-        ``firing_hz``)
-    :param half_backlash: b/2 of the engaged and unloaded meshes [m]
+    :param rows: state samples: the sample layout of ``spec``, then ``throttle``,
+        ``engine_rpm`` and ``firing_hz`` columns; sorted by time
+    :param spec: the trace spec of the recorded driveline
     :param cycles: firing cycles per window
     :param tolerance: agreement of the last two windows for convergence
     """
-    col = {name: i for i, name in enumerate(columns)}
-    t = rows[:, col['t']]
+    width = spec.layout.width
+    throttle, rpm, firing = rows[:, width], rows[:, width + 1], rows[:, width + 2]
+    t = rows[:, 0]
     results = []
-    for start, stop, condition in split_segments(rows[:, col['throttle']]):
+    for start, stop, condition in split_segments(throttle):
         seg = rows[start:stop]
-        firing_hz = float(np.median(seg[:, col['firing_hz']]))
+        firing_hz = float(np.median(firing[start:stop]))
         window_s = cycles / firing_hz
         t_end = t[stop - 1]
-        duration = t_end - t[start]
         windows = []
         k = 0
         while t_end - (k + 1) * window_s >= t[start] - 1e-12 and k < 2:
@@ -88,28 +77,22 @@ def analyze_rows(rows: np.ndarray, columns: list, *, half_backlash=(DEFAULT_HALF
             windows.append(seg[mask])
             k += 1
         last = windows[0] if windows else seg
-        metrics = {}
-        for label, name, hb in (('engaged', 'engaged_mesh', half_backlash[0]),
-                                ('unloaded', 'unloaded_mesh', half_backlash[1])):
-            n_cycles = (last[-1, 0] - last[0, 0]) * firing_hz if len(last) > 1 else 0.0
-            metrics[label] = gear_metrics(last[:, col[f'{name}.delta']],
-                                          last[:, col[f'{name}.accel']], hb, n_cycles)
+        metrics = window_metrics(last, spec, firing_hz)
         converged = False
         if len(windows) == 2:
-            converged = all(relative_change(
-                np.ptp(windows[0][:, col[f'{name}.accel']]),
-                np.ptp(windows[1][:, col[f'{name}.accel']])) <= tolerance
-                for name in ('engaged_mesh', 'unloaded_mesh'))
-        clutch = 'clutch_damper.delta'
+            before = window_metrics(windows[1], spec, firing_hz)
+            converged = all(relative_change(a, b) <= tolerance
+                            for a, b in zip(metrics.pp(), before.pp()))
         results.append({
             'condition': condition, 'start_s': float(t[start]), 'end_s': float(t_end),
             'steady': len(windows) == 2, 'converged': converged,
-            'engaged': metrics['engaged'].to_dict(), 'unloaded': metrics['unloaded'].to_dict(),
-            'clutch': {'deflection_min_rad': float(last[:, col[clutch]].min()),
-                       'deflection_max_rad': float(last[:, col[clutch]].max())},
-            'simulated_s': float(duration), 'wall_s': None, 'real_time_factor': None,
-            'window_s': window_s, 'rpm': float(np.median(seg[:, col['engine_rpm']])),
-            'samples': int(stop - start), '_window': last})
+            'engaged': metrics.engaged.to_dict(), 'unloaded': metrics.unloaded.to_dict(),
+            'impact': metrics.impact.value,
+            'clutch': {'deflection_min_rad': metrics.clutch_deflection_range_rad[0],
+                       'deflection_max_rad': metrics.clutch_deflection_range_rad[1]},
+            'simulated_s': float(t_end - t[start]), 'wall_s': None, 'real_time_factor': None,
+            'window_s': window_s, 'rpm': float(np.median(rpm[start:stop])),
+            'samples': int(stop - start), '_window': last[:, :width]})
     return results
 
 
@@ -118,28 +101,24 @@ def analyze_bag(bag: Union[str, Path], *, cycles: int = DEFAULT_CYCLES,
     """Analyse a recorded bag; return ``{'bag', 'finalized', 'preset', 'segments'}``."""
     rows, columns = read_state(bag)
     description = read_description(bag)
-    half = (_half_backlash(description, 'engaged_mesh'),
-            _half_backlash(description, 'unloaded_mesh'))
-    segments = analyze_rows(rows, columns, half_backlash=half, cycles=cycles,
-                            tolerance=tolerance)
+    if description is None:
+        msg = f'{str(bag)!r}: the bag holds no /rattle_sim/description (not a rattle_sim bag?)'
+        raise BagError(msg)
+    spec = TraceSpec.from_description(columns, description)
+    segments = analyze_rows(rows, spec, cycles=cycles, tolerance=tolerance)
     return {'bag': str(bag), 'finalized': is_finalized(bag),
-            'preset': description.get('preset') if description else None,
-            'half_backlash_m': list(half), 'columns': columns, 'segments': segments}
+            'preset': description.get('preset'), 'half_backlash_m': list(spec.half_backlash),
+            'roles': dict(spec.layout.roles), 'columns': columns, 'segments': segments}
 
 
 def plot_segments(report: dict, directory: Union[str, Path]) -> list:
     """Draw each segment's last window in the style of Figs. 7 and 14; return the paths."""
     from rattle_sim.tools.plots import plot_rattle
-    columns = report['columns']
-    names = tuple(dict.fromkeys(c.split('.')[0] for c in columns if '.' in c))
-    layout = SampleLayout(names)
+    layout = SampleLayout.from_columns(report['columns'], report['roles'])
     paths = []
     for k, seg in enumerate(report['segments']):
-        window = seg['_window']
-        rows = window[:, :layout.width]
         path = Path(directory) / f'segment_{k:02d}_{seg["condition"]}.png'
-        clutch = 'dmf_spring' if 'dmf_spring' in names else 'clutch_damper'
-        paths.append(plot_rattle(rows, layout, report['half_backlash_m'], path, clutch=clutch,
+        paths.append(plot_rattle(seg['_window'], layout, report['half_backlash_m'], path,
                                  title=f'{report["preset"] or "bag"}: {seg["condition"]} '
                                        f'{seg["start_s"]:.2f}-{seg["end_s"]:.2f} s '
                                        f'(last {seg["window_s"]:.3f} s)'))

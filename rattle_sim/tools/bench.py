@@ -15,8 +15,9 @@ from typing import Callable, Union
 import numpy as np
 
 from rattle_sim.model.scenario import build_scenario
-from rattle_sim.solve.simulate import DEFAULT_RTOL, DEFAULT_SAMPLE_RATE_HZ, Integrator, simulate
-from rattle_sim.solve.simulate import warm_up
+from rattle_sim.solve.dopri import DEFAULT_RTOL, DopriStepper
+from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ, EngineOptions
+from rattle_sim.solve.simulate import simulate, warm_up
 from rattle_sim.solve.trace import contact_side, NO_IMPACT, relative_change
 from rattle_sim.tools.reproduce import paper_cells
 
@@ -44,7 +45,7 @@ def step_profile(scenario, *, start_s: float = 0.5, length_s: float = 0.2,
     stick phase if the clutch twist rate falls below :data:`STICK_RATE`, else
     to an impact if a mesh changes contact state, else to the rest.
     """
-    integrator = Integrator(scenario, rtol=rtol)
+    integrator = DopriStepper(scenario, EngineOptions(rtol=rtol))
     integrator.advance(start_s)
     layout = integrator.layout
     counts = {'clutch_stick': 0, 'gear_impacts': 0, 'other': 0}
@@ -95,22 +96,22 @@ def run_bench(*, duration_s: float = 1.0, rtol: float = DEFAULT_RTOL,
         walls = []
         for _ in range(max(repeat, 1)):
             start = time.perf_counter()
-            result = simulate(scenario, duration_s=duration_s, rtol=rtol,
-                              sample_rate_hz=sample_rate_hz)
+            result = simulate(scenario, duration_s=duration_s,
+                              options=EngineOptions(sample_rate_hz=sample_rate_hz, rtol=rtol))
             walls.append(time.perf_counter() - start)
         wall = statistics.median(walls)
         entry = {'preset': cell.preset, 'condition': cell.condition, 'rpm': cell.rpm,
                  'real_time_factor': duration_s / wall,
                  'best_real_time_factor': duration_s / min(walls), 'wall_s': wall,
-                 'simulated_s': duration_s, 'nstep': result.nstep, 'nreject': result.nreject,
-                 'nfev': result.nfev,
+                 'simulated_s': duration_s, **result.solver,
                  'engaged_pp_m_s2': result.engaged.pp_acceleration_m_s2,
                  'unloaded_pp_m_s2': result.unloaded.pp_acceleration_m_s2,
                  'impact': result.unloaded.impact}
         if accuracy and result.unloaded.impact == NO_IMPACT and \
                 result.engaged.impact == NO_IMPACT:
-            ref = simulate(scenario, duration_s=duration_s, rtol=REFERENCE_RTOL,
-                           sample_rate_hz=sample_rate_hz)
+            ref = simulate(scenario, duration_s=duration_s,
+                           options=EngineOptions(sample_rate_hz=sample_rate_hz,
+                                                 rtol=REFERENCE_RTOL))
             entry['accuracy'] = {
                 'reference_rtol': REFERENCE_RTOL,
                 'engaged_rel_error': relative_change(result.engaged.pp_acceleration_m_s2,
@@ -122,8 +123,8 @@ def run_bench(*, duration_s: float = 1.0, rtol: float = DEFAULT_RTOL,
         cells.append(entry)
         say(f'{cell.preset:16s} {cell.condition:5s} {cell.rpm:5.0f} rpm  '
             f"RTF {entry['real_time_factor']:5.1f} (best {entry['best_real_time_factor']:5.1f})"
-            f'  steps {result.nstep:7d}  '
-            f'rejected {result.nreject:6d}  nfev {result.nfev:8d}')
+            f"  steps {entry['nstep']:7d}  "
+            f"rejected {entry['nreject']:6d}  nfev {entry['nfev']:8d}")
     worst = min(cells, key=lambda c: c['real_time_factor'])
     errors = [max(c['accuracy']['engaged_rel_error'], c['accuracy']['unloaded_rel_error'])
               for c in cells if 'accuracy' in c]
@@ -147,7 +148,7 @@ def sample_rate_study(preset: str = 'clutch_a', condition: str = 'wot', rpm: flo
     scenario = build_scenario(preset, condition, rpm)
     rows = []
     for rate in rates:
-        r = simulate(scenario, duration_s=duration_s, sample_rate_hz=rate)
+        r = simulate(scenario, duration_s=duration_s, options=EngineOptions(sample_rate_hz=rate))
         rows.append({'sample_rate_hz': rate,
                      'engaged_pp_m_s2': r.engaged.pp_acceleration_m_s2,
                      'unloaded_pp_m_s2': r.unloaded.pp_acceleration_m_s2})

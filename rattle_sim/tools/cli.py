@@ -147,50 +147,66 @@ def _steady(args: argparse.Namespace):
                        max_duration_s=args.max_duration)
 
 
+def _engine_options(args: argparse.Namespace):
+    from rattle_sim.solve.engines import EngineOptions
+    return EngineOptions(sample_rate_hz=args.sample_rate, rtol=args.rtol)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario to steady state (or for a fixed duration) and report."""
     from rattle_sim.solve.simulate import simulate, warm_up
-    from rattle_sim.solve.trace import worst_impact
     scenario = _scenario(args)
     if not args.quiet:
         _stderr(_damping_line(scenario))
-    jit_s = warm_up()
+    jit_s = warm_up(args.engine)
     if not args.quiet:
         _stderr(f'JIT ready in {jit_s:.2f} s')
-    result = simulate(scenario, duration_s=args.duration, steady=_steady(args), rtol=args.rtol,
-                      sample_rate_hz=args.sample_rate, progress=_progress(args.quiet))
+    result = simulate(scenario, engine=args.engine, duration_s=args.duration,
+                      steady=_steady(args), options=_engine_options(args),
+                      progress=_progress(args.quiet))
     data = result.to_dict()
-    data['impact'] = worst_impact(result.engaged.impact, result.unloaded.impact)
     data['jit_ready_s'] = jit_s
     if args.json:
         _print_json(data)
     else:
-        print(f'{scenario.preset.name}, {scenario.condition} at {scenario.rpm:g} rpm: '
-              f'{"converged" if result.converged else "NOT converged"} after '
-              f'{result.simulated_s:.3f} s simulated in {result.wall_s:.2f} s '
-              f'(real-time factor {result.real_time_factor:.1f})')
-        for name, m in (('engaged', result.engaged), ('unloaded', result.unloaded)):
-            print(f'  {name:9s} P-P {m.pp_acceleration_m_s2:10.4g} m/s^2  {m.impact:13s} '
-                  f'out of contact {100 * m.out_of_contact_fraction:5.1f} %  '
-                  f'impacts/cycle {m.impacts_per_cycle:.2f}')
-        lo, hi = result.clutch_deflection_range_rad
-        print(f'  clutch twist {np.degrees(lo):.3f} .. {np.degrees(hi):.3f} deg, torque '
-              f'{result.clutch_torque_range_nm[0]:.1f} .. {result.clutch_torque_range_nm[1]:.1f}'
-              ' N m')
-        print(f'  solver: DOPRI5 rtol {result.rtol:g}, {result.nstep} steps, '
-              f'{result.nreject} rejected, {result.nfev} RHS evaluations, samples at '
-              f'{result.sample_rate_hz:g} Hz')
+        print(_run_summary(result))
     if args.plot:
         from rattle_sim.tools.plots import plot_rattle
-        clutch = 'dmf_spring' if 'dmf_spring' in result.layout.names else 'clutch_damper'
         path = plot_rattle(result.samples, result.layout,
                            (scenario.half_backlash('engaged_mesh'),
                             scenario.half_backlash('unloaded_mesh')), args.plot,
                            title=f'{scenario.preset.name} {scenario.condition} '
-                                 f'{scenario.rpm:g} rpm (last {result.window_s:.3f} s)',
-                           clutch=clutch)
+                                 f'{scenario.rpm:g} rpm (last {result.window_s:.3f} s)')
         _stderr(f'wrote {path}')
     return EXIT_OK
+
+
+def _run_summary(result) -> str:
+    """Return the text report of ``rattle-sim run``."""
+    scenario, m = result.scenario, result.metrics
+    kind = {'quiet': 'steady (quiet)', 'statistical': 'steady (rattling: statistics)',
+            'fixed-duration': 'fixed duration'}.get(result.steady_kind, 'NOT converged')
+    lines = [f'{scenario.preset.name}, {scenario.condition} at {scenario.rpm:g} rpm: {kind} '
+             f'after {result.simulated_s:.3f} s simulated in {result.wall_s:.2f} s '
+             f'(real-time factor {result.real_time_factor:.1f})']
+    stats = result.statistics
+    for name, g in (('engaged', m.engaged), ('unloaded', m.unloaded)):
+        pp = f'P-P {g.pp_acceleration_m_s2:10.4g} m/s^2'
+        if stats:
+            pp += f' (mean of {stats["windows"]} windows, sd ' \
+                  f'{stats[f"{name}_pp_m_s2"]["std"]:.3g})'
+        lines.append(f'  {name:9s} {pp}  {g.impact.value:13s} out of contact '
+                     f'{100 * g.out_of_contact_fraction:5.1f} %  impacts/cycle '
+                     f'{g.impacts_per_cycle:.2f}')
+    lo, hi = m.clutch_deflection_range_rad
+    lines.append(f'  clutch twist {np.degrees(lo):.3f} .. {np.degrees(hi):.3f} deg, torque '
+                 f'{m.clutch_torque_range_nm[0]:.1f} .. {m.clutch_torque_range_nm[1]:.1f} N m'
+                 + (f', on the stopper {100 * m.stopper_contact_fraction:.1f} %'
+                    if m.stopper_contact_fraction else ''))
+    solver = result.solver
+    lines.append('  solver: ' + ', '.join(f'{k} {v:g}' if isinstance(v, float) else f'{k} {v}'
+                                          for k, v in solver.items()))
+    return '\n'.join(lines)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -202,7 +218,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     def progress(i, total, cell):
         if not args.quiet:
             _stderr(f'[{i + 1}/{total}] {cell.preset} {cell.condition} {cell.rpm:g} rpm')
-    records = reproduce(progress=progress, steady=_steady(args))
+    records = reproduce(progress=progress, steady=_steady(args), engine=args.engine)
     if args.json:
         _print_json(records)
     if args.markdown or not args.json:
@@ -311,14 +327,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--plot', metavar='FILE.png', help='draw mode shapes and mobility (Fig. 5)')
     p.set_defaults(func=cmd_modes)
 
+    from rattle_sim.solve.trace import SteadyState
+
     def add_steady(p):
         p.add_argument('--cycles', type=int, default=20, metavar='N',
                        help='firing cycles per steady-state window (default: 20)')
-        p.add_argument('--tolerance', type=_positive_float, default=0.01,
-                       help="agreement of successive windows' P-P (default: 0.01)")
-        p.add_argument('--max-duration', type=_positive_float, default=6.0, metavar='S',
-                       help='stop unconverged after S simulated seconds (default: 6)')
+        p.add_argument('--tolerance', type=_positive_float, default=SteadyState.tolerance,
+                       help='largest drift of a quiet trace still to come, relative '
+                            f'(default: {SteadyState.tolerance:g}); see the README')
+        p.add_argument('--max-duration', type=_positive_float,
+                       default=SteadyState.max_duration_s, metavar='S',
+                       help='stop unconverged after S simulated seconds '
+                            f'(default: {SteadyState.max_duration_s:g})')
         p.add_argument('--quiet', action='store_true', help='no progress on stderr')
+
+    def add_engine(p):
+        from rattle_sim.solve.engines import DEFAULT_ENGINE, ENGINE_NAMES
+        p.add_argument('--engine', choices=ENGINE_NAMES, default=DEFAULT_ENGINE,
+                       help=f'integration engine (default: {DEFAULT_ENGINE}); dopri5 is the '
+                            'smoothed reference')
 
     p = sub.add_parser('run', help='simulate one scenario and report rattle metrics',
                        description='Integrate from the static operating point with DOPRI5 '
@@ -335,6 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--plot', metavar='FILE.png',
                    help='draw clutch torque and gear relative motions (Fig. 7)')
     add_steady(p)
+    add_engine(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser('reproduce', help="the paper's Tables 4, 6 and 8 beside the model",
@@ -343,6 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print the cells as JSON')
     p.add_argument('--markdown', action='store_true', help='print a markdown table')
     add_steady(p)
+    add_engine(p)
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser('bench', help='real-time factor, work counters and accuracy',

@@ -12,7 +12,7 @@ import numpy as np
 
 from rattle_sim.model import units
 from rattle_sim.model.linear import Modes
-from rattle_sim.solve.simulate import SampleLayout
+from rattle_sim.solve.trace import SampleLayout
 
 #: Figure resolution [dots per inch].
 DPI = 110
@@ -54,7 +54,7 @@ def plot_modes(modes: Modes, frequencies_hz: np.ndarray, mobility: np.ndarray,
 
 
 def plot_rattle(rows: np.ndarray, layout: SampleLayout, half_backlash: Sequence[float],
-                path: Union[str, Path], *, title: str = '', clutch: str = 'clutch_damper') -> Path:
+                path: Union[str, Path], *, title: str = '') -> Path:
     """Draw a run as in Figs. 7 and 14: clutch torque loop and gear relative motions.
 
     (a) clutch torque against clutch twist; (b) engaged and (c) unloaded
@@ -65,8 +65,8 @@ def plot_rattle(rows: np.ndarray, layout: SampleLayout, half_backlash: Sequence[
     :param half_backlash: b/2 of the engaged and unloaded meshes [m]
     :param path: output PNG path
     :param title: figure title
-    :param clutch: the coupling drawn in (a)
     """
+    clutch = layout.roles.get('damper', layout.roles['clutch'])
     fig = Figure(figsize=(12, 4.2), dpi=DPI)
     ax_a, ax_b, ax_c = fig.subplots(1, 3)
     twist = np.degrees(rows[:, layout.column(clutch, 'delta')])
@@ -77,9 +77,9 @@ def plot_rattle(rows: np.ndarray, layout: SampleLayout, half_backlash: Sequence[
     ax_a.set_title('(a) clutch torque')
     ax_a.grid(True, alpha=0.3)
     t = rows[:, 0]
-    for ax, name, hb, label in ((ax_b, 'engaged_mesh', half_backlash[0], '(b) engaged pair'),
+    for ax, role, hb, label in ((ax_b, 'engaged_mesh', half_backlash[0], '(b) engaged pair'),
                                 (ax_c, 'unloaded_mesh', half_backlash[1], '(c) unloaded pair')):
-        ax.plot(t, rows[:, layout.column(name, 'delta')] * 1e3, linewidth=0.6)
+        ax.plot(t, rows[:, layout.role_column(role, 'delta')] * 1e3, linewidth=0.6)
         for level in (hb, -hb):
             ax.axhline(level * 1e3, color='red', linestyle=':', linewidth=1.0)
         ax.set_xlabel('time [s]')

@@ -7,7 +7,7 @@ from typing import Callable, Union
 from rattle_sim.model.presets import read_yaml
 from rattle_sim.model.scenario import build_scenario
 from rattle_sim.solve.simulate import simulate
-from rattle_sim.solve.trace import format_pp, worst_impact
+from rattle_sim.solve.trace import format_pp
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,6 @@ def run_cell(cell: PaperCell, **options) -> dict:
     """
     result = simulate(build_scenario(cell.preset, cell.condition, cell.rpm), **options)
     simulated = result.to_dict()
-    simulated['impact'] = worst_impact(result.engaged.impact, result.unloaded.impact)
     return {'preset': cell.preset, 'condition': cell.condition, 'rpm': cell.rpm,
             'paper': cell.to_dict(), 'simulated': simulated,
             'impact_agrees': simulated['impact'] == cell.impact,

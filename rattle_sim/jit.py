@@ -24,15 +24,20 @@ HAVE_NUMBA = numba is not None and os.environ.get('RATTLE_SIM_NO_JIT', '') != '1
 #: Package folders whose sources hold compiled code (kernels, laws, engines).
 _COMPILED_FOLDERS = ('solve', 'model')
 
+#: Package modules outside those folders whose sources hold compiled code.
+_COMPILED_MODULES = ('jit.py',)
+
 
 def source_fingerprint() -> str:
     """Return a short hash of the compiled modules' sources and the numba version."""
     digest = hashlib.sha1(str(getattr(numba, '__version__', '')).encode())
-    package = Path(__file__).resolve().parents[1]
+    package = Path(__file__).resolve().parent
+    paths = [package / name for name in _COMPILED_MODULES]
     for folder in _COMPILED_FOLDERS:
-        for path in sorted((package / folder).rglob('*.py')):
-            digest.update(path.relative_to(package).as_posix().encode())
-            digest.update(path.read_bytes())
+        paths += sorted((package / folder).rglob('*.py'))
+    for path in paths:
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 

@@ -1,0 +1,72 @@
+"""The engines that integrate the one model, interchangeable behind one stepper interface.
+
+A *stepper* holds the relative state of one scenario and advances it:
+
+* ``t`` [s] and ``y`` (the state ``[delta, rate]``);
+* ``layout``, the :class:`~rattle_sim.solve.trace.SampleLayout` of its rows;
+* ``advance(t_end)`` integrates to ``t_end`` and returns the new uniformly
+  sampled rows; it raises :class:`~rattle_sim.errors.SimulationError` on failure;
+* ``set_load(excitation, drag_accel)`` changes the engine torque and drags from
+  the current time on, the mechanical state carried over;
+* ``counters()`` and ``describe()`` report its work and settings.
+
+Every engine is built from a scenario and one :class:`EngineOptions`.
+``dopri5`` is the compiled Dormand-Prince integration of the smoothed model
+(the paper's method, and the reference engine).
+"""
+
+from dataclasses import dataclass
+
+from rattle_sim.errors import ParameterError
+from rattle_sim.solve.dopri import DEFAULT_RTOL, DopriStepper
+
+__all__ = ['DEFAULT_ENGINE', 'DEFAULT_SAMPLE_RATE_HZ', 'ENGINE_NAMES', 'EngineOptions',
+           'make_stepper']
+
+#: Default output sample rate [Hz]; resolves the ~4.5 kHz impact ringing (see README).
+DEFAULT_SAMPLE_RATE_HZ = 100_000.0
+
+#: Stepper class of each engine, by name.
+ENGINES = {DopriStepper.name: DopriStepper}
+
+#: Names of the engines, as ``--engine`` spells them.
+ENGINE_NAMES = tuple(ENGINES)
+
+#: The engine used unless told otherwise.
+DEFAULT_ENGINE = 'dopri5'
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    """Settings of an engine; each engine reads those it has.
+
+    :param sample_rate_hz: output sample rate [Hz]
+    :param rtol: relative tolerance (``dopri5``)
+    :param compiled: run the compiled kernels (False runs the same code as Python)
+    """
+
+    sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ
+    rtol: float = DEFAULT_RTOL
+    compiled: bool = True
+
+    def __post_init__(self) -> None:
+        """Validate the settings."""
+        for name in ('sample_rate_hz', 'rtol'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not value > 0.0 or value == float('inf'):
+                raise ParameterError(name, value, 'must be a finite positive number')
+
+
+def make_stepper(engine: str, scenario, options: EngineOptions = EngineOptions()):
+    """Return a stepper of ``engine`` for ``scenario``, started at its static point.
+
+    :param engine: one of :data:`ENGINE_NAMES`
+    :param scenario: the resolved scenario
+    :param options: the engine settings
+    :raises ParameterError: for an unknown engine
+    """
+    try:
+        cls = ENGINES[engine]
+    except KeyError:
+        raise ParameterError('engine', engine, f'must be one of {list(ENGINE_NAMES)}') from None
+    return cls(scenario, options)
