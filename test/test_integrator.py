@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
+from rattle_sim.errors import SimulationError
 from rattle_sim.model.driveline import Coupling, Driveline, Inertia
 from rattle_sim.model.engine import TorqueProfile
 from rattle_sim.model.laws import ClutchDamper, LinearShaft
 from rattle_sim.model.scenario import Scenario
-from rattle_sim.errors import SimulationError
 from rattle_sim.solve import dopri
 from rattle_sim.solve.dopri import DopriStepper
 from rattle_sim.solve.engines import EngineOptions

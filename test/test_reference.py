@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from rattle_sim.model.scenario import build_scenario
-from rattle_sim.solve.reference import integrate_reference
 from rattle_sim.solve.dopri import DopriStepper
 from rattle_sim.solve.engines import EngineOptions
+from rattle_sim.solve.reference import integrate_reference
 from rattle_sim.solve.trace import classify_impact, peak_to_peak
 
 MESHES = ('engaged_mesh', 'unloaded_mesh')
