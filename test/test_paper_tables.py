@@ -40,8 +40,10 @@ PAPER = (
     Cell(8, 'clutch_modified', 'coast', 3000.0, None, None, 'no-impact'),
 )
 
-#: "within a small factor" (MODEL_NOTES §9): the damping is not given by the paper.
-PP_FACTOR = 5.0
+#: Range of the simulated / paper P-P ratio (MODEL_NOTES §9: the damping is not given by
+#: the paper).  At zeta = 0.05 the model is above the paper on every cell: 1.1x (DMF) to
+#: 4.3x (the unloaded pair of quiet cells, whose P-P is set by mesh ringing).
+PP_RATIO = (1.0, 4.6)
 
 
 def _cell_id(cell: Cell) -> str:
@@ -51,7 +53,7 @@ def _cell_id(cell: Cell) -> str:
 @pytest.mark.slow
 @pytest.mark.parametrize('cell', PAPER, ids=_cell_id)
 def test_simulated_impact_type_and_pp_match_the_paper_cell(cell: Cell) -> None:
-    """The worst impact type equals the paper's (documented cells differ); P-P within 5x."""
+    """The worst impact type equals the paper's (documented cells differ); P-P ratio in range."""
     paper = PaperCell(cell.table, cell.preset, cell.condition, cell.rpm, cell.pp_engaged,
                       cell.pp_unloaded, cell.impact)
     record = run_cell(paper, steady=SteadyState(max_duration_s=4.0))
@@ -64,7 +66,7 @@ def test_simulated_impact_type_and_pp_match_the_paper_cell(cell: Cell) -> None:
         if value is None:
             continue
         pp = simulated[gear]['pp_acceleration_m_s2']
-        assert value / PP_FACTOR <= pp <= value * PP_FACTOR, f'{gear}: {pp} vs paper {value}'
+        assert PP_RATIO[0] <= pp / value <= PP_RATIO[1], f'{gear}: {pp} vs paper {value}'
 
 
 def test_shipped_paper_cells_equal_the_paper_and_document_each_discrepancy() -> None:
