@@ -157,7 +157,7 @@ DRAG_MAX_NM = TORQUE_MAX_NM
 WINDOW_CYCLES_MIN = 1
 #: See :data:`WINDOW_CYCLES_MIN`.
 WINDOW_CYCLES_MAX = 1000
-#: Largest relative tolerance of window agreement (the default: 0.01); it must be positive.
+#: Relative steady-state tolerance: in (0, TOLERANCE_MAX), open ends (the default: 0.005).
 TOLERANCE_MAX = 1.0
 #: Longest simulated duration of one run [s] (an hour; a cell reaches steady state in
 #: under 10 s).
@@ -317,7 +317,7 @@ Drag = quantity(0.0, DRAG_MAX_NM, 'N m')
 #: Firing cycles per window.
 WindowCycles = quantity(WINDOW_CYCLES_MIN, WINDOW_CYCLES_MAX, parse=integer)
 #: Relative agreement of successive windows.
-Tolerance = quantity(0.0, TOLERANCE_MAX, lo_open=True)
+Tolerance = quantity(0.0, TOLERANCE_MAX, lo_open=True, hi_open=True)
 #: A simulated duration [s].
 SimulatedDuration = quantity(0.0, SIMULATED_DURATION_MAX_S, 's', lo_open=True)
 #: An integrator relative tolerance.

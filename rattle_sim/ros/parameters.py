@@ -20,7 +20,7 @@ from pydantic import ConfigDict, Field, field_validator
 from rattle_sim.errors import ParameterError
 from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.schema import DAMPING_RATIO_MAX, WINDOW_CYCLES_MAX, WINDOW_CYCLES_MIN
-from rattle_sim.solve.simulate import DEFAULT_SAMPLE_RATE_HZ
+from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
 from rattle_sim.validation import validate
 
 __all__ = ['NodeParameters', 'PARAMETER_SPECS', 'ParameterSpec', 'check_parameters',
