@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from rattle_sim.errors import ParameterError
+
 from rattle_sim.model.driveline import Coupling, Driveline, Inertia
 from rattle_sim.model.engine import TorqueProfile
 from rattle_sim.model.laws import GearMesh, LinearShaft
@@ -88,6 +90,49 @@ def test_peak_to_peak_acceleration_is_max_minus_min() -> None:
     assert metrics.relative_change(0.0, 0.0) == 0.0
 
 
+def _bilinear_butterworth_power_gain(f: float, corner: float, rate: float) -> float:
+    """Return |H|^2 of a digital Butterworth low-pass of order 4 (bilinear, prewarped).
+
+    |H(e^jw)|^2 = 1 / (1 + (tan(pi f / fs) / tan(pi fc / fs))^(2N)): the closed form,
+    written here independently of scipy's filter design.
+    """
+    ratio = math.tan(math.pi * f / rate) / math.tan(math.pi * corner / rate)
+    return 1.0 / (1.0 + ratio ** (2 * metrics.BAND_ORDER))
+
+
+@pytest.mark.parametrize('f', [200.0, 700.0, 1000.0, 1400.0, 2500.0])
+def test_band_limited_pp_of_a_sinusoid_is_scaled_by_the_filters_power_gain(f: float) -> None:
+    """A zero-phase (forward-backward) low-pass scales a sinusoid by |H(f)|^2."""
+    rate, corner, amplitude = 100_000.0, 1000.0, 3.0
+    t = np.arange(int(0.4 * rate)) / rate
+    accel = amplitude * np.sin(2.0 * math.pi * f * t + 0.3)
+    delta = np.full_like(t, 1e-4)
+    m = gear_metrics(delta, accel, 0.5e-4, 24.0, band_hz=corner, sample_rate_hz=rate)
+    sampling = 1.0 - math.cos(math.pi * f / rate)  # most a sampled peak can miss, relative
+    assert m.pp_acceleration_m_s2 == pytest.approx(2.0 * amplitude, rel=sampling + 1e-9)
+    expected = 2.0 * amplitude * _bilinear_butterworth_power_gain(f, corner, rate)
+    assert m.pp_band_limited_m_s2 == pytest.approx(expected, rel=sampling + 2e-3,
+                                                   abs=1e-4 * amplitude)
+
+
+def test_band_limited_pp_keeps_the_low_tone_of_a_ringing_trace() -> None:
+    """A 60 Hz tone under 4.5 kHz ringing: the band keeps the tone, the raw P-P both."""
+    rate = 100_000.0
+    t = np.arange(int(1.0 / 3.0 * rate)) / rate
+    accel = 2.0 * np.cos(2 * math.pi * 60.0 * t) + 5.0 * np.sin(2 * math.pi * 4500.0 * t)
+    m = gear_metrics(np.full_like(t, 1e-4), accel, 0.5e-4, 20.0, band_hz=1000.0,
+                     sample_rate_hz=rate)
+    assert m.pp_acceleration_m_s2 > 10.0
+    assert m.pp_band_limited_m_s2 == pytest.approx(4.0, rel=2e-3)
+
+
+def test_a_band_above_nyquist_is_a_parameter_error() -> None:
+    """band_hz must lie below half the sample rate."""
+    with pytest.raises(ParameterError, match='band_hz'):
+        gear_metrics(np.zeros(100), np.zeros(100), 1e-4, 1.0, band_hz=6000.0,
+                     sample_rate_hz=10_000.0)
+
+
 # --- steady-state detection ----------------------------------------------------------------
 
 ROLES = {'engaged_mesh': 'engaged_mesh', 'unloaded_mesh': 'unloaded_mesh',
@@ -164,7 +209,7 @@ def test_simulate_converges_to_the_harmonic_steady_state_of_a_linear_driveline(
 
 def _fake_windows(pp: Callable[[float], float], impact=metrics.NO_IMPACT) -> Callable:
     """Return a window_metrics whose P-P at the window's end time t is pp(t)."""
-    def fake(rows, spec, firing_hz):
+    def fake(rows, spec, firing_hz, band_hz=None):
         gear = GearMetrics(pp(rows[-1, 0]), impact, 0.0, 0.0, 0.0, 0.0)
         return metrics.WindowMetrics(gear, gear, (0.0, 0.0), (0.0, 0.0), 0.0,
                                      float(rows[0, 0]), float(rows[-1, 0]))

@@ -88,7 +88,7 @@ class RunResult:
             'preset': s.preset.name, 'condition': s.condition, 'rpm': s.rpm,
             'throttle': s.throttle,
             'engaged': m.engaged.to_dict(), 'unloaded': m.unloaded.to_dict(),
-            'impact': m.impact.value,
+            'impact': m.impact.value, 'band_hz': m.band_hz,
             'clutch': {'deflection_min_rad': m.clutch_deflection_range_rad[0],
                        'deflection_max_rad': m.clutch_deflection_range_rad[1],
                        'torque_min_nm': m.clutch_torque_range_nm[0],
@@ -111,7 +111,7 @@ class RunResult:
 
 def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
              duration_s: Union[float, None] = None, steady: SteadyState = SteadyState(),
-             options: EngineOptions = EngineOptions(),
+             options: EngineOptions = EngineOptions(), band_hz: Union[float, None] = None,
              progress: Union[Callable[[float, str], None], None] = None) -> RunResult:
     """Simulate ``scenario`` from its static point and return its steady-state metrics.
 
@@ -126,6 +126,9 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
     :param steady: window and steady-state options (a decay time of None is taken
         from the scenario's damped linear modes)
     :param options: the engine's settings
+    :param band_hz: measurement band [Hz]: also report each pair's P-P after a zero-phase
+        low-pass there (:func:`rattle_sim.solve.trace.band_limited`); the raw P-P stays
+        the metric that the steady state is judged on
     :param progress: optional callback(fraction done, message)
     """
     if steady.decay_s is None:
@@ -149,7 +152,7 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
         previous, rows = rows, stepper.advance(t_end)
         if t_end - (k - 1) * window < window * (1.0 - 1e-9):
             break  # a trailing partial window: it only completes the last full window
-        metrics = window_metrics(rows, spec, scenario.firing_hz)
+        metrics = window_metrics(rows, spec, scenario.firing_hz, band_hz=band_hz)
         steady_now = detector.add(rows, metrics)
         analysed = rows
         if progress is not None:
@@ -183,7 +186,7 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
         if not len(rows):
             msg = f'the run ({stepper.t:.4g} s) produced no sample'
             raise ValueError(msg)
-        metrics = window_metrics(rows, spec, scenario.firing_hz)
+        metrics = window_metrics(rows, spec, scenario.firing_hz, band_hz=band_hz)
     solver = dict(stepper.describe(), **stepper.counters())
     return RunResult(scenario, metrics, bool(steady_now), kind if steady_now or kind == _FIXED
                      else None, steady, stepper.t, wall, rows, layout,

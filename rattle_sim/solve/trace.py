@@ -29,14 +29,15 @@ from typing import Mapping, Sequence, Union
 
 import numpy as np
 
+from rattle_sim.errors import ParameterError
 from rattle_sim.jit import jitable
 
 __all__ = [
+    'band_limited', 'classify_impact', 'combine', 'contact_side', 'count_impacts',
     'DOUBLE_SIDED', 'FIELDS', 'fill_row', 'format_pp', 'gear_metrics', 'GearMetrics', 'Impact',
     'IMPACT_TYPES', 'last_window', 'NO_IMPACT', 'peak_to_peak', 'relative_change',
-    'RollingWindow', 'SampleLayout', 'SINGLE_SIDED', 'SteadyState', 'SteadyStateDetector',
-    'TraceSpec', 'window_metrics', 'WindowMetrics', 'worst_impact', 'classify_impact', 'combine',
-    'contact_side', 'count_impacts', 'spread',
+    'RollingWindow', 'sample_rate', 'SampleLayout', 'SINGLE_SIDED', 'spread', 'SteadyState',
+    'SteadyStateDetector', 'TraceSpec', 'window_metrics', 'WindowMetrics', 'worst_impact',
 ]
 
 
@@ -64,6 +65,12 @@ FIELDS = ('delta', 'rate', 'accel', 'force')
 
 #: A sample at most this fraction of a sample interval past a window's start is in it.
 _EDGE = 1e-9
+
+#: Order of the measurement band's Butterworth low-pass (run twice: zero phase).
+BAND_ORDER = 4
+
+#: Periods of the band's corner frequency cut from each end of a band-limited window.
+BAND_EDGE_PERIODS = 3.0
 
 
 @jitable
@@ -254,6 +261,8 @@ class GearMetrics:
     :param impacts_per_cycle: impacts per firing cycle
     :param displacement_min_m: smallest relative displacement [m]
     :param displacement_max_m: largest relative displacement [m]
+    :param pp_band_limited_m_s2: P-P of the acceleration after the measurement band's
+        zero-phase low-pass [m/s²], or None without a band
     """
 
     pp_acceleration_m_s2: float
@@ -262,6 +271,7 @@ class GearMetrics:
     impacts_per_cycle: float
     displacement_min_m: float
     displacement_max_m: float
+    pp_band_limited_m_s2: Union[float, None] = None
 
     def to_dict(self) -> dict:
         """Return a JSON-ready dict."""
@@ -270,23 +280,55 @@ class GearMetrics:
         return data
 
 
+def band_limited(values: np.ndarray, sample_rate_hz: float, band_hz: float) -> np.ndarray:
+    """Return ``values`` after the measurement band: a zero-phase low-pass at ``band_hz``.
+
+    A Butterworth low-pass of order :data:`BAND_ORDER` run forwards and backwards
+    (scipy's ``sosfiltfilt``), so its gain is ``|H(f)|^2`` and it shifts no peak in
+    time; the first and last :data:`BAND_EDGE_PERIODS` periods of ``band_hz`` carry
+    the filter's start-up and are cut off.
+
+    :param values: uniformly sampled signal
+    :param sample_rate_hz: its sample rate [Hz]
+    :param band_hz: the low-pass corner frequency [Hz], below the Nyquist frequency
+    """
+    from scipy.signal import butter, sosfiltfilt
+    if not 0.0 < band_hz < 0.5 * sample_rate_hz:
+        msg = f'the band must lie below the Nyquist frequency {0.5 * sample_rate_hz:g} Hz'
+        raise ParameterError('band_hz', band_hz, msg)
+    sos = butter(BAND_ORDER, band_hz, fs=sample_rate_hz, output='sos')
+    values = np.asarray(values, dtype=float)
+    if values.size < 4 * BAND_ORDER + 2:
+        return values
+    filtered = sosfiltfilt(sos, values)
+    edge = min(int(BAND_EDGE_PERIODS * sample_rate_hz / band_hz), values.size // 4)
+    return filtered[edge:values.size - edge]
+
+
 def gear_metrics(delta: np.ndarray, accel: np.ndarray, half_backlash: float,
-                 n_cycles: float) -> GearMetrics:
+                 n_cycles: float, *, band_hz: Union[float, None] = None,
+                 sample_rate_hz: Union[float, None] = None) -> GearMetrics:
     """Return the metrics of one gear pair from its sampled traces.
 
     :param delta: relative mesh displacement [m]
     :param accel: relative mesh acceleration from the equations of motion [m/s²]
     :param half_backlash: b/2 [m]
     :param n_cycles: number of firing cycles the window spans
+    :param band_hz: measurement band of the band-limited P-P [Hz], or None
+    :param sample_rate_hz: sample rate of the traces [Hz] (needed with a band)
     """
     side = contact_side(delta, half_backlash)  # computed once for every contact statistic
+    banded = None
+    if band_hz is not None:
+        banded = peak_to_peak(band_limited(accel, sample_rate_hz, band_hz))
     return GearMetrics(
         pp_acceleration_m_s2=peak_to_peak(accel),
         impact=_impact_of_sides(side),
         out_of_contact_fraction=float(np.mean(side == 0)) if side.size else 0.0,
         impacts_per_cycle=_entries(side) / n_cycles if n_cycles > 0 else 0.0,
         displacement_min_m=float(np.min(delta)) if np.size(delta) else 0.0,
-        displacement_max_m=float(np.max(delta)) if np.size(delta) else 0.0)
+        displacement_max_m=float(np.max(delta)) if np.size(delta) else 0.0,
+        pp_band_limited_m_s2=banded)
 
 
 @dataclass(frozen=True)
@@ -301,6 +343,7 @@ class WindowMetrics:
         stopper (0 without a stopper)
     :param start_s: time of the window's first sample [s]
     :param end_s: time of its last sample [s]
+    :param band_hz: the measurement band of the band-limited P-P [Hz], or None
     """
 
     engaged: GearMetrics
@@ -310,6 +353,7 @@ class WindowMetrics:
     stopper_contact_fraction: float
     start_s: float
     end_s: float
+    band_hz: Union[float, None] = None
 
     @property
     def impact(self) -> Impact:
@@ -328,17 +372,27 @@ def last_window(rows: np.ndarray, length_s: float) -> np.ndarray:
     return rows[rows[:, 0] > rows[-1, 0] - length_s * (1.0 + _EDGE)]
 
 
-def window_metrics(rows: np.ndarray, spec: TraceSpec, firing_hz: float) -> WindowMetrics:
+def sample_rate(rows: np.ndarray) -> Union[float, None]:
+    """Return the sample rate of uniformly sampled rows [Hz] (None for fewer than two)."""
+    return (len(rows) - 1) / (rows[-1, 0] - rows[0, 0]) if len(rows) > 1 else None
+
+
+def window_metrics(rows: np.ndarray, spec: TraceSpec, firing_hz: float, *,
+                   band_hz: Union[float, None] = None) -> WindowMetrics:
     """Return the metrics of a window of sample rows.
 
     :param rows: sample rows in the layout of ``spec`` (at least one)
     :param spec: the trace spec
     :param firing_hz: firing frequency [Hz], for impacts per cycle
+    :param band_hz: measurement band of the band-limited P-P [Hz], or None
     """
     layout = spec.layout
     cycles = (rows[-1, 0] - rows[0, 0]) * firing_hz if len(rows) > 1 else 0.0
+    rate = sample_rate(rows)
+    band = band_hz if rate is not None else None
     gears = [gear_metrics(rows[:, layout.role_column(role, 'delta')],
-                          rows[:, layout.role_column(role, 'accel')], hb, cycles)
+                          rows[:, layout.role_column(role, 'accel')], hb, cycles,
+                          band_hz=band, sample_rate_hz=rate)
              for role, hb in zip(('engaged_mesh', 'unloaded_mesh'), spec.half_backlash)]
     twist = rows[:, layout.role_column('clutch', 'delta')]
     torque = rows[:, layout.role_column('clutch', 'force')]
@@ -353,7 +407,7 @@ def window_metrics(rows: np.ndarray, spec: TraceSpec, firing_hz: float) -> Windo
     return WindowMetrics(gears[0], gears[1], (float(twist.min()), float(twist.max())),
                          (float(torque.min()), float(torque.max())),
                          float(on_stopper.mean()) if len(rows) else 0.0,
-                         float(rows[0, 0]), float(rows[-1, 0]))
+                         float(rows[0, 0]), float(rows[-1, 0]), band)
 
 
 def format_pp(value) -> str:
@@ -376,11 +430,14 @@ class RollingWindow:
 
     :param spec: the trace spec
     :param window_s: window length [s]
+    :param band_hz: measurement band of the band-limited P-P [Hz], or None
     """
 
-    def __init__(self, spec: TraceSpec, window_s: float) -> None:
+    def __init__(self, spec: TraceSpec, window_s: float, *,
+                 band_hz: Union[float, None] = None) -> None:
         self.spec = spec
         self.window_s = float(window_s)
+        self.band_hz = band_hz
         self._chunks = deque()
 
     def add(self, rows: np.ndarray) -> None:
@@ -397,7 +454,7 @@ class RollingWindow:
         if not self._chunks:
             return None
         return window_metrics(last_window(np.concatenate(list(self._chunks)), self.window_s),
-                              self.spec, firing_hz)
+                              self.spec, firing_hz, band_hz=self.band_hz)
 
 
 def combine(windows: Sequence[WindowMetrics]) -> WindowMetrics:
@@ -408,13 +465,15 @@ def combine(windows: Sequence[WindowMetrics]) -> WindowMetrics:
     (a rattling trace is chaotic and has no single P-P).
     """
     def gear(items: list) -> GearMetrics:
+        banded = [g.pp_band_limited_m_s2 for g in items]
         return GearMetrics(
             pp_acceleration_m_s2=float(np.mean([g.pp_acceleration_m_s2 for g in items])),
             impact=worst_impact(*(g.impact for g in items)),
             out_of_contact_fraction=float(np.mean([g.out_of_contact_fraction for g in items])),
             impacts_per_cycle=float(np.mean([g.impacts_per_cycle for g in items])),
             displacement_min_m=min(g.displacement_min_m for g in items),
-            displacement_max_m=max(g.displacement_max_m for g in items))
+            displacement_max_m=max(g.displacement_max_m for g in items),
+            pp_band_limited_m_s2=None if None in banded else float(np.mean(banded)))
     return WindowMetrics(
         gear([w.engaged for w in windows]), gear([w.unloaded for w in windows]),
         (min(w.clutch_deflection_range_rad[0] for w in windows),
@@ -422,7 +481,7 @@ def combine(windows: Sequence[WindowMetrics]) -> WindowMetrics:
         (min(w.clutch_torque_range_nm[0] for w in windows),
          max(w.clutch_torque_range_nm[1] for w in windows)),
         float(np.mean([w.stopper_contact_fraction for w in windows])),
-        windows[0].start_s, windows[-1].end_s)
+        windows[0].start_s, windows[-1].end_s, windows[-1].band_hz)
 
 
 def spread(values: Sequence[float]) -> dict:

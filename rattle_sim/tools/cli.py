@@ -163,7 +163,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         _stderr(f'JIT ready in {jit_s:.2f} s')
     result = simulate(scenario, engine=args.engine, duration_s=args.duration,
                       steady=_steady(args), options=_engine_options(args),
-                      progress=_progress(args.quiet))
+                      band_hz=args.band_hz, progress=_progress(args.quiet))
     data = result.to_dict()
     data['jit_ready_s'] = jit_s
     if args.json:
@@ -195,6 +195,8 @@ def _run_summary(result) -> str:
         if stats:
             pp += f' (mean of {stats["windows"]} windows, sd ' \
                   f'{stats[f"{name}_pp_m_s2"]["std"]:.3g})'
+        if g.pp_band_limited_m_s2 is not None:
+            pp += f' ({g.pp_band_limited_m_s2:.4g} below {m.band_hz:g} Hz)'
         lines.append(f'  {name:9s} {pp}  {g.impact.value:13s} out of contact '
                      f'{100 * g.out_of_contact_fraction:5.1f} %  impacts/cycle '
                      f'{g.impacts_per_cycle:.2f}')
@@ -361,6 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print JSON')
     p.add_argument('--plot', metavar='FILE.png',
                    help='draw clutch torque and gear relative motions (Fig. 7)')
+    p.add_argument('--band-hz', type=_positive_float, default=None, metavar='HZ',
+                   help='also report P-P after a zero-phase low-pass at HZ (a measurement '
+                        "band, e.g. 1000: the paper's quiet-cell P-P hold no mesh ringing)")
     add_steady(p)
     add_engine(p)
     p.set_defaults(func=cmd_run)
