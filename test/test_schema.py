@@ -359,6 +359,8 @@ CLI_CASES = [
     (['bench', '--repeat', '0'], ('--repeat', "'0'")),
     (['bench', '--duration', '-1'], ('--duration', "'-1'")),
     (['demo', '--rpm', '0'], ('--rpm', "'0'")),
+    (['run', '--preset', 'clutch_c', '--band-hz', '0'], ('--band-hz', "'0'", 'Hz')),
+    (['run', '--preset', 'clutch_c', '--band-hz', '60000'], ('--band-hz = 60000.0', 'Nyquist')),
     (['run', '--preset', 'clutch_c', '--cycles', '1000', '--sample-rate', '1e7'],
      ('--cycles = 1000', 'samples')),
 ]

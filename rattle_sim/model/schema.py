@@ -43,7 +43,8 @@ from rattle_sim.errors import ParameterError
 from rattle_sim.validation import field_path, validate
 
 __all__ = [
-    'AMPLITUDE_MAX_NM', 'ANGLE_MAX_DEG', 'BACKLASH_MAX_MM', 'BACKLASH_MIN_MM',
+    'AMPLITUDE_MAX_NM', 'ANGLE_MAX_DEG', 'BACKLASH_MAX_MM', 'BACKLASH_MIN_MM', 'BAND_MAX_HZ',
+    'BAND_MIN_HZ',
     'CLUTCH_SMOOTHING_MAX', 'CLUTCH_SMOOTHING_MIN', 'CLUTCH_STAGES_MAX',
     'CLUTCH_STIFFNESS_MAX_KGFM_PER_DEG', 'CLUTCH_TORQUE_MAX_KGFM', 'CYLINDERS_MAX',
     'CYLINDERS_MIN', 'DAMPING_RATIO_MAX', 'DAMPING_SCALE_MAX', 'DRAG_MAX_NM',
@@ -55,7 +56,7 @@ __all__ = [
     'SAMPLE_RATE_MIN_HZ', 'SHAFT_STIFFNESS_MAX_N_M_PER_RAD', 'SHAFT_STIFFNESS_MIN_N_M_PER_RAD',
     'SIMULATED_DURATION_MAX_S', 'STROKES', 'TOLERANCE_MAX', 'TORQUE_MAX_NM',
     'WINDOW_CYCLES_MAX', 'WINDOW_CYCLES_MIN', 'WINDOW_SAMPLES_MAX',
-    'Amplitude', 'DampingRatio', 'EngineSpeedRpm', 'Phase', 'PresetData', 'ProfileData',
+    'Amplitude', 'BandHz', 'DampingRatio', 'EngineSpeedRpm', 'Phase', 'PresetData', 'ProfileData',
     'RelativeTolerance', 'Repeat', 'SampleRateHz', 'SimulatedDuration', 'StagedDamperData',
     'Throttle', 'Tolerance', 'Torque', 'WindowCycles',
     'integer', 'number', 'quantity', 'speed_key', 'torque_profile_values', 'validate_preset',
@@ -170,6 +171,11 @@ RTOL_MAX = 1.0e-2
 SAMPLE_RATE_MIN_HZ = 100.0
 #: Highest output sample rate [Hz] (the default: 1e5 Hz).
 SAMPLE_RATE_MAX_HZ = 1.0e7
+#: Lowest measurement band of a band-limited P-P [Hz]; it must also lie below the
+#: Nyquist frequency of the sample rate.
+BAND_MIN_HZ = 1.0
+#: Highest measurement band [Hz] (the Nyquist frequency of :data:`SAMPLE_RATE_MAX_HZ`).
+BAND_MAX_HZ = 0.5 * SAMPLE_RATE_MAX_HZ
 #: Most samples in one window (cycles / firing frequency x sample rate): about 1 GB of rows.
 WINDOW_SAMPLES_MAX = 5_000_000
 #: Most repeats of a benchmark cell.
@@ -324,6 +330,8 @@ SimulatedDuration = quantity(0.0, SIMULATED_DURATION_MAX_S, 's', lo_open=True)
 RelativeTolerance = quantity(RTOL_MIN, RTOL_MAX)
 #: An output sample rate [Hz].
 SampleRateHz = quantity(SAMPLE_RATE_MIN_HZ, SAMPLE_RATE_MAX_HZ, 'Hz')
+#: A measurement band (low-pass corner) [Hz].
+BandHz = quantity(BAND_MIN_HZ, BAND_MAX_HZ, 'Hz', hi_open=True)
 #: Runs per benchmark cell.
 Repeat = quantity(1, REPEAT_MAX, parse=integer)
 

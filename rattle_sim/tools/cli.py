@@ -162,8 +162,16 @@ def _steady(args: argparse.Namespace):
                        max_duration_s=args.max_duration)
 
 
-def _check_window(args: argparse.Namespace, scenario) -> None:
-    """Refuse a window of more samples than :data:`~rattle_sim.model.schema.WINDOW_SAMPLES_MAX`."""
+def _check_run(args: argparse.Namespace, scenario) -> None:
+    """Refuse a band above the Nyquist frequency, or a window of too many samples.
+
+    :raises ParameterError: naming the option, if ``--band-hz`` is not below half the
+        sample rate or a window holds more than
+        :data:`~rattle_sim.model.schema.WINDOW_SAMPLES_MAX` samples
+    """
+    if args.band_hz is not None and not args.band_hz < 0.5 * args.sample_rate:
+        raise ParameterError('--band-hz', args.band_hz, 'must lie below the Nyquist frequency '
+                             f'{0.5 * args.sample_rate:g} Hz of --sample-rate')
     window_s = min(args.cycles / scenario.firing_hz,
                    args.duration if args.duration is not None else args.max_duration)
     samples = window_s * args.sample_rate
@@ -183,7 +191,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario to steady state (or for a fixed duration) and report."""
     from rattle_sim.solve.simulate import simulate, warm_up
     scenario = _scenario(args)
-    _check_window(args, scenario)
+    _check_run(args, scenario)
     if not args.quiet:
         _stderr(_damping_line(scenario))
     jit_s = warm_up(args.engine)
@@ -392,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print JSON')
     p.add_argument('--plot', metavar='FILE.png',
                    help='draw clutch torque and gear relative motions (Fig. 7)')
-    p.add_argument('--band-hz', type=_positive_float, default=None, metavar='HZ',
+    p.add_argument('--band-hz', type=_value(schema.BandHz), default=None, metavar='HZ',
                    help='also report P-P after a zero-phase low-pass at HZ (a measurement '
                         "band, e.g. 1000: the paper's quiet-cell P-P hold no mesh ringing)")
     add_steady(p)
