@@ -44,8 +44,7 @@ from rattle_sim.validation import field_path, validate
 
 __all__ = [
     'AMPLITUDE_MAX_NM', 'ANGLE_MAX_DEG', 'BACKLASH_MAX_MM', 'BACKLASH_MIN_MM', 'BAND_MAX_HZ',
-    'BAND_MIN_HZ',
-    'CLUTCH_SMOOTHING_MAX', 'CLUTCH_SMOOTHING_MIN', 'CLUTCH_STAGES_MAX',
+    'BAND_MIN_HZ', 'CLUTCH_SMOOTHING_MAX', 'CLUTCH_SMOOTHING_MIN', 'CLUTCH_STAGES_MAX',
     'CLUTCH_STIFFNESS_MAX_KGFM_PER_DEG', 'CLUTCH_TORQUE_MAX_KGFM', 'CYLINDERS_MAX',
     'CYLINDERS_MIN', 'DAMPING_RATIO_MAX', 'DAMPING_SCALE_MAX', 'DRAG_MAX_NM',
     'ENGINE_SPEED_MAX_RPM', 'ENGINE_SPEED_MIN_RPM', 'GEAR_RADIUS_MAX_MM', 'GEAR_RADIUS_MIN_MM',
@@ -56,9 +55,9 @@ __all__ = [
     'SAMPLE_RATE_MIN_HZ', 'SHAFT_STIFFNESS_MAX_N_M_PER_RAD', 'SHAFT_STIFFNESS_MIN_N_M_PER_RAD',
     'SIMULATED_DURATION_MAX_S', 'STROKES', 'TOLERANCE_MAX', 'TORQUE_MAX_NM',
     'WINDOW_CYCLES_MAX', 'WINDOW_CYCLES_MIN', 'WINDOW_SAMPLES_MAX',
-    'Amplitude', 'BandHz', 'DampingRatio', 'EngineSpeedRpm', 'Phase', 'PresetData', 'ProfileData',
-    'RelativeTolerance', 'Repeat', 'SampleRateHz', 'SimulatedDuration', 'StagedDamperData',
-    'Throttle', 'Tolerance', 'Torque', 'WindowCycles',
+    'Amplitude', 'BandHz', 'DampingRatio', 'EngineSpeedRpm', 'Phase', 'PresetData',
+    'ProfileData', 'RelativeTolerance', 'Repeat', 'SampleRateHz', 'SimulatedDuration',
+    'StagedDamperData', 'Throttle', 'Tolerance', 'Torque', 'WindowCycles',
     'integer', 'number', 'quantity', 'speed_key', 'torque_profile_values', 'validate_preset',
 ]
 
@@ -130,9 +129,10 @@ DAMPING_SCALE_MAX = 10.0
 
 # The engine and the loads.
 
-#: Most cylinders of the engine (the firing frequency divides by the cylinder count).
+#: Fewest cylinders: with none the engine never fires, and the window length
+#: (cycles / firing frequency) divides by zero.
 CYLINDERS_MIN = 1
-#: See :data:`CYLINDERS_MIN`.
+#: Most cylinders (the largest production engines have 16).
 CYLINDERS_MAX = 16
 #: Strokes per working cycle.
 STROKES = (2, 4)
@@ -322,7 +322,7 @@ Phase = _magnitude(PHASE_MAX_RAD, 'rad (a full turn: radians, not degrees)', 'ph
 Drag = quantity(0.0, DRAG_MAX_NM, 'N m')
 #: Firing cycles per window.
 WindowCycles = quantity(WINDOW_CYCLES_MIN, WINDOW_CYCLES_MAX, parse=integer)
-#: Relative agreement of successive windows.
+#: The relative steady-state tolerance (see :class:`rattle_sim.solve.trace.SteadyState`).
 Tolerance = quantity(0.0, TOLERANCE_MAX, lo_open=True, hi_open=True)
 #: A simulated duration [s].
 SimulatedDuration = quantity(0.0, SIMULATED_DURATION_MAX_S, 's', lo_open=True)
