@@ -11,6 +11,8 @@ import hashlib
 import os
 from pathlib import Path
 
+__all__ = ['default_cache_dir', 'HAVE_NUMBA', 'jitable', 'njit', 'source_fingerprint']
+
 try:  # pragma: no cover - exercised implicitly
     import numba
     from numba.extending import register_jitable as _register_jitable

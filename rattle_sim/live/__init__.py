@@ -2,3 +2,5 @@
 
 Inputs that change while it runs, and real-time pacing.
 """
+
+__all__ = ['simulation']

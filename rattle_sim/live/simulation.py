@@ -19,9 +19,10 @@ from typing import Union
 import numpy as np
 
 from rattle_sim.errors import ParameterError
+from rattle_sim.model.conditions import condition_for_throttle
 from rattle_sim.model.engine import blend, TorqueProfile
 from rattle_sim.model.presets import load_preset
-from rattle_sim.model.scenario import build_scenario, condition_for_throttle, Scenario
+from rattle_sim.model.scenario import build_scenario, Scenario
 from rattle_sim.solve.engines import DEFAULT_ENGINE, EngineOptions, make_stepper
 
 

@@ -17,6 +17,7 @@ import yaml
 
 from rattle_sim.errors import ConfigError, ParameterError, UnknownPresetError
 from rattle_sim.model import units
+from rattle_sim.model.conditions import CONDITIONS
 from rattle_sim.model.driveline import Coupling, Driveline, Inertia
 from rattle_sim.model.engine import DragTable, EngineMap, TorqueProfile
 from rattle_sim.model.laws import ClutchDamper, GearMesh, LinearShaft
@@ -24,8 +25,6 @@ from rattle_sim.model.laws import ClutchDamper, GearMesh, LinearShaft
 #: The presets shipped with rattle_sim.
 PRESET_NAMES = ('clutch_a', 'clutch_b', 'clutch_c', 'clutch_modified', 'dmf')
 
-#: Operating conditions: wide-open throttle and coast (tip-out).
-CONDITIONS = ('wot', 'coast')
 
 #: Readings of the two inertias whose labels the paper swaps (MODEL_NOTES §2).
 INERTIA_READINGS = ('corrected', 'as_printed')

@@ -14,9 +14,12 @@ import numpy as np
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.model import operating_point as op
+from rattle_sim.model.conditions import condition_for_throttle, CONDITIONS
 from rattle_sim.model.driveline import Driveline, RelativeModel
 from rattle_sim.model.engine import TorqueProfile
-from rattle_sim.model.presets import CONDITIONS, load_preset, Preset
+from rattle_sim.model.presets import load_preset, Preset
+
+__all__ = ['build_scenario', 'describe', 'Scenario']
 
 
 @dataclass(frozen=True)
@@ -77,15 +80,6 @@ class Scenario:
     def half_backlash(self, coupling: str) -> float:
         """Return b/2 of a mesh coupling [m]."""
         return 0.5 * self.driveline.coupling(coupling).law.backlash
-
-
-def condition_for_throttle(throttle: float) -> str:
-    """Return ``wot`` for throttle 1, ``coast`` for 0 and ``mixed`` in between."""
-    if throttle >= 1.0:
-        return 'wot'
-    if throttle <= 0.0:
-        return 'coast'
-    return 'mixed'
 
 
 def build_scenario(preset: Union[str, Preset], condition: str = 'wot', rpm: float = 1800.0, *,

@@ -7,6 +7,10 @@ helpers are used only where presets are read and values are displayed.
 
 import math
 
+__all__ = ['deg_to_rad', 'kgfm_per_deg_to_nm_per_rad', 'kgfm_to_nm', 'mm_to_m',
+           'nm_per_rad_to_kgfm_per_deg', 'nm_to_kgfm', 'rad_to_deg', 'RAD_PER_DEG',
+           'rpm_to_rad_per_s', 'STANDARD_GRAVITY']
+
 #: Standard gravity [m/s²]; 1 kgf·m = 9.80665 N·m.
 STANDARD_GRAVITY = 9.80665
 

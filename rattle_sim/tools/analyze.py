@@ -17,7 +17,7 @@ from typing import Sequence, Union
 import numpy as np
 
 from rattle_sim.errors import BagError, RattleSimError
-from rattle_sim.model.scenario import condition_for_throttle
+from rattle_sim.model.conditions import condition_for_throttle
 from rattle_sim.ros.bag_reader import decode, is_finalized, iter_messages, read_state
 from rattle_sim.solve.trace import format_pp, relative_change, SampleLayout, TraceSpec
 from rattle_sim.solve.trace import window_metrics

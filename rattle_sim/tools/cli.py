@@ -17,7 +17,10 @@ import yaml
 from rattle_sim import __version__
 from rattle_sim.errors import exit_code, EXIT_INTERRUPTED, EXIT_OK, RattleSimError
 from rattle_sim.model import units
-from rattle_sim.model.presets import CONDITIONS, INERTIA_READINGS, PRESET_NAMES
+from rattle_sim.model.conditions import CONDITIONS
+from rattle_sim.model.presets import INERTIA_READINGS, PRESET_NAMES
+
+__all__ = ['build_parser', 'main']
 
 
 def _stderr(message: str) -> None:

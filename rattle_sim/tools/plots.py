@@ -14,6 +14,8 @@ from rattle_sim.model import units
 from rattle_sim.model.linear import Modes
 from rattle_sim.solve.trace import SampleLayout
 
+__all__ = ['plot_clutch_curve', 'plot_modes', 'plot_rattle']
+
 #: Figure resolution [dots per inch].
 DPI = 110
 

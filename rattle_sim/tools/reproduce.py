@@ -9,6 +9,8 @@ from rattle_sim.model.scenario import build_scenario
 from rattle_sim.solve.simulate import simulate
 from rattle_sim.solve.trace import format_pp
 
+__all__ = ['markdown_table', 'paper_cells', 'PaperCell', 'reproduce', 'run_cell']
+
 
 @dataclass(frozen=True)
 class PaperCell:

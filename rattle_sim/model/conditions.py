@@ -1,0 +1,30 @@
+"""The operating conditions of the paper: wide-open throttle and coast, and in between."""
+
+import enum
+
+__all__ = ['Condition', 'condition_for_throttle', 'CONDITIONS']
+
+
+class Condition(str, enum.Enum):
+    """An operating condition: WOT (§4.1), coast after a tip-out (§4.2), or a blend."""
+
+    WOT = 'wot'
+    COAST = 'coast'
+    MIXED = 'mixed'
+
+    def __str__(self) -> str:
+        """Return the condition's name as the command line spells it."""
+        return self.value
+
+
+#: The conditions a scenario is built for (a throttle between them is ``mixed``).
+CONDITIONS = (Condition.WOT.value, Condition.COAST.value)
+
+
+def condition_for_throttle(throttle: float) -> Condition:
+    """Return ``wot`` for throttle 1, ``coast`` for 0 and ``mixed`` in between."""
+    if throttle >= 1.0:
+        return Condition.WOT
+    if throttle <= 0.0:
+        return Condition.COAST
+    return Condition.MIXED
