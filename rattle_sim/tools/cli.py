@@ -61,6 +61,19 @@ def _value(kind) -> Callable[[str], object]:
     return parse
 
 
+def _plot_file(text: str) -> str:
+    """Return ``text`` if it names an image file matplotlib can write (by its suffix)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+    formats = FigureCanvasBase.get_supported_filetypes()
+    path = Path(text)
+    if path.suffix.lower().lstrip('.') not in formats:
+        raise argparse.ArgumentTypeError(f'must end in an image format '
+                                         f'({", ".join(sorted(formats))}), got {text!r}')
+    if any(parent.exists() and not parent.is_dir() for parent in path.parents):
+        raise argparse.ArgumentTypeError(f'its folder is a file, got {text!r}')
+    return text
+
+
 def _add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required: bool = True,
                             default_condition: str = 'wot') -> None:
     parser.add_argument('--preset', required=preset_required, metavar='P',
@@ -365,7 +378,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_arguments(p)
     p.add_argument('--json', action='store_true',
                    help='print JSON (key natural_frequencies_hz, sorted, in Hz)')
-    p.add_argument('--plot', metavar='FILE.png', help='draw mode shapes and mobility (Fig. 5)')
+    p.add_argument('--plot', type=_plot_file, metavar='FILE.png',
+                   help='draw mode shapes and mobility (Fig. 5)')
     p.set_defaults(func=cmd_modes)
 
     from rattle_sim.solve.trace import SteadyState
@@ -401,7 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--sample-rate', type=_value(schema.SampleRateHz), default=1e5, metavar='HZ',
                    help='output sample rate [Hz] (default: 100000)')
     p.add_argument('--json', action='store_true', help='print JSON')
-    p.add_argument('--plot', metavar='FILE.png',
+    p.add_argument('--plot', type=_plot_file, metavar='FILE.png',
                    help='draw clutch torque and gear relative motions (Fig. 7)')
     p.add_argument('--band-hz', type=_value(schema.BandHz), default=None, metavar='HZ',
                    help='also report P-P after a zero-phase low-pass at HZ (a measurement '
