@@ -14,9 +14,12 @@ import numpy as np
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.model import operating_point as op
+from rattle_sim.model.conditions import condition_for_throttle, CONDITIONS
 from rattle_sim.model.driveline import Driveline, RelativeModel
 from rattle_sim.model.engine import TorqueProfile
-from rattle_sim.model.presets import CONDITIONS, load_preset, Preset
+from rattle_sim.model.presets import load_preset, Preset
+
+__all__ = ['build_scenario', 'describe', 'Scenario']
 
 
 @dataclass(frozen=True)
@@ -79,15 +82,6 @@ class Scenario:
         return 0.5 * self.driveline.coupling(coupling).law.backlash
 
 
-def condition_for_throttle(throttle: float) -> str:
-    """Return ``wot`` for throttle 1, ``coast`` for 0 and ``mixed`` in between."""
-    if throttle >= 1.0:
-        return 'wot'
-    if throttle <= 0.0:
-        return 'coast'
-    return 'mixed'
-
-
 def build_scenario(preset: Union[str, Preset], condition: str = 'wot', rpm: float = 1800.0, *,
                    throttle: Union[float, None] = None, damping_ratio: Union[float, None] = None,
                    damping: Union[Mapping[str, float], None] = None,
@@ -146,34 +140,15 @@ def build_scenario(preset: Union[str, Preset], condition: str = 'wot', rpm: floa
 
 def describe(scenario: Scenario) -> dict:
     """Return the fully resolved SI parameter set of ``scenario`` (JSON/YAML-ready)."""
-    from rattle_sim.model.couplings import ClutchDamper, GearMesh
     from rattle_sim.model.operating_point import effective_masses
 
     d = scenario.driveline
     masses = effective_masses(scenario.model)
     couplings = {}
     for j, c in enumerate(d.couplings):
-        law = c.law
-        entry = {'type': type(law).__name__, 'row': {k: float(v) for k, v in c.row.items()}}
-        if isinstance(law, ClutchDamper):
-            entry.update({
-                'stiffness_n_m_per_rad': list(law.stiffness),
-                'hysteresis_n_m': list(law.hysteresis),
-                'positive_angles_rad': list(law.positive_angles),
-                'negative_angles_rad': list(law.negative_angles),
-                'preload_positive_n_m': law.preload_positive,
-                'preload_negative_n_m': law.preload_negative,
-                'preload_angle_rad': law.preload_angle,
-                'stopper_stiffness_n_m_per_rad': law.stopper_stiffness,
-                'stopper_positive_rad': law.stopper_positive,
-                'stopper_negative_rad': law.stopper_negative,
-                'smoothing': law.sigma})
-        elif isinstance(law, GearMesh):
-            entry.update({'stiffness_n_per_m': law.stiffness, 'backlash_m': law.backlash,
-                          'smoothing_per_m': law.sigma})
-        else:
-            entry['stiffness_n_m_per_rad'] = law.stiffness
-        unit = 'm' if c.is_mesh else 'rad'
+        entry = c.law.describe()
+        entry['row'] = {k: float(v) for k, v in c.row.items()}
+        unit = 'm' if c.translational else 'rad'
         entry.update({
             'effective_mass': float(masses[j]),
             'linear_stiffness': float(scenario.stiffness[j]),
@@ -191,6 +166,7 @@ def describe(scenario: Scenario) -> dict:
         'damping_ratio': scenario.damping_ratio,
         'inertias_kg_m2': {i.name: i.value for i in d.inertias},
         'engine_inertia': d.engine_inertia,
+        'roles': dict(d.roles),
         'engine_torque': {'mean_n_m': p.mean, 'harmonics': [
             {'order': i + 1, 'amplitude_n_m': a, 'phase_rad': ph}
             for i, (a, ph) in enumerate(zip(p.amplitudes, p.phases))]},
