@@ -20,8 +20,8 @@ def _record(cell: Cell, pp: float, impact: str, *, twist_deg=(10.0, 12.0),
             'unloaded': {'pp_acceleration_m_s2': pp, 'impact': impact},
             'engaged': {'pp_acceleration_m_s2': pp / 5.0, 'impact': 'no-impact'},
             'clutch': {'deflection_min_rad': math.radians(twist_deg[0]),
-                       'deflection_max_rad': math.radians(twist_deg[1])},
-            'stopper_contact_fraction': stopper}
+                       'deflection_max_rad': math.radians(twist_deg[1]),
+                       'stopper_contact_fraction': stopper}}
 
 
 def _pairs(study: str, make: Callable[[Cell], dict]) -> List[Tuple[Cell, dict]]:
@@ -71,11 +71,12 @@ def test_the_stopper_guideline_compares_medians_of_cells_that_touch_it_or_not() 
     comparison, = finding.comparisons
     assert comparison.point == 'coast 3000 rpm'
     free = sorted(r['unloaded']['pp_acceleration_m_s2'] for c, r in pairs
-                  if c.condition == 'coast' and r['stopper_contact_fraction'] == 0.0)
+                  if c.condition == 'coast' and r['clutch']['stopper_contact_fraction'] == 0.0)
     touched = sorted(r['unloaded']['pp_acceleration_m_s2'] for c, r in pairs
-                     if r['stopper_contact_fraction'] > 0.0)
-    assert len(free) == 5 and len(touched) == 3
-    assert comparison.pp_recommended == free[2] and comparison.pp_other == touched[1]
+                     if r['clutch']['stopper_contact_fraction'] > 0.0)
+    assert len(free) == 4 and len(touched) == 3  # -10..-14 deg free, -8.51..-9.5 touched
+    assert comparison.pp_recommended == (free[1] + free[2]) / 2.0
+    assert comparison.pp_other == touched[1]
 
 
 def test_a_transition_inside_the_twist_range_is_found_in_degrees() -> None:

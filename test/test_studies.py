@@ -228,8 +228,9 @@ def test_the_guideline_report_runs_on_a_small_built_in_study(tmp_path: Path) -> 
     import pandas as pd
     table = pd.read_parquet(out / 'results.parquet')
     coast = table[table['condition'] == 'coast']
-    touched = coast[coast['stopper_contact_fraction'] > 0]['unloaded.pp_acceleration_m_s2']
-    free = coast[coast['stopper_contact_fraction'] == 0]['unloaded.pp_acceleration_m_s2']
+    fraction = coast['clutch.stopper_contact_fraction']
+    touched = coast[fraction > 0]['unloaded.pp_acceleration_m_s2']
+    free = coast[fraction == 0]['unloaded.pp_acceleration_m_s2']
     comparisons = {c['point']: c for c in third['comparisons']}
     if len(touched) and len(free):
         c = comparisons['coast 3000 rpm']

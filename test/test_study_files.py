@@ -142,7 +142,7 @@ def test_every_built_in_study_expands_into_valid_cells() -> None:
     sizes = {name: len(expand(load_study(name))) for name in builtin_studies()}
     assert sizes['rattle_map'] == 5 * 2 * 13
     assert sizes['bench_24'] == 24
-    assert sizes['fig18c_stopper'] == 8 * 2
+    assert sizes['fig18c_stopper'] == 7 * 2
     assert sizes['symmetry'] == 2 * 2
 
 

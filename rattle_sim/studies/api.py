@@ -12,7 +12,7 @@ from pathlib import Path
 import sys
 from typing import List, Optional, TextIO, Tuple, Union
 
-from rattle_sim.studies.cells import Cell
+from rattle_sim.studies.cells import Cell, stopper_fraction
 from rattle_sim.studies.design_check import assess, design_check_spec, DesignCheck
 from rattle_sim.studies.expand import expand
 from rattle_sim.studies.guidelines import evaluate, Finding, guideline_studies
@@ -157,7 +157,7 @@ def summary(study: StudyRun) -> str:
         if r.get('error'):
             row += ['', '', '', '', '']
         else:
-            stop = r.get('stopper_contact_fraction')
+            stop = stopper_fraction(r)
             row += [f"{r['engaged']['pp_acceleration_m_s2']:.4g}", r['engaged']['impact'],
                     f"{r['unloaded']['pp_acceleration_m_s2']:.4g}", r['unloaded']['impact'],
                     '' if stop is None else f'{100.0 * stop:.0f} %']

@@ -30,7 +30,8 @@ from rattle_sim.model.presets import Preset
 from rattle_sim.model.scenario import build_scenario, describe, Scenario
 
 __all__ = ['Cell', 'Settings', 'canonical', 'cell_record', 'code_fingerprint', 'error_record',
-           'preset_of', 'run_cell', 'scenario_hash', 'scenario_of', 'stopper_contact_fraction']
+           'preset_from_data', 'preset_of', 'run_cell', 'scenario_hash', 'scenario_of',
+           'stopper_fraction']
 
 #: Hex digits kept of a SHA-256 hash.
 HASH_DIGITS = 16
@@ -56,26 +57,28 @@ class Settings:
     rtol: Optional[float] = None
     sample_rate_hz: Optional[float] = None
 
+    def _options(self):
+        from rattle_sim.solve.engines import EngineOptions
+        given = {k: v for k, v in (('rtol', self.rtol), ('sample_rate_hz', self.sample_rate_hz))
+                 if v is not None}
+        return EngineOptions(**given)
+
     def simulate_options(self) -> dict:
         """Return the keyword arguments of ``simulate`` (defaults left to it)."""
         from rattle_sim.solve.simulate import SteadyState
-        options = {'engine': self.engine, 'duration_s': self.duration_s,
-                   'steady': SteadyState(**dict(self.steady))}
-        if self.rtol is not None:
-            options['rtol'] = self.rtol
-        if self.sample_rate_hz is not None:
-            options['sample_rate_hz'] = self.sample_rate_hz
-        return options
+        return {'engine': self.engine, 'duration_s': self.duration_s,
+                'steady': SteadyState(**dict(self.steady)), 'options': self._options()}
 
     def key(self) -> dict:
         """Return the resolved settings, defaults filled in (what the cell hash covers)."""
-        from rattle_sim.solve import simulate
-        steady = simulate.SteadyState(**dict(self.steady))
+        from rattle_sim.solve.simulate import SteadyState
         return {'engine': self.engine, 'duration_s': self.duration_s,
-                'steady': asdict(steady) if is_dataclass(steady) else dict(vars(steady)),
-                'rtol': simulate.DEFAULT_RTOL if self.rtol is None else self.rtol,
-                'sample_rate_hz': (simulate.DEFAULT_SAMPLE_RATE_HZ if self.sample_rate_hz is None
-                                   else self.sample_rate_hz)}
+                'steady': _fields(SteadyState(**dict(self.steady))),
+                'options': _fields(self._options())}
+
+
+def _fields(value: Any) -> dict:
+    return asdict(value) if is_dataclass(value) else dict(vars(value))
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,7 +154,7 @@ def _digest(value: Any) -> str:
 @lru_cache(maxsize=1)
 def code_fingerprint() -> str:
     """Return the fingerprint of the numerical code (its sources and numba's version)."""
-    from rattle_sim.solve.jit import source_fingerprint
+    from rattle_sim.jit import source_fingerprint
     return source_fingerprint()
 
 
@@ -167,10 +170,22 @@ def cell_hash(scenario_digest: str, settings: Settings) -> str:
                     'code': code_fingerprint()})
 
 
+def preset_from_data(name: str, data: Mapping, inertia_reading: str) -> Preset:
+    """Return the preset of merged ``data``, validated by the preset schema as load_preset does.
+
+    :param name: the preset's name (or file) as the study writes it
+    :param data: merged preset data, in the paper's units
+    :param inertia_reading: ``corrected`` or ``as_printed``
+    :raises ParameterError: naming the preset field and the value
+    """
+    from rattle_sim.model.schema import validate_preset
+    validate_preset(data)
+    return Preset(name, str(data.get('description', name)), inertia_reading, data)
+
+
 def preset_of(cell: Cell) -> Preset:
     """Return the cell's preset, built (and validated) from its merged data."""
-    return Preset(cell.base, str(cell.data.get('description', cell.base)),
-                  cell.inertia_reading, cell.data)
+    return preset_from_data(cell.base, cell.data, cell.inertia_reading)
 
 
 def scenario_of(cell: Cell) -> Scenario:
@@ -204,31 +219,10 @@ def run_cell(cell: Cell) -> dict:
     return cell_record(cell, result)
 
 
-def stopper_contact_fraction(result) -> Optional[float]:
-    """Return the fraction of the reported window the staged damper spends on its stopper.
-
-    0 when the damper has no stopper; None when the result carries no samples.
-
-    :param result: a ``RunResult`` (its ``samples``, ``layout`` and ``scenario``)
-    """
-    samples, layout = getattr(result, 'samples', None), getattr(result, 'layout', None)
-    for coupling in result.scenario.driveline.couplings:
-        law = coupling.law
-        if not hasattr(law, 'stopper_stiffness'):
-            continue
-        if law.stopper_stiffness is None or (law.stopper_negative is None and
-                                             law.stopper_positive is None):
-            return 0.0
-        if samples is None or layout is None or not len(samples):
-            return None
-        delta = samples[:, layout.column(coupling.name, 'delta')] - law.preload_angle
-        beyond = False
-        if law.stopper_negative is not None:
-            beyond = delta < -law.stopper_negative
-        if law.stopper_positive is not None:
-            beyond = beyond | (delta > law.stopper_positive)
-        return float(beyond.mean())
-    return 0.0
+def stopper_fraction(record: Mapping) -> Optional[float]:
+    """Return a record's stopper contact fraction (``clutch.stopper_contact_fraction``)."""
+    clutch = record.get('clutch')
+    return clutch.get('stopper_contact_fraction') if isinstance(clutch, Mapping) else None
 
 
 def labels(cell: Cell) -> dict:
@@ -241,21 +235,19 @@ def labels(cell: Cell) -> dict:
 def cell_record(cell: Cell, result) -> dict:
     """Return the record of a finished cell.
 
-    It holds ``result.to_dict()`` (the keys of ``run --json``), with ``impact`` (the more
-    severe of the two gear pairs), ``contact_percent`` per gear pair, the stopper
-    contact fraction, and the labels of :func:`labels`.
+    It holds ``result.to_dict()`` (the keys of ``run --json``: P-P and impact type per
+    gear pair, the cell's ``impact``, the clutch ranges and stopper contact fraction,
+    ...), with ``contact_percent`` per gear pair and the labels of :func:`labels`.
     """
-    from rattle_sim.solve.trace import worst_impact
     record = result.to_dict()
-    impacts = [record[g]['impact'] for g in ('engaged', 'unloaded')
-               if isinstance(record.get(g), dict) and 'impact' in record[g]]
-    if impacts:
-        record['impact'] = worst_impact(*impacts)
+    if 'impact' not in record:
+        from rattle_sim.solve.trace import worst_impact
+        record['impact'] = worst_impact(record['engaged']['impact'],
+                                        record['unloaded']['impact']).value
     for gear in ('engaged', 'unloaded'):
         metrics = record.get(gear)
         if isinstance(metrics, dict) and 'out_of_contact_fraction' in metrics:
             metrics['contact_percent'] = 100.0 * (1.0 - metrics['out_of_contact_fraction'])
-    record['stopper_contact_fraction'] = stopper_contact_fraction(result)
     record.update(labels(cell))
     return record
 

@@ -20,7 +20,7 @@ from typing import Dict, List, Sequence, Tuple
 
 import yaml
 
-from rattle_sim.studies.cells import Cell
+from rattle_sim.studies.cells import Cell, stopper_fraction
 from rattle_sim.studies.clutch import clutch_facts
 from rattle_sim.studies.spec import parse_study, StudySpec
 
@@ -152,8 +152,8 @@ def assess(pairs: Sequence[Tuple[Cell, dict]], *, preset: str = '') -> DesignChe
     if not ok:
         return check
     facts = clutch_facts(ok[0][0].data)
-    stopper = [(c.condition, c.rpm, r['stopper_contact_fraction']) for c, r in ok
-               if c.condition == 'coast' and (r.get('stopper_contact_fraction') or 0.0) > 0.0]
+    stopper = [(c.condition, c.rpm, stopper_fraction(r)) for c, r in ok
+               if c.condition == 'coast' and (stopper_fraction(r) or 0.0) > 0.0]
     transitions: Dict[str, List[Tuple[str, float]]] = {}
     low: Dict[int, List[Tuple[str, float]]] = {}
     for cell, record in ok:

@@ -14,7 +14,7 @@ from typing import Any, Dict, List, Optional, Tuple
 from rattle_sim.errors import ConfigError, InputError, ParameterError, UnknownPresetError
 from rattle_sim.model.presets import load_preset, Preset, PRESET_NAMES
 from rattle_sim.model.scenario import build_scenario
-from rattle_sim.studies.cells import Cell, cell_hash, scenario_hash, Settings
+from rattle_sim.studies.cells import Cell, cell_hash, preset_from_data, scenario_hash, Settings
 from rattle_sim.studies.paths import format_path, get_path, PathError, scaled, set_path
 from rattle_sim.studies.spec import StudySpec
 
@@ -35,9 +35,9 @@ def resolve_settings(spec: StudySpec, *, engine: Optional[str] = None,
     name = engine or options.engine or DEFAULT_ENGINE
     if name not in ENGINE_NAMES:
         raise ParameterError('engine', name, f'must be one of {list(ENGINE_NAMES)}')
-    steady = dict(options.steady or {})
+    steady = options.steady.model_dump(exclude_none=True)
     try:
-        SteadyState(**steady)
+        SteadyState(**steady)  # the rules across fields
     except (TypeError, ValueError) as exc:
         raise ParameterError(f'{spec.source}: options.steady', steady, str(exc)) from None
     return Settings(name, duration_s if duration_s is not None else options.duration_s,
@@ -73,8 +73,7 @@ def _apply(data: dict, assignments, base_data: dict) -> Tuple[dict, dict, dict]:
 
 
 def _build(base: str, preset: Preset, data: dict) -> Preset:
-    return Preset(base, str(data.get('description', preset.description)),
-                  preset.inertia_reading, data)
+    return preset_from_data(base, data, preset.inertia_reading)
 
 
 def _check_axes(spec: StudySpec, bases: Dict[str, Preset]) -> None:

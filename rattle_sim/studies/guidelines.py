@@ -28,7 +28,7 @@ import math
 import statistics
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-from rattle_sim.studies.cells import Cell
+from rattle_sim.studies.cells import Cell, stopper_fraction
 from rattle_sim.studies.clutch import clutch_facts
 
 __all__ = ['EFFECT_THRESHOLD', 'Finding', 'GUIDELINES', 'Guideline', 'evaluate',
@@ -230,7 +230,7 @@ def _no_transition_in_range(cell: Cell, record: dict) -> Optional[bool]:
 
 
 def _stopper_untouched(cell: Cell, record: dict) -> Optional[bool]:
-    fraction = record.get('stopper_contact_fraction')
+    fraction = stopper_fraction(record)
     return None if fraction is None else fraction == 0.0
 
 

@@ -30,12 +30,14 @@ import pydantic
 from pydantic import ConfigDict, Field
 
 from rattle_sim.errors import ConfigError, ParameterError
-from rattle_sim.model.presets import CONDITIONS, INERTIA_READINGS
+from rattle_sim.model import schema
+from rattle_sim.model.conditions import CONDITIONS
+from rattle_sim.model.presets import INERTIA_READINGS
 from rattle_sim.studies.paths import parse_path, PathError
 from rattle_sim.validation import read_yaml, validate
 
-__all__ = ['AxisDef', 'CellDef', 'MAX_CELLS', 'Options', 'StudySpec', 'builtin_studies',
-           'load_study', 'parse_study']
+__all__ = ['AxisDef', 'CellDef', 'MAX_CELLS', 'Options', 'SteadyOptions', 'StudySpec',
+           'builtin_studies', 'load_study', 'parse_study']
 
 #: Most cells a study may have (a guard against a mistyped range).
 MAX_CELLS = 100_000
@@ -45,9 +47,12 @@ CELL_KEYS = ('base', 'condition', 'rpm', 'damping_ratio')
 
 _STRICT = ConfigDict(extra='forbid', allow_inf_nan=False)
 Finite = pydantic.confloat(allow_inf_nan=False)
-Rpm = pydantic.confloat(gt=0.0, allow_inf_nan=False)
-Ratio = pydantic.confloat(ge=0.0, allow_inf_nan=False)
+#: Engine speeds and damping ratios take the preset schema's bounds (one source of each).
+Rpm = schema.EngineSpeedRpm
+Ratio = schema.DampingRatio
 Condition = Literal[CONDITIONS]
+#: Windows a rattling trace's statistics cover.
+StatisticsWindows = schema.quantity(2, schema.WINDOW_CYCLES_MAX, parse=schema.integer)
 Name = pydantic.constr(pattern=r'^[A-Za-z0-9][A-Za-z0-9_.-]*$', max_length=100)
 
 
@@ -121,12 +126,30 @@ class _Scale(pydantic.BaseModel):
     scale: Finite
 
 
+class SteadyOptions(pydantic.BaseModel):
+    """The steady-state criterion of every cell (``SteadyState``'s fields); unset: default.
+
+    :param cycles: firing cycles per window
+    :param tolerance: largest remaining drift of a quiet trace, relative
+    :param decay_s: the slowest transient's decay time [s] (default: from the modes)
+    :param statistics_windows: windows a rattling trace's statistics cover
+    :param max_duration_s: give up (unconverged) after this much simulated time [s]
+    """
+
+    model_config = _STRICT
+    cycles: Optional[schema.WindowCycles] = None
+    tolerance: Optional[schema.Tolerance] = None
+    decay_s: Optional[schema.SimulatedDuration] = None
+    statistics_windows: Optional[StatisticsWindows] = None
+    max_duration_s: Optional[schema.SimulatedDuration] = None
+
+
 class Options(pydantic.BaseModel):
     """Engine settings of every cell; unset values take the engine's defaults.
 
-    :param engine: integration engine (one of ``ENGINE_NAMES`` of rattle_sim.solve.simulate)
+    :param engine: integration engine (one of ``ENGINE_NAMES`` of rattle_sim.solve.engines)
     :param duration_s: fixed simulated duration per cell [s]; unset: run to steady state
-    :param steady: steady-state detector options (as ``SteadyState``'s fields)
+    :param steady: the steady-state criterion
     :param rtol: integrator relative tolerance
     :param sample_rate_hz: output sample rate [Hz]
     :param inertia_reading: ``corrected`` or ``as_printed`` (MODEL_NOTES §2)
@@ -134,16 +157,16 @@ class Options(pydantic.BaseModel):
 
     model_config = _STRICT
     engine: Optional[str] = None
-    duration_s: Optional[pydantic.confloat(gt=0.0, le=3600.0, allow_inf_nan=False)] = None
-    steady: Optional[Dict[str, Any]] = None
-    rtol: Optional[pydantic.confloat(gt=0.0, lt=1.0, allow_inf_nan=False)] = None
-    sample_rate_hz: Optional[pydantic.confloat(gt=0.0, le=1e7, allow_inf_nan=False)] = None
+    duration_s: Optional[schema.SimulatedDuration] = None
+    steady: SteadyOptions = Field(default_factory=SteadyOptions)
+    rtol: Optional[schema.RelativeTolerance] = None
+    sample_rate_hz: Optional[schema.SampleRateHz] = None
     inertia_reading: Literal[INERTIA_READINGS] = 'corrected'
 
     @pydantic.field_validator('engine')
     @classmethod
     def _known_engine(cls, value: Optional[str]) -> Optional[str]:
-        from rattle_sim.solve.simulate import ENGINE_NAMES
+        from rattle_sim.solve.engines import ENGINE_NAMES
         if value is not None and value not in ENGINE_NAMES:
             raise ValueError(f'must be one of {list(ENGINE_NAMES)}')
         return value

@@ -429,16 +429,17 @@ def cmd_design_check(args: argparse.Namespace) -> int:
 
 
 def _add_study_arguments(p: argparse.ArgumentParser) -> None:
+    from rattle_sim.solve.engines import ENGINE_NAMES
     p.add_argument('--out', metavar='DIR', default=None,
                    help='output folder (default: studies/<name>/)')
     p.add_argument('--workers', type=int, default=None, metavar='N',
                    help='worker processes of the local Dask cluster (default: one per core)')
     p.add_argument('--scheduler', metavar='ADDRESS', default=None,
                    help='use an existing Dask cluster, e.g. tcp://host:8786 (see the README)')
-    p.add_argument('--engine', default=None, metavar='NAME',
-                   help='integration engine, one of rattle_sim.solve.simulate.ENGINE_NAMES '
-                        "(default: the study's, else DEFAULT_ENGINE)")
-    p.add_argument('--duration', type=_positive_float, default=None, metavar='S',
+    p.add_argument('--engine', choices=ENGINE_NAMES, default=None,
+                   help="integration engine (default: the study's, else the default engine)")
+    p.add_argument('--duration', type=_value(schema.SimulatedDuration), default=None,
+                   metavar='S',
                    help="fixed simulated seconds per cell (default: the study's, else run "
                         'each cell to steady state)')
     p.add_argument('--json', action='store_true', help='print JSON')
