@@ -216,6 +216,24 @@ def test_a_relative_preset_file_is_found_beside_the_study(tmp_path: Path) -> Non
     assert law.n_stages == 1 and cell.base == 'my.yaml'
 
 
+def test_an_explicit_cell_names_one_of_the_studys_bases(tmp_path: Path) -> None:
+    """A cell's `base` outside the study's bases is an error, not a silently dropped cell."""
+    with pytest.raises(ParameterError, match=r"cells\[1\]\.base = 'clutch_c'"):
+        expand(_spec('base: [clutch_a, clutch_b]\nrpm: [1800]\ncells:\n  - {base: clutch_b}\n'
+                     '  - {base: clutch_c}\n', tmp_path))
+
+
+@pytest.mark.parametrize('command', ('study', 'design-check'))
+def test_help_of_the_study_commands_exits_0(command: str, capsys: pytest.CaptureFixture) -> None:
+    """`study --help` and `design-check --help` show the options and exit 0."""
+    with pytest.raises(SystemExit) as info:
+        main([command, '--help'])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    for option in ('--out', '--workers', '--scheduler', '--resume', '--engine', '--json'):
+        assert option in out
+
+
 def test_parse_study_rejects_axes_and_cells_together(tmp_path: Path) -> None:
     """A study gives a factorial (axes) or explicit cells, not both."""
     with pytest.raises(ParameterError, match='not both'):

@@ -135,6 +135,10 @@ def expand(spec: StudySpec, *, engine: Optional[str] = None,
         bases[label] = preset
     _check_axes(spec, bases)
     combos = _combinations(spec)
+    for where, keys, _ in combos:
+        if 'base' in keys and keys['base'] not in bases:
+            raise ParameterError(f'{spec.source}: {where}.base', keys['base'],
+                                 f"must be one of the study's bases {list(bases)}")
     cells = []
     for base_name, preset in bases.items():
         for where, keys, assignments in combos:

@@ -168,7 +168,12 @@ def dask_client(*, workers: Optional[int] = None,
                                            scheduler_kwargs={'dashboard_address': '127.0.0.1:0'},
                                            silence_logs=logging.CRITICAL)
         client = distributed.Client(cluster)
-        client.register_plugin(_worker_plugin())
+        try:
+            client.register_plugin(_worker_plugin())
+        except Exception as exc:  # noqa: B902 - e.g. rattle_sim not importable on a worker
+            client.close()
+            cluster.close()
+            raise RattleSimError(f'the local Dask workers cannot start: {_failure(exc)}') from None
     try:
         yield client
     finally:
