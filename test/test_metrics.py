@@ -300,6 +300,60 @@ def test_rattling_steady_state_reports_the_mean_and_spread_of_its_windows(
     assert result.engaged.impact == metrics.DOUBLE_SIDED
 
 
+def _predicted_statistical_stop(pp: Callable[[float], float], window: float, tau: float,
+                                n: int, tolerance: float) -> int:
+    """Return the window count at which the documented statistical criterion first holds.
+
+    The windows starting at or after tau are settled; of the last n of them, the means of
+    the first and the second half may differ by 2 standard errors plus tolerance x mean.
+    """
+    first = math.ceil(tau / window - 1e-9) + 1  # the first settled window ends here
+    k = first + n - 1
+    while True:
+        values = np.array([pp(i * window) for i in range(k - n + 1, k + 1)])
+        a, b = values[:n // 2], values[n - n // 2:]
+        error = math.sqrt((a.var(ddof=1) + b.var(ddof=1)) / (n // 2))
+        if abs(b.mean() - a.mean()) <= 2.0 * error + tolerance * values.mean():
+            return k
+        k += 1
+
+
+def test_a_rattling_trace_still_drifting_is_steady_only_once_its_windows_show_no_trend(
+        scenario_factory: Callable[..., Scenario], monkeypatch: pytest.MonkeyPatch) -> None:
+    """A rattle regime settling for several decay times is not reported mid-drift.
+
+    Window P-P = 5000 (1 + 1.6 exp(-t / 1 s)) with 2 % scatter, as clutch B's unloaded
+    pair in coast falls from 13000 to 5000 m/s^2 over seconds while the linear modes
+    decay in 0.35 s: 8 settled windows are in at 1.2 s (P-P still 2.4x its final value),
+    but their halves differ by much more than their scatter.
+    """
+    driveline, (_, _, _, c) = _three_coupling_linear_driveline()
+    scenario = scenario_factory(driveline, c, TorqueProfile(0.0, (1.0,), (0.0,)),
+                                2.0 * math.pi * 50.0)
+    rng = np.random.default_rng(3)
+    values = {}
+
+    def pp(t: float) -> float:
+        key = round(t, 9)
+        if key not in values:
+            values[key] = 5000.0 * (1.0 + 1.6 * math.exp(-t)) * rng.uniform(0.98, 1.02)
+        return values[key]
+
+    monkeypatch.setattr(simulate_module, 'window_metrics',
+                        _fake_windows(pp, metrics.DOUBLE_SIDED))
+    steady = SteadyState(cycles=5, decay_s=0.35, statistics_windows=8, max_duration_s=20.0)
+    expected = _predicted_statistical_stop(pp, 0.1, 0.35, 8, steady.tolerance)
+    result = simulate(scenario, steady=steady, options=EngineOptions(sample_rate_hz=2000.0))
+    assert result.converged and result.steady_kind == 'statistical'
+    assert len(result.windows) == expected
+    assert result.simulated_s > 2.5  # not at 1.2 s, where 8 settled windows are first in
+    # the reported mean lies near the settled level (the trend left is below what the
+    # scatter of 8 windows can show), not on the way down to it (2.4x at 1.2 s)
+    assert result.engaged.pp_acceleration_m_s2 == pytest.approx(5000.0, rel=0.15)
+    assert metrics.stationary([900.0, 1100.0] * 4, 0.005)
+    assert not metrics.stationary([1000.0 + 50.0 * i for i in range(8)], 0.005)
+
+
 def test_steady_state_gives_up_unconverged_at_max_duration(
         scenario_factory: Callable[..., Scenario], monkeypatch: pytest.MonkeyPatch) -> None:
     """A decay too slow for the tolerance stops at max_duration_s, not converged."""

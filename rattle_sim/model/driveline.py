@@ -63,6 +63,8 @@ class Coupling:
         unloaded mesh, MODEL_NOTES §7)
     :param damping: explicit damping coefficient [N·m·s/rad or N·s/m], or None
         to derive it from the damping ratio
+    :param damping_ratio: the coupling's own damping ratio zeta_j (a calibrated value),
+        used instead of the common ratio times ``damping_scale``; None: not set
     """
 
     name: str
@@ -70,6 +72,7 @@ class Coupling:
     row: Mapping[str, float]
     damping_scale: float = 1.0
     damping: Union[float, None] = None
+    damping_ratio: Union[float, None] = None
 
     @property
     def translational(self) -> bool:

@@ -86,8 +86,9 @@ def resolve_damping(driveline: Driveline, stiffness: np.ndarray, masses: np.ndar
                     ratio: float, explicit=None) -> np.ndarray:
     """Return each coupling's viscous damping c_j = 2 zeta_j sqrt(k_j m_j) (MODEL_NOTES §7).
 
-    zeta_j is ``ratio`` times the coupling's ``damping_scale``.  Explicit
-    coefficients (the coupling's own, then ``explicit[name]``) take precedence.
+    zeta_j is the coupling's own ``damping_ratio`` where it has one (a preset's
+    ``damping.coupling_ratios``), else ``ratio`` times its ``damping_scale``.  Explicit
+    coefficients (``explicit[name]``, then the coupling's own) take precedence.
 
     :param driveline: the driveline
     :param stiffness: linearised stiffness per coupling
@@ -103,5 +104,6 @@ def resolve_damping(driveline: Driveline, stiffness: np.ndarray, masses: np.ndar
         elif c.damping is not None:
             result.append(float(c.damping))
         else:
-            result.append(2.0 * ratio * c.damping_scale * math.sqrt(max(k, 0.0) * m))
+            zeta = c.damping_ratio if c.damping_ratio is not None else ratio * c.damping_scale
+            result.append(2.0 * zeta * math.sqrt(max(k, 0.0) * m))
     return np.array(result)

@@ -7,7 +7,7 @@ paper's units (kgf·m, kgf·m/deg, deg, mm); they are converted to SI here and
 nowhere else.  A user may also pass the path of their own preset file.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 import math
 from pathlib import Path
@@ -280,7 +280,7 @@ class Preset:
             head = [Coupling('clutch_damper', _staged_damper(d, 'clutch', sigma_c, stopper),
                              {'flywheel': 1.0, 'hub': -1.0})]
             return Driveline('smf', tuple([Inertia('flywheel', inertia['flywheel'])] + rest),
-                             tuple(head + tail), 'flywheel', drag_signs,
+                             self._own_ratios(head + tail), 'flywheel', drag_signs,
                              dict(_GEAR_ROLES, clutch='clutch_damper', damper='clutch_damper'))
         fraction = _number(d, 'dual_mass_flywheel.primary_fraction')
         if not 0.0 < fraction < 1.0:
@@ -295,9 +295,17 @@ class Preset:
         ]
         masses = [Inertia('flywheel_primary', fraction * flywheel),
                   Inertia('flywheel_secondary', (1.0 - fraction) * flywheel)]
-        return Driveline('dmf', tuple(masses + rest), tuple(head + tail), 'flywheel_primary',
+        return Driveline('dmf', tuple(masses + rest), self._own_ratios(head + tail),
+                         'flywheel_primary',
                          drag_signs,
                          dict(_GEAR_ROLES, clutch='clutch_damper', damper='dmf_spring'))
+
+    def _own_ratios(self, couplings: list) -> tuple:
+        """Return ``couplings`` with their own damping ratios (``damping.coupling_ratios``)."""
+        own = _get(self.data, 'damping.coupling_ratios', None) or {}
+        return tuple(replace(c, damping_ratio=_as_float(f'damping.coupling_ratios.{c.name}',
+                                                        own[c.name]))
+                     if c.name in own else c for c in couplings)
 
     def engine_map(self) -> EngineMap:
         """Return the engine torque tables (Tables 2 and 5)."""

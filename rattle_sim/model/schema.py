@@ -45,7 +45,8 @@ from rattle_sim.validation import field_path, validate
 __all__ = [
     'AMPLITUDE_MAX_NM', 'ANGLE_MAX_DEG', 'BACKLASH_MAX_MM', 'BACKLASH_MIN_MM', 'BAND_MAX_HZ',
     'BAND_MIN_HZ', 'CLUTCH_SMOOTHING_MAX', 'CLUTCH_SMOOTHING_MIN', 'CLUTCH_STAGES_MAX',
-    'CLUTCH_STIFFNESS_MAX_KGFM_PER_DEG', 'CLUTCH_TORQUE_MAX_KGFM', 'CYLINDERS_MAX',
+    'CLUTCH_STIFFNESS_MAX_KGFM_PER_DEG', 'CLUTCH_TORQUE_MAX_KGFM', 'COUPLING_NAMES',
+    'CYLINDERS_MAX',
     'CYLINDERS_MIN', 'DAMPING_RATIO_MAX', 'DAMPING_SCALE_MAX', 'DRAG_MAX_NM',
     'ENGINE_SPEED_MAX_RPM', 'ENGINE_SPEED_MIN_RPM', 'GEAR_RADIUS_MAX_MM', 'GEAR_RADIUS_MIN_MM',
     'HARMONICS_MAX', 'INERTIA_MAX_KG_M2', 'INERTIA_MIN_KG_M2', 'INERTIA_NAMES',
@@ -188,6 +189,14 @@ INERTIA_NAMES = ('flywheel', 'hub', 'input_shaft', 'unloaded_gear', 'output_shaf
 _CONFIGURATION_INERTIAS = {
     'single_mass': INERTIA_NAMES,
     'dual_mass': ('flywheel_primary', 'flywheel_secondary') + INERTIA_NAMES[1:],
+}
+
+#: The couplings of each flywheel configuration (what ``damping.coupling_ratios`` may name).
+COUPLING_NAMES = {
+    'single_mass': ('clutch_damper', 'input_shaft', 'engaged_mesh', 'unloaded_mesh',
+                    'drive_shaft'),
+    'dual_mass': ('dmf_spring', 'clutch_damper', 'input_shaft', 'engaged_mesh',
+                  'unloaded_mesh', 'drive_shaft'),
 }
 
 _DECIMAL = re.compile(r'[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?')
@@ -448,10 +457,15 @@ class GearRadiiData(_Section):
 
 
 class DampingData(_Section):
-    """``damping``: the ratio zeta in [0, 1] and the unloaded mesh's multiplier in [0, 10]."""
+    """``damping``: the ratio zeta in [0, 1] and the unloaded mesh's multiplier in [0, 10].
+
+    ``coupling_ratios`` (optional) gives couplings their own ratio zeta_j in [0, 1]
+    (e.g. from ``rattle-sim calibrate``), used instead of zeta times the multiplier.
+    """
 
     ratio: DampingRatio
     unloaded_mesh_scale: DampingScale
+    coupling_ratios: Optional[Dict[str, DampingRatio]] = None
 
 
 class ProfileData(_Section):
@@ -640,6 +654,10 @@ class PresetData(_Section):
             if name not in inertias:
                 raise _Invalid(('drag_signs', name), f'unknown inertia; choose from '
                                f'{", ".join(inertias)}', key=True)
+        for name in self.damping.coupling_ratios or {}:
+            if name not in COUPLING_NAMES[self.flywheel]:
+                raise _Invalid(('damping', 'coupling_ratios', name), 'unknown coupling; choose '
+                               f'from {", ".join(COUPLING_NAMES[self.flywheel])}', key=True)
         _speed_keys(self.drag_torques, ('drag_torques',))
         first = None
         for speed, row in self.drag_torques.items():

@@ -37,7 +37,8 @@ __all__ = [
     'DOUBLE_SIDED', 'FIELDS', 'fill_row', 'format_pp', 'gear_metrics', 'GearMetrics', 'Impact',
     'IMPACT_TYPES', 'last_window', 'NO_IMPACT', 'peak_to_peak', 'relative_change',
     'RollingWindow', 'sample_rate', 'SampleLayout', 'SINGLE_SIDED', 'spread', 'SteadyState',
-    'SteadyStateDetector', 'TraceSpec', 'window_metrics', 'WindowMetrics', 'worst_impact',
+    'stationary', 'SteadyStateDetector', 'TraceSpec', 'window_metrics', 'WindowMetrics',
+    'worst_impact',
 ]
 
 
@@ -524,6 +525,31 @@ class SteadyState:
             raise ValueError(f'max_duration_s must be positive, got {self.max_duration_s!r}')
 
 
+#: Standard errors the two halves of a rattling trace's statistics windows may differ by
+#: (about 95 % of stationary sequences pass).
+TREND_Z = 2.0
+
+
+def stationary(values: Sequence[float], tolerance: float) -> bool:
+    """Return True if window values show no trend: their two halves agree in the mean.
+
+    The means of the first and the second half may differ by :data:`TREND_Z` standard
+    errors of that difference, plus ``tolerance`` of the mean (a settled periodic
+    trace has no spread at all).
+
+    :param values: a quantity per window, oldest first (at least two)
+    :param tolerance: relative allowance
+    """
+    values = np.asarray(values, dtype=float)
+    half = values.size // 2
+    if half < 1:
+        return True
+    first, second = values[:half], values[values.size - half:]
+    error = math.sqrt((first.var(ddof=1) + second.var(ddof=1)) / half) if half > 1 else 0.0
+    allowed = TREND_Z * error + tolerance * abs(float(values.mean()))
+    return abs(float(second.mean() - first.mean())) <= allowed
+
+
 @dataclass
 class WindowRecord:
     """What the detector keeps of one window.
@@ -562,9 +588,12 @@ class SteadyStateDetector:
       successive windows.  Measured against the window one ``tau`` earlier, a
       slow drift cannot hide as it can between adjacent windows.
     * *statistical* (impacts): rattle is chaotic and has no single P-P.  After
-      one ``tau`` of settling the trace is steady once
-      ``statistics_windows`` windows are in; its P-P is reported as their mean
-      and spread.
+      one ``tau`` of settling the trace is steady once the last
+      ``statistics_windows`` windows show no trend (:func:`stationary`); its P-P
+      is reported as their mean and spread.  A rattle regime can drift for
+      several ``tau`` before it settles (clutch B in coast rattles double-sided
+      for about 5 s at zeta = 0.1 before it settles single-sided), which the
+      linear modes do not see.
 
     :param criterion: the criterion, its decay time resolved
     :param damper_column: column of the damper's deflection in the rows, or None
@@ -607,7 +636,11 @@ class SteadyStateDetector:
         if any(r.metrics.impact != Impact.NONE for r in recent):
             self._agreeing = 0
             settled = [r for r in self.records if r.metrics.start_s >= span - 1e-9]
-            return 'statistical' if len(settled) >= c.statistics_windows else None
+            if len(settled) < c.statistics_windows:
+                return None
+            chosen = settled[-c.statistics_windows:]
+            return 'statistical' if all(stationary([r.metrics.pp()[i] for r in chosen],
+                                                   c.tolerance) for i in (0, 1)) else None
         if not past:
             return None
         then = past[-1]

@@ -56,7 +56,7 @@ def run(study: Union[str, StudySpec], *, out: Union[str, Path, None] = None,
         workers: Optional[int] = None, scheduler: Optional[str] = None, resume: bool = False,
         engine: Optional[str] = None, duration_s: Optional[float] = None,
         stream: Union[TextIO, None] = sys.stderr, plots: bool = True,
-        client=None) -> StudyRun:
+        client=None, band_hz: Optional[float] = None) -> StudyRun:
     """Run a study into its store and draw its figures.
 
     :param study: a study file path, a built-in study name, or a StudySpec
@@ -69,9 +69,10 @@ def run(study: Union[str, StudySpec], *, out: Union[str, Path, None] = None,
     :param stream: progress output (None: quiet)
     :param plots: draw the figures into ``out``
     :param client: a connected Dask client to use
+    :param band_hz: measurement band [Hz] overriding the study's (``options.band_hz``)
     """
     spec = load_study(study) if isinstance(study, str) else study
-    cells = expand(spec, engine=engine, duration_s=duration_s)
+    cells = expand(spec, engine=engine, duration_s=duration_s, band_hz=band_hz)
     out = Path(out) if out is not None else default_out(spec)
     outcome = run_study(cells, name=spec.name, out=out, study_text=spec.text, resume=resume,
                         client=client, workers=workers, scheduler=scheduler, stream=stream)
@@ -86,7 +87,8 @@ def run_guidelines(study: Optional[str] = None, *, out: Union[str, Path, None] =
                    workers: Optional[int] = None, scheduler: Optional[str] = None,
                    engine: Optional[str] = None, duration_s: Optional[float] = None,
                    stream: Union[TextIO, None] = sys.stderr, plots: bool = True,
-                   client=None) -> Tuple[List[Finding], List[StudyRun]]:
+                   client=None, band_hz: Optional[float] = None
+                   ) -> Tuple[List[Finding], List[StudyRun]]:
     """Run the guidelines' studies (or only ``study``) and judge the five guidelines.
 
     Stored results are reused (as with ``--resume``).  With one ``study`` its results go to
@@ -99,7 +101,7 @@ def run_guidelines(study: Optional[str] = None, *, out: Union[str, Path, None] =
     names = [study] if study else guideline_studies()
     specs = [load_study(name) for name in names]
     for spec in specs:  # every study is validated before a cluster starts
-        expand(spec, engine=engine, duration_s=duration_s)
+        expand(spec, engine=engine, duration_s=duration_s, band_hz=band_hz)
     runs = []
     with (nullcontext(client) if client is not None else
           dask_client(workers=workers, scheduler=scheduler)) as connected:
@@ -108,7 +110,7 @@ def run_guidelines(study: Optional[str] = None, *, out: Union[str, Path, None] =
                 (Path(out) if out is not None else DEFAULT_ROOT) / spec.name)
             runs.append(run(spec, out=target, resume=True, engine=engine,
                             duration_s=duration_s, stream=stream, plots=plots,
-                            client=connected))
+                            client=connected, band_hz=band_hz))
     findings = evaluate({r.spec.name: r.pairs() for r in runs})
     return findings, runs
 
@@ -118,11 +120,13 @@ def run_design_check(preset: str, *, out: Union[str, Path, None] = None,
                      resume: bool = False, engine: Optional[str] = None,
                      duration_s: Optional[float] = None,
                      stream: Union[TextIO, None] = sys.stderr,
-                     plots: bool = True) -> Tuple[DesignCheck, StudyRun]:
+                     plots: bool = True,
+                     band_hz: Optional[float] = None) -> Tuple[DesignCheck, StudyRun]:
     """Check a clutch (a preset name or file): run its check study and assess it."""
     spec = design_check_spec(preset)
     study = run(spec, out=out, workers=workers, scheduler=scheduler, resume=resume,
-                engine=engine, duration_s=duration_s, stream=stream, plots=plots)
+                engine=engine, duration_s=duration_s, stream=stream, plots=plots,
+                band_hz=band_hz)
     return assess(study.pairs(), preset=preset), study
 
 
@@ -158,9 +162,8 @@ def summary(study: StudyRun) -> str:
             row += ['', '', '', '', '']
         else:
             stop = stopper_fraction(r)
-            row += [f"{r['engaged']['pp_acceleration_m_s2']:.4g}", r['engaged']['impact'],
-                    f"{r['unloaded']['pp_acceleration_m_s2']:.4g}", r['unloaded']['impact'],
-                    '' if stop is None else f'{100.0 * stop:.0f} %']
+            row += [_pp(r['engaged']), r['engaged']['impact'], _pp(r['unloaded']),
+                    r['unloaded']['impact'], '' if stop is None else f'{100.0 * stop:.0f} %']
         rows.append(row)
     widths = [max(len(row[i]) for row in rows if i < len(row)) for i in range(len(header))]
     for row, error in zip(rows, errors):
@@ -169,6 +172,13 @@ def summary(study: StudyRun) -> str:
     for path in study.figures:
         lines.append(f'figure: {path}')
     return '\n'.join(lines)
+
+
+def _pp(gear: dict) -> str:
+    """Return a pair's P-P for the table, with its band-limited P-P in parentheses."""
+    text = f"{gear['pp_acceleration_m_s2']:.4g}"
+    banded = gear.get('pp_band_limited_m_s2')
+    return text if banded is None else f'{text} ({banded:.4g})'
 
 
 def _varied_keys(records) -> List[str]:

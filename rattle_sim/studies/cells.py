@@ -49,6 +49,8 @@ class Settings:
     :param steady: ``SteadyState`` options as sorted ``(name, value)`` pairs
     :param rtol: integrator relative tolerance, or None for the default
     :param sample_rate_hz: output sample rate [Hz], or None for the default
+    :param band_hz: measurement band [Hz]: each pair's P-P is also reported after a
+        zero-phase low-pass there (``pp_band_limited_m_s2``), or None
     """
 
     engine: str
@@ -56,6 +58,7 @@ class Settings:
     steady: tuple = ()
     rtol: Optional[float] = None
     sample_rate_hz: Optional[float] = None
+    band_hz: Optional[float] = None
 
     def _options(self):
         from rattle_sim.solve.engines import EngineOptions
@@ -67,14 +70,18 @@ class Settings:
         """Return the keyword arguments of ``simulate`` (defaults left to it)."""
         from rattle_sim.solve.simulate import SteadyState
         return {'engine': self.engine, 'duration_s': self.duration_s,
-                'steady': SteadyState(**dict(self.steady)), 'options': self._options()}
+                'steady': SteadyState(**dict(self.steady)), 'options': self._options(),
+                'band_hz': self.band_hz}
 
     def key(self) -> dict:
         """Return the resolved settings, defaults filled in (what the cell hash covers)."""
         from rattle_sim.solve.simulate import SteadyState
-        return {'engine': self.engine, 'duration_s': self.duration_s,
-                'steady': _fields(SteadyState(**dict(self.steady))),
-                'options': _fields(self._options())}
+        key = {'engine': self.engine, 'duration_s': self.duration_s,
+               'steady': _fields(SteadyState(**dict(self.steady))),
+               'options': _fields(self._options())}
+        if self.band_hz is not None:  # (so that the hashes of unbanded cells stay)
+            key['band_hz'] = self.band_hz
+        return key
 
 
 def _fields(value: Any) -> dict:

@@ -5,7 +5,8 @@ plus the preset file) in the preset's own units, by a dotted path with list
 indices.  Paths must exist in the base preset, so that a misspelt key is an
 error rather than a silently ignored new one.  The one exception is an
 optional block that a preset may lack (:data:`OPTIONAL_BLOCKS`, e.g. the
-coast stopper of clutch C): a path into it creates it.
+coast stopper of clutch C, or a coupling's own damping ratio): a path into it
+creates it.
 
 Setting a mapping key to ``None`` (YAML ``null``) removes the key: for
 example ``coast_stopper: null`` takes the stopper out, and
@@ -16,6 +17,8 @@ import copy
 import re
 from typing import Any, Mapping, Tuple, Union
 
+from rattle_sim.model.schema import COUPLING_NAMES
+
 __all__ = ['OPTIONAL_BLOCKS', 'PathError', 'format_path', 'get_path', 'parse_path', 'scaled',
            'set_path']
 
@@ -25,6 +28,7 @@ OPTIONAL_BLOCKS = {
     ('coast_stopper',): ('stiffness_kgfm_per_deg', 'negative_angle_deg', 'positive_angle_deg'),
     ('clutch', 'preload'): ('positive_kgfm', 'negative_kgfm', 'angle_deg'),
     ('dmf_spring', 'preload'): ('positive_kgfm', 'negative_kgfm', 'angle_deg'),
+    ('damping', 'coupling_ratios'): COUPLING_NAMES['dual_mass'],
 }
 
 Part = Union[str, int]

@@ -13,7 +13,7 @@ base presets x axis values x damping ratios x operating points, or an explicit
     axes:                             # paths into the merged preset, in its own units
       clutch.hysteresis_kgfm[1]: [0.1, 0.2, 0.4, 0.8]
       clutch.stiffness_kgfm_per_deg: {scale: [0.5, 1, 2]}
-    options: {duration_s: 0.3}
+    options: {duration_s: 0.3, band_hz: 1000}
 
 Every part passes through a pydantic schema (:func:`rattle_sim.validation.validate`): a
 failure is one :class:`~rattle_sim.errors.ParameterError` naming the file, the field path
@@ -152,6 +152,8 @@ class Options(pydantic.BaseModel):
     :param steady: the steady-state criterion
     :param rtol: integrator relative tolerance
     :param sample_rate_hz: output sample rate [Hz]
+    :param band_hz: measurement band [Hz]: also report each pair's P-P after a zero-phase
+        low-pass there; below the Nyquist frequency of the sample rate
     :param inertia_reading: ``corrected`` or ``as_printed`` (MODEL_NOTES §2)
     """
 
@@ -161,6 +163,7 @@ class Options(pydantic.BaseModel):
     steady: SteadyOptions = Field(default_factory=SteadyOptions)
     rtol: Optional[schema.RelativeTolerance] = None
     sample_rate_hz: Optional[schema.SampleRateHz] = None
+    band_hz: Optional[schema.BandHz] = None
     inertia_reading: Literal[INERTIA_READINGS] = 'corrected'
 
     @pydantic.field_validator('engine')
@@ -169,6 +172,16 @@ class Options(pydantic.BaseModel):
         from rattle_sim.solve.engines import ENGINE_NAMES
         if value is not None and value not in ENGINE_NAMES:
             raise ValueError(f'must be one of {list(ENGINE_NAMES)}')
+        return value
+
+    @pydantic.field_validator('band_hz')
+    @classmethod
+    def _below_nyquist(cls, value: Optional[float], info) -> Optional[float]:
+        from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
+        rate = info.data.get('sample_rate_hz') or DEFAULT_SAMPLE_RATE_HZ
+        if value is not None and not value < 0.5 * rate:
+            raise ValueError(f'must lie below the Nyquist frequency {0.5 * rate:g} Hz of the '
+                             'sample rate')
         return value
 
 
