@@ -29,10 +29,10 @@ demo: $(STAMP)
 	$(VENV)/bin/rattle-sim demo
 
 lint: $(STAMP)
-	$(VPY) -m flake8 rattle_sim test
+	$(VPY) -m flake8 rattle_sim test launch
 
 test: $(STAMP)
-	$(VPY) -m flake8 rattle_sim test
+	$(VPY) -m flake8 rattle_sim test launch
 	$(VPY) -m pytest -q test
 
 clean:

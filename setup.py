@@ -15,6 +15,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -25,7 +26,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'sim_node = rattle_sim.ros.node:main',
+            'sim_node = rattle_sim.ros.shutdown:sim_node_main',
             'rattle-sim = rattle_sim.tools.cli:main',
             'rattle-analyze = rattle_sim.tools.analyze:main',
             'rattle-replay = rattle_sim.ros.replay:main',

@@ -12,7 +12,7 @@ import signal
 import subprocess
 import sys
 import time
-from typing import Callable, Union
+from typing import Callable, Sequence, Union
 
 import rclpy
 from rclpy.context import Context
@@ -54,11 +54,14 @@ class NodeProcess:
     :param params: ROS parameters, passed as ``-p name:=value``
     :param command: the console script to run
     :param params_file: a ROS parameter file, passed as ``--params-file``
+    :param ros_args: more ROS arguments, e.g. ``['-r', '__ns:=/car1']``
+    :param env: more environment variables (e.g. the test-only delays)
     """
 
     def __init__(self, domain_id: int, params: Union[dict, None] = None,
-                 command: str = 'sim_node', params_file: Union[str, None] = None) -> None:
-        args = [executable(command), '--ros-args']
+                 command: str = 'sim_node', params_file: Union[str, None] = None,
+                 ros_args: Sequence[str] = (), env: Union[dict, None] = None) -> None:
+        args = [executable(command), '--ros-args'] + list(ros_args)
         if params_file:
             args += ['--params-file', params_file]
         for name, value in (params or {}).items():
@@ -68,8 +71,9 @@ class NodeProcess:
         self._log = open(self.log_path, 'wb')
         self.started = time.monotonic()
         # A session of its own, so that kill_group() reaches the node's child processes.
-        self.proc = subprocess.Popen(args, env=ros_env(domain_id), stdout=self._log,
-                                     stderr=subprocess.STDOUT, start_new_session=True)
+        self.proc = subprocess.Popen(args, env={**ros_env(domain_id), **(env or {})},
+                                     stdout=self._log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
 
     def output(self) -> str:
         """Return everything the process printed so far."""
@@ -77,21 +81,44 @@ class NodeProcess:
             self._log.flush()
         return self.log_path.read_text(errors='replace')
 
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
-        """Send ``sig`` and return the exit code (kills after ``timeout``)."""
+    def signal_group(self, sig: int = signal.SIGINT) -> None:
+        """Send ``sig`` to the node's process group, as a terminal's Ctrl-C does."""
+        os.killpg(self.proc.pid, sig)
+
+    def wait_for_output(self, text: str, timeout: float) -> bool:
+        """Wait until the node has printed ``text`` (or exited); return whether it did."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and self.proc.poll() is None:
+            if text in self.output():
+                return True
+            time.sleep(0.05)
+        return text in self.output()
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0, *,
+             group: bool = False) -> int:
+        """Send ``sig`` to the node (to its process group with ``group``); return the exit code.
+
+        A terminal's Ctrl-C signals the group; ``group=False`` reaches the node alone (its
+        bag writer survives a SIGKILL then).  The group is SIGKILLed after ``timeout`` s.
+        """
         if self.proc.poll() is None:
-            self.proc.send_signal(sig)
+            if group:
+                self.signal_group(sig)
+            else:
+                self.proc.send_signal(sig)
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+                self.kill_group()
         self._log.close()
         return self.proc.returncode
 
     def kill_group(self) -> int:
         """SIGKILL the node and every process it started (a hard crash); return its code."""
-        os.killpg(self.proc.pid, signal.SIGKILL)
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
         self.proc.wait(20.0)
         self._log.close()
         return self.proc.returncode
@@ -119,16 +146,24 @@ class Probe:
         self.executor.add_node(self.node)
         self.received = {}
 
-    def subscribe(self, topic: str, msg_type, depth: int = 1000) -> list:
-        """Record every ``(receive time, message)`` on ``topic``; return the list."""
+    def subscribe(self, topic: str, msg_type, depth: int = 1000, *,
+                  keep_all: bool = False) -> list:
+        """Record every ``(receive time, message)`` on ``topic``; return the list.
+
+        :param keep_all: reliable keep-all history: nothing a reliable publisher keeps for
+            this subscriber is dropped here (for tests that count every message)
+        """
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_ALL if keep_all else
+                         HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         box = self.received.setdefault(topic, [])
         self.node.create_subscription(msg_type, topic,
-                                      lambda m: box.append((time.monotonic(), m)), depth)
+                                      lambda m: box.append((time.monotonic(), m)), qos)
         return box
 
-    def publisher(self, topic: str, msg_type):
+    def publisher(self, topic: str, msg_type, depth: int = 10):
         """Return a publisher on ``topic``."""
-        return self.node.create_publisher(msg_type, topic, 10)
+        return self.node.create_publisher(msg_type, topic, depth)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
         """Spin until ``predicate()`` holds or ``timeout`` seconds pass; return it."""
@@ -153,3 +188,8 @@ class Probe:
 def diagnostics_values(array_msg) -> dict:
     """Return the key/values of the first status of a DiagnosticArray."""
     return {kv.key: kv.value for kv in array_msg.status[0].values}
+
+
+def error_lines(output: str) -> list:
+    """Return the non-empty lines of a process's output."""
+    return [line for line in output.splitlines() if line.strip()]

@@ -2,16 +2,16 @@
 
 import json
 import math
-import signal
 
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, String
 
 from ros_harness import diagnostics_values, next_domain_id, NodeProcess, Probe, ROOT
 
@@ -85,8 +85,15 @@ def test_clock_advances_at_the_real_time_factor(domain, probe):
 
 
 def test_tip_out_makes_the_clutch_torque_negative_and_reports_coast(domain, probe):
-    """A tip-out on /throttle reverses the mean clutch torque within a few cycles."""
-    states = probe.subscribe('/driveline/joint_states', JointState)
+    """A tip-out on /throttle reverses the mean clutch torque.
+
+    The node reports coast in /diagnostics at simulated time t_c, so the tip-out applied
+    at or before t_c.  The clutch torque then swings about its coast mean at the drive
+    shaft mode (about 7 Hz, decaying over a second or so): its mean over 0.27 s (two
+    periods) from t_c + 30 ms is negative.  (The first cycles after a tip-out at a known
+    time are pinned ROS-free, in test_live.py.)
+    """
+    states = probe.subscribe('/driveline/joint_states', JointState, keep_all=True)
     diags = probe.subscribe('/diagnostics', DiagnosticArray)
     throttle = probe.publisher('/throttle', Float64)
     node = NodeProcess(domain, {'preset': 'clutch_a', 'engine_rpm': 3000.0})
@@ -96,17 +103,12 @@ def test_tip_out_makes_the_clutch_torque_negative_and_reports_coast(domain, prob
         assert sum(wot) / len(wot) > 0.0
         probe.spin_until(lambda: throttle.get_subscription_count() > 0, 10.0)
         throttle.publish(Float64(data=0.0))
-        # Mean clutch torque over the 5 firing cycles (50 ms at 3000 rpm) after 3 cycles.
-        probe.spin_until(lambda: len(states) and _stamp(states[-1][1]) > 0, 1.0)
-        t_switch = _stamp(states[-1][1])
-        assert probe.spin_until(lambda: _stamp(states[-1][1]) > t_switch + 0.08, 30.0)
-        window = [m.effort[0] for _, m in states
-                  if t_switch + 0.03 < _stamp(m) <= t_switch + 0.08]
-        assert window and sum(window) / len(window) < 0.0
-        n_diag = len(diags)
         assert probe.spin_until(
-            lambda: len(diags) > n_diag and
-            diagnostics_values(diags[-1][1])['condition'] == 'coast', 10.0)
+            lambda: diags and diagnostics_values(diags[-1][1])['condition'] == 'coast', 20.0)
+        t_c = float(diagnostics_values(diags[-1][1])['sim_time_s'])
+        assert probe.spin_until(lambda: _stamp(states[-1][1]) > t_c + 0.3, 30.0)
+        window = [m.effort[0] for _, m in states if t_c + 0.03 < _stamp(m) <= t_c + 0.3]
+        assert window and sum(window) / len(window) < 0.0
     finally:
         node.stop()
 
@@ -157,14 +159,28 @@ def test_nan_throttle_is_rejected_and_the_node_keeps_publishing(domain, probe):
         assert node.stop() == 0
 
 
-def _set_parameter(probe, name: str, value: float):
-    client = probe.node.create_client(SetParameters, '/rattle_sim/set_parameters')
-    assert client.wait_for_service(timeout_sec=10.0)
-    request = SetParameters.Request(parameters=[ParameterMsg(
-        name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+def _call(probe, service, name: str, request):
+    client = probe.node.create_client(service, name)
+    assert client.wait_for_service(timeout_sec=20.0)
     future = client.call_async(request)
-    assert probe.spin_until(future.done, 10.0)
-    return future.result().results[0]
+    assert probe.spin_until(future.done, 20.0)
+    return future.result()
+
+
+def _set_parameter(probe, name: str, value, node: str = '/rattle_sim'):
+    """Set a parameter as ``ros2 param set`` does: an int as an INTEGER, a float as a DOUBLE."""
+    if isinstance(value, int):
+        pv = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+    else:
+        pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=pv)])
+    return _call(probe, SetParameters, f'{node}/set_parameters', request).results[0]
+
+
+def _get_parameter(probe, name: str, node: str = '/rattle_sim') -> ParameterValue:
+    result = _call(probe, GetParameters, f'{node}/get_parameters',
+                   GetParameters.Request(names=[name]))
+    return result.values[0]
 
 
 def test_an_invalid_parameter_is_refused_with_a_reason(domain, probe):
@@ -185,35 +201,8 @@ def test_an_invalid_parameter_is_refused_with_a_reason(domain, probe):
         node.stop()
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_ends_the_node_with_exit_code_zero(domain, probe, sig):
-    """SIGINT and SIGTERM shut the node down cleanly with exit code 0."""
-    states = probe.subscribe('/driveline/joint_states', JointState)
-    node = NodeProcess(domain, {'preset': 'clutch_b'})
-    assert probe.spin_until(lambda: len(states) >= 5, 30.0), node.output()
-    assert node.stop(sig) == 0, node.output()
-    assert 'simulated' in node.output()
-    assert 'Traceback' not in node.output()
-
-
-def test_help_lists_every_parameter_and_exits():
-    """sim_node --help explains the parameters and topics and exits 0 without starting."""
-    import subprocess
-
-    from rattle_sim.ros.node import PARAMETERS
-    from ros_harness import executable
-    result = subprocess.run([executable('sim_node'), '--help'], capture_output=True, text=True,
-                            timeout=60)
-    assert result.returncode == 0
-    for name in PARAMETERS:
-        assert name in result.stdout
-    assert '/driveline/joint_states' in result.stdout and '/throttle' in result.stdout
-
-
 def test_a_params_file_configures_the_node(domain, probe):
     """--params-file config/dmf.yaml starts the 7-DOF DMF driveline."""
-    from std_msgs.msg import String
-    from rclpy.qos import DurabilityPolicy, QoSProfile
     box = []
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     probe.node.create_subscription(String, '/rattle_sim/description', box.append, latched)
@@ -225,28 +214,129 @@ def test_a_params_file_configures_the_node(domain, probe):
         assert node.stop() == 0
 
 
-def test_an_unknown_preset_stops_the_node_with_a_clear_error(domain):
-    """A bad preset parameter ends the process with exit code 2 and a message."""
-    node = NodeProcess(domain, {'preset': 'no_such_clutch'})
-    assert node.wait(30.0) == 2
-    assert 'no_such_clutch' in node.output()
+def test_an_int_is_taken_for_a_float_and_topics_keep_parameters_current(domain, probe):
+    """``-p engine_rpm:=2000`` and ``ros2 param set ... engine_rpm 2400`` are ints: accepted.
+
+    After ``/throttle`` 0.0 the throttle parameter reads 0.0 (issue 11.5).
+    """
+    states = probe.subscribe('/driveline/joint_states', JointState)
+    throttle = probe.publisher('/throttle', Float64)
+    node = NodeProcess(domain, {'preset': 'clutch_c', 'engine_rpm': 2000})
+    try:
+        assert probe.spin_until(lambda: len(states) >= 5, 60.0), node.output()
+        start = _get_parameter(probe, 'engine_rpm')
+        assert (start.type, start.double_value) == (ParameterType.PARAMETER_DOUBLE, 2000.0)
+        assert _set_parameter(probe, 'engine_rpm', 2400).successful
+        value = _get_parameter(probe, 'engine_rpm')
+        assert (value.type, value.double_value) == (ParameterType.PARAMETER_DOUBLE, 2400.0)
+        refused = _set_parameter(probe, 'engine_rpm', 9000)
+        assert not refused.successful and 'engine_rpm' in refused.reason
+        assert probe.spin_until(lambda: throttle.get_subscription_count() > 0, 20.0)
+        throttle.publish(Float64(data=0.0))
+        assert probe.spin_until(
+            lambda: _get_parameter(probe, 'throttle').double_value == 0.0, 20.0)
+    finally:
+        assert node.stop() == 0
 
 
-def test_a_malformed_params_file_is_a_clear_error(domain, tmp_path):
-    """A params file that is not YAML stops the node with code 2 and says why."""
-    bad = tmp_path / 'bad.yaml'
-    bad.write_text('/rattle_sim:\n  ros__parameters:\n    preset: [clutch_a\n')
-    node = NodeProcess(domain, None, params_file=str(bad))
-    assert node.wait(30.0) == 2
-    assert "Couldn't parse params file" in node.output()
-    assert 'Traceback' not in node.output()
+def _latched(probe, topic: str) -> list:
+    box = []
+    probe.node.create_subscription(String, topic, box.append, QoSProfile(
+        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    return box
 
 
-def test_a_malformed_preset_file_is_a_clear_error(domain, tmp_path):
-    """A preset file with broken YAML stops the node with code 2, naming file and line."""
-    bad = tmp_path / 'mine.yaml'
-    bad.write_text('clutch:\n  stiffness_kgfm_per_deg: [0.1, 0.2\n')
-    node = NodeProcess(domain, {'preset': str(bad)})
-    assert node.wait(30.0) == 2
-    assert 'mine.yaml' in node.output() and 'malformed YAML' in node.output()
-    assert 'Traceback' not in node.output()
+def test_two_simulators_in_two_namespaces_keep_their_data_apart(domain, probe):
+    """Each namespace gets only its own data; both share /clock, and both say so."""
+    car1 = probe.subscribe('/car1/driveline/joint_states', JointState)
+    car2 = probe.subscribe('/car2/driveline/joint_states', JointState)
+    root = probe.subscribe('/driveline/joint_states', JointState)
+    diags = probe.subscribe('/diagnostics', DiagnosticArray)
+    described = {ns: _latched(probe, f'/{ns}/rattle_sim/description') for ns in ('car1', 'car2')}
+    throttle1 = probe.publisher('/car1/throttle', Float64)
+    nodes = [NodeProcess(domain, {'preset': 'clutch_a'}, ros_args=['-r', '__ns:=/car1']),
+             NodeProcess(domain, {'preset': 'dmf'}, ros_args=['-r', '__ns:=/car2'])]
+
+    def last(ns: str) -> dict:
+        for _, msg in reversed(diags):
+            if msg.status[0].name == f'{ns}/rattle_sim: driveline':
+                return diagnostics_values(msg) | {'level': msg.status[0].level,
+                                                  'message': msg.status[0].message}
+        return {}
+    try:
+        assert probe.spin_until(lambda: len(car1) >= 20 and len(car2) >= 20 and
+                                described['car1'] and described['car2'], 60.0), \
+            nodes[0].output() + nodes[1].output()
+        assert all(list(m.name) == NAMES_SMF for _, m in car1)
+        assert all(list(m.name) == ['dmf_spring'] + NAMES_SMF for _, m in car2)
+        assert root == []
+        assert json.loads(described['car1'][0].data)['preset'] == 'clutch_a'
+        assert json.loads(described['car2'][0].data)['preset'] == 'dmf'
+        assert probe.spin_until(lambda: throttle1.get_subscription_count() > 0, 20.0)
+        throttle1.publish(Float64(data=0.0))
+        assert probe.spin_until(lambda: last('car1').get('condition') == 'coast' and
+                                last('car2').get('condition') == 'wot', 30.0)
+        for ns in ('car1', 'car2'):
+            assert '2 publishers on /clock' in last(ns)['message']
+            assert last(ns)['level'] != bytes([0])
+        assert last('car2')['throttle_received'] == '0'
+    finally:
+        for node in nodes:
+            assert node.stop() == 0, node.output()
+
+
+def test_a_throttle_flood_is_counted_in_diagnostics(domain, probe):
+    """Of a burst of messages, diagnostics count what arrived and what was lost, exactly."""
+    diags = probe.subscribe('/diagnostics', DiagnosticArray)
+    throttle = probe.publisher('/throttle', Float64, depth=10)
+    node = NodeProcess(domain, {'preset': 'clutch_c'})
+
+    def counts() -> tuple:
+        values = diagnostics_values(diags[-1][1]) if diags else {}
+        return tuple(int(values.get(f'throttle_{k}', -1))
+                     for k in ('received', 'lost', 'rejected'))
+    try:
+        assert probe.spin_until(lambda: throttle.get_subscription_count() > 0, 60.0), \
+            node.output()
+        throttle.publish(Float64(data=1.0))  # message 1: the node sees where the count starts
+        assert probe.spin_until(lambda: counts()[0] == 1, 30.0), node.output()
+        total = 20000
+        for i in range(2, total):
+            throttle.publish(Float64(data=float('nan') if i % 1000 == 0 else 1.0))
+        throttle.publish(Float64(data=0.0))  # the last one: a tip-out
+        assert probe.spin_until(lambda: sum(counts()[:2]) == total, 60.0), counts()
+        received, lost, rejected = counts()
+        assert 0 < received <= total and rejected <= total // 1000
+        assert probe.spin_until(lambda: diagnostics_values(diags[-1][1])['condition'] == 'coast',
+                                30.0)
+    finally:
+        assert node.stop() == 0, node.output()
+
+
+@pytest.mark.parametrize('max_catch_up_s', [0.1, 60.0])
+def test_a_slow_loop_drops_behind_instead_of_bursting(domain, probe, max_catch_up_s):
+    """An artificially slow loop (3 ms extra per 1 ms chunk) cannot keep real time.
+
+    With max_catch_up_s = 0.1 s the node drops behind and warns: its lateness stays near
+    0.1 s.  With 60 s it keeps trying to catch up: its lateness grows with the run.
+    """
+    diags = probe.subscribe('/diagnostics', DiagnosticArray)
+    node = NodeProcess(domain, {'preset': 'clutch_c', 'max_catch_up_s': max_catch_up_s},
+                       env={'RATTLE_SIM_TEST_DELAYS': 'chunk=0.003'})
+
+    def latest() -> dict:
+        return diagnostics_values(diags[-1][1]) if diags else {}
+    try:
+        assert probe.spin_until(lambda: latest() and diags[-1][0] - diags[0][0] > 3.0, 60.0), \
+            node.output()
+        values = latest()
+        p99_s = float(values['lateness_p99_ms']) * 1e-3
+        if max_catch_up_s < 1.0:
+            assert int(values['dropped_behind_count']) > 0
+            assert p99_s < max_catch_up_s + 0.5, values
+            assert node.wait_for_output('dropped behind instead of catching up', 10.0)
+        else:
+            assert int(values['dropped_behind_count']) == 0
+            assert p99_s > 1.0, values
+    finally:
+        assert node.stop() == 0, node.output()

@@ -17,6 +17,7 @@ EXEC_DEPENDS = (
     'sensor_msgs',
     'diagnostic_msgs',
     'rosgraph_msgs',
+    'ros2launch',
     'python3-numpy',
     'python3-scipy',
     'python3-yaml',
@@ -88,6 +89,8 @@ def test_colcon_build_installs_executables_index_marker_and_config(tmp_path: Pat
     assert (share / 'ament_index' / 'resource_index' / 'packages' / PACKAGE).is_file()
     assert (share / PACKAGE / 'package.xml').is_file()
     assert list((share / PACKAGE / 'config').glob('*.yaml'))
+    launch_file = share / PACKAGE / 'launch' / 'sim.launch.py'
+    assert 'def generate_launch_description' in launch_file.read_text()
 
     # The installed tree runs on its own: its scripts import the installed package and its
     # presets (what `ros2 run` would start after `source install/setup.bash`).

@@ -5,15 +5,12 @@ engine's stepper (see :mod:`rattle_sim.solve.engines`) and rebuilds its load
 (engine excitation and drags) from the current throttle, engine speed and
 optional torque-profile override before every chunk, so a tip-in or tip-out
 applies from the next integration step with the state carried over (paper
-§4.3).  :class:`Pacer` keeps simulated time in step with wall time times a
-real-time factor, catching up late ticks without drift.
+§4.3).  Pacing against the wall clock is :mod:`rattle_sim.live.pacing`.
 """
 
-from collections import deque
 from dataclasses import dataclass
 import math
 import threading
-import time
 from typing import Union
 
 import numpy as np
@@ -23,6 +20,8 @@ from rattle_sim.model.engine import blend, TorqueProfile
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario, condition_for_throttle, Scenario
 from rattle_sim.solve.engines import DEFAULT_ENGINE, EngineOptions, make_stepper
+
+__all__ = ['LiveInputs', 'LiveSimulation', 'parse_torque_profile']
 
 
 def parse_torque_profile(values) -> TorqueProfile:
@@ -142,6 +141,11 @@ class LiveSimulation:
         """Return the current firing frequency [Hz]."""
         return self.engine.omega(self.inputs.rpm) / (2.0 * math.pi)
 
+    @property
+    def lowest_firing_hz(self) -> float:
+        """Return the firing frequency at the lowest engine speed of the tables [Hz]."""
+        return self.engine.omega(self.speed_range[0]) / (2.0 * math.pi)
+
     def profile(self) -> TorqueProfile:
         """Return the engine torque profile for the current inputs."""
         rpm = self.inputs.rpm
@@ -175,62 +179,29 @@ class LiveSimulation:
         self._update_load(max(t_end - self.t, 0.0))
         return self.stepper.advance(t_end)
 
+    def outputs(self, rows: Union[np.ndarray, None] = None) -> tuple:
+        """Return the state to publish after a chunk: position, velocity, effort, mesh accel.
 
-class Pacer:
-    """Soft real-time pacing of simulated time against the wall clock.
+        :param rows: the chunk's sample rows, or None for the initial (static) state
+        :return: per coupling the relative displacement [rad or m], its rate and the
+            coupling force [N·m or N]; the [engaged, unloaded] relative mesh
+            accelerations [m/s²] (zero in the static state)
+        """
+        y = self.stepper.y
+        n = len(y) // 2
+        if rows is None or not len(rows):
+            return y[:n], y[n:], np.asarray(self.scenario.static_forces), np.zeros(2)
+        layout = self.stepper.layout
+        forces = rows[-1, [layout.column(name, 'force') for name in layout.names]]
+        accel = rows[-1, [layout.role_column(role, 'accel')
+                          for role in ('engaged_mesh', 'unloaded_mesh')]]
+        return y[:n], y[n:], forces, accel
 
-    Tick ``k`` is due at wall time ``anchor + k * period / rtf``.  A late tick
-    runs at once and the following ones catch up, so time never drifts; a
-    tick that starts more than one period late counts as a missed deadline.
-
-    :param period_s: simulated time per tick [s]
-    :param real_time_factor: simulated seconds per wall second; 0 runs free
-    """
-
-    def __init__(self, period_s: float, real_time_factor: float = 1.0) -> None:
-        self.period_s = float(period_s)
-        self.real_time_factor = float(real_time_factor)
-        self.missed = 0
-        self._anchor_wall = time.monotonic()
-        self._anchor_sim = 0.0
-        self._history = deque(maxlen=4096)
-
-    def reset(self, sim_time: float, *, period_s: Union[float, None] = None,
-              real_time_factor: Union[float, None] = None) -> None:
-        """Re-anchor at ``sim_time`` (after a change of rate or period)."""
-        if period_s is not None:
-            self.period_s = float(period_s)
-        if real_time_factor is not None:
-            self.real_time_factor = float(real_time_factor)
-        self._anchor_wall = time.monotonic()
-        self._anchor_sim = sim_time
-
-    def wait_for(self, sim_time: float, stop: threading.Event) -> bool:
-        """Sleep until tick ``sim_time`` is due; return False if ``stop`` was set."""
-        if self.real_time_factor <= 0.0:
-            return not stop.is_set()
-        due = self._anchor_wall + (sim_time - self._anchor_sim) / self.real_time_factor
-        now = time.monotonic()
-        if due > now:
-            if stop.wait(due - now):
-                return False
-        elif now - due > self.period_s / self.real_time_factor:
-            self.missed += 1
-        return not stop.is_set()
-
-    def record(self, sim_time: float) -> None:
-        """Note that ``sim_time`` was reached now (for the achieved real-time factor)."""
-        self._history.append((time.monotonic(), sim_time))
-
-    def achieved_factor(self, span_s: float = 1.0) -> float:
-        """Return simulated / wall time over about the last ``span_s`` wall seconds."""
-        history = list(self._history)  # a snapshot: the integration thread appends
-        if len(history) < 2:
-            return 0.0
-        wall_end, sim_end = history[-1]
-        for wall, sim in history:
-            if wall_end - wall <= span_s:
-                break
-        if wall_end - wall <= 0.0:
-            return 0.0
-        return (sim_end - sim) / (wall_end - wall)
+    def headline(self) -> str:
+        """Return a line naming the preset, speed, throttle, engine and resolved damping."""
+        scenario = self.scenario
+        names = scenario.driveline.coupling_names
+        damping = ', '.join(f'{n}={c:.4g}' for n, c in zip(names, scenario.damping))
+        return (f'{self.preset.name} at {self.inputs.rpm:g} rpm, throttle {self.throttle:g}, '
+                f'engine {self.stepper.name}; damping (zeta={scenario.damping_ratio:g}): '
+                f'{damping}')

@@ -1,512 +1,302 @@
 """The ``rattle_sim`` ROS 2 node: the driveline in soft real time under live inputs.
 
-A thin layer over :mod:`rattle_sim.live.simulation`: parameters map into the live
-simulation, topics into its inputs, and its state into standard messages.
-The integration runs on its own thread (the compiled integrator releases
-the GIL), paced against the wall clock; the executor thread serves the
-subscriptions, parameters and diagnostics.
-
-Topics (all stamps are simulation time):
-
-* ``/driveline/joint_states`` (sensor_msgs/JointState), one entry per coupling:
-  position = relative displacement [rad or m], velocity = its rate,
-  effort = coupling torque [N·m] or mesh force [N];
-* ``/driveline/mesh_accelerations`` (std_msgs/Float64MultiArray):
-  [engaged, unloaded] relative mesh acceleration [m/s²];
-* ``/clock`` (rosgraph_msgs/Clock);
-* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray), about 1 Hz.
-
-Inputs: ``/throttle`` (std_msgs/Float64, 0..1), ``/engine_speed``
-(std_msgs/Float64, rpm), ``/engine_torque_profile`` (std_msgs/Float64MultiArray,
-[T_M, T_1..T_n, phi_1..phi_n] in N·m and rad; empty restores the table).
+A thin shell.  Its parameters (:mod:`rattle_sim.ros.parameters`) configure a
+:class:`~rattle_sim.live.simulation.LiveSimulation`, run on its own thread by a
+:class:`~rattle_sim.live.runner.LiveRunner`; its topics (:mod:`rattle_sim.ros.topics`)
+feed the inputs and carry the state (:mod:`rattle_sim.ros.messages`) and the
+diagnostics (:mod:`rattle_sim.ros.diagnostics`).  The main thread serves the
+executor until a stop request (:mod:`rattle_sim.ros.shutdown`), then
+:meth:`SimNode.finish` joins the integration thread, publishes the last
+diagnostics and finalises the bag (:mod:`rattle_sim.ros.lifecycle`).
 """
 
+from functools import partial
 import json
 import math
-import os
 import sys
-import threading
 import time
-from typing import Union
 
-from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rcl_interfaces.msg import ParameterType, SetParametersResult
-import rclpy
-from rclpy.executors import ExternalShutdownException
-import rclpy.logging
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, String
 
-from rattle_sim.errors import RattleSimError, SimulationError
-from rattle_sim.live.simulation import LiveSimulation, Pacer, parse_torque_profile
-from rattle_sim.model.presets import PRESET_NAMES
+from rattle_sim.errors import EXIT_FAILURE, EXIT_OK, RattleSimError
+from rattle_sim.live.pacing import injected_delays, Pacer, process_age_s
+from rattle_sim.live.runner import LiveRunner
+from rattle_sim.live.simulation import LiveSimulation, parse_torque_profile
+from rattle_sim.live.window import CycleWindow
 from rattle_sim.model.scenario import describe
+from rattle_sim.ros import diagnostics, lifecycle, messages as ros
+from rattle_sim.ros import topics as tp
+from rattle_sim.ros.parameters import parameter_specs, validate_parameters
 from rattle_sim.ros.recording import BagRecorder
+from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
 from rattle_sim.solve.simulate import warm_up
-from rattle_sim.solve.trace import NO_IMPACT, RollingWindow, TraceSpec
+from rattle_sim.solve.trace import TraceSpec
 
-NODE_NAME = 'rattle_sim'
-
-#: Seconds between two repeats of the same input warning.
+#: The parameters, by name.
+SPECS = {spec.name: spec for spec in parameter_specs()}
+#: Seconds between two repeats of the same warning.
 WARN_THROTTLE_S = 2.0
-
 #: Recorded integrator samples per /driveline/state message.
 STATE_BATCH_ROWS = 1000
-
-#: Python's thread switch interval in the node [s].  The default 5 ms would let the
-#: recorder thread hold the GIL for several 1 ms ticks of the integration thread.
+#: Python's thread switch interval [s]: the default 5 ms would let another thread hold the
+#: GIL for several 1 ms ticks of the integration thread.
 SWITCH_INTERVAL_S = 2e-4
-
-
-def _range(lo: float, hi: float) -> list:
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-
-
-#: name: (default, description, range or None, read-only)
-PARAMETERS = {
-    'preset': ('clutch_a', f'driveline preset: {", ".join(PRESET_NAMES)}, or a YAML file path',
-               None, True),
-    'engine_rpm': (1800.0, 'engine speed [rev/min]; tables are interpolated, outside them '
-                   'clamped', _range(1800.0, 3000.0), False),
-    'throttle': (1.0, 'initial throttle: 1 = WOT torque, 0 = coast torque (Eqs. 30-31)',
-                 _range(0.0, 1.0), False),
-    'throttle_ramp_s': (0.0, "time for the throttle to travel 0 -> 1 [s]; 0 is the paper's "
-                        'abrupt tip-out', _range(0.0, 60.0), False),
-    'damping_ratio': (0.05, 'damping ratio per coupling (unloaded mesh 0.2x), resolved at '
-                      'start', _range(0.0, 1.0), True),
-    'real_time_factor': (1.0, 'simulated seconds per wall second; 0 runs as fast as possible',
-                         _range(0.0, 1000.0), False),
-    'publish_rate_hz': (1000.0, 'rate of joint states, mesh accelerations and /clock '
-                        '[Hz of simulated time]', _range(1.0, 10000.0), False),
-    'duration_s': (0.0, 'simulated time after which the node stops [s]; 0 runs until shutdown',
-                   _range(0.0, 1.0e9), False),
-    'diagnostics_window_cycles': (20, 'firing cycles in the P-P / impact-type window', 'int',
-                                  False),
-    'record_path': ('', "directory of a new rosbag2 (MCAP) bag to record; '' records nothing",
-                    None, True),
-    'record_rate_hz': (DEFAULT_SAMPLE_RATE_HZ, 'rate of the recorded integrator samples on '
-                       '/driveline/state [Hz]; must divide the internal '
-                       f'{DEFAULT_SAMPLE_RATE_HZ:g} Hz', _range(1.0, DEFAULT_SAMPLE_RATE_HZ),
-                       True),
-}
-
-#: Message types of the recorded topics.
-TYPES = {
-    '/driveline/joint_states': 'sensor_msgs/msg/JointState',
-    '/driveline/mesh_accelerations': 'std_msgs/msg/Float64MultiArray',
-    '/clock': 'rosgraph_msgs/msg/Clock',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-    '/throttle': 'std_msgs/msg/Float64',
-    '/engine_speed': 'std_msgs/msg/Float64',
-    '/engine_torque_profile': 'std_msgs/msg/Float64MultiArray',
-    '/rattle_sim/description': 'std_msgs/msg/String',
-}
-
-
-def process_age_s() -> float:
-    """Return seconds since this process started (Linux /proc; NaN elsewhere)."""
-    try:
-        fields = open('/proc/self/stat').read().rsplit(')', 1)[1].split()
-        start = int(fields[19]) / os.sysconf('SC_CLK_TCK')
-        uptime = float(open('/proc/uptime').read().split()[0])
-        return uptime - start
-    except (OSError, ValueError, IndexError):
-        return float('nan')
-
-
-def to_time(t: float) -> Time:
-    """Return a builtin_interfaces/Time for ``t`` seconds."""
-    sec = int(math.floor(t))
-    return Time(sec=sec, nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+#: Longest wait for the integration thread at shutdown [s].
+JOIN_TIMEOUT_S = 10.0
 
 
 class SimNode(Node):
-    """ROS 2 node running the rattle simulation in soft real time."""
+    """ROS 2 node running the rattle simulation in soft real time.
 
-    def __init__(self, **kwargs) -> None:
-        super().__init__(NODE_NAME, **kwargs)
-        for name, (default, description, limits, read_only) in PARAMETERS.items():
-            descriptor = ParameterDescriptor(description=description, read_only=read_only)
-            if limits == 'int':
-                descriptor.integer_range = [IntegerRange(from_value=1, to_value=1000, step=1)]
-            elif limits is not None:
-                descriptor.floating_point_range = limits
-            self.declare_parameter(name, default, descriptor)
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
-        problem = self._check(p)
-        if problem:
-            raise RattleSimError(problem)
-        self.sim = LiveSimulation(p['preset'], rpm=p['engine_rpm'], throttle=p['throttle'],
-                                  damping_ratio=p['damping_ratio'], ramp_s=p['throttle_ramp_s'])
-        scenario = self.sim.scenario
-        self.names = list(scenario.driveline.coupling_names)
-        self.layout = self.sim.stepper.layout
-        self.window = RollingWindow(TraceSpec.from_driveline(scenario.driveline),
-                                    p['diagnostics_window_cycles'] / self.sim.firing_hz)
-        self.window_cycles = p['diagnostics_window_cycles']
-        self.duration_s = p['duration_s']
-        self.pacer = Pacer(1.0 / p['publish_rate_hz'], p['real_time_factor'])
-        self.jit_s = warm_up()
-        self.recorder = BagRecorder(p['record_path']) if p['record_path'] else None
-        self.record_every = int(round(DEFAULT_SAMPLE_RATE_HZ / p['record_rate_hz']))
-        self.record_columns = self.layout.column_names() + ['throttle', 'engine_rpm', 'firing_hz']
-        self._pending_state = []
-        self._pending_rows = 0
-        self._wall_start = time.monotonic()
-        self._wall_end = None
-        self._stop = threading.Event()
-        self._window_lock = threading.Lock()
-        self._last_warning = {}
-        self.finished = False
-        self.failed = False
+    :param stop: the stop request it obeys (the one of the signal handlers, from ``main``)
+    """
 
-        self.pub_joints = self.create_publisher(JointState, '/driveline/joint_states', 10)
-        self.pub_accel = self.create_publisher(Float64MultiArray,
-                                               '/driveline/mesh_accelerations', 10)
-        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_description = self.create_publisher(String, '/rattle_sim/description', latched)
-        description = String(data=json.dumps(describe(scenario), default=float))
-        self.pub_description.publish(description)
-        self._record('/rattle_sim/description', description)
-        self.create_subscription(Float64, '/throttle', self._on_throttle, 10)
-        self.create_subscription(Float64, '/engine_speed', self._on_engine_speed, 10)
-        self.create_subscription(Float64MultiArray, '/engine_torque_profile',
-                                 self._on_torque_profile, 10)
+    def __init__(self, *, stop=None, **kwargs) -> None:
+        super().__init__(tp.NODE_NAME, **kwargs)
+        self.stop_request = stop if stop is not None else StopRequest()
+        self._code = self.runner = self.recorder = self.record_error = None
+        self._last_warning, self._warnings, self._drops = {}, {}, 0
+        p = self._declare_parameters()
+        self.sim = LiveSimulation(p.preset, rpm=p.engine_rpm, throttle=p.throttle,
+                                  damping_ratio=p.damping_ratio, ramp_s=p.throttle_ramp_s,
+                                  engine=p.engine)
+        driveline = self.sim.scenario.driveline
+        self.names, self.layout = list(driveline.coupling_names), self.sim.stepper.layout
+        self.window = CycleWindow(TraceSpec.from_driveline(driveline),
+                                  p.diagnostics_window_cycles, self.sim.lowest_firing_hz)
+        self.pacer = Pacer(1.0 / p.publish_rate_hz, p.real_time_factor,
+                           max_catch_up_s=p.max_catch_up_s)
+        self.delays, jit_s = injected_delays(), warm_up(p.engine)
+        self.runner = LiveRunner(self.sim, self.pacer, self.window, on_chunk=self._publish,
+                                 stop=self.stop_request, duration_s=p.duration_s,
+                                 log=self.get_logger().info,
+                                 chunk_delay_s=self.delays.get('chunk', 0.0))
+        self.inputs = {t.name: diagnostics.InputCounter() for t in tp.INPUTS}
+        self.pubs = {t.name: self.create_publisher(ros.MSG[t.name], t.name,
+                                                   ros.qos_profile(t.qos)) for t in tp.OUTPUTS}
+        for t in tp.INPUTS:
+            self.create_subscription(ros.MSG[t.name], t.name, partial(self._on_input, t),
+                                     ros.qos_profile(t.qos))
+        self.create_timer(1.0, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._start_recording(p)
+        description = ros.MSG[tp.DESCRIPTION.name](
+            data=json.dumps(describe(self.sim.scenario), default=float))
+        self.pubs[tp.DESCRIPTION.name].publish(description)
+        self._record(tp.DESCRIPTION, description)
+        self.get_logger().info(f'{self.sim.headline()}; JIT ready in {jit_s:.2f} s' + (
+            f'; recording to {self.recorder.path}' if self.recorder else ''))
+        self.runner.start()
+
+    # Parameters: one schema at start-up and at run time; an int is taken for a float -------
+
+    def _declare_parameters(self):
+        given = {name: p.value for name, p in self._parameter_overrides.items()}
+        unknown = sorted(n for n in given if n not in SPECS and n != 'use_sim_time')
+        if unknown:
+            self.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
+        values = validate_parameters({n: v for n, v in given.items() if n in SPECS})
+        for name, spec in SPECS.items():
+            self.declare_parameter(name, getattr(values, name), ros.descriptor(spec),
+                                   ignore_override=True)
+        kinds = {name: spec.kind for name, spec in SPECS.items()}
+        self.add_pre_set_parameters_callback(lambda params: ros.coerce_parameters(params, kinds))
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_timer(1.0, self._publish_diagnostics)
+        return values
 
-        damping = ', '.join(f'{n}={c:.4g}' for n, c in zip(self.names, scenario.damping))
-        self.get_logger().info(
-            f'{scenario.preset.name} at {self.sim.inputs.rpm:g} rpm, throttle '
-            f'{self.sim.throttle:g}; damping (zeta={scenario.damping_ratio:g}): {damping}; '
-            f'JIT ready in {self.jit_s:.2f} s' +
-            (f'; recording to {self.recorder.path}' if self.recorder else ''))
-        self._thread = threading.Thread(target=self._run, name='rattle_sim_integrator',
-                                        daemon=True)
-        self._thread.start()
-
-    # Validation -----------------------------------------------------------------------------
-
-    @staticmethod
-    def _check(values: dict) -> Union[str, None]:
-        """Return why a set of parameter values is invalid, or None."""
-        for name, value in values.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                return f'{name} = {value!r}: must be finite'
-        if 'preset' in values:
-            preset = values['preset']
-            if preset not in PRESET_NAMES and not str(preset).endswith(('.yaml', '.yml')):
-                return (f'preset = {preset!r}: unknown; choose one of '
-                        f'{", ".join(PRESET_NAMES)} or a YAML file path')
-        if 'record_rate_hz' in values:
-            ratio = DEFAULT_SAMPLE_RATE_HZ / values['record_rate_hz']
-            if abs(ratio - round(ratio)) > 1e-9:
-                return (f"record_rate_hz = {values['record_rate_hz']!r}: must divide the "
-                        f'internal sample rate {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
-        return None
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        values = {}
-        for param in params:
-            if param.name not in PARAMETERS:
-                continue
-            expected = PARAMETERS[param.name][0]
-            value = param.value
-            if isinstance(expected, float) and param.type_ == ParameterType.PARAMETER_INTEGER:
-                value = float(value)
-            if isinstance(expected, float) and not isinstance(value, float):
-                return SetParametersResult(successful=False,
-                                           reason=f'{param.name} must be a number')
-            values[param.name] = value
-        problem = self._check(values)
-        if problem:
-            return SetParametersResult(successful=False, reason=problem)
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        changed = {p.name: p.value for p in params if p.name in SPECS}
         try:
-            self._apply(values)
+            validate_parameters({**{n: self.get_parameter(n).value for n in SPECS}, **changed})
+            self.runner.configure(**{n: v for n, v in changed.items() if not SPECS[n].read_only})
         except RattleSimError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
-    def _apply(self, values: dict) -> None:
-        if 'throttle' in values:
-            self.sim.set_throttle(values['throttle'])
-        if 'engine_rpm' in values:
-            self.sim.set_engine_speed(values['engine_rpm'])
-        if 'throttle_ramp_s' in values:
-            self.sim.set_ramp(values['throttle_ramp_s'])
-        if 'duration_s' in values:
-            self.duration_s = values['duration_s']
-        if 'real_time_factor' in values or 'publish_rate_hz' in values:
-            rate = values.get('publish_rate_hz')
-            self.pacer.reset(self.sim.t, period_s=None if rate is None else 1.0 / rate,
-                             real_time_factor=values.get('real_time_factor'))
-        if 'diagnostics_window_cycles' in values:
-            self.window_cycles = values['diagnostics_window_cycles']
+    # Inputs: a topic that sets what a parameter sets updates the parameter too --------------
 
-    # Inputs ---------------------------------------------------------------------------------
-
-    def _warn(self, topic: str, message: str) -> None:
+    def _warn(self, key: str, message: str) -> None:
         now = time.monotonic()
-        if now - self._last_warning.get(topic, -math.inf) >= WARN_THROTTLE_S:
-            self._last_warning[topic] = now
-            self.get_logger().warning(f'{topic}: {message}; keeping the last good input')
+        if now - self._last_warning.get(key, -math.inf) >= WARN_THROTTLE_S:
+            self._last_warning[key] = now
+            self.get_logger().warning(message)
 
-    def _record(self, topic: str, msg) -> None:
-        if getattr(self, 'recorder', None) is not None:
-            self.recorder.write(topic, TYPES[topic], int(round(self.sim.t * 1e9)),
-                                serialize_message(msg))
-
-    def _on_throttle(self, msg: Float64) -> None:
-        self._record('/throttle', msg)
+    def _on_input(self, topic: tp.Topic, msg, info: dict) -> None:
+        counter = self.inputs[topic.name]
+        counter.receive(info.get('publication_sequence_number'))
+        self._record(topic, msg)
         try:
-            self.sim.set_throttle(msg.data)
+            note = getattr(self, f'_set_{topic.name}')(msg)
         except RattleSimError as exc:
-            self._warn('/throttle', f'rejected {exc}')
-
-    def _on_engine_speed(self, msg: Float64) -> None:
-        self._record('/engine_speed', msg)
-        try:
-            if self.sim.set_engine_speed(msg.data):
-                lo, hi = self.sim.speed_range
-                self._warn('/engine_speed', f'{msg.data:g} rpm is outside the tables '
-                           f'[{lo:g}, {hi:g}] rpm: clamped')
-        except RattleSimError as exc:
-            self._warn('/engine_speed', f'rejected {exc}')
-
-    def _on_torque_profile(self, msg: Float64MultiArray) -> None:
-        self._record('/engine_torque_profile', msg)
-        try:
-            profile = parse_torque_profile(msg.data) if len(msg.data) else None
-        except RattleSimError as exc:
-            self._warn('/engine_torque_profile', f'rejected {exc}')
+            counter.reject()
+            self._warn(topic.name, f'{topic.name}: rejected {exc}; keeping the last good input')
             return
-        self.sim.set_wot_profile(profile)
+        if note:
+            self._warn(topic.name, f'{topic.name}: {note}')
 
-    # Integration thread ---------------------------------------------------------------------
+    def _sync(self, name: str, value: float) -> None:
+        if self.get_parameter(name).value != value:
+            self.set_parameters([Parameter(name, value=float(value))])
 
-    def _run(self) -> None:
-        try:
-            self._loop()
-        except Exception as exc:  # an integration failure, or publishing during shutdown
-            if self.context.ok() and not self._stop.is_set():
-                what = str(exc) if isinstance(exc, SimulationError) else repr(exc)
-                self.get_logger().error(f'simulation stopped: {what}; shutting down')
-                self.failed = True
-                self.context.try_shutdown()
-        finally:
-            self._wall_end = time.monotonic()
-            self.finished = True
+    def _set_throttle(self, msg) -> None:
+        self.sim.set_throttle(msg.data)
+        self._sync('throttle', msg.data)
 
-    def _loop(self) -> None:
-        self.pacer.reset(0.0)
-        self._publish(None)  # the initial (static) state, at once
-        self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
-                               'process started')
-        while not self._stop.is_set():
-            period = self.pacer.period_s
-            t_next = self.sim.t + period
-            if self.duration_s > 0.0:
-                t_next = min(t_next, self.duration_s)
-            if not self.pacer.wait_for(t_next, self._stop):
-                break
-            rows = self.sim.advance(t_next)
-            self.pacer.record(self.sim.t)
-            with self._window_lock:
-                self.window.add(rows)
-            self._publish(rows)
-            if self.duration_s > 0.0 and self.sim.t >= self.duration_s - 1e-12:
-                self.get_logger().info(f'reached duration_s = {self.duration_s:g} s')
-                self._publish_diagnostics()
-                self._stop.set()
-                self.context.try_shutdown()
+    def _set_engine_speed(self, msg) -> str:
+        clamped = self.sim.set_engine_speed(msg.data)
+        self._sync('engine_rpm', self.sim.inputs.rpm)
+        lo, hi = self.sim.speed_range
+        return (f'{msg.data:g} rpm is outside the tables [{lo:g}, {hi:g}] rpm: applying '
+                f'{self.sim.inputs.rpm:g} rpm') if clamped else ''
+
+    def _set_engine_torque_profile(self, msg) -> None:
+        self.sim.set_wot_profile(parse_torque_profile(msg.data) if len(msg.data) else None)
+
+    # Outputs, on the integration thread -----------------------------------------------------
 
     def _publish(self, rows) -> None:
-        y = self.sim.stepper.y
-        n = len(self.names)
-        stamp = to_time(self.sim.t)
-        if rows is not None and len(rows):
-            last = rows[-1]
-            forces = [float(v) for v in last[1 + 3 * n:1 + 4 * n]]
-            accel = [float(last[self.layout.column('engaged_mesh', 'accel')]),
-                     float(last[self.layout.column('unloaded_mesh', 'accel')])]
-        else:
-            forces = [float(f) for f in self.sim.scenario.static_forces]
-            accel = [0.0, 0.0]
-        joints = JointState()
-        joints.header.stamp = stamp
-        joints.name = self.names
-        joints.position = [float(v) for v in y[:n]]
-        joints.velocity = [float(v) for v in y[n:]]
-        joints.effort = forces
-        self.pub_joints.publish(joints)
-        msg = Float64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label='engaged_mesh,unloaded_mesh', size=2,
-                                              stride=2)]
-        msg.data = accel
-        self.pub_accel.publish(msg)
-        clock = Clock(clock=stamp)
-        self.pub_clock.publish(clock)
-        if self.recorder is not None:
-            self._record('/driveline/joint_states', joints)
-            self._record('/driveline/mesh_accelerations', msg)
-            self._record('/clock', clock)
-            if rows is not None and len(rows):
-                self._record_state(rows)
+        t = self.sim.t
+        position, velocity, effort, accel = self.sim.outputs(rows)
+        for topic, msg in (
+                (tp.JOINT_STATES, ros.joint_state(t, self.names, position, velocity, effort)),
+                (tp.MESH_ACCELERATIONS, ros.mesh_accelerations(accel)),
+                (tp.CLOCK, ros.MSG[tp.CLOCK.name](clock=ros.to_time(t)))):
+            self.pubs[topic.name].publish(msg)
+            self._record(topic, msg)
+        self._record_state(rows)
+        if rows is None:
+            self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
+                                   'process started')
+
+    # Every second: the ROS graph, the pacing, the recording's health, /diagnostics ---------
+
+    def _tick(self) -> None:
+        try:
+            for topic in tp.INPUTS:
+                self.inputs[topic.name].set_publishers(self.count_publishers(topic.name))
+            self._warnings = diagnostics.graph_warnings(
+                clock_publishers=self.count_publishers(tp.CLOCK.name),
+                node_name=self.get_fully_qualified_name(),
+                same_name=self.get_node_names_and_namespaces().count(
+                    (self.get_name(), self.get_namespace())))
+            for key, text in self._warnings.items():
+                self._warn(key, text)
+            if self.pacer.drops > self._drops:
+                self._drops = self.pacer.drops
+                self._warn('timing', diagnostics.Timing.of(self.pacer).drop_warning(
+                    self.pacer.max_catch_up_s))
+            self._check_recording()
+            self._publish_diagnostics()
+        except Exception as exc:  # never let a diagnostics failure stop the simulation
+            self.get_logger().error(f'diagnostics failed: {exc!r}')
+
+    def _publish_diagnostics(self) -> None:
+        status = diagnostics.status(
+            condition=self.sim.condition, throttle=self.sim.throttle, rpm=self.sim.inputs.rpm,
+            sim_time_s=self.sim.t, timing=diagnostics.Timing.of(self.pacer),
+            metrics=self.window.metrics(self.sim.firing_hz), inputs=self.inputs,
+            recording=self.recorder and self.recorder.path, recording_error=self.record_error,
+            warnings=list(self._warnings.values()))
+        array = ros.diagnostic_array(status, self.sim.t, self.get_fully_qualified_name())
+        self.pubs[tp.DIAGNOSTICS.name].publish(array)
+        self._record(tp.DIAGNOSTICS, array)
+
+    # Recording: every call of the recorder is in this block ---------------------------------
+
+    def _start_recording(self, p) -> None:
+        self.recorder = BagRecorder(p.record_path) if p.record_path else None
+        self.record_every = int(round(DEFAULT_SAMPLE_RATE_HZ / p.record_rate_hz))
+        self.record_columns = self.layout.column_names() + ['throttle', 'engine_rpm', 'firing_hz']
+        self._pending_state, self._pending_rows = [], 0
+
+    def _record(self, topic: tp.Topic, msg) -> None:
+        if self.recorder is not None and self.record_error is None:
+            self.recorder.write(topic.recorded_name, topic.msgtype, int(round(self.sim.t * 1e9)),
+                                serialize_message(msg))
+            if topic is tp.DIAGNOSTICS:
+                self.recorder.flush()
 
     def _record_state(self, rows, *, flush: bool = False) -> None:
-        """Collect the chunk's integrator samples (with throttle and speed) for the bag.
-
-        Samples are batched into one message per :data:`STATE_BATCH_ROWS` rows.
-        """
+        """Batch the chunk's samples (with throttle and speed) into /driveline/state messages."""
+        if self.recorder is None or self.record_error is not None:
+            return
         if rows is not None and len(rows):
             if self.record_every > 1:
                 index = np.round(rows[:, 0] * DEFAULT_SAMPLE_RATE_HZ).astype(np.int64)
                 rows = rows[index % self.record_every == 0]
             batch = np.empty((len(rows), rows.shape[1] + 3))
             batch[:, :rows.shape[1]] = rows
-            batch[:, -3] = self.sim.throttle
-            batch[:, -2] = self.sim.inputs.rpm
-            batch[:, -1] = self.sim.firing_hz
+            batch[:, -3:] = (self.sim.throttle, self.sim.inputs.rpm, self.sim.firing_hz)
             self._pending_state.append(batch)
             self._pending_rows += len(batch)
         if self._pending_state and (flush or self._pending_rows >= STATE_BATCH_ROWS):
             batch = np.concatenate(self._pending_state)
             self._pending_state, self._pending_rows = [], 0
-            self.recorder.write_state(int(round(batch[-1, 0] * 1e9)), batch,
-                                      self.record_columns)
+            self.recorder.write_state(int(round(batch[-1, 0] * 1e9)), batch, self.record_columns)
 
-    # Diagnostics ----------------------------------------------------------------------------
+    def _check_recording(self) -> None:
+        error = self.recorder.error if self.recorder is not None else None
+        if error and self.record_error is None:
+            self.record_error = error
+            self.get_logger().error(f'recording to {self.recorder.path} failed: {error}; going '
+                                    'on without recording (the bag keeps what was written); '
+                                    'the node will exit with code 1')
 
-    def _publish_diagnostics(self) -> None:
-        try:
-            self._diagnose()
-        except Exception as exc:  # never let a diagnostics failure stop the simulation
-            self.get_logger().error(f'diagnostics failed: {exc!r}')
+    def _finish_recording(self) -> str:
+        if self.recorder is None:
+            return ''
+        self._record_state(None, flush=True)
+        self.recorder.close()
+        self._check_recording()
+        return (f', recorded {self.recorder.written} messages to {self.recorder.path}'
+                f' ({self.recorder.dropped} dropped)')
 
-    def _diagnose(self) -> None:
-        with self._window_lock:
-            # The window spans a number of firing cycles, so it follows the engine speed.
-            self.window.window_s = self.window_cycles / self.sim.firing_hz
-            metrics = self.window.metrics(self.sim.firing_hz)
-        status = DiagnosticStatus(name='rattle_sim: driveline', hardware_id=NODE_NAME)
-        values = {'condition': self.sim.condition, 'throttle': f'{self.sim.throttle:.3f}',
-                  'engine_rpm': f'{self.sim.inputs.rpm:g}',
-                  'sim_time_s': f'{self.sim.t:.4f}',
-                  'real_time_factor': f'{self.pacer.achieved_factor():.3f}',
-                  'missed_deadlines': str(self.pacer.missed)}
-        if metrics is None:
-            status.level = DiagnosticStatus.OK
-            status.message = 'starting'
-        else:
-            for label, m in (('engaged', metrics.engaged), ('unloaded', metrics.unloaded)):
-                values[f'{label}_impact'] = m.impact.value
-                values[f'{label}_pp_acceleration_m_s2'] = f'{m.pp_acceleration_m_s2:.6g}'
-                values[f'{label}_impacts_per_cycle'] = f'{m.impacts_per_cycle:.3f}'
-            impact = metrics.impact
-            rattling = impact != NO_IMPACT
-            status.level = DiagnosticStatus.WARN if rattling else DiagnosticStatus.OK
-            status.message = f'rattle: {impact}' if rattling else 'no-impact'
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = to_time(self.sim.t)
-        self.pub_diag.publish(array)
-        self._record('/diagnostics', array)
-        if self.recorder is not None:
-            self.recorder.flush()
+    # Shutdown -------------------------------------------------------------------------------
 
-    def summary(self) -> str:
-        """Return a one-line account of the run so far."""
-        wall = (self._wall_end or time.monotonic()) - self._wall_start
-        line = (f'simulated {self.sim.t:.3f} s in {wall:.3f} s wall (real-time factor '
-                f'{self.sim.t / wall if wall > 0 else 0.0:.3f}), missed deadlines '
-                f'{self.pacer.missed}')
-        return line
+    def finish(self) -> int:
+        """Stop the integration, publish the last diagnostics, finalise the bag; return the code.
+
+        The exit code is 0, or 1 if the simulation or the recording failed;
+        later calls return it again.  Signals that arrive meanwhile are logged.
+        """
+        if self._code is None:
+            log = self.get_logger()
+            self.stop_request.request('shutdown')
+            log.info(f'shutting down ({self.stop_request.reason})')
+            time.sleep(self.delays.get('shutdown', 0.0))  # test-only: a slow shutdown
+            if not self.runner.join(JOIN_TIMEOUT_S):
+                log.error(f'the integration thread did not stop within {JOIN_TIMEOUT_S:g} s')
+            if self.runner.failure:
+                log.error(f'simulation stopped: {self.runner.failure}')
+            self._check_recording()
+            self._publish_diagnostics()
+            summary = self.runner.summary() + self._finish_recording()
+            for name in self.stop_request.unreported():
+                log.warning(f'{name} during shutdown: ignored, finished first')
+            failed = self.runner.failure or self.record_error or self.runner.wall_end is None
+            self._code = EXIT_FAILURE if failed else EXIT_OK
+            log.info(summary)
+        return self._code
 
     def destroy_node(self) -> None:
-        """Stop the integration thread, finalize the recording, then destroy the node."""
-        self._stop.set()
-        if getattr(self, '_thread', None) is not None and self._thread.is_alive():
-            self._thread.join(timeout=5.0)
-        # After SIGINT/SIGTERM the context is already shut down, so /rosout is gone: report
-        # through a logger that is not bound to the node.
-        logger = rclpy.logging.get_logger(f'{NODE_NAME}.shutdown')
-        summary = self.summary() if hasattr(self, 'sim') else None
-        recorder = getattr(self, 'recorder', None)
-        if recorder is not None:
-            self._record_state(None, flush=True)
-            recorder.close()
-            if recorder.error:
-                logger.error(f'recording error: {recorder.error}')
-            summary += (f', recorded {recorder.written} messages to {recorder.path}'
-                        f' ({recorder.dropped} dropped)')
-        if summary:
-            logger.info(summary)
+        """Shut down (see :meth:`finish`), then destroy the node."""
+        self.finish()
         super().destroy_node()
 
 
-def help_text() -> str:
-    """Return the ``sim_node --help`` text: what it does, its parameters and topics."""
-    lines = ['usage: sim_node [-h] [--ros-args -p NAME:=VALUE ... | --params-file FILE]', '',
-             'Run the rattle_sim driveline (Yoon & Kim 2015) in soft real time as the ROS 2 '
-             f'node "{NODE_NAME}".', '', 'parameters:']
-    for name, (default, description, limits, read_only) in PARAMETERS.items():
-        if limits == 'int':
-            bounds = ' [1, 1000]'
-        elif limits:
-            bounds = f' [{limits[0].from_value:g}, {limits[0].to_value:g}]'
-        else:
-            bounds = ''
-        lines.append(f'  {name} (default {default!r}{bounds}{", read-only" if read_only else ""})')
-        lines.append(f'      {description}')
-    lines += ['', 'topics:']
-    inputs = ('/throttle', '/engine_speed', '/engine_torque_profile')
-    lines += [f'  {topic} ({msgtype}, {"subscribed" if topic in inputs else "published"})'
-              for topic, msgtype in TYPES.items()]
-    lines.append('  /driveline/state (std_msgs/msg/Float64MultiArray, recorded only)')
-    lines += ['', 'example: sim_node --ros-args -p preset:=clutch_c -p engine_rpm:=3000.0']
-    return '\n'.join(lines)
-
-
-def main(args=None) -> int:
-    """Run the node until shutdown (SIGINT/SIGTERM) or ``duration_s``; return the exit code."""
+def main(args=None, *, stop=None) -> int:
+    """Run the node until a stop request (a signal, ``duration_s``); return the exit code."""
     argv = sys.argv[1:] if args is None else list(args)
-    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
-    if '-h' in own or '--help' in own:
-        print(help_text())
-        return 0
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as exc:  # rclpy's RCLError: a malformed params file or argument
-        print(f'{NODE_NAME}: error: cannot start: {str(exc).splitlines()[0]}', file=sys.stderr)
-        return 2
+    if {'-h', '--help'} & set(argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv):
+        print(tp.help_text(parameter_specs()))
+        return EXIT_OK
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    node = None
-    code = 0
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RattleSimError as exc:
-        print(f'{NODE_NAME}: error: {exc}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-            if node.failed:
-                code = 1
-        rclpy.try_shutdown()
-    return code
+    return lifecycle.run(SimNode, tp.NODE_NAME, args=args, stop=stop)
 
 
 if __name__ == '__main__':

@@ -2,26 +2,25 @@
 
 Messages are published as recorded (raw CDR) on their topics, paced by
 their log times scaled by ``--rate``; ``/clock`` carries the recorded time,
-so a subscriber with ``use_sim_time`` sees what the node published.
+so a subscriber with ``use_sim_time`` sees what the node published.  Topics
+other than ``/clock`` and ``/diagnostics`` are republished under relative
+names (see :func:`rattle_sim.ros.topics.replay_name`), so that
+``--ros-args -r __ns:=/car1`` moves them.  The publishers keep every message
+until each reliable subscriber has it (keep-all history), so a subscriber
+that keeps up receives everything.
 """
 
 import argparse
-from importlib import import_module
 import sys
 import time
 from typing import Sequence, Union
 
 from rattle_sim.errors import BagError
 from rattle_sim.ros.bag_reader import iter_messages
+from rattle_sim.ros.topics import message_class
 
 #: Depth of the replay publishers' queues.
 QUEUE_DEPTH = 1000
-
-
-def message_class(msgtype: str):
-    """Return the rclpy message class of ``pkg/msg/Name``."""
-    package, kind, name = msgtype.split('/')
-    return getattr(import_module(f'{package}.{kind}'), name)
 
 
 def load(bag: str, topics: Union[Sequence[str], None]) -> list:
@@ -41,13 +40,18 @@ def make_publishers(node, messages: list, *, clock_from_log: bool = True) -> dic
     """
     from rosgraph_msgs.msg import Clock
 
+    from rattle_sim.ros.messages import qos_profile
+    from rattle_sim.ros.topics import DESCRIPTION, Qos, replay_name
+
+    every = qos_profile(Qos(QUEUE_DEPTH), keep_all=True)
     publishers = {}
     for m in messages:
         if m.topic not in publishers:
-            publishers[m.topic] = node.create_publisher(message_class(m.msgtype), m.topic,
-                                                        QUEUE_DEPTH)
+            qos = qos_profile(DESCRIPTION.qos) if m.topic == DESCRIPTION.recorded_name else every
+            publishers[m.topic] = node.create_publisher(message_class(m.msgtype),
+                                                        replay_name(m.topic), qos)
     if clock_from_log and '/clock' not in publishers:
-        publishers[None] = node.create_publisher(Clock, '/clock', QUEUE_DEPTH)
+        publishers[None] = node.create_publisher(Clock, '/clock', every)
     return publishers
 
 
@@ -63,7 +67,7 @@ def replay(publishers: dict, messages: list, *, rate: float = 1.0, loop: bool = 
     """
     from rosgraph_msgs.msg import Clock
 
-    from rattle_sim.ros.node import to_time
+    from rattle_sim.ros.messages import to_time
 
     clock = publishers.get(None)
     count = 0

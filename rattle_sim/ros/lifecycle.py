@@ -1,0 +1,90 @@
+"""A node's life in a process: start-up, spin until a stop request, shutdown, exit code.
+
+:func:`run` initialises rclpy *without* its signal handlers (a
+:class:`~rattle_sim.ros.shutdown.StopRequest` handles the signals), builds the
+node, spins it until a stop is requested (a signal, or the node itself), then
+lets the node finish (``node.finish()``, which returns its exit code) and only
+then shuts rclpy down, from the main thread.  So no signal and no other thread
+can invalidate the context while the node still works (the ``context is not
+valid`` race of ``rclpy.spin`` on SIGTERM).
+
+A bad start-up value is one line on stderr and exit code 2: rclpy's argument
+errors (a malformed params file), rclpy's parameter errors (a wrong type for a
+parameter rclpy declares itself, such as ``use_sim_time``) and rattle_sim's
+input errors.
+"""
+
+import re
+import sys
+from typing import Callable
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+import rclpy.logging
+from rclpy.signals import SignalHandlerOptions
+
+from rattle_sim.errors import EXIT_OK, EXIT_USAGE, InputError, RattleSimError, RecordingError
+from rattle_sim.ros.shutdown import StopRequest
+
+__all__ = ['run', 'spin_until_stopped']
+
+#: Longest wait of the executor before the stop request is looked at again [s].
+SPIN_PERIOD_S = 0.1
+
+
+def spin_until_stopped(node, stop: StopRequest) -> None:
+    """Serve the node's callbacks until ``stop`` is set (or the context is shut down)."""
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+    except ExternalShutdownException:
+        pass
+    finally:
+        executor.remove_node(node)
+
+
+def _one_line(name: str, exc: BaseException) -> str:
+    text = re.sub(r',? at /\S+:\d+', '', str(exc))  # rcl's C source locations
+    text = ' '.join(text.replace('failed to initialize rcl: ', '').split())
+    return f'{name}: error: {text or type(exc).__name__}'
+
+
+def run(factory: Callable, name: str, *, args=None, stop: StopRequest = None) -> int:
+    """Run a node from start-up to shutdown; return the process's exit code.
+
+    :param factory: builds the node: ``factory(stop=stop)``; the node has
+        ``finish() -> int`` (its exit code) and ``destroy_node()``
+    :param name: the program name for error lines
+    :param args: command-line arguments for rclpy (None: ``sys.argv``)
+    :param stop: the stop request (None: a new one, its signal handlers installed here)
+    """
+    stop = stop if stop is not None else StopRequest().install()
+    quiet = rclpy.logging.LoggingSeverity
+    rclpy.logging.set_logger_level('rcl', quiet.FATAL)  # rcl would log the error once more
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:  # rclpy's RCLError: a malformed params file or argument
+        print(_one_line(name, exc).replace('error: ', 'error: cannot start: ', 1),
+              file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        rclpy.logging.set_logger_level('rcl', quiet.UNSET)
+    node, code = None, EXIT_OK
+    try:
+        node = factory(stop=stop)
+        spin_until_stopped(node, stop)
+    except (InputError, RecordingError, ParameterException) as exc:  # bad start-up values
+        print(_one_line(name, exc), file=sys.stderr)
+        code = EXIT_USAGE
+    except RattleSimError as exc:
+        print(_one_line(name, exc), file=sys.stderr)
+        code = exc.exit_code
+    finally:
+        if node is not None:
+            code = max(code, node.finish())
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,93 @@
+"""Stop requests: SIGINT, SIGTERM and SIGHUP ask the node to shut down cleanly (ROS-free).
+
+A terminal's Ctrl-C sends SIGINT to the whole process group, ``ros2 launch``
+forwards one more SIGINT and then escalates to SIGTERM, and closing a terminal
+sends SIGHUP.  The node must finish its bag whatever arrives, whenever it
+arrives.  So a :class:`StopRequest` turns the first of these signals into a
+request to stop, and counts every later one (the node logs them and goes on
+shutting down); a handler never raises, so no ``KeyboardInterrupt`` can cut
+the shutdown short.  ``SIGKILL`` (or ``SIGQUIT``, Ctrl+Backslash) still ends the
+process at once; the bag writer then finalises the bag when its input ends.
+
+The ``sim_node`` console script enters through :func:`sim_node_main`, which
+installs the handlers *before* the node's imports (numpy, numba, rclpy: about
+a second), so that a signal during start-up is a stop request too (from about
+0.1 s after the process starts, once the interpreter runs this module).  rclpy's own
+signal handlers are not installed (the node initialises rclpy without them).
+"""
+
+import signal
+import threading  # and nothing heavier: this module is imported before the handlers exist
+
+__all__ = ['sim_node_main', 'STOP_SIGNALS', 'StopRequest']
+
+#: The signals that ask the node to stop.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class StopRequest:
+    """A request to stop, set by a signal or by the program; it waits like an Event.
+
+    :param signals: the signals that set it, once :meth:`install` ed
+    """
+
+    def __init__(self, signals: tuple = STOP_SIGNALS) -> None:
+        self._event = threading.Event()
+        self._signals = tuple(signals)
+        self._previous = {}
+        self._reported = 0
+        #: Every stop signal received, in order (signal numbers).
+        self.received = []
+        #: The signals received once a stop had been requested (signal numbers).
+        self.late = []
+        #: Why the stop was requested first (a signal's name or the program's reason), or None.
+        self.reason = None
+
+    def install(self) -> 'StopRequest':
+        """Handle the stop signals from now on (main thread only); return self."""
+        for signum in self._signals:
+            self._previous[signum] = signal.signal(signum, self._on_signal)
+        return self
+
+    def restore(self) -> None:
+        """Put back the handlers that were installed before :meth:`install`."""
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def _on_signal(self, signum: int, frame) -> None:
+        # Runs in the main thread between two bytecodes: record only, never print or raise.
+        self.received.append(signum)
+        if self.is_set():
+            self.late.append(signum)
+        self.request(signal.Signals(signum).name)
+
+    def request(self, reason: str) -> None:
+        """Ask to stop, for ``reason`` (kept if it is the first request)."""
+        if self.reason is None:
+            self.reason = reason
+        self._event.set()
+
+    def is_set(self) -> bool:
+        """Return True once a stop was requested."""
+        return self._event.is_set()
+
+    def wait(self, timeout: float = None) -> bool:
+        """Wait up to ``timeout`` seconds for a stop request; return True if there is one."""
+        return self._event.wait(timeout)
+
+    def unreported(self) -> list:
+        """Return the names of the :attr:`late` signals received since the last call."""
+        new = self.late[self._reported:]
+        self._reported += len(new)
+        return [signal.Signals(s).name for s in new]
+
+
+def sim_node_main(args=None) -> int:
+    """Run ``sim_node``: handle the stop signals first, then import and run the node."""
+    stop = StopRequest().install()
+    try:
+        from rattle_sim.ros.node import main
+        return main(args, stop=stop)
+    finally:
+        stop.restore()

@@ -1,0 +1,163 @@
+"""The node's topics: names, message types and QoS, in one place (ROS-free).
+
+Names are *relative* (``driveline/joint_states``, ``throttle``) or private
+(``~/description``), so that a namespace (``-r __ns:=/car1``) or a launch
+file's ``namespace`` moves them.  ``/clock`` and ``/diagnostics`` stay global,
+as ROS convention has it: ``use_sim_time`` clients listen to ``/clock``, and
+diagnostic tools to ``/diagnostics``.  Two simulators on one ROS domain
+therefore share those two topics: the README says how to set them up.
+
+A bag records every topic under its *canonical* name, the name it resolves to
+in the root namespace with the default node name (``/driveline/joint_states``,
+``/rattle_sim/description``), whatever namespace the node ran in, so that
+``rattle-analyze`` reads every bag alike; ``rattle-replay`` republishes under
+relative names again (:func:`replay_name`), so that a namespace moves a replay
+as well.
+
+QoS: outputs are reliable with a short history (a late subscriber gets the
+newest samples, a slow one is never waited for); the description is latched
+(transient local).  Inputs are reliable, keep-last :data:`INPUT_DEPTH`: each
+1 ms chunk applies the newest value, so a queue absorbs a burst, and under a
+flood the oldest queued values are overwritten by newer ones; the node counts
+what it received and what it lost in ``/diagnostics``.
+"""
+
+from dataclasses import dataclass
+from importlib import import_module
+import math
+from typing import Sequence
+
+__all__ = [
+    'CLOCK', 'DESCRIPTION', 'DIAGNOSTICS', 'ENGINE_SPEED', 'ENGINE_TORQUE_PROFILE', 'help_text',
+    'INPUT_DEPTH', 'INPUTS', 'JOINT_STATES', 'MESH_ACCELERATIONS', 'message_class', 'NODE_NAME',
+    'OUTPUTS', 'Qos', 'RECORDED_TYPES', 'replay_name', 'split_stamp', 'STATE', 'THROTTLE', 'Topic',
+    'TOPICS',
+]
+
+#: The node's default name.
+NODE_NAME = 'rattle_sim'
+
+#: History depth of the input subscriptions.
+INPUT_DEPTH = 100
+
+
+@dataclass(frozen=True)
+class Qos:
+    """A QoS profile, as plain data.
+
+    :param depth: keep-last history depth
+    :param reliable: reliable (True) or best-effort delivery
+    :param latched: transient-local durability (late joiners get the last messages)
+    """
+
+    depth: int
+    reliable: bool = True
+    latched: bool = False
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the node.
+
+    :param name: the name as the node creates it: relative, ``~/`` private or ``/`` global
+    :param msgtype: ROS message type, ``pkg/msg/Name``
+    :param role: ``published``, ``subscribed`` or ``recorded`` (in bags only)
+    :param qos: its QoS
+    :param summary: what it carries, with units
+    """
+
+    name: str
+    msgtype: str
+    role: str
+    qos: Qos
+    summary: str
+
+    @property
+    def recorded_name(self) -> str:
+        """Return the canonical name, under which a bag records the topic."""
+        if self.name.startswith('~/'):
+            return f'/{NODE_NAME}/{self.name[2:]}'
+        return self.name if self.name.startswith('/') else f'/{self.name}'
+
+
+JOINT_STATES = Topic(
+    'driveline/joint_states', 'sensor_msgs/msg/JointState', 'published', Qos(10),
+    'per coupling: position = relative displacement [rad or m], velocity = its rate, '
+    'effort = coupling torque [N m] or mesh force [N]')
+MESH_ACCELERATIONS = Topic(
+    'driveline/mesh_accelerations', 'std_msgs/msg/Float64MultiArray', 'published', Qos(10),
+    '[engaged, unloaded] relative mesh acceleration [m/s^2]')
+CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'published', Qos(10),
+              'simulation time, for use_sim_time clients (global)')
+DIAGNOSTICS = Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'published', Qos(10),
+                    'rattle, timing, inputs and recording, about 1 Hz (global)')
+DESCRIPTION = Topic('~/description', 'std_msgs/msg/String', 'published', Qos(1, latched=True),
+                    'the resolved SI parameter set as JSON (latched)')
+THROTTLE = Topic('throttle', 'std_msgs/msg/Float64', 'subscribed', Qos(INPUT_DEPTH),
+                 'throttle 0..1: 1 = WOT torque, 0 = coast torque')
+ENGINE_SPEED = Topic('engine_speed', 'std_msgs/msg/Float64', 'subscribed', Qos(INPUT_DEPTH),
+                     'engine speed [rpm], clamped to the tables')
+ENGINE_TORQUE_PROFILE = Topic(
+    'engine_torque_profile', 'std_msgs/msg/Float64MultiArray', 'subscribed', Qos(10),
+    '[T_M, T_1..T_n, phi_1..phi_n] [N m, rad] overrides the WOT profile; [] restores it')
+STATE = Topic('driveline/state', 'std_msgs/msg/Float64MultiArray', 'recorded', Qos(10),
+              'every integrator sample at record_rate_hz, in batches (bags only)')
+
+#: Every topic, outputs first.
+TOPICS = (JOINT_STATES, MESH_ACCELERATIONS, CLOCK, DIAGNOSTICS, DESCRIPTION, THROTTLE,
+          ENGINE_SPEED, ENGINE_TORQUE_PROFILE, STATE)
+
+#: The inputs.
+INPUTS = tuple(t for t in TOPICS if t.role == 'subscribed')
+
+#: The published topics.
+OUTPUTS = tuple(t for t in TOPICS if t.role == 'published')
+
+#: Message type of each topic a bag holds, by canonical name.
+RECORDED_TYPES = {t.recorded_name: t.msgtype for t in TOPICS}
+
+
+def message_class(msgtype: str):
+    """Return the rclpy message class of ``pkg/msg/Name`` (imported on first use)."""
+    package, kind, name = msgtype.split('/')
+    return getattr(import_module(f'{package}.{kind}'), name)
+
+
+def replay_name(recorded_name: str) -> str:
+    """Return the name under which a recorded topic is republished.
+
+    ``/clock`` and ``/diagnostics`` stay global; any other name becomes
+    relative, so that the replaying node's namespace moves it.
+    """
+    if recorded_name in (CLOCK.name, DIAGNOSTICS.name):
+        return recorded_name
+    return recorded_name.lstrip('/')
+
+
+def split_stamp(t: float) -> tuple:
+    """Return ``(sec, nanosec)`` of ``t`` seconds, as builtin_interfaces/Time holds them."""
+    sec = int(math.floor(t))
+    return sec, min(int(round((t - sec) * 1e9)), 999_999_999)
+
+
+def help_text(parameters: Sequence) -> str:
+    """Return the ``sim_node --help`` text: what it does, its parameters and topics.
+
+    :param parameters: parameter specs (name, default, description, bounds, read-only)
+        as :func:`rattle_sim.ros.parameters.parameter_specs` returns them
+    """
+    lines = ['usage: sim_node [-h] [--ros-args -p NAME:=VALUE ... | --params-file FILE]', '',
+             'Run the rattle_sim driveline (Yoon & Kim 2015) in soft real time as the ROS 2 '
+             f'node "{NODE_NAME}".', '', 'parameters:']
+    for spec in parameters:
+        bounds = f' [{spec.low:g}, {spec.high:g}]' if spec.low is not None else ''
+        choices = f' one of {", ".join(spec.choices)}' if spec.choices else ''
+        lines.append(f'  {spec.name} (default {spec.default!r}{bounds}{choices}'
+                     f'{", read-only" if spec.read_only else ""})')
+        lines.append(f'      {spec.description}')
+    lines += ['', 'topics (relative names move with the namespace, -r __ns:=/car1):']
+    lines += [f'  {t.name} ({t.msgtype}, {t.role}): {t.summary}' for t in TOPICS]
+    lines += ['', 'signals: SIGINT, SIGTERM and SIGHUP stop the node cleanly (exit 0); more '
+              'signals during shutdown are ignored', '',
+              'example: sim_node --ros-args -p preset:=clutch_c -p engine_rpm:=3000']
+    return '\n'.join(lines)
