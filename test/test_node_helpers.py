@@ -9,58 +9,28 @@ import sys
 import pytest
 
 from rattle_sim.errors import ParameterError
+from rattle_sim.live.pacing import DEFAULT_MAX_CATCH_UP_S
 from rattle_sim.ros import diagnostics, topics
-from rattle_sim.ros.parameters import parameter_specs, validate_parameters
+from rattle_sim.ros.parameters import PARAMETER_SPECS, validate_parameters
 from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.solve.engines import DEFAULT_ENGINE, ENGINE_NAMES
 from rattle_sim.solve.trace import GearMetrics, Impact, WindowMetrics
 
 
-# Parameters ----------------------------------------------------------------------------------
+# Parameters (the schema itself: test_parameters.py) ---------------------------------------
 
-def test_defaults_are_valid_and_match_the_specs():
-    values = validate_parameters({})
-    specs = parameter_specs()
-    assert [s.name for s in specs] == list(type(values).model_fields)
-    for spec in specs:
-        assert getattr(values, spec.name) == spec.default
-        assert spec.description
-        if spec.low is not None:
-            assert spec.low <= spec.default <= spec.high
-    by_name = {s.name: s for s in specs}
-    assert by_name['engine'].choices == ENGINE_NAMES and by_name['engine'].read_only
-    assert by_name['engine'].default == DEFAULT_ENGINE
-    assert {n for n, s in by_name.items() if s.read_only} == {
-        'preset', 'engine', 'damping_ratio', 'record_path', 'record_rate_hz'}
-
-
-def test_an_int_is_accepted_for_a_float_parameter():
-    values = validate_parameters({'engine_rpm': 2000, 'real_time_factor': 2})
-    assert values.engine_rpm == 2000.0 and isinstance(values.engine_rpm, float)
-    assert validate_parameters({'diagnostics_window_cycles': 20.0}).diagnostics_window_cycles == 20
-
-
-@pytest.mark.parametrize('values,field,reason', [
-    ({'engine_rpm': 5000.0}, 'engine_rpm', 'less than or equal to 3000'),
-    ({'real_time_factor': -1.0}, 'real_time_factor', 'greater than or equal to 0'),
-    ({'throttle': float('nan')}, 'throttle', 'finite'),
-    ({'duration_s': float('inf')}, 'duration_s', 'finite'),
-    ({'engine_rpm': True}, 'engine_rpm', 'must be a number, not bool'),
-    ({'engine_rpm': '2000'}, 'engine_rpm', 'must be a number, not str'),
-    ({'preset': 3}, 'preset', 'must be a string'),
-    ({'preset': 'clutch_z'}, 'preset', 'unknown preset'),
-    ({'engine': 'euler'}, 'engine', 'unknown engine'),
-    ({'record_rate_hz': 33333.0}, 'record_rate_hz', 'must divide'),
-    ({'diagnostics_window_cycles': 2.5}, 'diagnostics_window_cycles', 'integer'),
-    ({'diagnostics_window_cycles': 0}, 'diagnostics_window_cycles', 'greater than or equal'),
-    ({'max_catch_up_s': -0.1}, 'max_catch_up_s', 'greater than or equal to 0'),
-])
-def test_a_bad_value_is_one_error_naming_the_parameter(values, field, reason):
-    with pytest.raises(ParameterError) as info:
-        validate_parameters(values)
-    assert info.value.field == field
-    assert reason in info.value.reason
-    assert '\n' not in str(info.value)
+def test_the_engine_and_catch_up_parameters():
+    specs = {s.name: s for s in PARAMETER_SPECS}
+    engine = specs['engine']
+    assert (engine.default, engine.read_only, engine.choices) == (DEFAULT_ENGINE, True,
+                                                                  ENGINE_NAMES)
+    assert specs['max_catch_up_s'].range == (0.0, 60.0) and not specs['max_catch_up_s'].read_only
+    assert specs['max_catch_up_s'].default == DEFAULT_MAX_CATCH_UP_S
+    assert validate_parameters({'max_catch_up_s': 1}).max_catch_up_s == 1.0
+    with pytest.raises(ParameterError, match='unknown engine'):
+        validate_parameters({'engine': 'euler'})
+    with pytest.raises(ParameterError, match='greater than or equal to 0'):
+        validate_parameters({'max_catch_up_s': -0.1})
 
 
 # Diagnostics ---------------------------------------------------------------------------------
@@ -198,8 +168,8 @@ def test_split_stamp(t, expected):
 
 
 def test_help_text_lists_every_parameter_and_topic():
-    text = topics.help_text(parameter_specs())
-    for spec in parameter_specs():
+    text = topics.help_text(PARAMETER_SPECS)
+    for spec in PARAMETER_SPECS:
         assert f'  {spec.name} (default ' in text
     for topic in topics.TOPICS:
         assert f'  {topic.name} ({topic.msgtype}, {topic.role})' in text

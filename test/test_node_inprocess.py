@@ -64,7 +64,7 @@ def test_an_int_for_a_float_parameter_is_taken_at_start_up(context):
 
 @pytest.mark.parametrize('name,value,reason', [
     ('real_time_factor', -1.0, 'greater than or equal to 0'),
-    ('engine_rpm', 'fast', 'must be a number'),
+    ('engine_rpm', 'fast', 'valid number'),
     ('throttle', float('nan'), 'finite'),
     ('record_rate_hz', 33333.0, 'must divide'),
 ])
@@ -85,8 +85,8 @@ def test_run_time_values_are_validated_and_an_int_is_taken_for_a_float(node):
     assert node.sim.inputs.rpm == 2400.0
     assert node.set_parameters([Parameter('max_catch_up_s', value=1)])[0].successful
     assert node.pacer.max_catch_up_s == 1.0
-    assert node.set_parameters([Parameter('diagnostics_window_cycles', value=5.0)])[0].successful
-    assert node.window.cycles == 5
+    assert node.set_parameters([Parameter('diagnostics_window_cycles', value=5)])[0].successful
+    assert node.window.cycles == 5 and node.params.diagnostics_window_cycles == 5
 
 
 def test_read_only_parameters_cannot_change_at_run_time(node):

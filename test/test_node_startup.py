@@ -4,7 +4,7 @@ import subprocess
 
 import pytest
 
-from rattle_sim.ros.parameters import parameter_specs
+from rattle_sim.ros.parameters import PARAMETER_SPECS
 from ros_harness import error_lines, executable, next_domain_id, NodeProcess, ROOT
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -22,11 +22,11 @@ def _fails_with_one_line(node: NodeProcess, *needles: str) -> str:
 @pytest.mark.parametrize('params,needles', [
     ({'real_time_factor': -1.0}, ('real_time_factor = -1.0', 'greater than or equal to 0')),
     ({'engine_rpm': 5000}, ('engine_rpm = 5000', 'less than or equal to 3000')),
-    ({'engine_rpm': 'fast'}, ('engine_rpm', 'must be a number, not str')),
+    ({'engine_rpm': 'fast'}, ('engine_rpm', 'valid number')),
     ({'throttle': '.nan'}, ('throttle = nan', 'finite')),
     ({'record_rate_hz': 33333.0}, ('record_rate_hz', 'must divide')),
     ({'engine': 'euler'}, ('engine', 'unknown engine')),
-    ({'preset': 'no_such_clutch'}, ('no_such_clutch', 'unknown preset')),
+    ({'preset': 'no_such_clutch'}, ('no_such_clutch', 'unknown; choose one of')),
     ({'use_sim_time': 3}, ('use_sim_time',)),
 ])
 def test_a_bad_value_on_the_command_line_is_one_line_and_exit_2(params, needles):
@@ -34,10 +34,10 @@ def test_a_bad_value_on_the_command_line_is_one_line_and_exit_2(params, needles)
 
 
 @pytest.mark.parametrize('body,needles', [
-    ('engine_rpm: fast', ('engine_rpm', 'must be a number')),
+    ('engine_rpm: fast', ('engine_rpm', 'valid number')),
     ('engine_rpm: .nan', ('engine_rpm = nan', 'finite')),
     ('duration_s: -2.0', ('duration_s = -2.0', 'greater than or equal to 0')),
-    ('preset: [clutch_a, clutch_b]', ('preset', 'must be a string')),
+    ('preset: [clutch_a, clutch_b]', ('preset', 'string')),
     ('diagnostics_window_cycles: 2.5', ('diagnostics_window_cycles', 'integer')),
 ])
 def test_a_bad_value_in_a_params_file_is_one_line_and_exit_2(tmp_path, body, needles):
@@ -72,7 +72,7 @@ def test_help_lists_every_parameter_and_topic_and_exits():
     result = subprocess.run([executable('sim_node'), '--help'], capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 0
-    for spec in parameter_specs():
+    for spec in PARAMETER_SPECS:
         assert f'  {spec.name} (default' in result.stdout
     assert 'driveline/joint_states' in result.stdout and '  throttle (' in result.stdout
 

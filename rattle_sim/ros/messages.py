@@ -18,10 +18,14 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from rattle_sim.ros import topics
 from rattle_sim.ros.diagnostics import Status
+from rattle_sim.ros.parameters import PARAMETER_SPECS
 
-__all__ = ['coerce_parameters', 'descriptor', 'diagnostic_array', 'joint_state',
+__all__ = ['descriptor', 'diagnostic_array', 'floats_for_ints', 'joint_state',
            'mesh_accelerations', 'MSG', 'qos_profile', 'to_time']
 
+
+#: Whether each of the node's parameters is a float, by name.
+FLOATS = {spec.name: spec.kind is float for spec in PARAMETER_SPECS}
 
 #: The message class of each of the node's topics, by name.
 MSG = {t.name: topics.message_class(t.msgtype) for t in topics.TOPICS}
@@ -80,33 +84,25 @@ def diagnostic_array(status: Status, t: float, node_name: str) -> DiagnosticArra
 def descriptor(spec) -> ParameterDescriptor:
     """Return the ROS descriptor of a :class:`~rattle_sim.ros.parameters.ParameterSpec`."""
     d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
-    if spec.kind == 'double' and spec.low is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                     to_value=float(spec.high), step=0.0)]
-    elif spec.kind == 'integer' and spec.low is not None:
-        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
+    if spec.kind is float and spec.range is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.range[0]),
+                                                     to_value=float(spec.range[1]), step=0.0)]
+    elif spec.kind is int and spec.range is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.range[0]),
+                                        to_value=int(spec.range[1]), step=1)]
     if spec.choices:
         d.additional_constraints = f'one of {", ".join(spec.choices)}'
     return d
 
 
-def coerce_parameters(params: list, kinds: dict) -> list:
-    """Return ``params`` with an int for a double parameter made a double, 20.0 for an int 20.
+def floats_for_ints(params: list) -> list:
+    """Return ``params`` with each int given for a float parameter of the node made a float.
 
     rclpy refuses a value whose type differs from the declared one, so
-    ``ros2 param set /rattle_sim engine_rpm 2000`` needs this (as a
-    pre-set-parameters callback).
+    ``ros2 param set /rattle_sim engine_rpm 2000`` needs this, as a
+    pre-set-parameters callback (the schema takes an int for a float too).
 
-    :param params: rclpy Parameters as set
-    :param kinds: ``{name: 'double' | 'integer' | 'string'}``
+    :param params: rclpy Parameters, as set
     """
-    out = []
-    for param in params:
-        kind = kinds.get(param.name)
-        if kind == 'double' and param.type_ == Parameter.Type.INTEGER:
-            param = Parameter(param.name, value=float(param.value))
-        elif (kind == 'integer' and param.type_ == Parameter.Type.DOUBLE and
-              float(param.value).is_integer()):
-            param = Parameter(param.name, value=int(param.value))
-        out.append(param)
-    return out
+    return [Parameter(p.name, value=float(p.value))
+            if p.type_ == Parameter.Type.INTEGER and FLOATS.get(p.name) else p for p in params]

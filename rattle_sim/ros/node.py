@@ -31,7 +31,7 @@ from rattle_sim.live.window import CycleWindow
 from rattle_sim.model.scenario import describe
 from rattle_sim.ros import diagnostics, lifecycle, messages as ros
 from rattle_sim.ros import topics as tp
-from rattle_sim.ros.parameters import parameter_specs, validate_parameters
+from rattle_sim.ros.parameters import PARAMETER_SPECS, validate_parameters
 from rattle_sim.ros.recording import BagRecorder
 from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
@@ -39,7 +39,7 @@ from rattle_sim.solve.simulate import warm_up
 from rattle_sim.solve.trace import TraceSpec
 
 #: The parameters, by name.
-SPECS = {spec.name: spec for spec in parameter_specs()}
+SPECS = {spec.name: spec for spec in PARAMETER_SPECS}
 #: Seconds between two repeats of the same warning.
 WARN_THROTTLE_S = 2.0
 #: Recorded integrator samples per /driveline/state message.
@@ -100,22 +100,22 @@ class SimNode(Node):
         unknown = sorted(n for n in given if n not in SPECS and n != 'use_sim_time')
         if unknown:
             self.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
-        values = validate_parameters({n: v for n, v in given.items() if n in SPECS})
-        for name, spec in SPECS.items():
-            self.declare_parameter(name, getattr(values, name), ros.descriptor(spec),
+        self.params = validate_parameters({n: v for n, v in given.items() if n in SPECS})
+        for name, spec in SPECS.items():  # the validated values: an int given for a float, a float
+            self.declare_parameter(name, getattr(self.params, name), ros.descriptor(spec),
                                    ignore_override=True)
-        kinds = {name: spec.kind for name, spec in SPECS.items()}
-        self.add_pre_set_parameters_callback(lambda params: ros.coerce_parameters(params, kinds))
+        self.add_pre_set_parameters_callback(ros.floats_for_ints)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        return values
+        return self.params
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
         changed = {p.name: p.value for p in params if p.name in SPECS}
         try:
-            validate_parameters({**{n: self.get_parameter(n).value for n in SPECS}, **changed})
+            values = validate_parameters(changed, base=self.params)
             self.runner.configure(**{n: v for n, v in changed.items() if not SPECS[n].read_only})
         except RattleSimError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        self.params = values
         return SetParametersResult(successful=True)
 
     # Inputs: a topic that sets what a parameter sets updates the parameter too --------------
@@ -293,7 +293,7 @@ def main(args=None, *, stop=None) -> int:
     """Run the node until a stop request (a signal, ``duration_s``); return the exit code."""
     argv = sys.argv[1:] if args is None else list(args)
     if {'-h', '--help'} & set(argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv):
-        print(tp.help_text(parameter_specs()))
+        print(tp.help_text(PARAMETER_SPECS))
         return EXIT_OK
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     return lifecycle.run(SimNode, tp.NODE_NAME, args=args, stop=stop)

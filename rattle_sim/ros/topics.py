@@ -143,14 +143,14 @@ def split_stamp(t: float) -> tuple:
 def help_text(parameters: Sequence) -> str:
     """Return the ``sim_node --help`` text: what it does, its parameters and topics.
 
-    :param parameters: parameter specs (name, default, description, bounds, read-only)
-        as :func:`rattle_sim.ros.parameters.parameter_specs` returns them
+    :param parameters: parameter specs (name, default, description, range, read-only,
+        choices), :data:`rattle_sim.ros.parameters.PARAMETER_SPECS`
     """
     lines = ['usage: sim_node [-h] [--ros-args -p NAME:=VALUE ... | --params-file FILE]', '',
              'Run the rattle_sim driveline (Yoon & Kim 2015) in soft real time as the ROS 2 '
              f'node "{NODE_NAME}".', '', 'parameters:']
     for spec in parameters:
-        bounds = f' [{spec.low:g}, {spec.high:g}]' if spec.low is not None else ''
+        bounds = f' [{spec.range[0]:g}, {spec.range[1]:g}]' if spec.range else ''
         choices = f' one of {", ".join(spec.choices)}' if spec.choices else ''
         lines.append(f'  {spec.name} (default {spec.default!r}{bounds}{choices}'
                      f'{", read-only" if spec.read_only else ""})')
