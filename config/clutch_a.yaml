@@ -1,6 +1,6 @@
 # Parameters of the rattle_sim node for the clutch_a preset.
 # Use: ros2 run rattle_sim sim_node --ros-args --params-file config/clutch_a.yaml
-/rattle_sim:
+/**/rattle_sim:  # any namespace (a /rattle_sim key would apply only in the root one)
   ros__parameters:
     preset: clutch_a
     engine_rpm: 1800.0

@@ -21,11 +21,6 @@ On Ctrl-C the node finishes its bag before it exits; it is given 20 s after SIGI
 another 20 s after SIGTERM before launch kills it.
 """
 
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-
 #: Seconds launch waits after SIGINT before SIGTERM, and after SIGTERM before SIGKILL.
 SHUTDOWN_TIMEOUT_S = '20'
 
@@ -41,20 +36,35 @@ ARGUMENTS = {
 }
 
 
-def _node(context) -> list:
-    value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+def node_options(value: dict) -> dict:
+    """Return the keyword arguments of the simulator's Node action.
+
+    :param value: ``{argument name: value}``, the values as launch gives them (strings)
+    """
     parameters = [value['params_file']] if value['params_file'] else []
     overrides = {name: value[name] for name in ('preset', 'record_path') if value[name]}
     overrides['use_sim_time'] = value['use_sim_time'].strip().lower() in ('true', '1', 'yes')
-    return [Node(package='rattle_sim', executable='sim_node', name='rattle_sim',
-                 namespace=value['namespace'], parameters=parameters + [overrides],
-                 remappings=[('/clock', value['clock_topic'])], output='screen',
-                 emulate_tty=True, sigterm_timeout=SHUTDOWN_TIMEOUT_S,
-                 sigkill_timeout=SHUTDOWN_TIMEOUT_S)]
+    return {'package': 'rattle_sim', 'executable': 'sim_node', 'name': 'rattle_sim',
+            'namespace': value['namespace'], 'parameters': parameters + [overrides],
+            'remappings': [('/clock', value['clock_topic'])], 'output': 'screen',
+            'emulate_tty': True, 'sigterm_timeout': SHUTDOWN_TIMEOUT_S,
+            'sigkill_timeout': SHUTDOWN_TIMEOUT_S}
 
 
-def generate_launch_description() -> LaunchDescription:
+def _node(context) -> list:
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    return [Node(**node_options(value))]
+
+
+def generate_launch_description():
     """Return the launch description: the arguments and the simulator node."""
+    # Imported here, so that the file loads without launch (the tests of a pip install).
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
     arguments = [DeclareLaunchArgument(name, default_value=default, description=description)
                  for name, (default, description) in ARGUMENTS.items()]
     return LaunchDescription(arguments + [OpaqueFunction(function=_node)])

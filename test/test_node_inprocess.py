@@ -215,8 +215,8 @@ def test_finish_returns_zero_and_stops_the_integration(context):
 
 @pytest.mark.parametrize('path', sorted((ROOT / 'config').glob('*.yaml')), ids=lambda p: p.name)
 def test_config_files_declare_only_known_parameters_in_ros_form(path):
-    """Each config file is a /rattle_sim ros__parameters file of valid declared parameters."""
-    params = yaml.safe_load(path.read_text())['/rattle_sim']['ros__parameters']
+    """Each config file is a /**/rattle_sim ros__parameters file (any namespace) of parameters."""
+    params = yaml.safe_load(path.read_text())['/**/rattle_sim']['ros__parameters']
     assert params['preset'] == path.stem
     assert set(params) <= set(SPECS)
     for name, value in params.items():

@@ -247,7 +247,11 @@ def _latched(probe, topic: str) -> list:
 
 
 def test_two_simulators_in_two_namespaces_keep_their_data_apart(domain, probe):
-    """Each namespace gets only its own data; both share /clock, and both say so."""
+    """Each namespace gets only its own data; both share /clock, and both say so.
+
+    car2 takes its preset from config/dmf.yaml, whose /**/rattle_sim key matches a node in
+    any namespace.
+    """
     car1 = probe.subscribe('/car1/driveline/joint_states', JointState)
     car2 = probe.subscribe('/car2/driveline/joint_states', JointState)
     root = probe.subscribe('/driveline/joint_states', JointState)
@@ -255,7 +259,8 @@ def test_two_simulators_in_two_namespaces_keep_their_data_apart(domain, probe):
     described = {ns: _latched(probe, f'/{ns}/rattle_sim/description') for ns in ('car1', 'car2')}
     throttle1 = probe.publisher('/car1/throttle', Float64)
     nodes = [NodeProcess(domain, {'preset': 'clutch_a'}, ros_args=['-r', '__ns:=/car1']),
-             NodeProcess(domain, {'preset': 'dmf'}, ros_args=['-r', '__ns:=/car2'])]
+             NodeProcess(domain, None, params_file=str(ROOT / 'config' / 'dmf.yaml'),
+                         ros_args=['-r', '__ns:=/car2'])]
 
     def last(ns: str) -> dict:
         for _, msg in reversed(diags):

@@ -3,7 +3,6 @@
 import json
 import signal
 import subprocess
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -275,12 +274,16 @@ def test_an_existing_record_path_stops_the_node_with_a_clear_error(tmp_path):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_replay_delivers_every_message_in_order(recorded):
-    """A subscriber in another process receives every recorded message, in order."""
+    """A subscriber in another process receives every recorded message, in order.
+
+    Guaranteed: the replay's publishers and this subscriber are both reliable with keep-all
+    history, so no message is dropped on either side, however slowly this process reads.
+    """
     counts = read_topic_counts(recorded['bag'])
     domain = next_domain_id()
     probe = Probe(domain)
-    joints = probe.subscribe('/driveline/joint_states', JointState)
-    throttle = probe.subscribe('/throttle', Float64)
+    joints = probe.subscribe('/driveline/joint_states', JointState, keep_all=True)
+    throttle = probe.subscribe('/throttle', Float64, keep_all=True)
     replay = subprocess.Popen([executable('rattle-replay'), str(recorded['bag']), '--rate', '2',
                                '--topics', '/driveline/joint_states', '/throttle'],
                               env=ros_env(domain), stdout=subprocess.PIPE,
@@ -296,4 +299,3 @@ def test_replay_delivers_every_message_in_order(recorded):
     stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in joints]
     assert np.all(np.diff(stamps) > 0)
     assert [m.data for _, m in throttle] == recorded['sent']['/throttle']
-    assert sys.executable  # the replay ran from the same environment

@@ -9,6 +9,7 @@ always ends by requesting a stop itself, so that whoever waits for the stop
 request (the node's main thread) learns that the simulation ended.
 """
 
+import sys
 import threading
 import time
 from typing import Callable, Union
@@ -20,7 +21,14 @@ from rattle_sim.live.pacing import Pacer
 from rattle_sim.live.simulation import LiveSimulation
 from rattle_sim.live.window import CycleWindow
 
-__all__ = ['LiveRunner']
+__all__ = ['JOIN_TIMEOUT_S', 'LiveRunner', 'SWITCH_INTERVAL_S']
+
+#: Python's thread switch interval while a runner runs [s]: the default 5 ms would let
+#: another thread (the executor, the recorder's feeder) hold the GIL for several 1 ms chunks.
+SWITCH_INTERVAL_S = 2e-4
+
+#: Default longest wait for the loop to end [s].
+JOIN_TIMEOUT_S = 10.0
 
 
 class LiveRunner:
@@ -53,11 +61,12 @@ class LiveRunner:
                                         daemon=True)
 
     def start(self) -> None:
-        """Start the loop on its thread."""
+        """Start the loop on its thread (and shorten the interpreter's thread switch interval)."""
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
         self.wall_start = time.monotonic()
         self._thread.start()
 
-    def join(self, timeout: Union[float, None] = None) -> bool:
+    def join(self, timeout: Union[float, None] = JOIN_TIMEOUT_S) -> bool:
         """Wait for the loop to end (after a stop request); return True if it has."""
         if self._thread.ident is not None:
             self._thread.join(timeout)

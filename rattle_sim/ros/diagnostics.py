@@ -112,8 +112,8 @@ class Timing:
     def drop_warning(self, max_catch_up_s: float) -> str:
         """Return the warning that the pacer dropped behind (see :mod:`rattle_sim.live.pacing`)."""
         return (f'fell more than max_catch_up_s = {max_catch_up_s:g} s behind the wall clock: '
-                f'dropped behind instead of catching up ({self.drops} times, '
-                f'{self.dropped_s:.3f} s so far)')
+                f'dropped behind instead of catching up (so far {self.drops} x, '
+                f'{self.dropped_s:.3f} s in all)')
 
     def values(self) -> dict:
         """Return the timing key/values as strings."""

@@ -1,13 +1,10 @@
 """The ``rattle_sim`` ROS 2 node: the driveline in soft real time under live inputs.
 
-A thin shell.  Its parameters (:mod:`rattle_sim.ros.parameters`) configure a
-:class:`~rattle_sim.live.simulation.LiveSimulation`, run on its own thread by a
-:class:`~rattle_sim.live.runner.LiveRunner`; its topics (:mod:`rattle_sim.ros.topics`)
-feed the inputs and carry the state (:mod:`rattle_sim.ros.messages`) and the
-diagnostics (:mod:`rattle_sim.ros.diagnostics`).  The main thread serves the
-executor until a stop request (:mod:`rattle_sim.ros.shutdown`), then
-:meth:`SimNode.finish` joins the integration thread, publishes the last
-diagnostics and finalises the bag (:mod:`rattle_sim.ros.lifecycle`).
+A thin shell over ROS-free parts: parameters (:mod:`~rattle_sim.ros.parameters`), topics
+(:mod:`~rattle_sim.ros.topics`), diagnostics (:mod:`~rattle_sim.ros.diagnostics`), the live
+simulation on its thread (:mod:`rattle_sim.live`) and stop requests
+(:mod:`~rattle_sim.ros.shutdown`); :mod:`~rattle_sim.ros.lifecycle` spins it until a stop
+is requested, then :meth:`SimNode.finish` stops the thread and finalises the bag.
 """
 
 from functools import partial
@@ -25,7 +22,7 @@ from rclpy.serialization import serialize_message
 
 from rattle_sim.errors import EXIT_FAILURE, EXIT_OK, RattleSimError
 from rattle_sim.live.pacing import injected_delays, Pacer, process_age_s
-from rattle_sim.live.runner import LiveRunner
+from rattle_sim.live.runner import JOIN_TIMEOUT_S, LiveRunner
 from rattle_sim.live.simulation import LiveSimulation, parse_torque_profile
 from rattle_sim.live.window import CycleWindow
 from rattle_sim.model.scenario import describe
@@ -40,15 +37,12 @@ from rattle_sim.solve.trace import TraceSpec
 
 #: The parameters, by name.
 SPECS = {spec.name: spec for spec in PARAMETER_SPECS}
+#: Parameters that rclpy declares itself (and ``ros2 param dump`` writes).
+RCLPY_OWNED = ('use_sim_time', 'start_type_description_service', 'qos_overrides.')
 #: Seconds between two repeats of the same warning.
 WARN_THROTTLE_S = 2.0
 #: Recorded integrator samples per /driveline/state message.
 STATE_BATCH_ROWS = 1000
-#: Python's thread switch interval [s]: the default 5 ms would let another thread hold the
-#: GIL for several 1 ms ticks of the integration thread.
-SWITCH_INTERVAL_S = 2e-4
-#: Longest wait for the integration thread at shutdown [s].
-JOIN_TIMEOUT_S = 10.0
 
 
 class SimNode(Node):
@@ -97,7 +91,7 @@ class SimNode(Node):
 
     def _declare_parameters(self):
         given = {name: p.value for name, p in self._parameter_overrides.items()}
-        unknown = sorted(n for n in given if n not in SPECS and n != 'use_sim_time')
+        unknown = sorted(n for n in given if n not in SPECS and not n.startswith(RCLPY_OWNED))
         if unknown:
             self.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
         self.params = validate_parameters({n: v for n, v in given.items() if n in SPECS})
@@ -243,9 +237,9 @@ class SimNode(Node):
         error = self.recorder.error if self.recorder is not None else None
         if error and self.record_error is None:
             self.record_error = error
-            self.get_logger().error(f'recording to {self.recorder.path} failed: {error}; going '
-                                    'on without recording (the bag keeps what was written); '
-                                    'the node will exit with code 1')
+            going_on = '' if self.stop_request.is_set() else 'the simulation goes on without it; '
+            self.get_logger().error(f'recording to {self.recorder.path} failed: {error}; '
+                                    f'{going_on}the bag keeps what was written; exit code 1')
 
     def _finish_recording(self) -> str:
         if self.recorder is None:
@@ -259,10 +253,9 @@ class SimNode(Node):
     # Shutdown -------------------------------------------------------------------------------
 
     def finish(self) -> int:
-        """Stop the integration, publish the last diagnostics, finalise the bag; return the code.
+        """Stop the integration, publish the last diagnostics, finalise the bag; return 0 or 1.
 
-        The exit code is 0, or 1 if the simulation or the recording failed;
-        later calls return it again.  Signals that arrive meanwhile are logged.
+        1 if the simulation or the recording failed; signals meanwhile are logged, not obeyed.
         """
         if self._code is None:
             log = self.get_logger()
@@ -295,7 +288,6 @@ def main(args=None, *, stop=None) -> int:
     if {'-h', '--help'} & set(argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv):
         print(tp.help_text(PARAMETER_SPECS))
         return EXIT_OK
-    sys.setswitchinterval(SWITCH_INTERVAL_S)
     return lifecycle.run(SimNode, tp.NODE_NAME, args=args, stop=stop)
 
 
