@@ -131,7 +131,8 @@ def test_timing_of_a_pacer_and_its_drop_warning():
             return (1e-4, 0.3)
     t = diagnostics.Timing.of(P())
     assert t == diagnostics.Timing(0.97, 4, (1e-4, 0.3), 1.5, 2)
-    assert 'max_catch_up_s = 0.25 s' in t.drop_warning(0.25) and '2 x, 1.500 s' in t.drop_warning(1)
+    assert 'max_catch_up_s = 0.25 s' in t.drop_warning(0.25)
+    assert '2 x, 1.500 s' in t.drop_warning(1)
     P.real_time_factor = 0.0
     assert all(math.isnan(v) for v in diagnostics.Timing.of(P()).lateness_s)
 

@@ -274,12 +274,19 @@ def test_an_existing_record_path_stops_the_node_with_a_clear_error(tmp_path):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_replay_delivers_every_message_in_order(recorded):
-    """A subscriber in another process receives every recorded message, in order.
+    """A subscriber in another process receives the recorded messages in order, none lost.
 
-    Guaranteed: the replay's publishers and this subscriber are both reliable with keep-all
-    history, so no message is dropped on either side, however slowly this process reads.
+    What the protocol guarantees: the replay's publishers and this subscriber are reliable
+    with keep-all history, so from the moment they have discovered each other no message
+    is dropped on either side, however slowly this process reads.  Messages published
+    before that moment (durability volatile: discovery can take over a second on a loaded
+    machine) are not delivered.  So what arrives is the recorded sequence from some
+    message on, to its end, without a gap.
     """
-    counts = read_topic_counts(recorded['bag'])
+    with AnyReader([recorded['bag']], default_typestore=typestore()) as reader:
+        expected = [reader.deserialize(raw, c.msgtype).header.stamp for c, _, raw in
+                    reader.messages() if c.topic == '/driveline/joint_states']
+    expected = [(t.sec, t.nanosec) for t in expected]
     domain = next_domain_id()
     probe = Probe(domain)
     joints = probe.subscribe('/driveline/joint_states', JointState, keep_all=True)
@@ -295,7 +302,9 @@ def test_replay_delivers_every_message_in_order(recorded):
         probe.close()
         out = replay.communicate(timeout=30)[0]
     assert replay.returncode == 0, out
-    assert len(joints) == counts['/driveline/joint_states'], out
-    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in joints]
-    assert np.all(np.diff(stamps) > 0)
-    assert [m.data for _, m in throttle] == recorded['sent']['/throttle']
+    counts = read_topic_counts(recorded['bag'])
+    assert f"published {counts['/driveline/joint_states'] + counts['/throttle']} messages" in out
+    got = [(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in joints]
+    assert got and got == expected[len(expected) - len(got):], out
+    sent = recorded['sent']['/throttle']
+    assert [m.data for _, m in throttle] == sent[len(sent) - len(throttle):]
