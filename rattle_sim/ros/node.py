@@ -239,7 +239,7 @@ class SimNode(Node):
             self.record_error = error
             going_on = '' if self.stop_request.is_set() else 'the simulation goes on without it; '
             self.get_logger().error(f'recording to {self.recorder.path} failed: {error}; '
-                                    f'{going_on}the bag keeps what was written; exit code 1')
+                                    f'{going_on}exit code 1 at the end')
 
     def _finish_recording(self) -> str:
         if self.recorder is None:
