@@ -29,10 +29,10 @@ demo: $(STAMP)
 	$(VENV)/bin/rattle-sim demo
 
 lint: $(STAMP)
-	$(VPY) -m flake8 rattle_sim test launch
+	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node
 
 test: $(STAMP)
-	$(VPY) -m flake8 rattle_sim test launch
+	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node
 	$(VPY) -m pytest -q test
 
 clean:

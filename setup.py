@@ -17,6 +17,8 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
+    # sim_node is a plain script, so that it handles signals from its first moments (see it).
+    scripts=['scripts/sim_node'],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='rattle_sim maintainers',
@@ -26,7 +28,6 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'sim_node = rattle_sim.ros.shutdown:sim_node_main',
             'rattle-sim = rattle_sim.tools.cli:main',
             'rattle-analyze = rattle_sim.tools.analyze:main',
             'rattle-replay = rattle_sim.ros.replay:main',

@@ -91,6 +91,8 @@ def test_colcon_build_installs_executables_index_marker_and_config(tmp_path: Pat
     assert list((share / PACKAGE / 'config').glob('*.yaml'))
     launch_file = share / PACKAGE / 'launch' / 'sim.launch.py'
     assert 'def generate_launch_description' in launch_file.read_text()
+    # sim_node is the plain script, which handles signals before any heavy import.
+    assert 'sim_node_main' in (lib / 'sim_node').read_text()
 
     # The installed tree runs on its own: its scripts import the installed package and its
     # presets (what `ros2 run` would start after `source install/setup.bash`).
