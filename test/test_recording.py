@@ -1,6 +1,15 @@
-"""Recording, offline analysis and replay: write-then-read round trips on real bags."""
+"""Recording, offline analysis and replay: write-then-read round trips on real bags.
+
+The first part needs no ROS: the recorder, the state batches, the reader's
+verdicts, the faults (a full tmpfs, a read-only mount, a dangling link, a cut
+file) and the offline metrics against the in-process ones.  The second part
+runs the installed node and signals its process group as a terminal does.
+"""
 
 import json
+import os
+from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -8,6 +17,8 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from mcap.reader import make_reader
+from mcap.records import DataEnd
+from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
@@ -16,10 +27,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 import yaml
 
-from rattle_sim.errors import RecordingError
-from rattle_sim.ros.bag_reader import is_finalized, read_state, read_topic_counts
-from rattle_sim.ros.recording import BagRecorder, state_batch_cdr, typestore
-from rattle_sim.tools.analyze import analyze_bag
+from rattle_sim.errors import EXIT_TRUNCATED, EXIT_USAGE, ParameterError, RecordingError
+from rattle_sim.live.simulation import LiveSimulation
+from rattle_sim.model.scenario import describe
+from rattle_sim.ros.bag_reader import BagReader, is_finalized, read_state, read_topic_counts
+from rattle_sim.ros.recording import BagRecorder, typestore
+from rattle_sim.ros.state_recorder import ANALYSIS, decode_state, FULL, state_message
+from rattle_sim.ros.state_recorder import STATE_TOPIC, StateRecorder
+from rattle_sim.solve.trace import RollingWindow, SampleLayout, TraceSpec
+from rattle_sim.tools.analyze import analyze_bag, format_table
 from ros_harness import diagnostics_values, executable, next_domain_id, NodeProcess, Probe
 from ros_harness import ros_env
 
@@ -27,28 +43,156 @@ RECORDED_TOPICS = {'/driveline/joint_states', '/driveline/mesh_accelerations', '
                    '/diagnostics', '/driveline/state', '/rattle_sim/description', '/throttle',
                    '/engine_speed', '/engine_torque_profile'}
 
+NAMES = ('clutch_damper', 'input_shaft', 'engaged_mesh', 'unloaded_mesh', 'drive_shaft')
+ROLES = {'engaged_mesh': 'engaged_mesh', 'unloaded_mesh': 'unloaded_mesh',
+         'clutch': 'clutch_damper', 'damper': 'clutch_damper'}
+LAYOUT = SampleLayout(NAMES, ROLES)
+DT = 1e-5
+
+
+def _rows(k0: int, m: int, seed: int = 0) -> np.ndarray:
+    """Return ``m`` random sample rows of :data:`LAYOUT` from sample index ``k0`` on."""
+    rows = np.random.default_rng(seed + k0).normal(size=(m, LAYOUT.width))
+    rows[:, 0] = np.arange(k0, k0 + m) * DT
+    return rows
+
+
+def _run(command: list, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run(command, capture_output=True, text=True, timeout=120, **kwargs)
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """Yield ``mount(name, size, read_only)``: a tmpfs under tmp_path, unmounted after."""
+    mounted = []
+
+    def mount(name: str, size: str = '3m', read_only: bool = False) -> Path:
+        target = tmp_path / name
+        target.mkdir()
+        options = f'size={size}' + (',ro' if read_only else '')
+        result = subprocess.run(['mount', '-t', 'tmpfs', '-o', options, 'tmpfs', str(target)],
+                                capture_output=True, text=True)
+        if result.returncode != 0:
+            pytest.skip(f'cannot mount a tmpfs here (needs root): {result.stderr.strip()}')
+        mounted.append(target)
+        return target
+    try:
+        yield mount
+    finally:
+        for target in mounted:
+            subprocess.run(['umount', '-l', str(target)], capture_output=True)
+
+
+# The recorder and its batches (no ROS) ---------------------------------------------------------
 
 def test_bag_recorder_round_trip_without_ros(tmp_path):
-    """Messages written by BagRecorder read back unchanged, in order (no rclpy)."""
+    """Messages and state batches written by BagRecorder read back unchanged, in order."""
     store = typestore()
     f64 = store.types['std_msgs/msg/Float64']
     bag = tmp_path / 'bag'
     recorder = BagRecorder(bag)
+    state = StateRecorder(recorder, LAYOUT, profile=FULL)
     values = [0.0, 0.25, 1.0]
     for i, v in enumerate(values):
         recorder.write('/throttle', 'std_msgs/msg/Float64', i * 1000,
                        store.serialize_cdr(f64(data=v), 'std_msgs/msg/Float64'))
-    rows = np.arange(12.0).reshape(3, 4)
-    recorder.write_state(5000, rows, ['t', 'a', 'b', 'c'])
+    rows = _rows(0, 2500)
+    state.add(rows, 0.5, 2000.0, 66.5)
+    state.flush()
     recorder.close()
-    assert is_finalized(bag)
+    assert recorder.error is None and recorder.finalized
+    assert recorder.written == len(values) + 3  # 2500 rows in batches of 1000
+    status = BagReader(bag).status()
+    assert status.finalized and not status.truncated and not status.problems
+    assert status.counts == {'/throttle': 3, STATE_TOPIC: 3}
     got, columns = read_state(bag)
-    assert columns == ['t', 'a', 'b', 'c'] and np.array_equal(got, rows)
+    assert columns == LAYOUT.column_names() + ['throttle', 'engine_rpm', 'firing_hz']
+    assert np.array_equal(got[:, :LAYOUT.width], rows)
+    assert np.all(got[:, -3:] == [0.5, 2000.0, 66.5])
     with AnyReader([bag], default_typestore=store) as reader:
         read = [reader.deserialize(raw, c.msgtype).data
                 for c, _, raw in reader.messages() if c.topic == '/throttle']
     assert read == values
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['custom_data']['rattle_sim.record_profile'] == 'full'
+    assert meta['compression_mode'] == ''  # chunk compression lives inside the MCAP file
+    with open(next(bag.glob('*.mcap')), 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    assert {c.compression for c in summary.chunk_indexes} == {'zstd'}
 
+
+def test_analysis_batches_carry_their_time_and_inputs_exactly():
+    """The analysis profile: float32 columns, time k * (1 / rate) and the inputs from the label."""
+    store = typestore()
+    columns = ['engaged_mesh.delta', 'engaged_mesh.accel']
+    rows = np.array([[1e-4, 123.456], [-5e-5, -7.0], [3.3e-5, 1e4]])
+    label = 'sample k0=300000 dk=2 rate_hz=100000.0 throttle=0.3 engine_rpm=2345.6 firing_hz=78.2'
+    msg = store.deserialize_cdr(state_message(store, ANALYSIS, rows, columns, label),
+                                'std_msgs/msg/Float32MultiArray')
+    batch = decode_state(msg)
+    assert batch.columns == tuple(columns)
+    assert batch.data.dtype == np.float32
+    assert np.array_equal(batch.data, rows.astype(np.float32))
+    assert list(batch.t) == [300000 * DT, 300002 * DT, 300004 * DT]
+    assert set(batch.throttle) == {0.3} and set(batch.engine_rpm) == {2345.6}
+    assert set(batch.firing_hz) == {78.2}
+
+
+def test_state_recorder_splits_batches_where_inputs_change_or_samples_skip():
+    """A batch holds at most batch_rows contiguous samples taken under one set of inputs."""
+    class Sink:
+        def __init__(self):
+            self.batches = []
+
+        def write(self, topic, msgtype, stamp, payload):
+            store = typestore()
+            batch = decode_state(store.deserialize_cdr(payload, msgtype))
+            self.batches.append((stamp, batch))
+
+    sink = Sink()
+    state = StateRecorder(sink, LAYOUT, batch_rows=250)
+    state.add(_rows(0, 100), 1.0, 1800.0, 60.0)
+    state.add(_rows(100, 300), 1.0, 1800.0, 60.0)   # fills one batch of 250, keeps 150
+    state.add(_rows(400, 100), 0.5, 1800.0, 60.0)   # new inputs: the 150 go out first
+    state.add(_rows(600, 100), 0.5, 1800.0, 60.0)   # a gap: the 100 go out first
+    state.flush()
+    sizes = [len(b) for _, b in sink.batches]
+    assert sizes == [250, 150, 100, 100]
+    assert [float(b.throttle[0]) for _, b in sink.batches] == [1.0, 1.0, 0.5, 0.5]
+    assert [b.index[0] for _, b in sink.batches] == [0, 250, 400, 600]
+    stamps = [s for s, _ in sink.batches]
+    assert stamps == [int(round(k * DT * 1e9)) for k in (249, 399, 499, 699)]
+    expected = np.concatenate([_rows(0, 100), _rows(100, 300), _rows(400, 100), _rows(600, 100)])
+    got = np.concatenate([b.data for _, b in sink.batches])
+    columns = [LAYOUT.column_names().index(c) for c in sink.batches[0][1].columns]
+    assert np.array_equal(got, expected[:, columns].astype(np.float32))
+    assert np.array_equal(np.concatenate([b.t for _, b in sink.batches]), expected[:, 0])
+    assert sink.batches[0][1].columns == ('clutch_damper.delta', 'engaged_mesh.delta',
+                                          'unloaded_mesh.delta', 'engaged_mesh.accel',
+                                          'unloaded_mesh.accel', 'clutch_damper.force')
+
+
+def test_state_recorder_decimates_to_the_record_rate():
+    """record_rate_hz 25 kHz keeps every fourth sample of the 100 kHz grid, times exact."""
+    class Sink:
+        batches = []
+
+        def write(self, topic, msgtype, stamp, payload):
+            self.batches.append(decode_state(typestore().deserialize_cdr(payload, msgtype)))
+
+    sink = Sink()
+    state = StateRecorder(sink, LAYOUT, rate_hz=25_000.0)
+    state.add(_rows(3, 1000), 1.0, 1800.0, 60.0)
+    state.flush()
+    (batch,) = sink.batches
+    assert list(np.rint(batch.t / DT).astype(int)) == list(range(4, 1003, 4))
+    with pytest.raises(ParameterError, match='record_rate_hz'):
+        StateRecorder(sink, LAYOUT, rate_hz=30_000.0)
+    with pytest.raises(ParameterError, match='record_profile'):
+        StateRecorder(sink, LAYOUT, profile='everything')
+
+
+# Paths that cannot be recorded to ---------------------------------------------------------------
 
 def test_bag_recorder_refuses_an_existing_path(tmp_path):
     """An existing path is never overwritten."""
@@ -59,15 +203,226 @@ def test_bag_recorder_refuses_an_existing_path(tmp_path):
     assert (tmp_path / 'bag' / 'keep.txt').read_text() == 'precious'
 
 
-def test_state_batches_keep_their_column_layout():
-    """A state batch carries its row and column layout in the message."""
-    store = typestore()
-    rows = np.random.default_rng(1).normal(size=(5, 3))
-    msg = store.deserialize_cdr(state_batch_cdr(store, rows, ['t', 'x', 'y']),
-                                'std_msgs/msg/Float64MultiArray')
-    assert [d.label for d in msg.layout.dim] == ['sample', 't,x,y']
-    assert np.array_equal(np.asarray(msg.data).reshape(5, 3), rows)
+def test_bag_recorder_refuses_a_dangling_symlink_at_once(tmp_path):
+    """A dangling symbolic link is refused by name, before any writer starts."""
+    link = tmp_path / 'bag'
+    link.symlink_to(tmp_path / 'nowhere')
+    with pytest.raises(RecordingError, match='dangling symbolic link'):
+        BagRecorder(link)
+    assert not (tmp_path / 'nowhere').exists()
 
+
+def test_bag_recorder_refuses_a_read_only_directory_at_once(tmpfs):
+    """A read-only file system fails in the constructor, naming EROFS."""
+    target = tmpfs('ro', read_only=True)
+    with pytest.raises(RecordingError, match='Read-only file system'):
+        BagRecorder(target / 'bag')
+
+
+def test_a_full_disk_is_reported_while_recording_and_the_start_stays_readable(tmpfs):
+    """On a 3 MB tmpfs the error is known before close; the bag keeps what was written."""
+    target = tmpfs('small', size='3m')
+    recorder = BagRecorder(target / 'bag', flush_interval_s=0.1)
+    state = StateRecorder(recorder, LAYOUT, profile=FULL)
+    assert recorder.wait_ready(30.0), recorder.error
+    k, deadline = 0, time.monotonic() + 60.0
+    while recorder.error is None and time.monotonic() < deadline:
+        state.add(_rows(k, 1000), 1.0, 1800.0, 60.0)
+        k += 1000
+        time.sleep(0.005)
+    error = recorder.error
+    assert error is not None and 'No space left on device (ENOSPC)' in error
+    assert k * DT < 2.0  # 192 kB per 1000 full rows: the 3 MB fill within ~16 batches
+    for _ in range(20):  # the recording goes on: no exception, the rest counted as dropped
+        state.add(_rows(k, 1000), 1.0, 1800.0, 60.0)
+        k += 1000
+    recorder.close()
+    assert recorder.dropped > 0 and not recorder.finalized
+    status = BagReader(target / 'bag').status()
+    assert status.truncated and not status.finalized
+    rows, _ = read_state(target / 'bag')
+    assert len(rows) >= 1000
+    assert np.array_equal(rows[:, :LAYOUT.width], np.concatenate(
+        [_rows(a, 1000) for a in range(0, len(rows), 1000)]))
+
+
+def test_the_writer_survives_sigint_and_sigterm_and_finalises_when_its_input_ends(tmp_path):
+    """Signals to the writer (as a terminal's Ctrl-C, twice) change nothing; close finalises."""
+    recorder = BagRecorder(tmp_path / 'bag')
+    state = StateRecorder(recorder, LAYOUT)
+    assert recorder.wait_ready(30.0)
+    state.add(_rows(0, 1500), 1.0, 1800.0, 60.0)
+    recorder.flush()
+    for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM):
+        os.kill(recorder._process.pid, sig)
+        time.sleep(0.05)
+    state.add(_rows(1500, 500), 1.0, 1800.0, 60.0)
+    state.flush()
+    recorder.close()
+    assert recorder.error is None and recorder._process.returncode == 0
+    assert BagReader(tmp_path / 'bag').status().finalized
+    rows, _ = read_state(tmp_path / 'bag')
+    assert len(rows) == 2000 and rows[-1, 0] == 1999 * DT
+
+
+# Truncated and malformed bags -------------------------------------------------------------------
+
+def _record_inprocess(bag: Path, profile: str, *, wot_s: float = 0.7, coast_s: float = 0.7,
+                      preset: str = 'clutch_a', others=None) -> dict:
+    """Run a LiveSimulation (WOT, then coast) and record it; return the in-process metrics.
+
+    :return: ``{'wot': WindowMetrics, 'coast': WindowMetrics}`` of each segment's last
+        window as the node's RollingWindow cuts it, from the float64 samples
+    """
+    sim = LiveSimulation(preset, rpm=1800.0, throttle=1.0, damping_ratio=0.05)
+    spec = TraceSpec.from_driveline(sim.scenario.driveline)
+    window = RollingWindow(spec, 20 / sim.firing_hz)
+    store = typestore()
+    recorders = [BagRecorder(bag)] + ([BagRecorder(o) for o in others] if others else [])
+    states = [StateRecorder(r, sim.stepper.layout, profile=p)
+              for r, p in zip(recorders, [profile] + [FULL] * len(others or []))]
+    description = json.dumps(describe(sim.scenario), default=float)
+    text = store.types['std_msgs/msg/String'](data=description)
+    for r in recorders:
+        r.write('/rattle_sim/description', 'std_msgs/msg/String', 0,
+                store.serialize_cdr(text, 'std_msgs/msg/String'))
+    metrics = {}
+    for condition, until in (('wot', wot_s), ('coast', wot_s + coast_s)):
+        sim.set_throttle(1.0 if condition == 'wot' else 0.0)
+        while sim.t < until - 1e-12:
+            rows = sim.advance(min(sim.t + 1e-3, until))
+            window.add(rows)
+            for s in states:
+                s.add(rows, sim.throttle, sim.inputs.rpm, sim.firing_hz)
+        metrics[condition] = window.metrics(sim.firing_hz)
+    for s, r in zip(states, recorders):
+        s.flush()
+        r.close()
+    return metrics
+
+
+@pytest.fixture(scope='module')
+def inprocess(tmp_path_factory):
+    """One in-process clutch_a run (0.7 s WOT, 0.7 s coast) recorded in both profiles."""
+    base = tmp_path_factory.mktemp('inprocess')
+    metrics = _record_inprocess(base / 'analysis', ANALYSIS, others=[base / 'full'])
+    return {'analysis': base / 'analysis', 'full': base / 'full', 'metrics': metrics}
+
+
+def test_offline_pp_equals_in_process_pp_within_1e4(inprocess):
+    """float32 samples give the in-process (float64) P-P within 1e-4 and the same impact types."""
+    report = analyze_bag(inprocess['analysis'])
+    assert report['finalized']
+    assert [s['condition'] for s in report['segments']] == ['wot', 'coast']
+    for segment in report['segments']:
+        online = inprocess['metrics'][segment['condition']]
+        assert segment['window_start_s'] == online.start_s and segment['end_s'] == online.end_s
+        for pair, m in (('engaged', online.engaged), ('unloaded', online.unloaded)):
+            assert segment[pair]['pp_acceleration_m_s2'] == pytest.approx(
+                m.pp_acceleration_m_s2, rel=1e-4)
+            assert segment[pair]['impact'] == m.impact.value
+            assert segment[pair]['out_of_contact_fraction'] == pytest.approx(
+                m.out_of_contact_fraction, abs=2e-5)  # at most one sample of the window
+    assert report['segments'][0]['unloaded']['impact'] == 'double-sided'
+
+
+def test_both_profiles_give_the_same_table(inprocess):
+    """The compact bag and the full bag of one run print the same table."""
+    compact, full = analyze_bag(inprocess['analysis']), analyze_bag(inprocess['full'])
+    strip = [line for line in format_table(compact).splitlines()[1:]]
+    assert strip == format_table(full).splitlines()[1:]
+    sizes = [sum(f.stat().st_size for f in inprocess[p].glob('*.mcap'))
+             for p in ('analysis', 'full')]
+    assert sizes[0] < sizes[1] / 5  # 6 float32 columns of 24: the state alone shrinks 8x
+    assert sizes[0] / 1.4 < 2.6e6  # bytes per simulated second of the state topic
+
+
+def _cut(bag: Path, fraction: float, dest: Path, *, keep_metadata: bool = True) -> Path:
+    dest.mkdir()
+    mcap = next(bag.glob('*.mcap'))
+    data = mcap.read_bytes()
+    (dest / mcap.name).write_bytes(data[:int(len(data) * fraction)])
+    if keep_metadata:
+        shutil.copy(bag / 'metadata.yaml', dest / 'metadata.yaml')
+    return dest
+
+
+def test_a_bag_cut_in_half_is_analysed_up_to_its_end_and_labelled_truncated(inprocess, tmp_path):
+    """Half a bag (metadata.yaml kept) is truncated: exit 4, the time covered, not finalized."""
+    cut = _cut(inprocess['full'], 0.5, tmp_path / 'half')
+    status = BagReader(cut).status()
+    assert status.truncated and not status.finalized
+    assert any('partial record' in p for p in status.problems)
+    assert any('metadata.yaml claims' in p for p in status.problems)
+    result = _run([executable('rattle-analyze'), str(cut)])
+    assert result.returncode == EXIT_TRUNCATED, result.stderr
+    header = result.stdout.splitlines()[0]
+    assert 'TRUNCATED' in header and 'finalized)' not in header
+    assert 'analysed up to its last complete record: 0.000-' in header
+    report = json.loads(_run([executable('rattle-analyze'), str(cut), '--json']).stdout)
+    first, last = report['covered_s']
+    assert report['finalized'] is False and report['truncated'] is True
+    assert 0.3 < last < 1.1 and first == 0.0  # about half of the 1.4 s
+    rows, _ = read_state(cut)
+    assert rows[-1, 0] == last
+    full_rows, _ = read_state(inprocess['full'])
+    assert np.array_equal(rows, full_rows[:len(rows)])  # what is there is exactly as recorded
+
+
+def test_a_bag_without_its_summary_is_not_finalised(inprocess, tmp_path):
+    """The data section complete but the summary and footer cut off: truncated."""
+    bag = inprocess['analysis']
+    mcap = next(bag.glob('*.mcap'))
+    with open(mcap, 'rb') as stream:
+        for record in StreamReader(stream, emit_chunks=True).records:
+            if isinstance(record, DataEnd):
+                end = stream.tell()
+                break
+    cut = tmp_path / 'nosummary'
+    cut.mkdir()
+    (cut / mcap.name).write_bytes(mcap.read_bytes()[:end])
+    status = BagReader(cut).status()
+    assert status.truncated and not status.finalized
+    assert status.counts == BagReader(bag).status().counts  # every message is there
+    assert any('no MCAP summary' in p for p in status.problems)
+
+
+@pytest.mark.parametrize('size', [0, 1, 7, 8])
+def test_files_too_short_to_be_mcap_give_one_line_and_exit_2(tmp_path, size):
+    """0-8 byte files (8: the magic alone) are refused in one line, no traceback."""
+    path = tmp_path / 'tiny.mcap'
+    path.write_bytes(b'\x89MCAP0\r\n'[:size])
+    for tool in ('rattle-analyze', 'rattle-replay'):
+        result = _run([executable(tool), str(path)])
+        assert result.returncode == EXIT_USAGE, (tool, result.stderr)
+        assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+        assert 'Traceback' not in result.stderr
+
+
+@pytest.mark.parametrize('tool, option', [
+    ('rattle-analyze', ['--cycles', '0']), ('rattle-analyze', ['--cycles', '1e9']),
+    ('rattle-analyze', ['--cycles', '100000']), ('rattle-replay', ['--rate', '1e-300']),
+    ('rattle-replay', ['--rate', 'inf']), ('rattle-replay', ['--rate', '-1']),
+    ('rattle-replay', ['--delay', 'nan'])])
+def test_absurd_options_give_one_line_and_exit_2(inprocess, tool, option):
+    """Out-of-range options name the option and the range in one line, exit 2."""
+    result = _run([executable(tool), str(inprocess['analysis']), *option])
+    assert result.returncode == EXIT_USAGE, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert option[0] in result.stderr and 'must be' in result.stderr
+
+
+def test_analyze_json_into_a_closed_pipe_ends_quietly(inprocess):
+    """``rattle-analyze --json | head -1``: no BrokenPipe traceback."""
+    result = subprocess.run(f'{executable("rattle-analyze")} --json {inprocess["analysis"]} '
+                            '| head -c 1', shell=True, capture_output=True, text=True,
+                            timeout=120)
+    assert result.stdout == '{'
+    assert 'Traceback' not in result.stderr and 'BrokenPipe' not in result.stderr, \
+        result.stderr
+
+
+# The node, signalled as a terminal does it (ROS) ------------------------------------------------
 
 @pytest.fixture(scope='module')
 def recorded(tmp_path_factory):
@@ -116,6 +471,15 @@ def test_metadata_is_version_9_with_mcap_storage(recorded):
     assert set(topics) == RECORDED_TOPICS
     assert topics == read_topic_counts(recorded['bag'])
     assert info['message_count'] == sum(topics.values())
+    assert is_finalized(recorded['bag'])
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_default_recording_takes_at_most_3_mb_per_simulated_second(recorded):
+    """The whole bag (every topic, analysis profile, zstd chunks) over 5 simulated seconds."""
+    size = sum(f.stat().st_size for f in recorded['bag'].iterdir())
+    assert size / 5.0 <= 3.0e6, size
 
 
 @pytest.mark.ros
@@ -145,12 +509,15 @@ def test_every_recorded_topic_survives_write_then_read(recorded):
     assert stamps[-1] == pytest.approx(5.0) and np.all(np.diff(stamps) > 0)
     description = json.loads(seen['/rattle_sim/description'][0].data)
     assert description['preset'] == 'clutch_a'
+    state = seen['/driveline/state']
+    assert type(state[0]).__name__ == 'Float32MultiArray'
+    assert state[-1].layout.dim[0].label.startswith('sample k0=')
 
 
 @pytest.mark.ros
 @pytest.mark.slow
 def test_the_mcap_library_decodes_the_file_as_well(recorded):
-    """The mcap reader with its ROS 2 decoder reads the same messages as metadata counts."""
+    """The mcap reader with its ROS 2 decoder (zstd chunks) reads what metadata counts."""
     path = next(recorded['bag'].glob('*.mcap'))
     counts = {}
     with open(path, 'rb') as stream:
@@ -159,21 +526,24 @@ def test_the_mcap_library_decodes_the_file_as_well(recorded):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == '/driveline/joint_states':
                 assert len(decoded.name) == 5
+            if channel.topic == STATE_TOPIC:
+                assert len(decoded.data) == decoded.layout.dim[0].size * \
+                    decoded.layout.dim[1].size
     assert counts == read_topic_counts(recorded['bag'])
 
 
 @pytest.mark.ros
 @pytest.mark.slow
 def test_offline_pp_equals_the_nodes_own_diagnostics(recorded):
-    """The offline analysis of the last window equals the node's last diagnostics (< 1 %)."""
+    """The offline analysis of the last window equals the node's last diagnostics (1e-4)."""
     report = analyze_bag(recorded['bag'])
     (segment,) = report['segments']
     assert segment['condition'] == 'wot'
     values = diagnostics_values(recorded['last_diagnostics'])
     assert float(values['sim_time_s']) == pytest.approx(5.0)
     for pair in ('engaged', 'unloaded'):
-        online = float(values[f'{pair}_pp_acceleration_m_s2'])
-        assert segment[pair]['pp_acceleration_m_s2'] == pytest.approx(online, rel=0.01)
+        online = float(values[f'{pair}_pp_acceleration_m_s2'])  # printed with 6 digits
+        assert segment[pair]['pp_acceleration_m_s2'] == pytest.approx(online, rel=1e-4)
         assert segment[pair]['impact'] == values[f'{pair}_impact']
     assert segment['unloaded']['impact'] == 'double-sided'
 
@@ -195,70 +565,145 @@ def test_offline_analysis_agrees_with_rattle_sim_run(recorded):
         run.unloaded.pp_acceleration_m_s2, rel=0.02)
 
 
-def _record_until(tmp_path, name: str, seconds: int):
-    """Start a recording node (clutch_c) and return it once ``seconds`` are simulated."""
-    domain = next_domain_id()
-    bag = tmp_path / name
-    probe = Probe(domain)
-    states = probe.subscribe('/driveline/joint_states', JointState)
-    node = NodeProcess(domain, {'preset': 'clutch_c', 'record_path': str(bag)})
-    try:
-        assert probe.spin_until(lambda: len(states) >= 10, 30.0), node.output()
-        assert probe.spin_until(lambda: states[-1][1].header.stamp.sec >= seconds, 30.0)
-    finally:
-        probe.close()
-    return node, bag
+class _Recording:
+    """A recording node (clutch_c) in its own session, and a probe that watches its states."""
+
+    def __init__(self, tmp_path: Path, name: str, params=None) -> None:
+        domain = next_domain_id()
+        self.bag = tmp_path / name
+        self.probe = Probe(domain)
+        self.states = self.probe.subscribe('/driveline/joint_states', JointState)
+        self.node = NodeProcess(domain, {'preset': 'clutch_c', 'record_path': str(self.bag),
+                                         **(params or {})})
+
+    def wait_for(self, seconds: float) -> None:
+        """Spin until a state of ``seconds`` simulated time has arrived."""
+        assert self.probe.spin_until(lambda: len(self.states) >= 1, 30.0), self.node.output()
+        assert self.probe.spin_until(lambda: self.last_seen() >= seconds, 30.0)
+
+    def last_seen(self) -> float:
+        """Return the stamp of the last state received [s] (-1 before any)."""
+        if not self.states:
+            return -1.0
+        stamp = self.states[-1][1].header.stamp
+        return stamp.sec + 1e-9 * stamp.nanosec
+
+    def signal_group(self, *signals, gap_s: float = 0.05) -> int:
+        """Send ``signals`` to the node's process group, as a terminal does; return its code."""
+        for k, sig in enumerate(signals):
+            if k:
+                self.probe.spin_for(gap_s)
+            os.killpg(self.node.proc.pid, sig)
+        # Keep receiving: whatever the node still publishes must be in the bag too.
+        self.probe.spin_until(lambda: self.node.proc.poll() is not None, 30.0)
+        self.probe.spin_for(0.2)
+        code = self.node.wait(10.0)
+        self.probe.close()
+        return code
+
+
+def _assert_holds_everything_published(bag: Path, last_seen: float) -> None:
+    """Check that the bag is finalised and holds every sample up to the last state seen."""
+    status = BagReader(bag).status()
+    assert status.finalized, status.problems
+    rows, _ = read_state(bag)
+    assert rows[-1, 0] >= last_seen - 1e-9
+    k = np.rint(rows[:, 0] / DT).astype(int)
+    assert np.array_equal(k, np.arange(k[0], k[0] + len(k))) and k[0] <= 1  # no gap
+    with AnyReader([bag], default_typestore=typestore()) as reader:
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                  for c, _, raw in reader.messages() if c.topic == '/driveline/joint_states'
+                  for m in [reader.deserialize(raw, c.msgtype)]]
+    assert max(stamps) >= last_seen - 1e-9
 
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_finalises_the_recording(tmp_path, sig):
-    """SIGINT and SIGTERM end the node with code 0 and a finalised, complete bag."""
-    node, bag = _record_until(tmp_path, f'signalled_{int(sig)}', 1)
-    assert node.stop(sig) == 0, node.output()
-    assert is_finalized(bag)
-    counts = read_topic_counts(bag)
-    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    assert meta['message_count'] == sum(counts.values())
-    rows, _ = read_state(bag)
-    assert rows[-1, 0] >= 1.0
-    assert counts['/driveline/joint_states'] >= 1000
+@pytest.mark.parametrize('signals', [(signal.SIGINT,), (signal.SIGTERM,),
+                                     (signal.SIGINT, signal.SIGINT)],
+                         ids=['SIGINT', 'SIGTERM', 'SIGINT-twice'])
+def test_a_signal_to_the_process_group_finalises_the_recording(tmp_path, signals):
+    """Ctrl-C (once or twice) or SIGTERM to the group: exit 0, and the bag holds all published."""
+    run = _Recording(tmp_path, 'signalled')
+    run.wait_for(1.0)
+    code = run.signal_group(*signals)
+    assert code == 0, run.node.output()
+    assert run.last_seen() >= 1.0
+    _assert_holds_everything_published(run.bag, run.last_seen())
+    meta = yaml.safe_load((run.bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['message_count'] == sum(read_topic_counts(run.bag).values())
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_signal_during_start_up_leaves_no_broken_bag(tmp_path):
+    """Ctrl-C to the group while the node starts: any bag it created gets finalised."""
+    run = _Recording(tmp_path, 'startup')
+    deadline = time.monotonic() + 30.0
+    while not any(run.bag.glob('*.mcap')) and time.monotonic() < deadline:
+        time.sleep(0.005)  # the writer has created the bag: the node is still starting
+    run.signal_group(signal.SIGINT)
+    output = run.node.output()
+    assert 'Fatal Python error' not in output and 'recording.py' not in output, output
+    status = BagReader(run.bag).status()
+    assert status.finalized, status.problems
 
 
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_bag_is_finalised_when_the_node_is_killed(tmp_path):
     """SIGKILL of the node alone: its writer process notices and finalises the bag."""
-    node, bag = _record_until(tmp_path, 'killed_node', 2)
-    assert node.stop(signal.SIGKILL) == -signal.SIGKILL
+    run = _Recording(tmp_path, 'killed_node')
+    run.wait_for(2.0)
+    run.probe.close()
+    assert run.node.stop(signal.SIGKILL) == -signal.SIGKILL
     for _ in range(100):  # the orphaned writer finishes within a flush interval or two
-        if is_finalized(bag):
+        if (run.bag / 'metadata.yaml').exists():
             break
         time.sleep(0.1)
-    assert is_finalized(bag)
-    rows, _ = read_state(bag)
+    assert is_finalized(run.bag)
+    rows, _ = read_state(run.bag)
     assert rows[-1, 0] > 1.0
-    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    assert meta['message_count'] == sum(read_topic_counts(bag).values())
 
 
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_bag_is_recovered_after_a_hard_crash(tmp_path):
-    """SIGKILL of the node and its writer leaves an MCAP without metadata.yaml that reads."""
-    node, bag = _record_until(tmp_path, 'crashed', 2)
-    assert node.kill_group() == -signal.SIGKILL
-    assert not is_finalized(bag)
-    rows, columns = read_state(bag)
+    """SIGKILL of the whole group leaves an MCAP without summary that reads, labelled truncated."""
+    run = _Recording(tmp_path, 'crashed')
+    run.wait_for(2.0)
+    run.probe.close()
+    assert run.node.kill_group() == -signal.SIGKILL
+    status = BagReader(run.bag).status()
+    assert status.truncated and not status.finalized
+    rows, columns = read_state(run.bag)
     assert rows[-1, 0] > 1.0 and columns[0] == 't'
     assert np.all(np.diff(rows[:, 0]) > 0)
-    result = subprocess.run([executable('rattle-analyze'), str(bag), '--json'],
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stderr
+    result = _run([executable('rattle-analyze'), str(run.bag), '--json'])
+    assert result.returncode == EXIT_TRUNCATED, result.stderr
     report = json.loads(result.stdout)
-    assert report['finalized'] is False
+    assert report['finalized'] is False and report['truncated'] is True
+    assert report['covered_s'][1] == rows[-1, 0]
     assert report['segments'][0]['unloaded']['impact'] == 'no-impact'
+    assert 'TRUNCATED' in result.stderr and f'{rows[-1, 0]:.3f} s simulated' in result.stderr
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_full_disk_under_the_node_keeps_what_was_written(tmp_path, tmpfs):
+    """The node recording into a 3 MB tmpfs: the run goes on, the bag's start reads."""
+    target = tmpfs('small_node', size='3m')
+    run = _Recording(target, 'bag', {'record_profile': 'full'})
+    run.wait_for(1.5)  # about 19 MB/s: the disk fills within the first 0.2 s
+    code = run.signal_group(signal.SIGINT)
+    output = run.node.output()
+    assert 'No space left on device' in output, output
+    assert 'Traceback' not in output, (code, output)
+    status = BagReader(run.bag).status()
+    assert status.truncated and not status.finalized
+    rows, _ = read_state(run.bag)
+    assert 0.0 < rows[-1, 0] < 0.5
+    assert _run([executable('rattle-analyze'), str(run.bag)]).returncode == EXIT_TRUNCATED
 
 
 @pytest.mark.ros
@@ -270,6 +715,16 @@ def test_an_existing_record_path_stops_the_node_with_a_clear_error(tmp_path):
     assert node.wait(30.0) == 2
     assert 'already exists' in node.output()
     assert list(existing.iterdir()) == []
+
+
+@pytest.mark.ros
+def test_a_dangling_symlink_record_path_stops_the_node_at_once(tmp_path):
+    """A record_path that is a dangling link: one line naming it, exit 2."""
+    link = tmp_path / 'bag'
+    link.symlink_to(tmp_path / 'gone' / 'bag')
+    node = NodeProcess(next_domain_id(), {'record_path': str(link)})
+    assert node.wait(30.0) == 2
+    assert 'dangling symbolic link' in node.output()
 
 
 @pytest.mark.ros
@@ -297,3 +752,16 @@ def test_replay_delivers_every_message_in_order(recorded):
     assert np.all(np.diff(stamps) > 0)
     assert [m.data for _, m in throttle] == recorded['sent']['/throttle']
     assert sys.executable  # the replay ran from the same environment
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_replay_of_a_truncated_bag_says_how_much_it_replays(recorded, tmp_path):
+    """Half a bag replays what it holds, names the span and exits 4."""
+    cut = _cut(recorded['bag'], 0.5, tmp_path / 'half_replay')
+    result = _run([executable('rattle-replay'), str(cut), '--rate', '1000', '--delay', '0',
+                   '--topics', '/throttle', '/clock'], env=ros_env(next_domain_id()))
+    assert result.returncode == EXIT_TRUNCATED, result.stdout + result.stderr
+    warning = [line for line in result.stderr.splitlines() if 'warning' in line]
+    assert warning and 'TRUNCATED' in warning[0] and 's of recorded time' in warning[0]
+    assert 'replaying up to its last complete record' in warning[0]

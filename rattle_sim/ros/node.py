@@ -31,7 +31,6 @@ from typing import Union
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 import rclpy
@@ -49,6 +48,7 @@ from rattle_sim.live.simulation import LiveSimulation, Pacer, parse_torque_profi
 from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.scenario import describe
 from rattle_sim.ros.recording import BagRecorder
+from rattle_sim.ros.state_recorder import PROFILES, StateRecorder
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
 from rattle_sim.solve.simulate import warm_up
 from rattle_sim.solve.trace import NO_IMPACT, RollingWindow, TraceSpec
@@ -57,9 +57,6 @@ NODE_NAME = 'rattle_sim'
 
 #: Seconds between two repeats of the same input warning.
 WARN_THROTTLE_S = 2.0
-
-#: Recorded integrator samples per /driveline/state message.
-STATE_BATCH_ROWS = 1000
 
 #: Python's thread switch interval in the node [s].  The default 5 ms would let the
 #: recorder thread hold the GIL for several 1 ms ticks of the integration thread.
@@ -96,6 +93,9 @@ PARAMETERS = {
                        '/driveline/state [Hz]; must divide the internal '
                        f'{DEFAULT_SAMPLE_RATE_HZ:g} Hz', _range(1.0, DEFAULT_SAMPLE_RATE_HZ),
                        True),
+    'record_profile': (PROFILES[0], 'what /driveline/state records: analysis (mesh '
+                       'displacements and accelerations, clutch twist and torque, float32) or '
+                       'full (every column, float64)', None, True),
 }
 
 #: Message types of the recorded topics.
@@ -156,10 +156,9 @@ class SimNode(Node):
         self.pacer = Pacer(1.0 / p['publish_rate_hz'], p['real_time_factor'])
         self.jit_s = warm_up()
         self.recorder = BagRecorder(p['record_path']) if p['record_path'] else None
-        self.record_every = int(round(DEFAULT_SAMPLE_RATE_HZ / p['record_rate_hz']))
-        self.record_columns = self.layout.column_names() + ['throttle', 'engine_rpm', 'firing_hz']
-        self._pending_state = []
-        self._pending_rows = 0
+        self.state_recorder = StateRecorder(
+            self.recorder, self.layout, profile=p['record_profile'],
+            rate_hz=p['record_rate_hz']) if self.recorder else None
         self._wall_start = time.monotonic()
         self._wall_end = None
         self._stop = threading.Event()
@@ -208,6 +207,8 @@ class SimNode(Node):
             if preset not in PRESET_NAMES and not str(preset).endswith(('.yaml', '.yml')):
                 return (f'preset = {preset!r}: unknown; choose one of '
                         f'{", ".join(PRESET_NAMES)} or a YAML file path')
+        if values.get('record_profile', PROFILES[0]) not in PROFILES:
+            return f"record_profile = {values['record_profile']!r}: must be one of {PROFILES}"
         if 'record_rate_hz' in values:
             ratio = DEFAULT_SAMPLE_RATE_HZ / values['record_rate_hz']
             if abs(ratio - round(ratio)) > 1e-9:
@@ -348,42 +349,22 @@ class SimNode(Node):
         joints.position = [float(v) for v in y[:n]]
         joints.velocity = [float(v) for v in y[n:]]
         joints.effort = forces
-        self.pub_joints.publish(joints)
         msg = Float64MultiArray()
         msg.layout.dim = [MultiArrayDimension(label='engaged_mesh,unloaded_mesh', size=2,
                                               stride=2)]
         msg.data = accel
-        self.pub_accel.publish(msg)
         clock = Clock(clock=stamp)
-        self.pub_clock.publish(clock)
         if self.recorder is not None:
+            # Recorded before they are published: whatever a subscriber saw is in the bag.
+            if rows is not None and len(rows):
+                self.state_recorder.add(rows, self.sim.throttle, self.sim.inputs.rpm,
+                                        self.sim.firing_hz)
             self._record('/driveline/joint_states', joints)
             self._record('/driveline/mesh_accelerations', msg)
             self._record('/clock', clock)
-            if rows is not None and len(rows):
-                self._record_state(rows)
-
-    def _record_state(self, rows, *, flush: bool = False) -> None:
-        """Collect the chunk's integrator samples (with throttle and speed) for the bag.
-
-        Samples are batched into one message per :data:`STATE_BATCH_ROWS` rows.
-        """
-        if rows is not None and len(rows):
-            if self.record_every > 1:
-                index = np.round(rows[:, 0] * DEFAULT_SAMPLE_RATE_HZ).astype(np.int64)
-                rows = rows[index % self.record_every == 0]
-            batch = np.empty((len(rows), rows.shape[1] + 3))
-            batch[:, :rows.shape[1]] = rows
-            batch[:, -3] = self.sim.throttle
-            batch[:, -2] = self.sim.inputs.rpm
-            batch[:, -1] = self.sim.firing_hz
-            self._pending_state.append(batch)
-            self._pending_rows += len(batch)
-        if self._pending_state and (flush or self._pending_rows >= STATE_BATCH_ROWS):
-            batch = np.concatenate(self._pending_state)
-            self._pending_state, self._pending_rows = [], 0
-            self.recorder.write_state(int(round(batch[-1, 0] * 1e9)), batch,
-                                      self.record_columns)
+        self.pub_joints.publish(joints)
+        self.pub_accel.publish(msg)
+        self.pub_clock.publish(clock)
 
     # Diagnostics ----------------------------------------------------------------------------
 
@@ -443,7 +424,7 @@ class SimNode(Node):
         summary = self.summary() if hasattr(self, 'sim') else None
         recorder = getattr(self, 'recorder', None)
         if recorder is not None:
-            self._record_state(None, flush=True)
+            self.state_recorder.flush()
             recorder.close()
             if recorder.error:
                 logger.error(f'recording error: {recorder.error}')
@@ -472,7 +453,8 @@ def help_text() -> str:
     inputs = ('/throttle', '/engine_speed', '/engine_torque_profile')
     lines += [f'  {topic} ({msgtype}, {"subscribed" if topic in inputs else "published"})'
               for topic, msgtype in TYPES.items()]
-    lines.append('  /driveline/state (std_msgs/msg/Float64MultiArray, recorded only)')
+    lines.append('  /driveline/state (std_msgs/msg/Float32MultiArray, or Float64MultiArray with '
+                 'record_profile full; recorded only)')
     lines += ['', 'example: sim_node --ros-args -p preset:=clutch_c -p engine_rpm:=3000.0']
     return '\n'.join(lines)
 

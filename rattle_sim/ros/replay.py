@@ -3,16 +3,20 @@
 Messages are published as recorded (raw CDR) on their topics, paced by
 their log times scaled by ``--rate``; ``/clock`` carries the recorded time,
 so a subscriber with ``use_sim_time`` sees what the node published.
+
+A bag that is not finalised (cut, killed, a full disk) is replayed up to its
+last complete record: the tool says how much simulated time that covers and
+exits with :data:`rattle_sim.errors.EXIT_TRUNCATED`.
 """
 
-import argparse
 from importlib import import_module
 import sys
 import time
 from typing import Sequence, Union
 
-from rattle_sim.errors import BagError
-from rattle_sim.ros.bag_reader import iter_messages
+from rattle_sim.errors import BagError, EXIT_OK, EXIT_TRUNCATED, EXIT_USAGE
+from rattle_sim.ros.bag_reader import BagReader
+from rattle_sim.tools.args import bounded_float, OneLineParser
 
 #: Depth of the replay publishers' queues.
 QUEUE_DEPTH = 1000
@@ -24,11 +28,30 @@ def message_class(msgtype: str):
     return getattr(import_module(f'{package}.{kind}'), name)
 
 
-def load(bag: str, topics: Union[Sequence[str], None]) -> list:
-    """Return the bag's messages (optionally only ``topics``), sorted by log time."""
-    messages = list(iter_messages(bag, topics=topics))
+#: Accepted playback speed factors.
+RATE_RANGE = (1e-3, 1e3)
+
+
+def load(bag: str, topics: Union[Sequence[str], None]) -> tuple:
+    """Return the bag's messages (optionally only ``topics``) sorted by log time, and its status.
+
+    :return: ``(messages, status)``, status a :class:`~rattle_sim.ros.bag_reader.BagStatus`
+    """
+    reader = BagReader(bag)
+    messages = list(reader.messages(topics=topics))
     messages.sort(key=lambda m: m.log_time_ns)
-    return messages
+    return messages, reader.status()
+
+
+def coverage(messages: list, status) -> str:
+    """Return one line on what is replayed: the messages, their span, and the bag's state."""
+    if not messages:
+        return f'no messages ({status.describe()})'
+    first, last = messages[0].log_time_ns * 1e-9, messages[-1].log_time_ns * 1e-9
+    line = f'{len(messages)} messages, {first:.3f}-{last:.3f} s of recorded time'
+    if not status.finalized:
+        line += f' (the bag is {status.describe()}; replaying up to its last complete record)'
+    return line
 
 
 def make_publishers(node, messages: list, *, clock_from_log: bool = True) -> dict:
@@ -91,30 +114,35 @@ def replay(publishers: dict, messages: list, *, rate: float = 1.0, loop: bool = 
 
 def main(argv: Union[Sequence[str], None] = None) -> int:
     """Run ``rattle-replay``; return the exit code."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog='rattle-replay',
         description='Republish the topics of a rattle_sim bag with their original timing '
-                    '(scaled by --rate), with /clock from the recorded time.')
+                    '(scaled by --rate), with /clock from the recorded time. A bag that is not '
+                    'finalised is replayed up to its last complete record.',
+        epilog=f'exit codes: {EXIT_OK} finalised bag replayed, {EXIT_TRUNCATED} truncated or '
+               f'unfinalised bag replayed up to its end, {EXIT_USAGE} bad option or unreadable '
+               'bag')
     parser.add_argument('bag', help='bag directory (or its .mcap file)')
-    parser.add_argument('--rate', type=float, default=1.0,
-                        help='playback speed factor (default: 1)')
+    parser.add_argument('--rate', type=bounded_float(*RATE_RANGE), default=1.0,
+                        help=f'playback speed factor, {RATE_RANGE[0]:g}..{RATE_RANGE[1]:g} '
+                             '(default: 1)')
     parser.add_argument('--loop', action='store_true', help='play again from the start')
     parser.add_argument('--topics', nargs='+', metavar='TOPIC',
                         help='replay only these topics (default: all)')
-    parser.add_argument('--delay', type=float, default=1.0, metavar='S',
+    parser.add_argument('--delay', type=bounded_float(0.0, 60.0), default=1.0, metavar='S',
                         help='seconds to wait after creating the publishers, for discovery '
                              '(default: 1)')
     args, ros_args = parser.parse_known_args(argv)
-    if not args.rate > 0.0:
-        parser.error('--rate must be positive')
     try:
-        messages = load(args.bag, args.topics)
+        messages, status = load(args.bag, args.topics)
     except BagError as exc:
         print(f'rattle-replay: error: {exc}', file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if not messages:
-        print('rattle-replay: error: no messages to replay', file=sys.stderr)
-        return 2
+        print(f'rattle-replay: error: {coverage(messages, status)} to replay', file=sys.stderr)
+        return EXIT_USAGE
+    if not status.finalized:
+        print(f'rattle-replay: warning: replaying {coverage(messages, status)}', file=sys.stderr)
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -123,9 +151,8 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     node = rclpy.create_node('rattle_replay')
     count = 0
     try:
-        span = (messages[-1].log_time_ns - messages[0].log_time_ns) * 1e-9
-        node.get_logger().info(f'replaying {len(messages)} messages ({span:.3f} s) from '
-                               f'{args.bag} at rate {args.rate:g}')
+        node.get_logger().info(f'replaying {coverage(messages, status)} from {args.bag} at '
+                               f'rate {args.rate:g}')
         publishers = make_publishers(node, messages)
         time.sleep(max(args.delay, 0.0))  # let subscribers discover the publishers
         count = replay(publishers, messages, rate=args.rate, loop=args.loop,
@@ -137,7 +164,7 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return EXIT_OK if status.finalized else EXIT_TRUNCATED
 
 
 if __name__ == '__main__':

@@ -1,39 +1,64 @@
-"""``rattle-analyze``: offline rattle analysis of a recorded bag.
+"""``rattle-analyze``: offline rattle analysis of a recorded bag, streamed.
 
-The recording's high-rate state topic holds every integrator sample with the
-effective throttle, so the run is split into segments of one condition (WOT,
-coast or mixed).  Each segment is cut into windows of N firing cycles ending
-at the segment's end; the metrics are those of the last window, as in
-``rattle-sim run``, and the segment counts as converged when its last two
-windows' P-P agree.  Bags that were never closed are read too.
+The recording's high-rate state topic holds the integrator's samples with
+the effective throttle, so the run is split into segments of one condition
+(WOT, coast or mixed).  Each segment's metrics are those of its last window
+of N firing cycles (:func:`rattle_sim.solve.trace.last_window`, as the node's
+diagnostics cut it), and the segment counts as converged when that window's
+P-P agrees with the window before.
+
+The bag is read batch by batch (:mod:`rattle_sim.ros.bag_reader`), and only
+the last two windows of the current segment are kept, so memory does not
+grow with the bag's length; each segment's plot is drawn as soon as the
+segment ends.
+
+A bag that is not finalised (cut, killed, a full disk) is analysed up to its
+last complete record and reported as such, with the simulated time it
+covers; ``rattle-analyze`` then exits with :data:`rattle_sim.errors.EXIT_TRUNCATED`.
 """
 
-import argparse
+from collections import deque
 import json
+import os
 from pathlib import Path
 import sys
-from typing import Sequence, Union
+from typing import Callable, Sequence, Union
 
 import numpy as np
 
-from rattle_sim.errors import BagError, RattleSimError
+from rattle_sim.errors import BagError, EXIT_OK, EXIT_TRUNCATED, EXIT_USAGE, RattleSimError
 from rattle_sim.model.conditions import condition_for_throttle
-from rattle_sim.ros.bag_reader import decode, is_finalized, iter_messages, read_state
-from rattle_sim.solve.trace import format_pp, relative_change, SampleLayout, TraceSpec
-from rattle_sim.solve.trace import window_metrics
+from rattle_sim.ros.bag_reader import BagReader, decode, iter_state
+from rattle_sim.ros.state_recorder import analysis_columns, StateBatch
+from rattle_sim.solve.trace import format_pp, last_window, relative_change, SampleLayout
+from rattle_sim.solve.trace import TraceSpec, window_metrics
+from rattle_sim.tools.args import bounded_int, OneLineParser
+
+__all__ = ['analyze_bag', 'analyze_rows', 'DEFAULT_CYCLES', 'DEFAULT_TOLERANCE',
+           'format_table', 'main', 'MAX_CYCLES', 'SegmentAnalyzer', 'split_segments']
 
 #: Default firing cycles per window, as ``rattle-sim run``.
 DEFAULT_CYCLES = 20
 
+#: Most firing cycles per window (two windows are held in memory).
+MAX_CYCLES = 1000
+
 #: Default agreement of the last two windows for a converged segment.
 DEFAULT_TOLERANCE = 0.01
 
+#: Topic of the node's resolved parameter set.
+DESCRIPTION_TOPIC = '/rattle_sim/description'
 
-def read_description(bag: Union[str, Path]) -> Union[dict, None]:
+
+def read_description(reader: BagReader) -> Union[dict, None]:
     """Return the node's parameter description recorded in the bag, or None."""
-    for m in iter_messages(bag, topics=['/rattle_sim/description']):
+    for m in reader.messages(topics=[DESCRIPTION_TOPIC]):
         return json.loads(decode(m).data)
     return None
+
+
+def _codes(throttle: np.ndarray) -> np.ndarray:
+    return np.where(throttle >= 1.0, 1, np.where(throttle <= 0.0, -1, 0))
 
 
 def split_segments(throttle: np.ndarray) -> list:
@@ -45,98 +70,269 @@ def split_segments(throttle: np.ndarray) -> list:
     throttle = np.asarray(throttle, dtype=float)
     if not throttle.size:
         return []
-    code = np.where(throttle >= 1.0, 1, np.where(throttle <= 0.0, -1, 0))
+    code = _codes(throttle)
     edges = np.concatenate(([0], np.flatnonzero(np.diff(code)) + 1, [len(code)]))
-    return [(int(a), int(b), condition_for_throttle(float(throttle[a])))
+    return [(int(a), int(b), condition_for_throttle(float(throttle[a])).value)
             for a, b in zip(edges[:-1], edges[1:])]
 
 
+def _median(counts: dict) -> float:
+    """Return the median of values given as ``{value: how often}`` (as :func:`np.median`)."""
+    values = sorted(counts)
+    cumulative = np.cumsum([counts[v] for v in values])
+    n = int(cumulative[-1])
+    lo = values[int(np.searchsorted(cumulative, (n - 1) // 2 + 1))]
+    hi = values[int(np.searchsorted(cumulative, n // 2 + 1))]
+    return float(np.mean([lo, hi]))
+
+
+def _count(counts: dict, values: np.ndarray) -> None:
+    unique, n = np.unique(values, return_counts=True)
+    for v, k in zip(unique.tolist(), n.tolist()):
+        counts[v] = counts.get(v, 0) + k
+
+
+class _Segment:
+    """The samples of the open segment that its last two windows can still need."""
+
+    def __init__(self, condition: str, code: int, t0: float) -> None:
+        self.condition = condition
+        self.code = code
+        self.start_s = t0
+        self.end_s = t0
+        self.samples = 0
+        self.firing = {}
+        self.rpm = {}
+        self.min_firing = np.inf
+        self.chunks = deque()
+        self.span_rows = 0
+
+    def add(self, rows: np.ndarray, rpm: np.ndarray, firing: np.ndarray, keep_s: float) -> None:
+        self.chunks.append(rows)
+        self.span_rows += len(rows)
+        self.samples += len(rows)
+        self.end_s = float(rows[-1, 0])
+        _count(self.firing, firing)
+        _count(self.rpm, rpm)
+        self.min_firing = min(self.min_firing, float(firing.min()))
+        while len(self.chunks) > 1 and self.chunks[0][-1, 0] < self.end_s - keep_s:
+            self.span_rows -= len(self.chunks.popleft())
+
+
+class SegmentAnalyzer:
+    """Condition segments of a stream of state batches, and each one's last-window metrics.
+
+    :param spec: the trace spec; windows are handed to the metrics in its layout
+        (with NaN in the columns that are not needed)
+    :param cycles: firing cycles per window
+    :param tolerance: agreement of the last two windows for convergence
+    :param on_segment: called with ``(segment, window rows)`` as each segment ends
+    """
+
+    def __init__(self, spec: TraceSpec, *, cycles: int = DEFAULT_CYCLES,
+                 tolerance: float = DEFAULT_TOLERANCE,
+                 on_segment: Union[Callable, None] = None) -> None:
+        self.spec = spec
+        self.cycles = int(cycles)
+        self.tolerance = float(tolerance)
+        self.on_segment = on_segment
+        layout = spec.layout
+        self.needed = analysis_columns(layout)
+        all_columns = layout.column_names()
+        self._targets = [all_columns.index(c) for c in self.needed]
+        self._select = {}
+        self.segments = []
+        self.gaps = 0
+        self.first_s = None
+        self.last_s = None
+        self._dt = None
+        self._open = None
+
+    def _columns(self, columns: tuple) -> list:
+        if columns not in self._select:
+            missing = [c for c in self.needed if c not in columns]
+            if missing:
+                msg = f'the recorded state lacks the columns {missing} that the analysis needs'
+                raise BagError(msg)
+            self._select[columns] = [columns.index(c) for c in self.needed]
+        return self._select[columns]
+
+    def add(self, batch: StateBatch) -> None:
+        """Take in the next batch of samples (times after those already taken)."""
+        if not len(batch):
+            return
+        t = np.asarray(batch.t, dtype=float)
+        if self.last_s is not None:
+            if t[0] <= self.last_s:
+                msg = f'state samples out of time order at t = {t[0]:.6f} s'
+                raise BagError(msg)
+            if self._dt is not None and t[0] - self.last_s > 1.5 * self._dt:
+                self.gaps += 1
+        if len(t) > 1:
+            self._dt = float(t[1] - t[0])
+        self.first_s = float(t[0]) if self.first_s is None else self.first_s
+        self.last_s = float(t[-1])
+        rows = np.empty((len(t), 1 + len(self.needed)))
+        rows[:, 0] = t
+        rows[:, 1:] = batch.data[:, self._columns(tuple(batch.columns))]
+        code = _codes(np.asarray(batch.throttle))
+        edges = np.concatenate(([0], np.flatnonzero(np.diff(code)) + 1, [len(code)]))
+        for a, b in zip(edges[:-1], edges[1:]):
+            if self._open is None or self._open.code != code[a]:
+                self._close()
+                condition = condition_for_throttle(float(batch.throttle[a])).value
+                self._open = _Segment(condition, int(code[a]), float(t[a]))
+            firing = np.asarray(batch.firing_hz[a:b], dtype=float)
+            keep_s = 2.0 * self.cycles / min(self._open.min_firing, float(firing.min())) * 1.01
+            self._open.add(rows[a:b], np.asarray(batch.engine_rpm[a:b], dtype=float), firing,
+                           keep_s + 2.0 * (b - a) * (self._dt or 0.0))
+
+    def finish(self) -> list:
+        """Close the last segment; return every segment's result, in time order."""
+        self._close()
+        return self.segments
+
+    def _expand(self, rows: np.ndarray) -> np.ndarray:
+        out = np.full((len(rows), self.spec.layout.width), np.nan)
+        out[:, 0] = rows[:, 0]
+        out[:, self._targets] = rows[:, 1:]
+        return out
+
+    def _close(self) -> None:
+        seg, self._open = self._open, None
+        if seg is None:
+            return
+        rows = np.concatenate(list(seg.chunks))
+        firing_hz = _median(seg.firing)
+        window_s = self.cycles / firing_hz
+        last = last_window(rows, window_s)
+        steady = seg.end_s - 2.0 * window_s >= seg.start_s - 1e-12
+        window = self._expand(last)
+        metrics = window_metrics(window, self.spec, firing_hz)
+        converged = False
+        if steady:
+            before = window_metrics(self._expand(last_window(rows[:len(rows) - len(last)],
+                                                             window_s)), self.spec, firing_hz)
+            converged = all(relative_change(a, b) <= self.tolerance
+                            for a, b in zip(metrics.pp(), before.pp()))
+        result = {
+            'condition': seg.condition, 'start_s': seg.start_s, 'end_s': seg.end_s,
+            'steady': steady, 'converged': converged,
+            'engaged': metrics.engaged.to_dict(), 'unloaded': metrics.unloaded.to_dict(),
+            'impact': metrics.impact.value,
+            'clutch': {'deflection_min_rad': metrics.clutch_deflection_range_rad[0],
+                       'deflection_max_rad': metrics.clutch_deflection_range_rad[1],
+                       'torque_min_n_m': metrics.clutch_torque_range_nm[0],
+                       'torque_max_n_m': metrics.clutch_torque_range_nm[1]},
+            'stopper_contact_fraction': metrics.stopper_contact_fraction,
+            'simulated_s': seg.end_s - seg.start_s, 'wall_s': None, 'real_time_factor': None,
+            'window_s': window_s, 'window_start_s': metrics.start_s,
+            'rpm': _median(seg.rpm), 'firing_hz': firing_hz, 'samples': seg.samples}
+        self.segments.append(result)
+        if self.on_segment is not None:
+            self.on_segment(result, window)
+
+
 def analyze_rows(rows: np.ndarray, spec: TraceSpec, *, cycles: int = DEFAULT_CYCLES,
-                 tolerance: float = DEFAULT_TOLERANCE) -> list:
-    """Return the metrics of every condition segment of recorded state ``rows``.
+                 tolerance: float = DEFAULT_TOLERANCE, batch_rows: int = 1000) -> list:
+    """Return the metrics of every condition segment of state ``rows`` held in memory.
 
     :param rows: state samples: the sample layout of ``spec``, then ``throttle``,
         ``engine_rpm`` and ``firing_hz`` columns; sorted by time
     :param spec: the trace spec of the recorded driveline
     :param cycles: firing cycles per window
     :param tolerance: agreement of the last two windows for convergence
+    :param batch_rows: rows handed to the streaming analysis at a time
     """
     width = spec.layout.width
-    throttle, rpm, firing = rows[:, width], rows[:, width + 1], rows[:, width + 2]
-    t = rows[:, 0]
-    results = []
-    for start, stop, condition in split_segments(throttle):
-        seg = rows[start:stop]
-        firing_hz = float(np.median(firing[start:stop]))
-        window_s = cycles / firing_hz
-        t_end = t[stop - 1]
-        windows = []
-        k = 0
-        while t_end - (k + 1) * window_s >= t[start] - 1e-12 and k < 2:
-            mask = (seg[:, 0] > t_end - (k + 1) * window_s) & (seg[:, 0] <= t_end - k * window_s)
-            windows.append(seg[mask])
-            k += 1
-        last = windows[0] if windows else seg
-        metrics = window_metrics(last, spec, firing_hz)
-        converged = False
-        if len(windows) == 2:
-            before = window_metrics(windows[1], spec, firing_hz)
-            converged = all(relative_change(a, b) <= tolerance
-                            for a, b in zip(metrics.pp(), before.pp()))
-        results.append({
-            'condition': condition, 'start_s': float(t[start]), 'end_s': float(t_end),
-            'steady': len(windows) == 2, 'converged': converged,
-            'engaged': metrics.engaged.to_dict(), 'unloaded': metrics.unloaded.to_dict(),
-            'impact': metrics.impact.value,
-            'clutch': {'deflection_min_rad': metrics.clutch_deflection_range_rad[0],
-                       'deflection_max_rad': metrics.clutch_deflection_range_rad[1]},
-            'simulated_s': float(t_end - t[start]), 'wall_s': None, 'real_time_factor': None,
-            'window_s': window_s, 'rpm': float(np.median(rpm[start:stop])),
-            'samples': int(stop - start), '_window': last[:, :width]})
-    return results
+    columns = tuple(spec.layout.column_names()[1:])
+    analyzer = SegmentAnalyzer(spec, cycles=cycles, tolerance=tolerance)
+    for a in range(0, len(rows), batch_rows):
+        r = rows[a:a + batch_rows]
+        analyzer.add(StateBatch(r[:, 0], columns, r[:, 1:width], r[:, width], r[:, width + 1],
+                                r[:, width + 2]))
+    return analyzer.finish()
+
+
+def _layout_of(columns: Sequence[str], roles: dict) -> SampleLayout:
+    """Return the layout of the couplings whose columns were recorded and that play a role."""
+    players = set(roles.values())
+    names = [n for n in dict.fromkeys(c.split('.')[0] for c in columns) if n in players]
+    return SampleLayout(tuple(names), dict(roles))
 
 
 def analyze_bag(bag: Union[str, Path], *, cycles: int = DEFAULT_CYCLES,
-                tolerance: float = DEFAULT_TOLERANCE) -> dict:
-    """Analyse a recorded bag; return ``{'bag', 'finalized', 'preset', 'segments'}``."""
-    rows, columns = read_state(bag)
-    description = read_description(bag)
+                tolerance: float = DEFAULT_TOLERANCE,
+                plot_dir: Union[str, Path, None] = None) -> dict:
+    """Analyse a recorded bag, streaming it; return the report (see ``rattle-analyze --json``).
+
+    :param bag: bag directory or MCAP file
+    :param cycles: firing cycles per window
+    :param tolerance: agreement of the last two windows for convergence
+    :param plot_dir: write one PNG per segment into this directory, as each segment ends
+    :raises BagError: if the bag cannot be read or holds no rattle_sim recording
+    """
+    reader = BagReader(bag)
+    description = read_description(reader)
     if description is None:
-        msg = f'{str(bag)!r}: the bag holds no /rattle_sim/description (not a rattle_sim bag?)'
+        msg = f'{str(bag)!r}: the bag holds no {DESCRIPTION_TOPIC} (not a rattle_sim bag?)'
         raise BagError(msg)
-    spec = TraceSpec.from_description(columns, description)
-    segments = analyze_rows(rows, spec, cycles=cycles, tolerance=tolerance)
-    return {'bag': str(bag), 'finalized': is_finalized(bag),
+    roles = description.get('roles') or {'engaged_mesh': 'engaged_mesh',
+                                         'unloaded_mesh': 'unloaded_mesh',
+                                         'clutch': 'clutch_damper'}
+    analyzer, columns, plots = None, None, []
+    for batch in iter_state(reader):
+        if analyzer is None:
+            columns = list(batch.columns)
+            layout = _layout_of(columns, roles)
+            try:
+                spec = TraceSpec.from_description(layout.column_names(), description)
+            except (KeyError, TypeError, ValueError) as exc:
+                msg = f'{str(bag)!r}: the recorded description does not fit the state ' \
+                      f'columns ({type(exc).__name__}: {exc})'
+                raise BagError(msg) from None
+
+            def plot(segment: dict, window: np.ndarray, spec=spec) -> None:
+                plots.append(_plot(segment, window, spec, description.get('preset'),
+                                   Path(plot_dir), len(plots)))
+            analyzer = SegmentAnalyzer(spec, cycles=cycles, tolerance=tolerance,
+                                       on_segment=None if plot_dir is None else plot)
+        analyzer.add(batch)
+    status = reader.status()
+    if analyzer is None:
+        msg = f'{str(bag)!r}: no /driveline/state samples in the bag ({status.describe()})'
+        raise BagError(msg)
+    segments = analyzer.finish()
+    return {'bag': str(bag), 'finalized': status.finalized, 'truncated': status.truncated,
+            'status': status.describe(), 'problems': list(status.problems),
+            'covered_s': [analyzer.first_s, analyzer.last_s], 'gaps': analyzer.gaps,
             'preset': description.get('preset'), 'half_backlash_m': list(spec.half_backlash),
-            'roles': dict(spec.layout.roles), 'columns': columns, 'segments': segments}
+            'roles': dict(spec.layout.roles), 'columns': columns, 'segments': segments,
+            'plots': [str(p) for p in plots]}
 
 
-def plot_segments(report: dict, directory: Union[str, Path]) -> list:
-    """Draw each segment's last window in the style of Figs. 7 and 14; return the paths."""
+def _plot(segment: dict, window: np.ndarray, spec: TraceSpec, preset, directory: Path,
+          k: int) -> Path:
     from rattle_sim.tools.plots import plot_rattle
-    layout = SampleLayout.from_columns(report['columns'], report['roles'])
-    paths = []
-    for k, seg in enumerate(report['segments']):
-        path = Path(directory) / f'segment_{k:02d}_{seg["condition"]}.png'
-        paths.append(plot_rattle(seg['_window'], layout, report['half_backlash_m'], path,
-                                 title=f'{report["preset"] or "bag"}: {seg["condition"]} '
-                                       f'{seg["start_s"]:.2f}-{seg["end_s"]:.2f} s '
-                                       f'(last {seg["window_s"]:.3f} s)'))
-    return paths
+    path = directory / f'segment_{k:02d}_{segment["condition"]}.png'
+    return plot_rattle(window, spec.layout, spec.half_backlash, path,
+                       title=f'{preset or "bag"}: {segment["condition"]} '
+                             f'{segment["start_s"]:.2f}-{segment["end_s"]:.2f} s '
+                             f'(last {segment["window_s"]:.3f} s)')
 
 
-def _public(report: dict) -> dict:
-    out = dict(report)
-    out['segments'] = [{k: v for k, v in s.items() if not k.startswith('_')}
-                       for s in report['segments']]
-    return out
+def _state_line(report: dict) -> str:
+    if report['finalized']:
+        return 'finalized'
+    first, last = report['covered_s']
+    return (f"{report['status']}; analysed up to its last complete record: "
+            f'{first:.3f}-{last:.3f} s simulated')
 
 
 def format_table(report: dict) -> str:
     """Return a human-readable table of the segments."""
-    state = 'finalized' if report['finalized'] else \
-        'NOT finalized: read up to the last complete record'
-    lines = [f"bag {report['bag']} ({state}), preset {report['preset'] or 'unknown'}",
+    lines = [f"bag {report['bag']} ({_state_line(report)}), preset "
+             f"{report['preset'] or 'unknown'}",
              f"{'#':>2} {'condition':9s} {'from [s]':>9s} {'to [s]':>8s} {'steady':>6s} "
              f"{'engaged P-P':>12s} {'impact':13s} {'unloaded P-P':>13s} {'impact':13s}"]
     for k, s in enumerate(report['segments']):
@@ -149,35 +345,57 @@ def format_table(report: dict) -> str:
     return '\n'.join(lines)
 
 
+def _print(text: str) -> bool:
+    """Print to stdout; return False if the reader went away (``| head``)."""
+    try:
+        print(text, flush=True)
+        return True
+    except BrokenPipeError:
+        # Point stdout at /dev/null so that the interpreter's final flush stays quiet.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return False
+
+
 def main(argv: Union[Sequence[str], None] = None) -> int:
     """Run ``rattle-analyze``; return the exit code."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog='rattle-analyze',
         description='Offline rattle analysis of a rattle_sim bag: split it by condition '
                     '(WOT / coast) using the recorded throttle and report, per segment, the '
-                    'P-P mesh accelerations and impact types over its last window. Bags left '
-                    'unfinished by a crash are read up to their last complete record.')
+                    'P-P mesh accelerations and impact types over its last window. The bag is '
+                    'streamed (memory does not grow with its length). A bag that is not '
+                    'finalised (cut, killed, a full disk) is analysed up to its last complete '
+                    f'record, labelled with the time it covers, and the exit code is '
+                    f'{EXIT_TRUNCATED}.',
+        epilog=f'exit codes: {EXIT_OK} finalised bag analysed, {EXIT_TRUNCATED} bag truncated '
+               f'or not finalised (analysed up to its end), {EXIT_USAGE} bad option or '
+               'unreadable bag')
     parser.add_argument('bag', help='bag directory (or its .mcap file)')
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.add_argument('--plot', metavar='DIR', help='write one PNG per segment into DIR')
-    parser.add_argument('--cycles', type=int, default=DEFAULT_CYCLES, metavar='N',
-                        help=f'firing cycles per window (default: {DEFAULT_CYCLES})')
+    parser.add_argument('--cycles', type=bounded_int(1, MAX_CYCLES), default=DEFAULT_CYCLES,
+                        metavar='N', help=f'firing cycles per window, 1..{MAX_CYCLES} '
+                                          f'(default: {DEFAULT_CYCLES})')
     args = parser.parse_args(argv)
-    if args.cycles < 1:
-        parser.error('--cycles must be >= 1')
     try:
-        report = analyze_bag(args.bag, cycles=args.cycles)
-    except (BagError, RattleSimError) as exc:
+        report = analyze_bag(args.bag, cycles=args.cycles, plot_dir=args.plot)
+    except RattleSimError as exc:
         print(f'rattle-analyze: error: {exc}', file=sys.stderr)
-        return 2
-    if args.json:
-        print(json.dumps(_public(report), indent=2))
-    else:
-        print(format_table(report))
-    if args.plot:
-        for path in plot_segments(report, args.plot):
-            print(f'wrote {path}', file=sys.stderr)
-    return 0
+        return EXIT_USAGE if isinstance(exc, BagError) else exc.exit_code
+    text = json.dumps(report, indent=2) if args.json else format_table(report)
+    if not _print(text):
+        return EXIT_OK
+    for path in report['plots']:
+        print(f'wrote {path}', file=sys.stderr)
+    if report['gaps']:
+        print(f"rattle-analyze: warning: the recorded state has {report['gaps']} gap(s) "
+              '(the recorder dropped samples)', file=sys.stderr)
+    if not report['finalized']:
+        print(f'rattle-analyze: warning: {_state_line(report)}', file=sys.stderr)
+        return EXIT_TRUNCATED
+    return EXIT_OK
 
 
 if __name__ == '__main__':

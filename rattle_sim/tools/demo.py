@@ -31,7 +31,7 @@ def run_demo(*, preset: str = 'clutch_a', rpm: float = 1800.0,
     from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64
 
-    from rattle_sim.tools.analyze import analyze_bag, format_table, plot_segments
+    from rattle_sim.tools.analyze import analyze_bag, format_table
     from rattle_sim.tools.ros_session import ros_environment, Session, sim_node_command
 
     runs_dir.mkdir(parents=True, exist_ok=True)
@@ -84,10 +84,9 @@ def run_demo(*, preset: str = 'clutch_a', rpm: float = 1800.0,
     if not tipped:
         _say('[demo] warning: the run ended before the tip-out could be sent')
     _say(f'[demo] analysing {bag}')
-    report = analyze_bag(bag)
+    report = analyze_bag(bag, plot_dir=runs_dir / f'{bag.name}_plots')
     print(format_table(report))
-    plots = plot_segments(report, runs_dir / f'{bag.name}_plots')
-    for path in plots:
+    for path in report['plots']:
         _say(f'[demo] plot: {path}')
     _say(f'[demo] bag: {bag} (open it with ros2 bag info / play, or rattle-replay)')
     return 0
