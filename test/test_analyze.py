@@ -53,3 +53,55 @@ def test_each_segment_reports_its_last_window():
     assert coast['unloaded']['impacts_per_cycle'] == pytest.approx(2.0, abs=0.1)
     assert coast['window_s'] == pytest.approx(20 / 60.0)
     assert wot['steady'] and coast['steady'] and wot['converged']
+
+
+def _reference(rows, spec, cycles):
+    """Return ``(condition, P-P engaged, P-P unloaded, impact)`` per segment, by hand.
+
+    Written out independently of the streaming analysis: the segment's last
+    ``cycles`` firing cycles are the samples later than its last sample minus the
+    window (with the trace module's edge tolerance); the P-P is max - min there.
+    """
+    layout = spec.layout
+    out = []
+    for start, stop, condition in split_segments(rows[:, -3]):
+        seg = rows[start:stop]
+        window_s = cycles / float(np.median(seg[:, -1]))
+        last = seg[seg[:, 0] > seg[-1, 0] - window_s * (1 + 1e-9)]
+        pp = [float(np.ptp(last[:, layout.column(n, 'accel')]))
+              for n in ('engaged_mesh', 'unloaded_mesh')]
+        out.append((condition, *pp))
+    return out
+
+
+@pytest.mark.parametrize('batch_rows', [1, 37, 1000, 100_000])
+def test_streaming_gives_the_same_segments_whatever_the_batch_size(batch_rows):
+    """The analysis streamed in batches of any size equals the whole-array reference."""
+    rows, spec = _recording()
+    rows[:, -1] = np.where(rows[:, 0] < 0.5, 60.0, 66.0)  # a speed change inside the WOT run
+    got = analyze_rows(rows, spec, cycles=20, batch_rows=batch_rows)
+    assert [(s['condition'], s['engaged']['pp_acceleration_m_s2'],
+             s['unloaded']['pp_acceleration_m_s2']) for s in got] == _reference(rows, spec, 20)
+    assert got[0]['firing_hz'] == float(np.median(rows[rows[:, -3] == 1.0, -1]))
+    assert [s['samples'] for s in got] == [10_000, 10_000]
+
+
+def test_the_median_of_counted_values_is_numpys_median():
+    """Firing frequency and speed medians from value counts equal np.median of the samples."""
+    from rattle_sim.tools.analyze import _count, _median
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 10, 11, 1000):
+        values = rng.choice([60.0, 61.5, 66.0, 100.0], size=n)
+        counts = {}
+        _count(counts, values[: n // 2])
+        _count(counts, values[n // 2:])
+        assert _median(counts) == np.median(values)
+
+
+def test_a_segment_shorter_than_two_windows_is_not_steady():
+    """A 0.5 s coast run with 20-cycle windows (0.33 s) is reported, but not as steady."""
+    rows, spec = _recording()
+    rows = rows[rows[:, 0] <= 1.5]
+    wot, coast = analyze_rows(rows, spec, cycles=20)
+    assert wot['steady'] and not coast['steady'] and not coast['converged']
+    assert coast['window_start_s'] == pytest.approx(1.5 - 20 / 60.0, abs=2e-4)

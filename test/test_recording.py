@@ -765,3 +765,57 @@ def test_replay_of_a_truncated_bag_says_how_much_it_replays(recorded, tmp_path):
     warning = [line for line in result.stderr.splitlines() if 'warning' in line]
     assert warning and 'TRUNCATED' in warning[0] and 's of recorded time' in warning[0]
     assert 'replaying up to its last complete record' in warning[0]
+
+
+@pytest.mark.slow
+def test_analysing_a_120_s_recording_stays_under_500_mb(tmp_path):
+    """A 120-s recording (12 million samples) streams through rattle-analyze in < 500 MB.
+
+    The samples are constructed (WOT: in contact, P-P 6; coast: both flanks, P-P 100), so
+    the result is known exactly; the bag is written by the real recorder.
+    """
+    from rattle_sim.model.scenario import build_scenario
+    bag = tmp_path / 'long'
+    recorder = BagRecorder(bag)
+    state = StateRecorder(recorder, LAYOUT)
+    store = typestore()
+    text = json.dumps(describe(build_scenario('clutch_a', 'wot', 1800.0)), default=float)
+    recorder.write('/rattle_sim/description', 'std_msgs/msg/String', 0,
+                   store.serialize_cdr(store.types['std_msgs/msg/String'](data=text),
+                                       'std_msgs/msg/String'))
+    hb, firing, m = 5e-5, 60.0, 10_000
+    for k0 in range(0, 12_000_000, m):
+        rows = np.zeros((m, LAYOUT.width))
+        t = np.arange(k0, k0 + m) * DT
+        rows[:, 0] = t
+        phase = 2 * np.pi * firing * t
+        wot = k0 < 6_000_000
+        rows[:, LAYOUT.column('engaged_mesh', 'delta')] = 2 * hb
+        rows[:, LAYOUT.column('unloaded_mesh', 'delta')] = 2 * hb * (1.0 if wot else
+                                                                     np.sin(phase))
+        rows[:, LAYOUT.column('unloaded_mesh', 'accel')] = (3.0 if wot else 50.0) * np.cos(phase)
+        rows[:, LAYOUT.column('engaged_mesh', 'accel')] = np.cos(phase)
+        state.add(rows, 1.0 if wot else 0.0, 1800.0, firing)
+        while recorder.backlog() > 100:  # a producer no faster than the writer
+            time.sleep(0.01)
+    state.flush()
+    recorder.close()
+    assert recorder.error is None and recorder.dropped == 0
+    with open(tmp_path / 'stderr', 'w+') as err:
+        proc = subprocess.Popen([executable('rattle-analyze'), str(bag), '--json'],
+                                stdout=subprocess.PIPE, stderr=err, text=True)
+        out = proc.stdout.read()
+        _, status, usage = os.wait4(proc.pid, 0)  # this child's own peak resident set
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        assert proc.returncode == 0, err.read()
+    report = json.loads(out)
+    wot, coast = report['segments']
+    assert (wot['condition'], coast['condition']) == ('wot', 'coast')
+    assert wot['end_s'] == pytest.approx(60.0 - DT) and coast['end_s'] == pytest.approx(120 - DT)
+    assert wot['unloaded']['pp_acceleration_m_s2'] == pytest.approx(6.0, rel=1e-6)
+    assert coast['unloaded']['pp_acceleration_m_s2'] == pytest.approx(100.0, rel=1e-6)
+    assert (wot['unloaded']['impact'], coast['unloaded']['impact']) == ('no-impact',
+                                                                        'double-sided')
+    assert usage.ru_maxrss < 500_000, usage.ru_maxrss  # kB
+    print(f'peak RSS of rattle-analyze on 120 s: {usage.ru_maxrss / 1024:.0f} MiB')

@@ -364,6 +364,10 @@ class BagRecorder:
                 except queue.Full:
                     pass
 
+    def backlog(self) -> int:
+        """Return the batches queued for the writer and not yet taken (0..max_batches)."""
+        return self._batches.qsize()
+
     def flush(self) -> None:
         """Hand what is pending to the writer now."""
         with self._lock:

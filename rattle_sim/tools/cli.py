@@ -233,6 +233,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Benchmark real-time factor, work and accuracy on every reproduce cell."""
+    if args.record:
+        from rattle_sim.tools.record_bench import run_record_bench
+        report = run_record_bench(progress=(lambda m: None) if args.json else print)
+        if args.json:
+            _print_json(report)
+        return EXIT_OK
     from rattle_sim.tools.bench import run_bench, sample_rate_study
     if args.node:
         from rattle_sim.tools.node_bench import run_node_bench
@@ -396,6 +402,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--node', action='store_true',
                    help='benchmark the ROS node instead: start-up latency and achieved '
                         'real-time factor with recording on and off')
+    p.add_argument('--record', action='store_true',
+                   help='benchmark recording instead: MB and CPU s per simulated s of the node '
+                        'and its bag writer, the real-time factor the writer sustains, and '
+                        "rattle-analyze's peak memory on a 120-s recording")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser('demo', help='the main job: live node run with a tip-out, recorded '
