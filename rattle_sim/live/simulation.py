@@ -23,24 +23,20 @@ from rattle_sim.model.conditions import condition_for_throttle
 from rattle_sim.model.engine import blend, TorqueProfile
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario, Scenario
+from rattle_sim.model.schema import torque_profile_values
 from rattle_sim.solve.engines import DEFAULT_ENGINE, EngineOptions, make_stepper
 
 
 def parse_torque_profile(values) -> TorqueProfile:
     """Return a profile from ``[T_M, T_1..T_n, phi_1..phi_n]`` [N·m, rad].
 
-    :raises ParameterError: on a wrong length, NaN/inf or a negative amplitude
+    The values pass the bounds of a preset's torque tables (:mod:`rattle_sim.model.schema`).
+
+    :raises ParameterError: on a wrong length, or naming the element that is NaN/inf, out
+        of bounds or a negative amplitude
     """
-    values = [float(v) for v in values]
-    if len(values) % 2 != 1:
-        raise ParameterError('engine_torque_profile', len(values),
-                             'needs an odd length: [T_M, T_1..T_n, phi_1..phi_n]')
-    for i, v in enumerate(values):
-        if not math.isfinite(v):
-            raise ParameterError(f'engine_torque_profile[{i}]', v, 'must be finite')
-    n = (len(values) - 1) // 2
-    profile = TorqueProfile(values[0], values[1:1 + n], values[1 + n:])
-    return profile
+    data = torque_profile_values(values)
+    return TorqueProfile(data.mean, data.amplitudes, data.phases)
 
 
 @dataclass
