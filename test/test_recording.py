@@ -734,10 +734,12 @@ def test_replay_delivers_every_message_in_order(recorded):
     counts = read_topic_counts(recorded['bag'])
     domain = next_domain_id()
     probe = Probe(domain)
-    joints = probe.subscribe('/driveline/joint_states', JointState)
+    # A history deeper than the bag: a probe slowed down by a loaded machine loses nothing.
+    joints = probe.subscribe('/driveline/joint_states', JointState, depth=10_000)
     throttle = probe.subscribe('/throttle', Float64)
     replay = subprocess.Popen([executable('rattle-replay'), str(recorded['bag']), '--rate', '2',
-                               '--topics', '/driveline/joint_states', '/throttle'],
+                               '--delay', '3', '--topics', '/driveline/joint_states',
+                               '/throttle'],
                               env=ros_env(domain), stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
     try:
@@ -747,7 +749,8 @@ def test_replay_delivers_every_message_in_order(recorded):
         probe.close()
         out = replay.communicate(timeout=30)[0]
     assert replay.returncode == 0, out
-    assert len(joints) == counts['/driveline/joint_states'], out
+    first = joints[0][1].header.stamp if joints else None
+    assert len(joints) == counts['/driveline/joint_states'], (out, first)
     stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in joints]
     assert np.all(np.diff(stamps) > 0)
     assert [m.data for _, m in throttle] == recorded['sent']['/throttle']
