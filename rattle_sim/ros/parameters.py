@@ -20,6 +20,7 @@ from pydantic import ConfigDict, Field, field_validator
 from rattle_sim.errors import ParameterError
 from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.schema import DAMPING_RATIO_MAX, WINDOW_CYCLES_MAX, WINDOW_CYCLES_MIN
+from rattle_sim.ros.state_recorder import PROFILES
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
 from rattle_sim.validation import validate
 
@@ -75,6 +76,11 @@ class NodeParameters(pydantic.BaseModel):
         DEFAULT_SAMPLE_RATE_HZ, ge=1.0, le=DEFAULT_SAMPLE_RATE_HZ, json_schema_extra=_read_only(),
         description='rate of the recorded integrator samples on /driveline/state [Hz]; must '
                     f'divide the internal {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
+    record_profile: str = Field(
+        PROFILES[0], json_schema_extra=_read_only(),
+        description='what /driveline/state records: analysis (mesh displacements and '
+                    'accelerations, clutch twist and torque, float32) or full (every column, '
+                    'float64)')
 
     @field_validator('preset')
     @classmethod
@@ -82,6 +88,13 @@ class NodeParameters(pydantic.BaseModel):
         if value not in PRESET_NAMES and not value.endswith(('.yaml', '.yml')):
             raise ValueError(f'unknown; choose one of {", ".join(PRESET_NAMES)} or a YAML '
                              'file path')
+        return value
+
+    @field_validator('record_profile')
+    @classmethod
+    def _known_profile(cls, value: str) -> str:
+        if value not in PROFILES:
+            raise ValueError(f'must be one of {", ".join(PROFILES)}')
         return value
 
     @field_validator('record_rate_hz')
