@@ -13,7 +13,6 @@ import math
 import sys
 import time
 
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -31,7 +30,7 @@ from rattle_sim.ros import topics as tp
 from rattle_sim.ros.parameters import PARAMETER_SPECS, validate_parameters
 from rattle_sim.ros.recording import BagRecorder
 from rattle_sim.ros.shutdown import StopRequest
-from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
+from rattle_sim.ros.state_recorder import StateRecorder
 from rattle_sim.solve.simulate import warm_up
 from rattle_sim.solve.trace import TraceSpec
 
@@ -41,8 +40,6 @@ SPECS = {spec.name: spec for spec in PARAMETER_SPECS}
 RCLPY_OWNED = ('use_sim_time', 'start_type_description_service', 'qos_overrides.')
 #: Seconds between two repeats of the same warning.
 WARN_THROTTLE_S = 2.0
-#: Recorded integrator samples per /driveline/state message.
-STATE_BATCH_ROWS = 1000
 
 
 class SimNode(Node):
@@ -156,13 +153,14 @@ class SimNode(Node):
     def _publish(self, rows) -> None:
         t = self.sim.t
         position, velocity, effort, accel = self.sim.outputs(rows)
-        for topic, msg in (
-                (tp.JOINT_STATES, ros.joint_state(t, self.names, position, velocity, effort)),
-                (tp.MESH_ACCELERATIONS, ros.mesh_accelerations(accel)),
-                (tp.CLOCK, ros.MSG[tp.CLOCK.name](clock=ros.to_time(t)))):
-            self.pubs[topic.name].publish(msg)
+        messages = ((tp.JOINT_STATES, ros.joint_state(t, self.names, position, velocity, effort)),
+                    (tp.MESH_ACCELERATIONS, ros.mesh_accelerations(accel)),
+                    (tp.CLOCK, ros.MSG[tp.CLOCK.name](clock=ros.to_time(t))))
+        self._record_state(rows)  # recorded before published: what a subscriber saw is in the bag
+        for topic, msg in messages:
             self._record(topic, msg)
-        self._record_state(rows)
+        for topic, msg in messages:
+            self.pubs[topic.name].publish(msg)
         if rows is None:
             self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
                                    'process started')
@@ -204,9 +202,8 @@ class SimNode(Node):
 
     def _start_recording(self, p) -> None:
         self.recorder = BagRecorder(p.record_path) if p.record_path else None
-        self.record_every = int(round(DEFAULT_SAMPLE_RATE_HZ / p.record_rate_hz))
-        self.record_columns = self.layout.column_names() + ['throttle', 'engine_rpm', 'firing_hz']
-        self._pending_state, self._pending_rows = [], 0
+        self.state_recorder = StateRecorder(self.recorder, self.layout, profile=p.record_profile,
+                                            rate_hz=p.record_rate_hz) if self.recorder else None
 
     def _record(self, topic: tp.Topic, msg) -> None:
         if self.recorder is not None and self.record_error is None:
@@ -216,22 +213,13 @@ class SimNode(Node):
                 self.recorder.flush()
 
     def _record_state(self, rows, *, flush: bool = False) -> None:
-        """Batch the chunk's samples (with throttle and speed) into /driveline/state messages."""
-        if self.recorder is None or self.record_error is not None:
-            return
-        if rows is not None and len(rows):
-            if self.record_every > 1:
-                index = np.round(rows[:, 0] * DEFAULT_SAMPLE_RATE_HZ).astype(np.int64)
-                rows = rows[index % self.record_every == 0]
-            batch = np.empty((len(rows), rows.shape[1] + 3))
-            batch[:, :rows.shape[1]] = rows
-            batch[:, -3:] = (self.sim.throttle, self.sim.inputs.rpm, self.sim.firing_hz)
-            self._pending_state.append(batch)
-            self._pending_rows += len(batch)
-        if self._pending_state and (flush or self._pending_rows >= STATE_BATCH_ROWS):
-            batch = np.concatenate(self._pending_state)
-            self._pending_state, self._pending_rows = [], 0
-            self.recorder.write_state(int(round(batch[-1, 0] * 1e9)), batch, self.record_columns)
+        """Hand the chunk's samples (with throttle and speed) to /driveline/state."""
+        if self.recorder is not None and self.record_error is None:
+            if rows is not None and len(rows):
+                self.state_recorder.add(rows, self.sim.throttle, self.sim.inputs.rpm,
+                                        self.sim.firing_hz)
+            if flush:
+                self.state_recorder.flush()
 
     def _check_recording(self) -> None:
         error = self.recorder.error if self.recorder is not None else None

@@ -21,6 +21,7 @@ from rattle_sim.errors import ParameterError
 from rattle_sim.live.pacing import DEFAULT_MAX_CATCH_UP_S
 from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.schema import DAMPING_RATIO_MAX, WINDOW_CYCLES_MAX, WINDOW_CYCLES_MIN
+from rattle_sim.ros.state_recorder import PROFILES
 from rattle_sim.solve.engines import DEFAULT_ENGINE, DEFAULT_SAMPLE_RATE_HZ, ENGINE_NAMES
 from rattle_sim.validation import validate
 
@@ -85,6 +86,11 @@ class NodeParameters(pydantic.BaseModel):
         DEFAULT_SAMPLE_RATE_HZ, ge=1.0, le=DEFAULT_SAMPLE_RATE_HZ, json_schema_extra=_read_only(),
         description='rate of the recorded integrator samples on /driveline/state [Hz]; must '
                     f'divide the internal {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
+    record_profile: str = Field(
+        PROFILES[0], json_schema_extra=_read_only(),
+        description='what /driveline/state records: analysis (mesh displacements and '
+                    'accelerations, clutch twist and torque, float32) or full (every column, '
+                    'float64)')
 
     @field_validator('preset')
     @classmethod
@@ -99,6 +105,13 @@ class NodeParameters(pydantic.BaseModel):
     def _known_engine(cls, value: str) -> str:
         if value not in ENGINE_NAMES:
             raise ValueError(f'unknown engine; choose one of {", ".join(ENGINE_NAMES)}')
+        return value
+
+    @field_validator('record_profile')
+    @classmethod
+    def _known_profile(cls, value: str) -> str:
+        if value not in PROFILES:
+            raise ValueError(f'must be one of {", ".join(PROFILES)}')
         return value
 
     @field_validator('record_rate_hz')

@@ -100,8 +100,9 @@ ENGINE_SPEED = Topic('engine_speed', 'std_msgs/msg/Float64', 'subscribed', Qos(I
 ENGINE_TORQUE_PROFILE = Topic(
     'engine_torque_profile', 'std_msgs/msg/Float64MultiArray', 'subscribed', Qos(10),
     '[T_M, T_1..T_n, phi_1..phi_n] [N m, rad] overrides the WOT profile; [] restores it')
-STATE = Topic('driveline/state', 'std_msgs/msg/Float64MultiArray', 'recorded', Qos(10),
-              'every integrator sample at record_rate_hz, in batches (bags only)')
+STATE = Topic('driveline/state', 'std_msgs/msg/Float32MultiArray', 'recorded', Qos(10),
+              'the integrator samples at record_rate_hz, in batches (bags only; '
+              'Float64MultiArray with record_profile full)')
 
 #: Every topic, outputs first.
 TOPICS = (JOINT_STATES, MESH_ACCELERATIONS, CLOCK, DIAGNOSTICS, DESCRIPTION, THROTTLE,
