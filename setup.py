@@ -16,7 +16,10 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
+    # sim_node is a plain script, so that it handles signals from its first moments (see it).
+    scripts=['scripts/sim_node'],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='rattle_sim maintainers',
@@ -26,7 +29,6 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'sim_node = rattle_sim.ros.node:main',
             'rattle-sim = rattle_sim.tools.cli:main',
             'rattle-analyze = rattle_sim.tools.analyze:main',
             'rattle-replay = rattle_sim.ros.replay:main',

@@ -13,10 +13,11 @@ from rattle_sim.ros.parameters import (
 
 #: The node's parameters and their types, as the README documents them.
 DOCUMENTED = {
-    'preset': str, 'engine_rpm': float, 'throttle': float, 'throttle_ramp_s': float,
-    'damping_ratio': float, 'real_time_factor': float, 'publish_rate_hz': float,
+    'preset': str, 'engine': str, 'engine_rpm': float, 'throttle': float,
+    'throttle_ramp_s': float, 'damping_ratio': float, 'real_time_factor': float,
+    'max_catch_up_s': float, 'publish_rate_hz': float,
     'duration_s': float, 'diagnostics_window_cycles': int, 'record_path': str,
-    'record_rate_hz': float,
+    'record_rate_hz': float, 'record_profile': str,
 }
 
 
@@ -42,7 +43,7 @@ def test_read_only_flags_and_shared_ranges() -> None:
     """Start-up-only parameters are read-only; ranges shared with the CLI come from the schema."""
     specs = {s.name: s for s in PARAMETER_SPECS}
     assert {n for n, s in specs.items() if s.read_only} == {
-        'preset', 'damping_ratio', 'record_path', 'record_rate_hz'}
+        'preset', 'engine', 'damping_ratio', 'record_path', 'record_rate_hz', 'record_profile'}
     assert specs['damping_ratio'].range == (0.0, DAMPING_RATIO_MAX)
     assert specs['diagnostics_window_cycles'].range == (WINDOW_CYCLES_MIN, WINDOW_CYCLES_MAX)
     assert specs['engine_rpm'].range == (1800.0, 3000.0)
@@ -107,3 +108,13 @@ def test_the_parameter_schema_imports_without_rclpy() -> None:
     run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=120)
     assert run.returncode == 0, run.stderr
+
+
+def test_record_profile_is_one_of_the_recorders_profiles() -> None:
+    """record_profile takes analysis or full, the StateRecorder's profiles; others are refused."""
+    from rattle_sim.ros.state_recorder import PROFILES
+    assert PROFILES == ('analysis', 'full')
+    assert validate_parameters({}).record_profile == 'analysis'
+    assert validate_parameters({'record_profile': 'full'}).record_profile == 'full'
+    error = _error({'record_profile': 'everything'})
+    assert error.field == 'record_profile' and 'analysis, full' in error.reason

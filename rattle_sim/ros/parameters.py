@@ -18,9 +18,11 @@ import pydantic
 from pydantic import ConfigDict, Field, field_validator
 
 from rattle_sim.errors import ParameterError
+from rattle_sim.live.pacing import DEFAULT_MAX_CATCH_UP_S
 from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.schema import DAMPING_RATIO_MAX, WINDOW_CYCLES_MAX, WINDOW_CYCLES_MIN
-from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
+from rattle_sim.ros.state_recorder import PROFILES
+from rattle_sim.solve.engines import DEFAULT_ENGINE, DEFAULT_SAMPLE_RATE_HZ, ENGINE_NAMES
 from rattle_sim.validation import validate
 
 __all__ = ['NodeParameters', 'PARAMETER_SPECS', 'ParameterSpec', 'check_parameters',
@@ -42,12 +44,17 @@ class NodeParameters(pydantic.BaseModel):
     preset: str = Field(
         'clutch_a', json_schema_extra=_read_only(),
         description=f'driveline preset: {", ".join(PRESET_NAMES)}, or a YAML file path')
+    engine: str = Field(
+        DEFAULT_ENGINE, json_schema_extra={'read_only': True, 'choices': list(ENGINE_NAMES)},
+        description='integration engine (rattle_sim.solve.engines)')
     engine_rpm: float = Field(
         1800.0, ge=1800.0, le=3000.0,
-        description='engine speed [rev/min]; tables are interpolated, outside them clamped')
+        description='engine speed in effect [rev/min]; /engine_speed sets it too; tables are '
+                    'interpolated, outside them clamped')
     throttle: float = Field(
         1.0, ge=0.0, le=1.0,
-        description='initial throttle: 1 = WOT torque, 0 = coast torque (Eqs. 30-31)')
+        description='target throttle: 1 = WOT torque, 0 = coast torque (Eqs. 30-31); '
+                    '/throttle sets it too')
     throttle_ramp_s: float = Field(
         0.0, ge=0.0, le=60.0,
         description="time for the throttle to travel 0 -> 1 [s]; 0 is the paper's abrupt "
@@ -58,6 +65,10 @@ class NodeParameters(pydantic.BaseModel):
     real_time_factor: float = Field(
         1.0, ge=0.0, le=1000.0,
         description='simulated seconds per wall second; 0 runs as fast as possible')
+    max_catch_up_s: float = Field(
+        DEFAULT_MAX_CATCH_UP_S, ge=0.0, le=60.0,
+        description='largest delay behind the wall-clock schedule that is caught up [s]; '
+                    'beyond it the node drops behind (and warns) instead of bursting')
     publish_rate_hz: float = Field(
         1000.0, ge=1.0, le=10000.0,
         description='rate of joint states, mesh accelerations and /clock [Hz of simulated '
@@ -75,6 +86,11 @@ class NodeParameters(pydantic.BaseModel):
         DEFAULT_SAMPLE_RATE_HZ, ge=1.0, le=DEFAULT_SAMPLE_RATE_HZ, json_schema_extra=_read_only(),
         description='rate of the recorded integrator samples on /driveline/state [Hz]; must '
                     f'divide the internal {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
+    record_profile: str = Field(
+        PROFILES[0], json_schema_extra=_read_only(),
+        description='what /driveline/state records: analysis (mesh displacements and '
+                    'accelerations, clutch twist and torque, float32) or full (every column, '
+                    'float64)')
 
     @field_validator('preset')
     @classmethod
@@ -82,6 +98,20 @@ class NodeParameters(pydantic.BaseModel):
         if value not in PRESET_NAMES and not value.endswith(('.yaml', '.yml')):
             raise ValueError(f'unknown; choose one of {", ".join(PRESET_NAMES)} or a YAML '
                              'file path')
+        return value
+
+    @field_validator('engine')
+    @classmethod
+    def _known_engine(cls, value: str) -> str:
+        if value not in ENGINE_NAMES:
+            raise ValueError(f'unknown engine; choose one of {", ".join(ENGINE_NAMES)}')
+        return value
+
+    @field_validator('record_profile')
+    @classmethod
+    def _known_profile(cls, value: str) -> str:
+        if value not in PROFILES:
+            raise ValueError(f'must be one of {", ".join(PROFILES)}')
         return value
 
     @field_validator('record_rate_hz')
@@ -102,6 +132,7 @@ class ParameterSpec:
     :param description: one-line description, with units
     :param range: inclusive ``(from, to)``, or None
     :param read_only: whether it may change after start-up
+    :param choices: the values a string parameter may take, or None (any)
     """
 
     name: str
@@ -109,6 +140,7 @@ class ParameterSpec:
     description: str
     range: Optional[Tuple[Union[float, int], Union[float, int]]]
     read_only: bool
+    choices: Optional[Tuple[str, ...]] = None
 
     @property
     def kind(self) -> type:
@@ -120,8 +152,10 @@ def _spec(name: str, field: Any) -> ParameterSpec:
     lo = next((m.ge for m in field.metadata if isinstance(m, annotated_types.Ge)), None)
     hi = next((m.le for m in field.metadata if isinstance(m, annotated_types.Le)), None)
     extra = field.json_schema_extra or {}
+    choices = extra.get('choices')
     return ParameterSpec(name, field.default, field.description,
-                         None if lo is None else (lo, hi), bool(extra.get('read_only')))
+                         None if lo is None else (lo, hi), bool(extra.get('read_only')),
+                         tuple(choices) if choices else None)
 
 
 #: Every parameter of the node, in declaration order.
