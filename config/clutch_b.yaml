@@ -6,7 +6,7 @@
     engine_rpm: 1800.0
     throttle: 1.0
     throttle_ramp_s: 0.0
-    damping_ratio: 0.05
+    damping_ratio: 0.124
     real_time_factor: 1.0
     publish_rate_hz: 1000.0
     duration_s: 0.0

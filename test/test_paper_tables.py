@@ -9,8 +9,8 @@ from typing import NamedTuple, Union
 
 import pytest
 
-from rattle_sim.solve.simulate import SteadyState
-from rattle_sim.tools.reproduce import paper_cells, PaperCell, run_cell
+from rattle_sim.calibration.targets import load_targets
+from rattle_sim.tools.reproduce import PAPER_BAND_HZ, paper_cells, PaperCell, run_cell
 
 
 class Cell(NamedTuple):
@@ -21,7 +21,6 @@ class Cell(NamedTuple):
     pp_engaged: Union[float, None]
     pp_unloaded: Union[float, None]
     impact: str
-    documented_discrepancy: bool = False
 
 
 PAPER = (
@@ -32,18 +31,22 @@ PAPER = (
     Cell(4, 'clutch_b', 'wot', 3000.0, 5.30, 0.83, 'no-impact'),
     Cell(4, 'clutch_c', 'wot', 3000.0, 4.96, 0.77, 'no-impact'),
     Cell(6, 'clutch_a', 'coast', 3000.0, 1052.2, 5687.1, 'double-sided'),
-    Cell(6, 'clutch_b', 'coast', 3000.0, 808.5, 3961.1, 'single-sided',
-         documented_discrepancy=True),
+    Cell(6, 'clutch_b', 'coast', 3000.0, 808.5, 3961.1, 'single-sided'),
     Cell(6, 'clutch_c', 'coast', 3000.0, 4.67, 0.73, 'no-impact'),
     Cell(6, 'dmf', 'coast', 3000.0, 0.48, 0.08, 'no-impact'),
     Cell(8, 'clutch_modified', 'wot', 1800.0, None, None, 'no-impact'),
     Cell(8, 'clutch_modified', 'coast', 3000.0, None, None, 'no-impact'),
 )
 
-#: Range of the simulated / paper P-P ratio (MODEL_NOTES §9: the damping is not given by
-#: the paper).  At zeta = 0.05 the model is above the paper on every cell: 1.1x (DMF) to
-#: 4.3x (the unloaded pair of quiet cells, whose P-P is set by mesh ringing).
-PP_RATIO = (1.0, 4.6)
+#: Range of the simulated / paper P-P ratio of the rattling cells, raw P-P (MODEL_NOTES §9:
+#: the paper gives no damping; the default is calibrated to these tables).  At the
+#: calibrated zeta = 0.124 the model gives 0.77-1.47 (a chaotic cell's P-P, the mean of 10
+#: windows, scatters by a few per cent).
+RATTLING_PP_RATIO = (0.7, 1.6)
+
+#: Range of the ratio of the cells without impacts, P-P below 1 kHz (the paper's hold no
+#: mesh-mode ringing): 0.76-1.07 at zeta = 0.124.
+QUIET_PP_RATIO = (0.7, 1.15)
 
 
 def _cell_id(cell: Cell) -> str:
@@ -53,31 +56,56 @@ def _cell_id(cell: Cell) -> str:
 @pytest.mark.slow
 @pytest.mark.parametrize('cell', PAPER, ids=_cell_id)
 def test_simulated_impact_type_and_pp_match_the_paper_cell(cell: Cell) -> None:
-    """The worst impact type equals the paper's (documented cells differ); P-P ratio in range."""
+    """With the shipped default damping, the impact type is the paper's, in all 12 cells.
+
+    Each cell runs to its steady state as ``reproduce`` runs it; its P-P lies in the ratio
+    range: the raw P-P of a rattling cell, the P-P below 1 kHz of a quiet one.
+    """
     paper = PaperCell(cell.table, cell.preset, cell.condition, cell.rpm, cell.pp_engaged,
                       cell.pp_unloaded, cell.impact)
-    record = run_cell(paper, steady=SteadyState(max_duration_s=4.0))
+    record = run_cell(paper)
     simulated = record['simulated']
-    if cell.documented_discrepancy:
-        assert simulated['impact'] != cell.impact
-    else:
-        assert simulated['impact'] == cell.impact
+    assert simulated['converged']
+    assert simulated['impact'] == cell.impact
+    assert simulated['band_hz'] == PAPER_BAND_HZ
+    quiet = cell.impact == 'no-impact'
     for gear, value in (('engaged', cell.pp_engaged), ('unloaded', cell.pp_unloaded)):
         if value is None:
             continue
-        pp = simulated[gear]['pp_acceleration_m_s2']
-        assert PP_RATIO[0] <= pp / value <= PP_RATIO[1], f'{gear}: {pp} vs paper {value}'
+        pp = simulated[gear]['pp_band_limited_m_s2' if quiet else 'pp_acceleration_m_s2']
+        lo, hi = QUIET_PP_RATIO if quiet else RATTLING_PP_RATIO
+        assert lo <= pp / value <= hi, f'{gear}: {pp} vs paper {value}'
 
 
-def test_shipped_paper_cells_equal_the_paper_and_document_each_discrepancy() -> None:
-    """paper_cells() holds the paper's cells, with a non-empty note where the model differs."""
+def test_shipped_paper_cells_equal_the_paper_and_none_is_a_known_discrepancy() -> None:
+    """paper_cells() holds the paper's cells; no impact type is left as a discrepancy.
+
+    Clutch B in coast keeps a note: what the model shows there (single-sided after a
+    double-sided transient of seconds, and double-sided below zeta = 0.0975).
+    """
     cells = paper_cells()
     assert [(c.table, c.preset, c.condition, c.rpm, c.impact) for c in cells] == [
         (c.table, c.preset, c.condition, c.rpm, c.impact) for c in PAPER]
     for shipped, cell in zip(cells, PAPER):
         assert shipped.pp_engaged == cell.pp_engaged
         assert shipped.pp_unloaded == cell.pp_unloaded
-        if cell.documented_discrepancy:
-            assert shipped.known_discrepancy and shipped.known_discrepancy.strip()
-        else:
-            assert not shipped.known_discrepancy
+        assert not shipped.known_discrepancy
+    notes = {(c.preset, c.condition): c.note for c in cells if c.note}
+    assert set(notes) == {('clutch_b', 'coast')}
+    assert 'single-sided' in notes[('clutch_b', 'coast')].lower()
+
+
+def test_the_shipped_paper_targets_hold_the_paper_tables() -> None:
+    """The calibration target file ``paper`` is the paper's cells, P-P for P-P.
+
+    Quiet cells compare below 1 kHz, rattling ones raw; Table 8 gives impact types only.
+    """
+    targets = load_targets('paper')
+    assert [(t.preset, t.condition, t.rpm, t.impact) for t in targets.cells] == [
+        (c.preset, c.condition, c.rpm, c.impact) for c in PAPER]
+    for t, cell in zip(targets.cells, PAPER):
+        printed = {k: v for k, v in (('engaged', cell.pp_engaged),
+                                     ('unloaded', cell.pp_unloaded)) if v is not None}
+        assert t.pp_m_s2 == printed
+        assert t.band_hz == (PAPER_BAND_HZ if cell.impact == 'no-impact' and printed else None)
+    assert [p.path for p in targets.parameters] == ['damping.ratio']

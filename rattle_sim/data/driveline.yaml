@@ -33,8 +33,12 @@ gear_radii_mm:
 clutch_smoothing: 1.0e3  # sigma_c, per rad and per rad/s (MODEL_NOTES §8)
 
 damping:
-  ratio: 0.05               # zeta per coupling (MODEL_NOTES §7)
+  # zeta per coupling (MODEL_NOTES §7; the paper gives none): rattle-sim calibrate paper
+  # fits 0.124 +- 0.008 to Tables 4, 6 and 8 (engine dopri5), every impact type matching
+  # from 0.0975 to 0.15 (see the README model notes).
+  ratio: 0.124
   unloaded_mesh_scale: 0.2  # the unloaded mesh uses 0.2 zeta
+  # coupling_ratios: {clutch_damper: 0.1}  # a coupling's own zeta_j, instead of the above
 
 engine:
   cylinders: 4

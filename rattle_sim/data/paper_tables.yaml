@@ -1,5 +1,6 @@
 # The paper's simulated results (Yoon & Kim 2015), the acceptance references.
-# pp_* are peak-to-peak relative mesh accelerations [m/s^2]; impact is the cell's impact type.
+# pp_* are peak-to-peak relative mesh accelerations [m/s^2]; impact is the cell's impact type;
+# note says what the model shows in a cell where that needs saying.
 # Table 8's numbers are not legible in the source text; its impact types are stated in §5.
 cells:
   - {table: 4, preset: clutch_a, condition: wot, rpm: 1800,
@@ -23,11 +24,14 @@ cells:
     pp_engaged: 808.5
     pp_unloaded: 3961.1
     impact: single-sided
-    known_discrepancy: >-
-      The model gives double-sided impacts: the unloaded gear touches its coast flank for
-      about 0.5 % of the time (0.3-0.6 % for damping ratios 0.03-0.12), in brief contacts
-      that a time plot like Fig. 15(d) hardly shows. The drive-flank rattle, the P-P level
-      below clutch A and the stopper contact all agree with the paper.
+    note: >-
+      Single-sided, as in the paper, at the default damping ratio 0.124 and for any ratio
+      from 0.0975 up: the unloaded gear rattles on its drive flank (about 13 impacts per
+      firing cycle, out of contact 45 % of the time) and never reaches its coast flank,
+      while the clutch rides its stopper 43 % of the time. It gets there through a
+      double-sided transient of about 3 s (5 s at a ratio of 0.1), which the steady state
+      waits out (its windows must show no trend). At 0.095 and below, the former default
+      0.05 included, it stays double-sided.
   - {table: 6, preset: clutch_c, condition: coast, rpm: 3000,
      pp_engaged: 4.67, pp_unloaded: 0.73, impact: no-impact}
   - {table: 6, preset: dmf, condition: coast, rpm: 3000,

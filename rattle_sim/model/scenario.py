@@ -92,7 +92,7 @@ def build_scenario(preset: Union[str, Preset], condition: str = 'wot', rpm: floa
     :param condition: ``wot`` or ``coast``; coast adds the clutch stopper
     :param rpm: engine speed [rev/min], clamped to the tables' range
     :param throttle: override the throttle (default 1 for wot, 0 for coast)
-    :param damping_ratio: damping ratio zeta (default from the preset, 0.05)
+    :param damping_ratio: damping ratio zeta (default from the preset, 0.124)
     :param damping: explicit damping coefficients by coupling name
     :param inertia_reading: ``corrected`` or ``as_printed`` (MODEL_NOTES §2)
     """

@@ -123,7 +123,7 @@ MESH_SMOOTHING_MAX_PER_M = 1.0e14
 
 # Damping.
 
-#: Largest damping ratio zeta per coupling (critical damping; MODEL_NOTES §7: 0.05 to 0.15).
+#: Largest damping ratio zeta per coupling (critical damping; the default, calibrated: 0.124).
 DAMPING_RATIO_MAX = 1.0
 #: Largest multiplier of zeta for one coupling (the unloaded mesh: 0.2).
 DAMPING_SCALE_MAX = 10.0

@@ -60,7 +60,7 @@ class NodeParameters(pydantic.BaseModel):
         description="time for the throttle to travel 0 -> 1 [s]; 0 is the paper's abrupt "
                     'tip-out')
     damping_ratio: float = Field(
-        0.05, ge=0.0, le=DAMPING_RATIO_MAX, json_schema_extra=_read_only(),
+        0.124, ge=0.0, le=DAMPING_RATIO_MAX, json_schema_extra=_read_only(),
         description='damping ratio per coupling (unloaded mesh 0.2x), resolved at start')
     real_time_factor: float = Field(
         1.0, ge=0.0, le=1000.0,

@@ -85,7 +85,7 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required:
                         help='engine speed [rev/min] (default: 1800 for wot, 3000 for coast)')
     parser.add_argument('--damping-ratio', type=_value(schema.DampingRatio), default=None,
                         metavar='Z',
-                        help="damping ratio per coupling (default: the preset's, 0.05; the "
+                        help="damping ratio per coupling (default: the preset's, 0.124; the "
                              'unloaded mesh uses 0.2 Z)')
     parser.add_argument('--inertia-reading', choices=INERTIA_READINGS, default='corrected',
                         help='corrected: swap the two mislabelled inertias (MODEL_NOTES §2); '
