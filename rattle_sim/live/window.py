@@ -47,7 +47,7 @@ class CycleWindow:
     def add(self, rows: np.ndarray) -> None:
         """Append a chunk of sample rows (times ascending, after the previous chunk's)."""
         with self._lock:
-            self._window.window_s = self.cycles / self.lowest_firing_hz  # what is kept
+            self._window.keep_s = self.cycles / self.lowest_firing_hz
             self._window.add(rows)
 
     def metrics(self, firing_hz: float) -> Union[WindowMetrics, None]:
@@ -57,5 +57,4 @@ class CycleWindow:
         been simulated, the metrics cover what there is.
         """
         with self._lock:
-            self._window.window_s = self.cycles / float(firing_hz)  # what is measured
-            return self._window.metrics(firing_hz)
+            return self._window.metrics(firing_hz, self.cycles / float(firing_hz))

@@ -426,34 +426,40 @@ def relative_change(new: float, old: float) -> float:
 class RollingWindow:
     """The most recent samples of a live trace, and their metrics on demand.
 
-    Appending a chunk keeps the rows; chunks older than the window are dropped.
+    Appending a chunk keeps its rows; chunks older than ``keep_s`` are dropped.
 
     :param spec: the trace spec
-    :param window_s: window length [s]
+    :param keep_s: how much of the trace is kept [s] (the longest window asked for)
     :param band_hz: measurement band of the band-limited P-P [Hz], or None
     """
 
-    def __init__(self, spec: TraceSpec, window_s: float, *,
+    def __init__(self, spec: TraceSpec, keep_s: float, *,
                  band_hz: Union[float, None] = None) -> None:
         self.spec = spec
-        self.window_s = float(window_s)
+        self.keep_s = float(keep_s)
         self.band_hz = band_hz
         self._chunks = deque()
 
     def add(self, rows: np.ndarray) -> None:
-        """Append new sample rows and drop those older than the window."""
+        """Append new sample rows and drop those older than ``keep_s``."""
         if not len(rows):
             return
         self._chunks.append(rows)
         t_end = rows[-1, 0]
-        while len(self._chunks) > 1 and self._chunks[0][-1, 0] < t_end - self.window_s:
+        while len(self._chunks) > 1 and self._chunks[0][-1, 0] < t_end - self.keep_s:
             self._chunks.popleft()
 
-    def metrics(self, firing_hz: float) -> Union[WindowMetrics, None]:
-        """Return the metrics over the last window, or None before any sample."""
+    def metrics(self, firing_hz: float, window_s: Union[float, None] = None
+                ) -> Union[WindowMetrics, None]:
+        """Return the metrics over the last ``window_s`` (default ``keep_s``), or None.
+
+        None means that no sample has arrived yet; before a whole window has been
+        kept, the metrics cover what there is.
+        """
         if not self._chunks:
             return None
-        return window_metrics(last_window(np.concatenate(list(self._chunks)), self.window_s),
+        length = self.keep_s if window_s is None else float(window_s)
+        return window_metrics(last_window(np.concatenate(list(self._chunks)), length),
                               self.spec, firing_hz, band_hz=self.band_hz)
 
 
