@@ -5,7 +5,8 @@ ratio, and a pair of per-coupling ratios given as explicit coefficients
 c = 2 zeta sqrt(k m), written out here), then fit from elsewhere through the installed
 ``rattle-sim calibrate`` on a 2-worker Dask cluster.  The cells are quiet ones, run for
 a fixed 0.5 s (windows of 5 firing cycles) in generation and fit alike, so that each is
-a smooth function of the damping and a fit costs seconds.
+a smooth function of the damping and a fit costs seconds (the per-coupling one, at a
+tighter integrator tolerance, half a minute).
 """
 
 import json
@@ -22,6 +23,7 @@ from rattle_sim.errors import EXIT_USAGE
 from rattle_sim.model.operating_point import effective_masses
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario
+from rattle_sim.solve.engines import EngineOptions
 from rattle_sim.solve.simulate import simulate, SteadyState
 from rattle_sim.tools.cli import main
 
@@ -33,16 +35,26 @@ CYCLES = 5
 #: Quiet cells whose P-P of both pairs depend smoothly on the damping at 0.5 s.
 CELLS = (('clutch_b', 'wot', 3000.0), ('clutch_c', 'coast', 3000.0))
 
+#: Cells for the per-coupling pair: a 10 % change of the clutch damper's ratio moves their
+#: P-P by 0.1-1 % (engaged: 1800 rpm; the unloaded mesh's ratio: 3000 rpm), so they run at
+#: rtol 1e-8, where the integrator's P-P scatter between neighbouring points is far below.
+PAIR_CELLS = (('clutch_b', 'wot', 1800.0), ('clutch_b', 'wot', 3000.0))
+PAIR_RTOL = 1e-8
 
-def _generate(damping_ratio: float = None, own: dict = None) -> list:
-    """Return the P-P of both pairs of CELLS at the given damping, simulated here.
+
+def _generate(damping_ratio: float = None, own: dict = None, cells=CELLS,
+              rtol: float = None) -> list:
+    """Return the P-P of both pairs of ``cells`` at the given damping, simulated here.
 
     :param damping_ratio: common damping ratio (None: the preset's)
     :param own: ``{coupling: zeta_j}``, given to the model as explicit coefficients
         c_j = 2 zeta_j sqrt(k_j m_j) at the static point
+    :param cells: the operating points
+    :param rtol: integrator tolerance (None: the default)
     """
+    options = EngineOptions(rtol=rtol) if rtol else EngineOptions()
     targets = []
-    for preset, condition, rpm in CELLS:
+    for preset, condition, rpm in cells:
         scenario = build_scenario(preset, condition, rpm, damping_ratio=damping_ratio)
         if own:
             names = scenario.driveline.coupling_names
@@ -52,7 +64,8 @@ def _generate(damping_ratio: float = None, own: dict = None) -> list:
                         for name, zeta in own.items()}
             scenario = build_scenario(preset, condition, rpm, damping_ratio=damping_ratio,
                                       damping=explicit)
-        result = simulate(scenario, duration_s=DURATION_S, steady=SteadyState(cycles=CYCLES))
+        result = simulate(scenario, duration_s=DURATION_S, steady=SteadyState(cycles=CYCLES),
+                          options=options)
         targets.append({'preset': preset, 'condition': condition, 'rpm': rpm,
                         'pp_m_s2': {'engaged': result.engaged.pp_acceleration_m_s2,
                                     'unloaded': result.unloaded.pp_acceleration_m_s2},
@@ -60,12 +73,16 @@ def _generate(damping_ratio: float = None, own: dict = None) -> list:
     return targets
 
 
-def _calibrate(tmp_path: Path, targets: dict) -> dict:
+def _run(tmp_path: Path, targets: dict, *extra: str) -> subprocess.CompletedProcess:
     path = tmp_path / 'targets.yaml'
     path.write_text(yaml.safe_dump(targets, sort_keys=False), encoding='utf-8')
-    proc = subprocess.run([str(RATTLE_SIM), 'calibrate', str(path), '--json', '--workers', '2',
-                           '--out', str(tmp_path / 'out')], capture_output=True, text=True,
-                          timeout=600)
+    return subprocess.run([str(RATTLE_SIM), 'calibrate', str(path), '--json', '--workers', '2',
+                           '--out', str(tmp_path / 'out'), *extra], capture_output=True,
+                          text=True, timeout=600)
+
+
+def _calibrate(tmp_path: Path, targets: dict, *extra: str) -> dict:
+    proc = _run(tmp_path, targets, *extra)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout)
 
@@ -77,11 +94,15 @@ def _options() -> dict:
 @pytest.mark.slow
 def test_a_common_damping_ratio_the_model_made_is_recovered_within_2_percent(
         tmp_path: Path) -> None:
-    """Targets simulated at zeta = 0.08; the fit from 0.05 finds 0.08 within 2 %."""
-    report = _calibrate(tmp_path, {
-        'name': 'recover_zeta', 'cells': _generate(damping_ratio=0.08),
-        'parameters': {'damping.ratio': {'initial': 0.05, 'bounds': [0.03, 0.2]}},
-        'options': _options(), 'fit': {'start_samples': 0}})
+    """Targets simulated at zeta = 0.08; the fit from 0.05 finds 0.08 within 2 %.
+
+    Run again into the same folder it is refused without --resume, and with it every
+    cell comes from the first run's stores, to the same result.
+    """
+    targets = {'name': 'recover_zeta', 'cells': _generate(damping_ratio=0.08),
+               'parameters': {'damping.ratio': {'initial': 0.05, 'bounds': [0.03, 0.2]}},
+               'options': _options(), 'fit': {'start_samples': 0}}
+    report = _calibrate(tmp_path, targets)
     (zeta,) = report['parameters']
     assert zeta['fitted'] == pytest.approx(0.08, rel=0.02)
     assert report['impact_types'] == {'matched': 2, 'measured': 2, 'all_match': True}
@@ -92,6 +113,31 @@ def test_a_common_damping_ratio_the_model_made_is_recovered_within_2_percent(
     assert preset in {Path(f) for f in report['files']}
     assert load_preset(str(preset)).damping_defaults() == pytest.approx(zeta['fitted'],
                                                                         rel=1e-6)
+    again = _run(tmp_path, targets)
+    assert again.returncode == EXIT_USAGE and 'pass --resume' in again.stderr
+    resumed = _calibrate(tmp_path, targets, '--resume')
+    assert resumed['cells_computed'] == 0
+    assert resumed['cells_reused'] >= report['cells_computed']
+    assert resumed['parameters'][0]['fitted'] == zeta['fitted']
+
+
+@pytest.mark.slow
+def test_an_impact_type_the_bounds_cannot_reach_is_reported_and_exits_1(
+        tmp_path: Path) -> None:
+    """Clutch B in WOT at 3000 rpm never rattles for zeta in [0.1, 0.2]: no match, exit 1."""
+    cells = _generate(damping_ratio=0.15)[:1]
+    cells[0]['impact'] = 'double-sided'
+    proc = _run(tmp_path, {'name': 'unreachable', 'cells': cells,
+                           'parameters': {'damping.ratio': {'bounds': [0.1, 0.2]}},
+                           'options': _options(),
+                           'fit': {'start_samples': 2, 'max_evaluations': 3}})
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    report = json.loads(proc.stdout)
+    assert report['impact_types'] == {'matched': 0, 'measured': 1, 'all_match': False}
+    (cell,) = report['cells']
+    assert cell['impact'] == {**cell['impact'], 'measured': 'double-sided',
+                              'simulated': 'no-impact', 'matches': False}
+    assert cell['impact']['violation_backlash'] > 0.01  # the margin, at least
 
 
 @pytest.mark.slow
@@ -100,12 +146,13 @@ def test_per_coupling_damping_ratios_the_model_made_are_recovered_within_2_perce
     """The clutch damper's and the unloaded mesh's own ratios, 0.08 and 0.016, recovered."""
     truth = {'clutch_damper': 0.08, 'unloaded_mesh': 0.016}
     report = _calibrate(tmp_path, {
-        'name': 'recover_pair', 'cells': _generate(own=truth),
+        'name': 'recover_pair', 'cells': _generate(own=truth, cells=PAIR_CELLS,
+                                                   rtol=PAIR_RTOL),
         'parameters': {'damping.coupling_ratios.clutch_damper': {'initial': 0.05,
                                                                  'bounds': [0.02, 0.2]},
                        'damping.coupling_ratios.unloaded_mesh': {'initial': 0.01,
                                                                  'bounds': [0.004, 0.05]}},
-        'options': _options(), 'fit': {'start_samples': 0}})
+        'options': dict(_options(), rtol=PAIR_RTOL), 'fit': {'start_samples': 0}})
     fitted = {p['path'].rsplit('.', 1)[1]: p['fitted'] for p in report['parameters']}
     for name, value in truth.items():
         assert fitted[name] == pytest.approx(value, rel=0.02), name

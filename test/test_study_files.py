@@ -280,3 +280,25 @@ def test_a_torn_journal_line_is_skipped(tmp_path: Path) -> None:
     line = json.dumps(_record(0, 'h0'))
     (out / 'journal.jsonl').write_text(line + '\n' + line[:25], encoding='utf-8')
     assert [r['hash'] for r in ResultStore(out).load()] == ['h0']
+
+
+def test_a_study_band_reports_the_band_limited_pp_and_enters_the_hash(tmp_path: Path) -> None:
+    """options.band_hz (or --band-hz) reaches every cell: its record and its hash."""
+    from rattle_sim.studies.cells import run_cell
+    text = ('base: clutch_c\nconditions: [wot]\nrpm: [1800]\n'
+            'options: {duration_s: 0.05, steady: {cycles: 2}, band_hz: 1000}\n')
+    spec = _spec(text, tmp_path)
+    (cell,) = expand(spec)
+    assert cell.settings.band_hz == 1000.0
+    record = run_cell(cell)
+    assert record['band_hz'] == 1000.0
+    for gear in ('engaged', 'unloaded'):
+        banded = record[gear]['pp_band_limited_m_s2']
+        assert 0.0 < banded < record[gear]['pp_acceleration_m_s2']
+    (other,) = expand(spec, band_hz=500.0)
+    (unbanded,) = expand(_spec(text.replace(', band_hz: 1000', ''), tmp_path))
+    assert len({cell.hash, other.hash, unbanded.hash}) == 3
+    assert cell.scenario_hash == other.scenario_hash == unbanded.scenario_hash
+    with pytest.raises(ParameterError, match='options.band_hz = 60000'):
+        load_study(str(_study(tmp_path, text.replace('band_hz: 1000', 'band_hz: 60000'))))
+
