@@ -301,4 +301,3 @@ def test_a_study_band_reports_the_band_limited_pp_and_enters_the_hash(tmp_path: 
     assert cell.scenario_hash == other.scenario_hash == unbanded.scenario_hash
     with pytest.raises(ParameterError, match='options.band_hz = 60000'):
         load_study(str(_study(tmp_path, text.replace('band_hz: 1000', 'band_hz: 60000'))))
-
