@@ -17,6 +17,7 @@ to them::
       damping.coupling_ratios.unloaded_mesh: {bounds: [0.005, 0.1]}
       clutch.stiffness_kgfm_per_deg: {scale: true, bounds: [0.8, 1.25]}
     options: {steady: {cycles: 20}}   # the cells' engine settings, as a study's options
+                                      #   (options.band_hz: the band of cells without one)
     fit: {start_samples: 8}           # see FitOptions
 
 The parameters are paths into each cell's merged preset data, in the preset's units
@@ -164,7 +165,8 @@ class TargetCell:
     :param pp_m_s2: measured P-P per gear pair [m/s^2] (``engaged``, ``unloaded``)
     :param impact: measured impact type, or None
     :param band_hz: measurement band [Hz]: the P-P are compared after the model's
-        zero-phase low-pass there; None compares the raw P-P
+        zero-phase low-pass there; None compares the raw P-P (a cell without ``band_hz``
+        takes ``options.band_hz``)
     :param weight: weight of the cell's log-ratio residuals
     """
 
@@ -280,6 +282,7 @@ def parse_targets(raw: Any, *, source: str, directory: Union[Path, None] = None,
             raise ParameterError(f'{source}: cells[{i}]', raw['cells'][i],
                                  'a cell needs a measured pp_m_s2 (engaged, unloaded) or an '
                                  'impact type')
+        band = c.band_hz if c.band_hz is not None else data.options.band_hz
         if c.band_hz is not None:
             rate = data.options.sample_rate_hz or _default_rate()
             if not c.band_hz < 0.5 * rate:
@@ -288,7 +291,7 @@ def parse_targets(raw: Any, *, source: str, directory: Union[Path, None] = None,
                                      f'must lie below the Nyquist frequency {0.5 * rate:g} '
                                      'Hz of the sample rate')
         cells.append(TargetCell(i, c.label, c.preset, c.condition, float(c.rpm), pp,
-                                c.impact, c.band_hz, float(c.weight)))
+                                c.impact, band, float(c.weight)))
     presets = list(dict.fromkeys(c.preset for c in cells))
     parameters = tuple(_parameter(path, p, source, presets)
                        for path, p in data.parameters.items())
