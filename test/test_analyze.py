@@ -105,3 +105,20 @@ def test_a_segment_shorter_than_two_windows_is_not_steady():
     wot, coast = analyze_rows(rows, spec, cycles=20)
     assert wot['steady'] and not coast['steady'] and not coast['converged']
     assert coast['window_start_s'] == pytest.approx(1.5 - 20 / 60.0, abs=2e-4)
+
+
+def test_a_measurement_band_reports_the_low_tone_under_the_ringing():
+    """With --band-hz the segment also reports P-P below the band: the 60 Hz tone alone."""
+    rows, spec = _recording(rate_hz=100_000.0)
+    layout = spec.layout
+    t = rows[:, 0]
+    ringing = 40.0 * np.sin(2 * np.pi * 4500.0 * t)  # mesh-mode ringing above the band
+    rows[:, layout.column('engaged_mesh', 'accel')] += ringing
+    wot, coast = analyze_rows(rows, spec, cycles=20, band_hz=1000.0)
+    for segment in (wot, coast):
+        assert segment['band_hz'] == 1000.0
+        engaged = segment['engaged']
+        assert engaged['pp_acceleration_m_s2'] > 80.0
+        assert engaged['pp_band_limited_m_s2'] == pytest.approx(2.0, rel=2e-3)
+    plain, _ = analyze_rows(rows, spec, cycles=20)
+    assert plain['band_hz'] is None and plain['engaged']['pp_band_limited_m_s2'] is None

@@ -69,6 +69,17 @@ def test_a_quiet_driveline_is_ok_and_reports_every_figure():
     assert all(isinstance(x, str) for x in v.values())
 
 
+def test_a_measurement_band_adds_the_band_limited_pp_of_each_pair():
+    """With diagnostics_band_hz the status carries band_hz and each pair's banded P-P."""
+    banded = WindowMetrics(GearMetrics(5.0, Impact.NONE, 0.0, 0.0, 0.0, 0.0, 1.25),
+                           GearMetrics(9.0, Impact.NONE, 0.0, 0.0, 0.0, 0.0, 0.5),
+                           (0.1, 0.2), (10.0, 20.0), 0.0, 0.0, 0.3, 1000.0)
+    v = _status(metrics=banded).values
+    assert (v['band_hz'], v['engaged_pp_band_limited_m_s2'],
+            v['unloaded_pp_band_limited_m_s2']) == ('1000', '1.25', '0.5')
+    assert 'band_hz' not in _status().values
+
+
 def test_rattle_warns_and_a_failed_recording_is_an_error():
     rattling = _status(metrics=_metrics(Impact.DOUBLE))
     assert (rattling.level, rattling.message) == (diagnostics.WARN, 'rattle: double-sided')

@@ -16,7 +16,8 @@ DOCUMENTED = {
     'preset': str, 'engine': str, 'engine_rpm': float, 'throttle': float,
     'throttle_ramp_s': float, 'damping_ratio': float, 'real_time_factor': float,
     'max_catch_up_s': float, 'publish_rate_hz': float,
-    'duration_s': float, 'diagnostics_window_cycles': int, 'record_path': str,
+    'duration_s': float, 'diagnostics_window_cycles': int, 'diagnostics_band_hz': float,
+    'record_path': str,
     'record_rate_hz': float, 'record_profile': str,
 }
 
@@ -43,7 +44,8 @@ def test_read_only_flags_and_shared_ranges() -> None:
     """Start-up-only parameters are read-only; ranges shared with the CLI come from the schema."""
     specs = {s.name: s for s in PARAMETER_SPECS}
     assert {n for n, s in specs.items() if s.read_only} == {
-        'preset', 'engine', 'damping_ratio', 'record_path', 'record_rate_hz', 'record_profile'}
+        'preset', 'engine', 'damping_ratio', 'diagnostics_band_hz', 'record_path',
+        'record_rate_hz', 'record_profile'}
     assert specs['damping_ratio'].range == (0.0, DAMPING_RATIO_MAX)
     assert specs['diagnostics_window_cycles'].range == (WINDOW_CYCLES_MIN, WINDOW_CYCLES_MAX)
     assert specs['engine_rpm'].range == (1800.0, 3000.0)

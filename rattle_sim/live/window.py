@@ -24,13 +24,15 @@ class CycleWindow:
     :param spec: the trace spec of the driveline
     :param cycles: firing cycles in the window (at least 1)
     :param firing_hz: the lowest firing frequency the window will be asked for [Hz]
+    :param band_hz: measurement band of the band-limited P-P [Hz], or None
     """
 
-    def __init__(self, spec: TraceSpec, cycles: int, firing_hz: float) -> None:
+    def __init__(self, spec: TraceSpec, cycles: int, firing_hz: float, *,
+                 band_hz: Union[float, None] = None) -> None:
         self._lock = threading.Lock()
         self.cycles = self._checked(cycles)
         self.lowest_firing_hz = float(firing_hz)
-        self._window = RollingWindow(spec, self.cycles / self.lowest_firing_hz)
+        self._window = RollingWindow(spec, self.cycles / self.lowest_firing_hz, band_hz=band_hz)
 
     @staticmethod
     def _checked(cycles: int) -> int:

@@ -17,7 +17,8 @@ One status per node on ``/diagnostics`` (about 1 Hz) holds, as strings:
   ``recording_error``;
 * the rattle metrics of the last window
   (:class:`rattle_sim.solve.trace.WindowMetrics`) per gear pair:
-  ``<pair>_impact``, ``<pair>_pp_acceleration_m_s2``, ``<pair>_impacts_per_cycle``.
+  ``<pair>_impact``, ``<pair>_pp_acceleration_m_s2``, ``<pair>_impacts_per_cycle``,
+  and with a measurement band ``band_hz`` and ``<pair>_pp_band_limited_m_s2``.
 
 The level is ERROR once the recording failed, else WARN while the driveline
 rattles (an impact type other than no-impact) or a warning stands (another
@@ -193,6 +194,10 @@ def status(*, condition: str, throttle: float, rpm: float, sim_time_s: float, ti
             values[f'{label}_impact'] = m.impact.value
             values[f'{label}_pp_acceleration_m_s2'] = f'{m.pp_acceleration_m_s2:.6g}'
             values[f'{label}_impacts_per_cycle'] = f'{m.impacts_per_cycle:.3f}'
+            if m.pp_band_limited_m_s2 is not None:
+                values[f'{label}_pp_band_limited_m_s2'] = f'{m.pp_band_limited_m_s2:.6g}'
+        if metrics.band_hz is not None:
+            values['band_hz'] = f'{metrics.band_hz:g}'
         rattling = metrics.impact != NO_IMPACT
         parts.append(f'rattle: {metrics.impact}' if rattling else 'no-impact')
     level = ERROR if recording_error else WARN if rattling or warnings else OK

@@ -60,7 +60,8 @@ class SimNode(Node):
         driveline = self.sim.scenario.driveline
         self.names, self.layout = list(driveline.coupling_names), self.sim.stepper.layout
         self.window = CycleWindow(TraceSpec.from_driveline(driveline),
-                                  p.diagnostics_window_cycles, self.sim.lowest_firing_hz)
+                                  p.diagnostics_window_cycles, self.sim.lowest_firing_hz,
+                                  band_hz=p.diagnostics_band_hz or None)
         self.pacer = Pacer(1.0 / p.publish_rate_hz, p.real_time_factor,
                            max_catch_up_s=p.max_catch_up_s)
         self.delays, jit_s = injected_delays(), warm_up(p.engine)

@@ -79,6 +79,10 @@ class NodeParameters(pydantic.BaseModel):
     diagnostics_window_cycles: int = Field(
         20, ge=WINDOW_CYCLES_MIN, le=WINDOW_CYCLES_MAX,
         description='firing cycles in the P-P / impact-type window')
+    diagnostics_band_hz: float = Field(
+        0.0, ge=0.0, le=0.45 * DEFAULT_SAMPLE_RATE_HZ, json_schema_extra=_read_only(),
+        description="measurement band [Hz]: /diagnostics also reports each pair's P-P after a "
+                    'zero-phase low-pass there (e.g. 1000); 0 reports the raw P-P only')
     record_path: str = Field(
         '', json_schema_extra=_read_only(),
         description="directory of a new rosbag2 (MCAP) bag to record; '' records nothing")

@@ -28,11 +28,12 @@ import numpy as np
 
 from rattle_sim.errors import BagError, EXIT_OK, EXIT_TRUNCATED, EXIT_USAGE, RattleSimError
 from rattle_sim.model.conditions import condition_for_throttle
+from rattle_sim.model.schema import BandHz, WINDOW_CYCLES_MAX, WindowCycles
 from rattle_sim.ros.bag_reader import BagReader, decode, iter_state
 from rattle_sim.ros.state_recorder import analysis_columns, StateBatch
 from rattle_sim.solve.trace import format_pp, last_window, relative_change, SampleLayout
 from rattle_sim.solve.trace import TraceSpec, window_metrics
-from rattle_sim.tools.args import bounded_int, OneLineParser
+from rattle_sim.tools.args import OneLineParser, schema_value
 
 __all__ = ['analyze_bag', 'analyze_rows', 'DEFAULT_CYCLES', 'DEFAULT_TOLERANCE',
            'format_table', 'main', 'MAX_CYCLES', 'SegmentAnalyzer', 'split_segments']
@@ -41,7 +42,7 @@ __all__ = ['analyze_bag', 'analyze_rows', 'DEFAULT_CYCLES', 'DEFAULT_TOLERANCE',
 DEFAULT_CYCLES = 20
 
 #: Most firing cycles per window (two windows are held in memory).
-MAX_CYCLES = 1000
+MAX_CYCLES = WINDOW_CYCLES_MAX
 
 #: Default agreement of the last two windows for a converged segment.
 DEFAULT_TOLERANCE = 0.01
@@ -127,12 +128,15 @@ class SegmentAnalyzer:
     :param cycles: firing cycles per window
     :param tolerance: agreement of the last two windows for convergence
     :param on_segment: called with ``(segment, window rows)`` as each segment ends
+    :param band_hz: measurement band of the band-limited P-P [Hz], or None
     """
 
     def __init__(self, spec: TraceSpec, *, cycles: int = DEFAULT_CYCLES,
                  tolerance: float = DEFAULT_TOLERANCE,
-                 on_segment: Union[Callable, None] = None) -> None:
+                 on_segment: Union[Callable, None] = None,
+                 band_hz: Union[float, None] = None) -> None:
         self.spec = spec
+        self.band_hz = band_hz
         self.cycles = int(cycles)
         self.tolerance = float(tolerance)
         self.on_segment = on_segment
@@ -208,7 +212,7 @@ class SegmentAnalyzer:
         last = last_window(rows, window_s)
         steady = seg.end_s - 2.0 * window_s >= seg.start_s - 1e-12
         window = self._expand(last)
-        metrics = window_metrics(window, self.spec, firing_hz)
+        metrics = window_metrics(window, self.spec, firing_hz, band_hz=self.band_hz)
         converged = False
         if steady:
             before = window_metrics(self._expand(last_window(rows[:len(rows) - len(last)],
@@ -219,7 +223,7 @@ class SegmentAnalyzer:
             'condition': seg.condition, 'start_s': seg.start_s, 'end_s': seg.end_s,
             'steady': steady, 'converged': converged,
             'engaged': metrics.engaged.to_dict(), 'unloaded': metrics.unloaded.to_dict(),
-            'impact': metrics.impact.value,
+            'impact': metrics.impact.value, 'band_hz': metrics.band_hz,
             'clutch': {'deflection_min_rad': metrics.clutch_deflection_range_rad[0],
                        'deflection_max_rad': metrics.clutch_deflection_range_rad[1],
                        'torque_min_n_m': metrics.clutch_torque_range_nm[0],
@@ -234,7 +238,8 @@ class SegmentAnalyzer:
 
 
 def analyze_rows(rows: np.ndarray, spec: TraceSpec, *, cycles: int = DEFAULT_CYCLES,
-                 tolerance: float = DEFAULT_TOLERANCE, batch_rows: int = 1000) -> list:
+                 tolerance: float = DEFAULT_TOLERANCE, batch_rows: int = 1000,
+                 band_hz: Union[float, None] = None) -> list:
     """Return the metrics of every condition segment of state ``rows`` held in memory.
 
     :param rows: state samples: the sample layout of ``spec``, then ``throttle``,
@@ -243,10 +248,11 @@ def analyze_rows(rows: np.ndarray, spec: TraceSpec, *, cycles: int = DEFAULT_CYC
     :param cycles: firing cycles per window
     :param tolerance: agreement of the last two windows for convergence
     :param batch_rows: rows handed to the streaming analysis at a time
+    :param band_hz: measurement band of the band-limited P-P [Hz], or None
     """
     width = spec.layout.width
     columns = tuple(spec.layout.column_names()[1:])
-    analyzer = SegmentAnalyzer(spec, cycles=cycles, tolerance=tolerance)
+    analyzer = SegmentAnalyzer(spec, cycles=cycles, tolerance=tolerance, band_hz=band_hz)
     for a in range(0, len(rows), batch_rows):
         r = rows[a:a + batch_rows]
         analyzer.add(StateBatch(r[:, 0], columns, r[:, 1:width], r[:, width], r[:, width + 1],
@@ -263,13 +269,15 @@ def _layout_of(columns: Sequence[str], roles: dict) -> SampleLayout:
 
 def analyze_bag(bag: Union[str, Path], *, cycles: int = DEFAULT_CYCLES,
                 tolerance: float = DEFAULT_TOLERANCE,
-                plot_dir: Union[str, Path, None] = None) -> dict:
+                plot_dir: Union[str, Path, None] = None,
+                band_hz: Union[float, None] = None) -> dict:
     """Analyse a recorded bag, streaming it; return the report (see ``rattle-analyze --json``).
 
     :param bag: bag directory or MCAP file
     :param cycles: firing cycles per window
     :param tolerance: agreement of the last two windows for convergence
     :param plot_dir: write one PNG per segment into this directory, as each segment ends
+    :param band_hz: measurement band of the band-limited P-P [Hz], or None
     :raises BagError: if the bag cannot be read or holds no rattle_sim recording
     """
     reader = BagReader(bag)
@@ -296,7 +304,8 @@ def analyze_bag(bag: Union[str, Path], *, cycles: int = DEFAULT_CYCLES,
                 plots.append(_plot(segment, window, spec, description.get('preset'),
                                    Path(plot_dir), len(plots)))
             analyzer = SegmentAnalyzer(spec, cycles=cycles, tolerance=tolerance,
-                                       on_segment=None if plot_dir is None else plot)
+                                       on_segment=None if plot_dir is None else plot,
+                                       band_hz=band_hz)
         analyzer.add(batch)
     status = reader.status()
     if analyzer is None:
@@ -375,12 +384,17 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     parser.add_argument('bag', help='bag directory (or its .mcap file)')
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.add_argument('--plot', metavar='DIR', help='write one PNG per segment into DIR')
-    parser.add_argument('--cycles', type=bounded_int(1, MAX_CYCLES), default=DEFAULT_CYCLES,
+    parser.add_argument('--cycles', type=schema_value(WindowCycles), default=DEFAULT_CYCLES,
                         metavar='N', help=f'firing cycles per window, 1..{MAX_CYCLES} '
                                           f'(default: {DEFAULT_CYCLES})')
+    parser.add_argument('--band-hz', type=schema_value(BandHz), default=None, metavar='HZ',
+                        help='also report P-P after a zero-phase low-pass at HZ, below the '
+                             'Nyquist frequency of the recorded samples (a measurement band, '
+                             'e.g. 1000), as rattle-sim run --band-hz')
     args = parser.parse_args(argv)
     try:
-        report = analyze_bag(args.bag, cycles=args.cycles, plot_dir=args.plot)
+        report = analyze_bag(args.bag, cycles=args.cycles, plot_dir=args.plot,
+                             band_hz=args.band_hz)
     except RattleSimError as exc:
         print(f'rattle-analyze: error: {exc}', file=sys.stderr)
         return EXIT_USAGE if isinstance(exc, BagError) else exc.exit_code

@@ -1,17 +1,22 @@
-"""Command-line arguments of the bag tools: bounded values, and errors in one line.
+"""Command-line arguments of the tools: values checked by the one schema, errors in one line.
 
-``rattle-analyze`` and ``rattle-replay`` refuse a bad option with one line on
-stderr naming the option, the value and the accepted range, and exit code 2
+Every value a tool takes passes through a pydantic type (the bounds of
+:mod:`rattle_sim.model.schema`, or :func:`rattle_sim.model.schema.quantity` for a
+tool's own option), so a bad option is refused with one line on stderr naming
+the option, the value and the accepted range, and exit code 2
 (:data:`rattle_sim.errors.EXIT_USAGE`), instead of argparse's usage block.
 """
 
 import argparse
-import math
 import sys
+from typing import Callable
+
+import pydantic
 
 from rattle_sim.errors import EXIT_USAGE
+from rattle_sim.model.schema import integer, quantity
 
-__all__ = ['bounded_float', 'bounded_int', 'OneLineParser']
+__all__ = ['bounded_float', 'bounded_int', 'OneLineParser', 'schema_value']
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -23,28 +28,33 @@ class OneLineParser(argparse.ArgumentParser):
         sys.exit(EXIT_USAGE)
 
 
-def bounded_float(lo: float, hi: float):
+def schema_value(kind) -> Callable[[str], object]:
+    """Return an argparse ``type=`` that parses a value of the schema type ``kind``."""
+    adapter = pydantic.TypeAdapter(kind)
+
+    def parse(text: str):
+        value = text
+        for read in (int, float):
+            try:
+                value = read(text)
+                break
+            except ValueError:
+                pass
+        try:
+            return adapter.validate_python(value)
+        except pydantic.ValidationError as exc:
+            reason = exc.errors(include_url=False)[0]['msg']
+            reason = reason[len('Value error, '):] if reason.startswith('Value error, ') \
+                else reason
+            raise argparse.ArgumentTypeError(f'{reason}, got {text!r}') from None
+    return parse
+
+
+def bounded_float(lo: float, hi: float) -> Callable[[str], float]:
     """Return an argparse type: a finite number in ``[lo, hi]``."""
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
-        if not (math.isfinite(value) and lo <= value <= hi):
-            raise argparse.ArgumentTypeError(f'must be a number in [{lo:g}, {hi:g}], got {text!r}')
-        return value
-    return parse
+    return schema_value(quantity(lo, hi))
 
 
-def bounded_int(lo: int, hi: int):
+def bounded_int(lo: int, hi: int) -> Callable[[str], int]:
     """Return an argparse type: a whole number in ``[lo, hi]``."""
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = None
-        if value is None or not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f'must be a whole number in [{lo}, {hi}], got '
-                                             f'{text!r}')
-        return value
-    return parse
+    return schema_value(quantity(lo, hi, parse=integer))

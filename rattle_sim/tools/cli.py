@@ -8,10 +8,9 @@ import argparse
 import json
 from pathlib import Path
 import sys
-from typing import Callable, Sequence, Union
+from typing import Sequence, Union
 
 import numpy as np
-import pydantic
 import yaml
 
 from rattle_sim import __version__
@@ -20,6 +19,7 @@ from rattle_sim.errors import (
 from rattle_sim.model import schema, units
 from rattle_sim.model.conditions import CONDITIONS
 from rattle_sim.model.presets import INERTIA_READINGS, PRESET_NAMES
+from rattle_sim.tools.args import schema_value as _value
 
 __all__ = ['build_parser', 'main']
 
@@ -34,31 +34,6 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
         """Print ``prog: error: message`` on one line and exit with EXIT_USAGE."""
         self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
-
-
-def _value(kind) -> Callable[[str], object]:
-    """Return an argparse ``type=`` that parses a value of the schema type ``kind``.
-
-    The bounds are those of :mod:`rattle_sim.model.schema`, the one source of each.
-    """
-    adapter = pydantic.TypeAdapter(kind)
-
-    def parse(text: str):
-        value = text
-        for read in (int, float):
-            try:
-                value = read(text)
-                break
-            except ValueError:
-                pass
-        try:
-            return adapter.validate_python(value)
-        except pydantic.ValidationError as exc:
-            reason = exc.errors(include_url=False)[0]['msg']
-            reason = reason[len('Value error, '):] if reason.startswith('Value error, ') \
-                else reason
-            raise argparse.ArgumentTypeError(f'{reason}, got {text!r}') from None
-    return parse
 
 
 def _plot_file(text: str) -> str:
