@@ -73,8 +73,14 @@ def jitable(func=None, *, inline: bool = False):
     return mark if func is None else mark(func)
 
 
-def njit(func):
-    """Compile ``func`` with numba (cached on disk), or return it unchanged."""
-    if not HAVE_NUMBA:
-        return func
-    return numba.njit(cache=True, fastmath=False, nogil=True)(func)
+def njit(func=None, *, fastmath=False):
+    """Compile ``func`` with numba (cached on disk), or return it unchanged.
+
+    :param fastmath: numba's fastmath flags, e.g. ``{'contract'}`` to fuse multiply-adds
+        (no flag that assumes finite values: kernels test for NaN and inf)
+    """
+    def compile_(f):
+        if not HAVE_NUMBA:
+            return f
+        return numba.njit(cache=True, fastmath=fastmath, nogil=True)(f)
+    return compile_ if func is None else compile_(func)

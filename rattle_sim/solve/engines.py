@@ -10,15 +10,21 @@ A *stepper* holds the relative state of one scenario and advances it:
   the current time on, the mechanical state carried over;
 * ``counters()`` and ``describe()`` report its work and settings.
 
-Every engine is built from a scenario and one :class:`EngineOptions`.
-``dopri5`` is the compiled Dormand-Prince integration of the smoothed model
-(the paper's method, and the reference engine).
+Every engine is built from a scenario and one :class:`EngineOptions`:
+
+* ``exact`` (the default): the event-driven propagation of the laws' non-smooth
+  limit sigma -> infinity, mode by mode with cached exponentials
+  (:mod:`rattle_sim.solve.exact`); its ``advance(t_end, record=False)`` steps
+  coarsely without output;
+* ``dopri5``: the compiled Dormand-Prince integration of the smoothed model
+  (the paper's method, and the reference engine).
 """
 
 from dataclasses import dataclass
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.solve.dopri import DEFAULT_RTOL, DopriStepper
+from rattle_sim.solve.exact import ExactStepper
 
 __all__ = ['DEFAULT_ENGINE', 'DEFAULT_SAMPLE_RATE_HZ', 'ENGINE_NAMES', 'EngineOptions',
            'make_stepper']
@@ -27,13 +33,13 @@ __all__ = ['DEFAULT_ENGINE', 'DEFAULT_SAMPLE_RATE_HZ', 'ENGINE_NAMES', 'EngineOp
 DEFAULT_SAMPLE_RATE_HZ = 100_000.0
 
 #: Stepper class of each engine, by name.
-ENGINES = {DopriStepper.name: DopriStepper}
+ENGINES = {ExactStepper.name: ExactStepper, DopriStepper.name: DopriStepper}
 
 #: Names of the engines, as ``--engine`` spells them.
 ENGINE_NAMES = tuple(ENGINES)
 
 #: The engine used unless told otherwise.
-DEFAULT_ENGINE = 'dopri5'
+DEFAULT_ENGINE = 'exact'
 
 
 @dataclass(frozen=True)
@@ -41,7 +47,7 @@ class EngineOptions:
     """Settings of an engine; each engine reads those it has.
 
     :param sample_rate_hz: output sample rate [Hz]
-    :param rtol: relative tolerance (``dopri5``)
+    :param rtol: relative tolerance (``dopri5``; the ``exact`` engine has none)
     :param compiled: run the compiled kernels (False runs the same code as Python)
     """
 

@@ -1,0 +1,328 @@
+"""Events of the exact engine: guards, where they cross, and how the mode switches.
+
+Within a mode every guard is linear in the state (and the engine phase):
+
+* position: a coupling's deflection reaches the edge of its piece (a clutch stage
+  edge, the stopper, a flank of the backlash): ``lo - delta`` or ``delta - hi``;
+* rate: a slipping coupling's rate reaches zero: ``-s rate`` (s its slip direction);
+* band: a stuck coupling's constraint force lambda leaves its friction band
+  ``[lo, hi]``: ``lambda - hi`` or ``lo - lambda``.
+
+A guard is *inside* while negative.  Over a step each guard is checked at the
+step's end, and a cubic Hermite test on its values and rates at both ends
+(:func:`hermite_peak`) catches a brief excursion inside the step (a grazing
+contact).  Where either fires, the guard's exact value over the step is a
+polynomial in tau (the Taylor series of the mode's flow, truncated below rounding:
+:func:`guard_polynomial`), whose first crossing (:func:`first_crossing`) is found
+by safeguarded Newton steps in a bracket.  The event lands there exactly; the
+switching rules are in :mod:`rattle_sim.solve.exact`.
+
+Stick and slip follow Karnopp: a stuck coupling's rate is held at zero and its
+friction force is the constraint force that keeps it so (:func:`constraint_forces`),
+while that stays within ½H of its piece.
+
+Chattering policy (it never hangs):
+
+* a slip rate reaching zero is settled by the stick test at once, so Coulomb
+  friction cannot chatter;
+* a deflection that crosses a force step pointing back from both sides (a preload
+  step, where the exact limit slides along the breakpoint, Filippov) and would
+  return within :data:`HOLD_FRACTION` of a step is *held* at the breakpoint: a stick
+  whose band spans both sides of the step (event kind ``hold``);
+* more than :data:`MAX_EVENTS_PER_STEP` events within one step stop the run with a
+  :class:`~rattle_sim.errors.SimulationError` naming the mode and the guard.
+"""
+
+import math
+
+from rattle_sim.jit import jitable
+
+__all__ = ['constraint_forces', 'EVENT_KINDS', 'first_crossing', 'guard_polynomial',
+           'hermite_peak', 'HOLD_FRACTION', 'MAX_EVENTS_PER_STEP']
+
+#: Guard types.
+GUARD_LO = 0
+GUARD_HI = 1
+GUARD_RATE = 2
+GUARD_BAND_LO = 3
+GUARD_BAND_HI = 4
+
+#: Event kinds, in the order of the counters.
+EV_STAGE = 0
+EV_CONTACT = 1
+EV_SEPARATION = 2
+EV_STICK = 3
+EV_BREAKAWAY = 4
+EV_REVERSAL = 5
+EV_HOLD = 6
+EV_GRAZE = 7
+EV_LOAD = 8
+
+#: Names of the event kinds, as ``counters()`` reports them.
+EVENT_KINDS = ('stage', 'contact', 'separation', 'stick', 'breakaway', 'reversal', 'hold',
+               'graze', 'load')
+
+#: A crossing of a force step pointing back from both sides whose return would take less
+#: than this fraction of a step is held at the breakpoint (see the module docstring).
+HOLD_FRACTION = 1e-3
+
+#: The most events in one step before the run stops as chattering.
+MAX_EVENTS_PER_STEP = 1000
+
+#: The cubic grazing test fires when the cubic's peak comes within this fraction of the
+#: guard's travel over the step; the exact polynomial then decides.
+GRAZE_MARGIN = 0.05
+
+#: Sub-intervals of a step over which the first crossing is searched.
+SEARCH_SEGMENTS = 8
+
+#: Relative precision of a located crossing time.
+ROOT_PRECISION = 4e-16
+
+
+@jitable
+def hermite_peak(g0, d0, g1, d1, span):
+    """Return the peak of the cubic Hermite interpolant of a guard inside a step.
+
+    The guard has values ``g0``, ``g1`` and rates ``d0``, ``d1`` at the ends of a
+    step of length ``span``; a peak inside the step exists only where the guard
+    rises at the start and falls at the end.  Returns ``-inf`` when it has none.
+    """
+    if not (d0 > 0.0 and d1 < 0.0):
+        return -math.inf
+    b = span * d0
+    c = 3.0 * (g1 - g0) - span * (2.0 * d0 + d1)
+    d = 2.0 * (g0 - g1) + span * (d0 + d1)
+    # p'(s) = b + 2 c s + 3 d s^2 on s in (0, 1); b > 0 and p'(1) < 0: one root there
+    if abs(d) < 1e-300:
+        s = -b / (2.0 * c) if c != 0.0 else 0.5
+    else:
+        disc = c * c - 3.0 * d * b
+        if disc < 0.0:
+            disc = 0.0
+        root = math.sqrt(disc)
+        q = -(c + math.copysign(root, c))
+        s1 = q / (3.0 * d)
+        s2 = b / q if q != 0.0 else s1
+        s = s1 if 0.0 < s1 < 1.0 else s2
+    s = min(max(s, 0.0), 1.0)
+    return g0 + s * (b + s * (c + s * d))
+
+
+@jitable
+def graze_suspected(g0, d0, g1, d1, span):
+    """Return True if the cubic test suspects a crossing inside a step (both ends inside)."""
+    peak = hermite_peak(g0, d0, g1, d1, span)
+    if peak == -math.inf:
+        return False
+    return peak > -GRAZE_MARGIN * span * (abs(d0) + abs(d1))
+
+
+@jitable
+def polynomial_value(coef, degree, tau):
+    """Return ``(g, g', g'')`` of the polynomial ``g = sum coef[k] tau^k`` at ``tau``."""
+    value = coef[degree]
+    slope = 0.0
+    curve = 0.0
+    for k in range(degree - 1, -1, -1):
+        curve = curve * tau + 2.0 * slope
+        slope = slope * tau + value
+        value = value * tau + coef[k]
+    return value, slope, curve
+
+
+@jitable
+def _refine(coef, degree, lo, hi, derivative):
+    """Return the root in [lo, hi] of the polynomial g (or of g') by safeguarded Newton.
+
+    The function is <= 0 at ``lo`` and > 0 at ``hi`` (for g': > 0 at ``lo`` and
+    < 0 at ``hi``); a Newton step that leaves the bracket is replaced by bisection.
+    """
+    tau = 0.5 * (lo + hi)
+    for _ in range(200):
+        g, dg, ddg = polynomial_value(coef, degree, tau)
+        if derivative:
+            f, df = dg, ddg
+            if f > 0.0:
+                lo = tau
+            else:
+                hi = tau
+        else:
+            f, df = g, dg
+            if f > 0.0:
+                hi = tau
+            else:
+                lo = tau
+        new = 0.5 * (lo + hi)
+        if df != 0.0:
+            candidate = tau - f / df
+            if lo < candidate < hi:
+                new = candidate
+        done = abs(new - tau) <= ROOT_PRECISION * hi or hi - lo <= ROOT_PRECISION * hi
+        tau = new
+        if done:
+            break
+    return tau
+
+
+@jitable
+def first_crossing(coef, degree, span):
+    """Return the first time in (0, span] where the guard polynomial turns positive, or -1.
+
+    The guard is taken as inside at tau = 0 unless it is positive there and not
+    falling, in which case the crossing is immediate (0); a guard exactly zero at
+    tau = 0 never starts outward at first order.  The step is searched in
+    :data:`SEARCH_SEGMENTS` pieces for a sign change or, where the guard rises then
+    falls, for a positive peak.
+    """
+    if coef[0] > 0.0 and coef[1] >= 0.0:
+        return 0.0
+    if coef[0] == 0.0 and coef[1] > 0.0:
+        # A guard exactly on its boundary starts there after a switch whose rules chose the
+        # side it moves into (at a break-away its rate is zero and only rounding leaves
+        # its slope): the next order decides.
+        coef[1] = 0.0
+    prev_t = 0.0
+    prev_d = coef[1]
+    for i in range(1, SEARCH_SEGMENTS + 1):
+        ti = span * i / SEARCH_SEGMENTS
+        gi, di, _ = polynomial_value(coef, degree, ti)
+        if gi > 0.0:
+            return _refine(coef, degree, prev_t, ti, False)
+        if prev_d > 0.0 and di < 0.0:
+            tm = _refine(coef, degree, prev_t, ti, True)
+            gm, _, _ = polynomial_value(coef, degree, tm)
+            if gm > 0.0:
+                return _refine(coef, degree, prev_t, tm, False)
+        prev_t = ti
+        prev_d = di
+    return -1.0
+
+
+@jitable
+def guard_polynomial(coef, degree, rows, m, row, sign, d1, g0, qr, qi, harmonics_r,
+                     harmonics_i, omega, nh):
+    """Fill ``coef[0..degree]`` with the Taylor coefficients of a guard over a step.
+
+    The guard is ``g(tau) = sign * row . x(t0 + tau) + const + sign * ge H(t0 + tau)``
+    with ``x(t0 + tau) = v(tau) + p(t0 + tau)``: ``v`` the mode's flow from ``w0``
+    without the harmonics (Taylor coefficients ``A^(k-1) d1 / k!``, ``d1 = A w0 + c``)
+    and ``p`` its harmonic response, ``H`` the harmonic engine torque.
+
+    :param rows: cached rows ``row . A^k`` of every mode, shape (modes, K + 1, rows, 2n)
+    :param m: the mode's slot
+    :param row: which row of ``rows[m]``
+    :param sign: +1 or -1
+    :param d1: A w0 + c, shape (2n,)
+    :param g0: the guard's exact value at tau = 0
+    :param qr: real parts of the phasors q_j = P_j exp(i j Omega t0), shape (nh,)
+    :param qi: their imaginary parts
+    :param harmonics_r: real part of ``row . X_j + ge`` per harmonic j, shape (nh,)
+    :param harmonics_i: its imaginary part
+    :param omega: the firing frequency Omega [rad/s]
+    :param nh: number of harmonics
+    """
+    coef[0] = g0
+    factorial = 1.0
+    d = d1.shape[0]
+    for k in range(1, degree + 1):
+        factorial *= k
+        acc = 0.0
+        for i in range(d):
+            acc += rows[m, k - 1, row, i] * d1[i]
+        coef[k] = sign * acc / factorial
+    for j in range(nh):  # sum_j Re(q_j h_j (i j Omega)^k) / k!
+        wr = harmonics_r[j] * qr[j] - harmonics_i[j] * qi[j]
+        wi = harmonics_r[j] * qi[j] + harmonics_i[j] * qr[j]
+        w = (j + 1) * omega
+        for k in range(1, degree + 1):
+            wr, wi = -wi * w / k, wr * w / k
+            coef[k] += sign * wr
+
+
+@jitable
+def solve_in_place(a, b, m):
+    """Solve the m x m system a x = b in place (b becomes x) by Gaussian elimination."""
+    for col in range(m):
+        pivot = col
+        best = abs(a[col, col])
+        for r in range(col + 1, m):
+            if abs(a[r, col]) > best:
+                best = abs(a[r, col])
+                pivot = r
+        if pivot != col:
+            for k in range(m):
+                a[col, k], a[pivot, k] = a[pivot, k], a[col, k]
+            b[col], b[pivot] = b[pivot], b[col]
+        for r in range(col + 1, m):
+            factor = a[r, col] / a[col, col]
+            for k in range(col, m):
+                a[r, k] -= factor * a[col, k]
+            b[r] -= factor * b[col]
+    for col in range(m - 1, -1, -1):
+        acc = b[col]
+        for k in range(col + 1, m):
+            acc -= a[col, k] * b[k]
+        b[col] = acc / a[col, col]
+
+
+@jitable
+def constraint_forces(x, torque, drag_accel, pieces, states, stuck, mobility, engine_gain,
+                      damping, stiffness, offset, friction, gated, has_state, forces, accel,
+                      work_a, work_b, index):
+    """Compute every coupling's force and every acceleration of a configuration at ``x``.
+
+    Free couplings follow their piece (elastic line, gated damping, Coulomb friction
+    +-½H of their slip direction); a stuck coupling's force is the constraint force
+    lambda that keeps its acceleration zero (Karnopp), solved for all stuck together.
+
+    :param x: state [delta, rate], shape (2n,)
+    :param torque: engine torque T_E [N·m]
+    :param drag_accel: g_D, shape (n,)
+    :param stuck: 1 for a stuck coupling, shape (n,)
+    :param forces: out: coupling forces (lambda for the stuck), shape (n,)
+    :param accel: out: accelerations (0 for the stuck), shape (n,)
+    :param work_a: scratch, shape (n, n)
+    :param work_b: scratch, shape (n,)
+    :param index: scratch, shape (n,), int
+    """
+    n = forces.shape[0]
+    m = 0
+    for j in range(n):
+        if stuck[j]:
+            index[m] = j
+            m += 1
+            forces[j] = 0.0
+            continue
+        p = pieces[j]
+        f = stiffness[j, p] * x[j] + offset[j, p] + damping[j] * gated[j, p] * x[n + j]
+        if has_state[j]:
+            f += friction[j, p] if states[j] == 0 else -friction[j, p]
+        forces[j] = f
+    if m > 0:
+        for a in range(m):
+            ja = index[a]
+            rhs = engine_gain[ja] * torque + drag_accel[ja]
+            for j in range(n):
+                if not stuck[j]:
+                    rhs -= mobility[ja, j] * forces[j]
+            work_b[a] = rhs
+            for b in range(m):
+                work_a[a, b] = mobility[ja, index[b]]
+        solve_in_place(work_a, work_b, m)
+        for a in range(m):
+            forces[index[a]] = work_b[a]
+    for i in range(n):
+        if stuck[i]:
+            accel[i] = 0.0
+            continue
+        acc = engine_gain[i] * torque + drag_accel[i]
+        for j in range(n):
+            acc -= mobility[i, j] * forces[j]
+        accel[i] = acc
+
+
+@jitable
+def elastic_at(j, p, delta, stiffness, offset):
+    """Return the elastic force of coupling ``j`` on piece ``p`` at ``delta`` [N·m or N]."""
+    return stiffness[j, p] * delta + offset[j, p]

@@ -1,0 +1,1226 @@
+"""The exact event-driven engine: the sigma -> infinity limit propagated mode by mode.
+
+In the non-smooth limit of the paper's laws (sigma_c, sigma_g -> infinity; the
+smoothing widths, about 1 mrad and 1e-10 m, are tiny next to clutch stages
+degrees wide and a 0.1 mm backlash) the driveline is exactly linear between
+events (see :mod:`rattle_sim.solve.modes`).  :class:`ExactStepper` propagates it
+with the mode's cached exponentials, one matrix-vector product per step of the
+output grid, lands every event exactly on the guard's crossing
+(:mod:`rattle_sim.solve.events`), switches mode there and finishes the step in the
+new mode, so the output stays on the uniform sample grid.  Accelerations and
+forces come from the mode's rows, exactly, never by differencing.
+
+Switching rules at an event:
+
+* a deflection reaching a breakpoint moves to the next piece (a clutch stage, the
+  stopper, a flank of the backlash: ``stage``, ``contact``, ``separation``); where the
+  force steps up across it (a preload step pointing back from both sides) and the
+  coordinate would come straight back, it is held there (``hold``, Filippov);
+* a slipping coupling whose rate reaches zero sticks if the constraint force that
+  keeps it stuck lies within ½H of its piece (``stick``, Karnopp), else it slips the
+  other way (``reversal``);
+* a stuck coupling whose constraint force leaves its band slips in the direction
+  of the excess (``breakaway``); the other stuck couplings are then re-checked.
+
+The engine starts at the exact piecewise-linear static point (each law's pieces
+inverted at the static forces, at rest, friction couplings stuck), not at the
+smoothed law's: the two differ by less than a smoothing width.
+
+``set_load`` re-seeds the forcing (the mode's harmonic response) at the current
+time and carries the mechanical state over; any number of harmonics is accepted.
+Where no output is recorded (``advance(t_end, record=False)``) the engine steps
+``coarse`` steps of several output intervals, as exact as the fine ones.
+"""
+
+import math
+import time
+
+import numpy as np
+
+from rattle_sim.errors import SimulationError
+from rattle_sim.jit import jitable, njit
+from rattle_sim.solve import events as ev
+from rattle_sim.solve.events import constraint_forces, first_crossing, graze_suspected
+from rattle_sim.solve.events import guard_polynomial
+from rattle_sim.solve.modes import count_states, describe_mode, GRID, ModeTable, PiecewiseData
+from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, STICK
+from rattle_sim.solve.modes import taylor_terms
+from rattle_sim.solve.trace import SampleLayout
+
+__all__ = ['ExactStepper', 'static_point']
+
+#: Largest |eigenvalue| times the fine step: at the default 100 kHz output the paper's
+#: drivelines (4.5 kHz unloaded mesh) need one step per sample.
+RHO_FINE = 0.5
+
+#: The same bound for the coarse steps taken where no output is recorded.
+RHO_COARSE = 1.5
+
+#: numba fastmath flags of the kernel: fused multiply-adds only.
+FASTMATH = {'contract'}
+
+#: Status codes of the kernel.
+STATUS_DONE = 0
+STATUS_NEED_MODE = 1
+STATUS_LOG_FULL = 2
+STATUS_CHATTER = 3
+STATUS_NONFINITE = 4
+
+#: Indices of the integer state.
+I_STEP = 0
+I_KNEXT = 1
+I_CODE = 2
+I_INFO = 3
+I_INFO2 = 4
+I_LOG = 5
+I_SIZE = 6
+
+#: Indices of the counters after the event kinds.
+C_PRODUCTS = len(ev.EVENT_KINDS)
+C_STEPS = C_PRODUCTS + 1
+C_COARSE = C_PRODUCTS + 2
+C_POLYNOMIALS = C_PRODUCTS + 3
+C_FALSE_ALARMS = C_PRODUCTS + 4
+C_SIZE = C_PRODUCTS + 5
+
+#: Columns of an event-log row before the state: t, kind, coupling, code before, after.
+LOG_FIXED = 5
+
+#: A time within this fraction of a step of a grid time is on it.
+GRID_SNAP = 1e-9
+
+#: Grid steps between re-anchorings of the harmonic phasors on exact trigonometry.
+ANCHOR_STEPS = 4096
+
+
+# --- small kernels -------------------------------------------------------------------------
+
+@jitable
+def _matvec_t(mt, v, out, add):
+    """Set ``out = M v + add`` from the transpose ``mt`` of M (column-wise, vectorizable)."""
+    d = out.shape[0]
+    for i in range(d):
+        out[i] = add[i]
+    for j in range(v.shape[0]):
+        vj = v[j]
+        if vj != 0.0:
+            for i in range(d):
+                out[i] += mt[j, i] * vj
+
+
+@jitable
+def _step(ft, level, m, x, qr, qi, nh, y):
+    """Set ``y = F z`` for ``z = [x, Re q, Im q, 1]``, F the whole-step matrix ``ft[level, m]``.
+
+    ``y`` is [state, accelerations, forces, force rates] at the step's end.  The arrays
+    are indexed in place (no views: each view would cost a reference count).
+    """
+    d = x.shape[0]
+    rows = y.shape[0]
+    one = d + 2 * nh
+    for r in range(rows):
+        y[r] = ft[level, m, one, r]
+    for j in range(d):
+        zj = x[j]
+        for r in range(rows):
+            y[r] += ft[level, m, j, r] * zj
+    for k in range(nh):
+        zr = qr[k]
+        zi = qi[k]
+        for r in range(rows):
+            y[r] += ft[level, m, d + k, r] * zr + ft[level, m, d + nh + k, r] * zi
+
+
+@jitable
+def _step2(ftm, x, qr, qi, nh, y, rows):
+    """Set the first ``rows`` rows of :func:`_step`'s product from the 2-D matrix ``ftm``."""
+    d = x.shape[0]
+    one = d + 2 * nh
+    for r in range(rows):
+        y[r] = ftm[one, r]
+    for j in range(d):
+        zj = x[j]
+        for r in range(rows):
+            y[r] += ftm[j, r] * zj
+    for k in range(nh):
+        zr = qr[k]
+        zi = qi[k]
+        for r in range(rows):
+            y[r] += ftm[d + k, r] * zr + ftm[d + nh + k, r] * zi
+
+
+@jitable
+def _phasors(excitation, t, qr, qi):
+    """Set q_k = (C_k + i S_k) exp(i k Omega t) for every harmonic (exact trigonometry)."""
+    omega = excitation[1]
+    nh = int(excitation[2])
+    for k in range(nh):
+        phase = (k + 1) * omega * t
+        c = math.cos(phase)
+        s = math.sin(phase)
+        ck = excitation[3 + k]
+        sk = excitation[3 + nh + k]
+        qr[k] = ck * c - sk * s
+        qi[k] = ck * s + sk * c
+
+
+@jitable
+def _rotate(qr, qi, omega, tau, nh, outr, outi):
+    """Set out_k = q_k exp(i k Omega tau)."""
+    c = math.cos(omega * tau)
+    s = math.sin(omega * tau)
+    ck = 1.0
+    sk = 0.0
+    for k in range(nh):
+        ck, sk = ck * c - sk * s, sk * c + ck * s
+        outr[k] = qr[k] * ck - qi[k] * sk
+        outi[k] = qr[k] * sk + qi[k] * ck
+
+
+@jitable
+def _rotate_by(qr, qi, rr, ri, level, nh, outr, outi):
+    """Set out_k = q_k (rr_k + i ri_k), the cached rotation over a step of ``level``."""
+    for k in range(nh):
+        a = qr[k]
+        b = qi[k]
+        outr[k] = a * rr[level, k] - b * ri[level, k]
+        outi[k] = a * ri[level, k] + b * rr[level, k]
+
+
+@jitable
+def _harmonic(qr, qi, omega, nh):
+    """Return (H, H') of the harmonic engine torque H = sum Re q_k [N·m, N·m/s]."""
+    h = 0.0
+    dh = 0.0
+    for k in range(nh):
+        h += qr[k]
+        dh -= (k + 1) * omega * qi[k]
+    return h, dh
+
+
+@jitable
+def _response(xr, xi, m, qr, qi, nh, out):
+    """Set ``out = p_m = sum_k Re(q_k X_k)``, the mode's harmonic response."""
+    d = out.shape[0]
+    for i in range(d):
+        out[i] = 0.0
+    for k in range(nh):
+        a = qr[k]
+        b = qi[k]
+        for i in range(d):
+            out[i] += xr[m, k, i] * a - xi[m, k, i] * b
+
+
+@jitable
+def _outputs(m, x, h, dh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe, stuck, xdot,
+             accel, forces, dlam):
+    """Evaluate a state's forces, accelerations and stuck force rates in mode ``m``.
+
+    A free coupling's force is its piece's elastic line, gated damping and friction
+    (two entries of its row ``fx`` plus ``f0``); a stuck coupling's is its constraint
+    force (its whole row).  The accelerations are then ``g_E T_E + g_D - A f`` (zero for
+    the stuck): the same rows the mode's system is built from.
+    """
+    n = forces.shape[0]
+    d = 2 * n
+    any_stuck = False
+    for i in range(n):
+        if stuck[m, i]:
+            any_stuck = True
+            acc = f0[m, i] + fe[m, i] * h
+            for j in range(d):
+                acc += fx[m, i, j] * x[j]
+            forces[i] = acc
+        else:
+            forces[i] = fx[m, i, i] * x[i] + fx[m, i, n + i] * x[n + i] + f0[m, i]
+    torque = t_mean + h
+    for i in range(n):
+        if stuck[m, i]:
+            accel[i] = 0.0
+            continue
+        acc = engine_gain[i] * torque + drag_accel[i]
+        for j in range(n):
+            acc -= mobility[i, j] * forces[j]
+        accel[i] = acc
+    if any_stuck:
+        for i in range(n):
+            xdot[i] = 0.0 if stuck[m, i] else x[n + i]
+            xdot[n + i] = accel[i]
+        for i in range(n):
+            if stuck[m, i]:
+                acc = fe[m, i] * dh
+                for j in range(d):
+                    acc += fx[m, i, j] * xdot[j]
+                dlam[i] = acc
+            else:
+                dlam[i] = 0.0
+
+
+@jitable
+def _encode(pieces, states, has_state, stride):
+    code = 0
+    for j in range(pieces.shape[0]):
+        if has_state[j]:
+            piece = 0 if states[j] == STICK else pieces[j]
+            code += (piece * 3 + states[j]) * stride[j]
+        else:
+            code += pieces[j] * stride[j]
+    return code
+
+
+@jitable
+def _band(j, delta, piece, at_bp, bp, stiffness, offset, friction, band):
+    """Set the friction band [lo, hi] of stuck coupling ``j`` (the hull across a held step)."""
+    if at_bp >= 0:
+        b = bp[j, at_bp]
+        below = stiffness[j, at_bp] * b + offset[j, at_bp]
+        above = stiffness[j, at_bp + 1] * b + offset[j, at_bp + 1]
+        band[j, 0] = min(below - friction[j, at_bp], above - friction[j, at_bp + 1])
+        band[j, 1] = max(below + friction[j, at_bp], above + friction[j, at_bp + 1])
+    else:
+        e = stiffness[j, piece] * delta + offset[j, piece]
+        band[j, 0] = e - friction[j, piece]
+        band[j, 1] = e + friction[j, piece]
+
+
+@jitable
+def _settle(x, torque, model, pieces, states, at_bp, band, stuckv, forces, accel, work_a,
+            work_b, index, counters):
+    """Release stuck couplings whose constraint force lies outside their band (worst first)."""
+    (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
+     stride, drag_accel, state_index) = model
+    n = pieces.shape[0]
+    for _ in range(n + 1):
+        for j in range(n):
+            stuckv[j] = 1 if (has_state[j] and states[j] == STICK) else 0
+        constraint_forces(x, torque, drag_accel, pieces, states, stuckv, mobility, engine_gain,
+                          damping, stiffness, offset, friction, gated, has_state, forces, accel,
+                          work_a, work_b, index)
+        worst = -1
+        excess = 0.0
+        for j in range(n):
+            if stuckv[j]:
+                lo = band[j, 0]
+                hi = band[j, 1]
+                tol = 1e-12 * (abs(lo) + abs(hi) + 1e-300)
+                over = max(forces[j] - hi, lo - forces[j]) - tol
+                if over > excess:
+                    excess = over
+                    worst = j
+        if worst < 0:
+            return
+        j = worst
+        up = forces[j] > band[j, 1]
+        states[j] = SLIP_POS if up else SLIP_NEG
+        if at_bp[j] >= 0:
+            pieces[j] = at_bp[j] + 1 if up else at_bp[j]
+            at_bp[j] = -1
+        x[n + j] = 0.0
+        counters[ev.EV_BREAKAWAY] += 1
+
+
+@njit
+def initialize(x, torque, model, pieces, states, at_bp, band, counters):
+    """Set the configuration of a state: pieces from deflections, Karnopp stick at rest.
+
+    :param x: state [delta, rate], shape (2n,)
+    :param torque: engine torque T_E at this time [N·m]
+    :param model: the model tuple (see :meth:`ExactStepper._model`)
+    :return: the mode code
+    """
+    (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
+     stride, drag_accel, state_index) = model
+    n = pieces.shape[0]
+    for j in range(n):
+        p = 0
+        at_bp[j] = -1
+        for b in range(nbp[j]):
+            if x[j] >= bp[j, b]:
+                p = b + 1
+            if x[j] == bp[j, b]:
+                at_bp[j] = b
+        pieces[j] = p
+        if has_state[j]:
+            if x[n + j] > 0.0:
+                states[j] = SLIP_POS
+            elif x[n + j] < 0.0:
+                states[j] = SLIP_NEG
+            else:
+                states[j] = STICK
+                if at_bp[j] >= 0 and at_bp[j] + 1 == p:
+                    # exactly on a breakpoint: held there if its force step points back
+                    b = at_bp[j]
+                    below = stiffness[j, b] * bp[j, b] + offset[j, b]
+                    above = stiffness[j, b + 1] * bp[j, b] + offset[j, b + 1]
+                    if not above > below:
+                        at_bp[j] = -1
+                else:
+                    at_bp[j] = -1
+                _band(j, x[j], pieces[j], at_bp[j], bp, stiffness, offset, friction, band)
+        else:
+            states[j] = 0
+            at_bp[j] = -1
+    stuckv = np.zeros(n, dtype=np.int64)
+    forces = np.zeros(n)
+    accel = np.zeros(n)
+    work_a = np.zeros((n, n))
+    work_b = np.zeros(n)
+    index = np.zeros(n, dtype=np.int64)
+    _settle(x, torque, model, pieces, states, at_bp, band, stuckv, forces, accel, work_a,
+            work_b, index, counters)
+    return _encode(pieces, states, has_state, stride)
+
+
+@njit
+def settle_config(x, torque, model, pieces, states, at_bp, band, counters):
+    """Re-check every stuck coupling against its band (after a change of load); return the code."""
+    n = pieces.shape[0]
+    stuckv = np.zeros(n, dtype=np.int64)
+    forces = np.zeros(n)
+    accel = np.zeros(n)
+    work_a = np.zeros((n, n))
+    work_b = np.zeros(n)
+    index = np.zeros(n, dtype=np.int64)
+    _settle(x, torque, model, pieces, states, at_bp, band, stuckv, forces, accel, work_a,
+            work_b, index, counters)
+    return _encode(pieces, states, model[9], model[10])
+
+
+@jitable
+def _switch(gtype, j, x, torque, span, model, pieces, states, at_bp, band, stuckv, forces,
+            accel, work_a, work_b, index):
+    """Apply the event of guard ``gtype`` on coupling ``j`` at state ``x``; return its kind."""
+    (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
+     stride, drag_accel, state_index) = model
+    n = pieces.shape[0]
+    if gtype == ev.GUARD_HI or gtype == ev.GUARD_LO:
+        p = pieces[j]
+        up = gtype == ev.GUARD_HI
+        b = p if up else p - 1
+        new = p + 1 if up else p - 1
+        x[j] = bp[j, b]
+        if has_state[j]:
+            below = stiffness[j, b] * bp[j, b] + offset[j, b]
+            above = stiffness[j, b + 1] * bp[j, b] + offset[j, b + 1]
+            if above > below:
+                # A force step pointing back from both sides: hold if it would come straight back.
+                rate = x[n + j]
+                pieces[j] = new
+                for i in range(n):
+                    stuckv[i] = 1 if (has_state[i] and states[i] == STICK) else 0
+                constraint_forces(x, torque, drag_accel, pieces, states, stuckv, mobility,
+                                  engine_gain, damping, stiffness, offset, friction, gated,
+                                  has_state, forces, accel, work_a, work_b, index)
+                back = accel[j]
+                if back * rate < 0.0 and 2.0 * abs(rate) < ev.HOLD_FRACTION * span * abs(back):
+                    x[n + j] = 0.0
+                    stuckv[j] = 1
+                    constraint_forces(x, torque, drag_accel, pieces, states, stuckv, mobility,
+                                      engine_gain, damping, stiffness, offset, friction, gated,
+                                      has_state, forces, accel, work_a, work_b, index)
+                    _band(j, x[j], new, b, bp, stiffness, offset, friction, band)
+                    if band[j, 0] <= forces[j] <= band[j, 1]:
+                        states[j] = STICK
+                        at_bp[j] = b
+                        return ev.EV_HOLD
+                    x[n + j] = rate
+                return ev.EV_STAGE
+        pieces[j] = new
+        if gated[j, p] == 0.0 and gated[j, new] != 0.0:
+            return ev.EV_CONTACT
+        if gated[j, p] != 0.0 and gated[j, new] == 0.0:
+            return ev.EV_SEPARATION
+        return ev.EV_STAGE
+    if gtype == ev.GUARD_RATE:
+        x[n + j] = 0.0
+        old = states[j]
+        for i in range(n):
+            stuckv[i] = 1 if (has_state[i] and states[i] == STICK) else 0
+        stuckv[j] = 1
+        constraint_forces(x, torque, drag_accel, pieces, states, stuckv, mobility, engine_gain,
+                          damping, stiffness, offset, friction, gated, has_state, forces, accel,
+                          work_a, work_b, index)
+        _band(j, x[j], pieces[j], -1, bp, stiffness, offset, friction, band)
+        if band[j, 0] <= forces[j] <= band[j, 1]:
+            states[j] = STICK
+            at_bp[j] = -1
+            return ev.EV_STICK
+        states[j] = SLIP_POS if forces[j] > band[j, 1] else SLIP_NEG
+        return ev.EV_REVERSAL if states[j] != old else ev.EV_GRAZE
+    # band guards: break away
+    up = gtype == ev.GUARD_BAND_HI
+    states[j] = SLIP_POS if up else SLIP_NEG
+    if at_bp[j] >= 0:
+        pieces[j] = at_bp[j] + 1 if up else at_bp[j]
+        at_bp[j] = -1
+    x[n + j] = 0.0
+    return ev.EV_BREAKAWAY
+
+
+@jitable
+def _cruise(i, i_stop, s, level, m, x, qr, qi, acc0, f_0, dl0, y, q1r, q1i, ft, rotr, roti,
+            nh, stuck, nbp, bp, pieces, has_state, state_index, states, band, record, nsub,
+            k_next, rows, n_rows, dt, counters):
+    """Take whole steps of ``s`` grid steps (level ``level``) while no guard fires.
+
+    The common case, kept small for the compiler: one product with the mode's
+    whole-step matrix per step (without output, only its state and guard rows), the
+    guards at its end and the cubic grazing test, the output row.  It stops before the
+    first step where a guard fires or the cubic test suspects a crossing (the caller
+    then takes that step with event handling), at grid index ``i_stop``, or on a
+    non-finite state.  ``x``, the phasors and the outputs are left at the returned grid
+    index (without output, only the outputs the guards read).
+
+    :return: ``(i, k_next, n_rows, status)``: status 0 stopped at ``i_stop``, 1 a guard
+        needs the full step, 2 the state is not finite
+    """
+    n = pieces.shape[0]
+    d = 2 * n
+    guards = d + 3 * count_states(state_index)
+    used = y.shape[0] if record else guards
+    span = s * (dt / nsub)
+    ftm = ft[level, m]  # one view per cruise: in-place 4-D indexing costs 60 % more
+    while i + s <= i_stop:
+        _step2(ftm, x, qr, qi, nh, y, used)
+        counters[C_PRODUCTS] += 1
+        check = 0.0
+        for k in range(d):
+            check += y[k]
+        if not math.isfinite(check):
+            return i, k_next, n_rows, 2
+        for j in range(n):
+            g = d + 3 * state_index[j]
+            if stuck[m, j]:
+                lo = band[j, 0]
+                hi = band[j, 1]
+                lam = y[g + 1]
+                rate = y[g + 2]
+                if lam > hi or lam < lo or \
+                        graze_suspected(f_0[j] - hi, dl0[j], lam - hi, rate, span) or \
+                        graze_suspected(lo - f_0[j], -dl0[j], lo - lam, -rate, span):
+                    return i, k_next, n_rows, 1
+                continue
+            if nbp[j] > 0:
+                pc = pieces[j]
+                if pc < nbp[j]:
+                    hi = bp[j, pc]
+                    if y[j] > hi or graze_suspected(x[j] - hi, x[n + j], y[j] - hi, y[n + j],
+                                                    span):
+                        return i, k_next, n_rows, 1
+                if pc > 0:
+                    lo = bp[j, pc - 1]
+                    if y[j] < lo or graze_suspected(lo - x[j], -x[n + j], lo - y[j],
+                                                    -y[n + j], span):
+                        return i, k_next, n_rows, 1
+            if has_state[j]:
+                sg = -1.0 if states[j] == SLIP_POS else 1.0
+                if sg * y[n + j] > 0.0 or graze_suspected(
+                        sg * x[n + j], sg * acc0[j], sg * y[n + j], sg * y[g], span):
+                    return i, k_next, n_rows, 1
+        # accept
+        _rotate_by(qr, qi, rotr, roti, level, nh, q1r, q1i)
+        for k in range(nh):
+            qr[k] = q1r[k]
+            qi[k] = q1i[k]
+        for k in range(d):
+            x[k] = y[k]
+        for j in range(n):
+            if state_index[j] >= 0:
+                g = d + 3 * state_index[j]
+                acc0[j] = y[g]
+                f_0[j] = y[g + 1]
+                dl0[j] = y[g + 2]
+        i += s
+        counters[C_STEPS if level == 0 else C_COARSE] += 1
+        if record:
+            for k in range(n):
+                acc0[k] = y[guards + k]
+                f_0[k] = y[guards + n + k]
+            if i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0]:
+                k_next = i // nsub
+                rows[n_rows, 0] = k_next * dt
+                for k in range(d):
+                    rows[n_rows, 1 + k] = y[k]
+                for k in range(2 * n):
+                    rows[n_rows, 1 + d + k] = y[guards + k]
+                n_rows += 1
+                k_next += 1
+    return i, k_next, n_rows, 0
+
+
+@jitable
+def _flow(level, m, w, tau, span, phit, psic, at, c, krem, v, term, tmp, counters):
+    """Set ``v = Phi(tau) w + Psi(tau) c_m`` of mode ``m`` for 0 <= tau <= span.
+
+    From the nearest cached fraction j span / GRID, the rest by the Taylor series of
+    the mode's flow (``krem`` terms, truncated below rounding).
+    """
+    d = v.shape[0]
+    spacing = span / GRID
+    g = int(tau / spacing + 0.5)
+    if g > GRID:
+        g = GRID
+    rest = tau - g * spacing
+    for i in range(d):
+        v[i] = psic[level, m, g, i]
+    for j in range(d):
+        wj = w[j]
+        for i in range(d):
+            v[i] += phit[level, m, g, j, i] * wj
+    counters[C_PRODUCTS] += 1
+    if rest == 0.0:
+        return
+    # d1 = A v + c; v += sum_k rest^k / k! A^(k-1) d1
+    for i in range(d):
+        term[i] = c[m, i]
+    for j in range(d):
+        vj = v[j]
+        for i in range(d):
+            term[i] += at[m, j, i] * vj
+    counters[C_PRODUCTS] += 1
+    for i in range(d):
+        term[i] *= rest
+        v[i] += term[i]
+    for k in range(2, krem[level, m] + 1):
+        for i in range(d):
+            tmp[i] = 0.0
+        for jj in range(d):
+            tj = term[jj]
+            for i in range(d):
+                tmp[i] += at[m, jj, i] * tj
+        scale = rest / k
+        for i in range(d):
+            term[i] = tmp[i] * scale
+            v[i] += term[i]
+        counters[C_PRODUCTS] += 1
+
+
+@njit(fastmath=FASTMATH)
+def advance_kernel(t_end, record, model, table, load, state, out):
+    """Propagate the state to ``t_end`` [s]; return ``(status, rows written)``.
+
+    See :class:`ExactStepper` for the tuples.  The kernel returns early (status
+    :data:`STATUS_NEED_MODE` or :data:`STATUS_LOG_FULL`) with a consistent state
+    whenever it needs a mode that is not built yet or a fresh event log; the
+    caller provides it and calls again.
+    """
+    (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
+     stride, drag_accel, state_index) = model
+    (lookup, a, at, b0, bd, be, fx, fb0, fbd, fe, phit, psi, pw, lpw, c, f0, psic, xr, xi,
+     fxr, fxi, kloc, krem, stuck, visits, ft) = table
+    (excitation, rotr, roti, kh, steps, icfg) = load
+    (x, fs, ist, pieces, states, at_bp, band) = state
+    (rows, counters, log) = out
+    n = pieces.shape[0]
+    d = 2 * n
+    t_mean = excitation[0]
+    omega = excitation[1]
+    nh = int(excitation[2])
+    h = steps[0]
+    dt = steps[2]
+    nsub = icfg[0]
+    ncoarse = icfg[1]
+    log_on = icfg[2]
+    # scratch
+    w = np.empty(d)
+    v = np.empty(d)
+    guards = d + 3 * count_states(state_index)
+    y = np.empty(guards + 2 * n)
+    x1 = np.empty(d)
+    acc1 = np.empty(n)
+    f_1 = np.empty(n)
+    dl1 = np.zeros(n)
+    p = np.empty(d)
+    term = np.empty(d)
+    tmp = np.empty(d)
+    d1 = np.empty(d)
+    xdot = np.empty(d)
+    acc0 = np.empty(n)
+    f_0 = np.empty(n)
+    dl0 = np.zeros(n)
+    qir = np.empty(max(nh, 1))
+    qii = np.empty(max(nh, 1))
+    qr = np.empty(max(nh, 1))
+    qi = np.empty(max(nh, 1))
+    q1r = np.empty(max(nh, 1))
+    q1i = np.empty(max(nh, 1))
+    hr = np.empty(max(nh, 1))
+    hi_ = np.empty(max(nh, 1))
+    coef = np.empty(64)
+    gtypes = np.empty(3 * n + 1, dtype=np.int64)
+    gcoup = np.empty(3 * n + 1, dtype=np.int64)
+    graze = np.empty(3 * n + 1, dtype=np.int64)
+    stuckv = np.zeros(n, dtype=np.int64)
+    forces = np.empty(n)
+    accel = np.empty(n)
+    work_a = np.empty((n, n))
+    work_b = np.empty(n)
+    index = np.empty(n, dtype=np.int64)
+    n_rows = 0
+    t = fs[0]
+    code = ist[I_CODE]
+    m = lookup[code]
+    if m < 0:
+        return STATUS_NEED_MODE, 0
+    # grid position
+    i = int(math.floor(t / h + GRID_SNAP))
+    if abs(t - i * h) <= GRID_SNAP * h:
+        t = i * h
+    _phasors(excitation, i * h, qir, qii)
+    _rotate(qir, qii, omega, t - i * h, nh, qr, qi)
+    hh, dhh = _harmonic(qr, qi, omega, nh)
+    _response(xr, xi, m, qr, qi, nh, p)
+    for k in range(d):
+        w[k] = x[k] - p[k]
+    w_valid = True
+    _outputs(m, x, hh, dhh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe, stuck,
+             xdot, acc0, f_0, dl0)
+    k_next = ist[I_KNEXT]
+    if record and t == i * h and i % nsub == 0 and i // nsub == k_next and n_rows < \
+            rows.shape[0]:
+        rows[n_rows, 0] = k_next * dt
+        for k in range(n):
+            rows[n_rows, 1 + k] = x[k]
+            rows[n_rows, 1 + n + k] = x[n + k]
+            rows[n_rows, 1 + 2 * n + k] = acc0[k]
+            rows[n_rows, 1 + 3 * n + k] = f_0[k]
+        n_rows += 1
+        k_next += 1
+    i_end = int(math.floor(t_end / h + GRID_SNAP))
+    i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
+    status = STATUS_DONE
+    events_in_step = 0
+    while True:
+        # the next stop: a grid time (one fine or one coarse step on), or t_end
+        level = 0
+        s = 1
+        if not record and ncoarse > 1 and i + ncoarse <= i_end:
+            level = 1
+            s = ncoarse
+        span = steps[level]
+        partial = i + s > i_end
+        t_target = t_end if partial else (i + s) * h
+        if partial and t_end - t <= GRID_SNAP * h:
+            t = t_end
+            break
+        if not partial and t >= t_target:
+            # arrived on the grid
+            t = t_target
+            i += s
+            counters[C_STEPS if level == 0 else C_COARSE] += 1
+            events_in_step = 0
+            if i >= i_anchor:
+                # re-anchor the phasors on exact trigonometry
+                _phasors(excitation, i * h, qr, qi)
+                w_valid = False
+                i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
+            finite = True
+            for k in range(d):
+                if not math.isfinite(x[k]):
+                    finite = False
+            if not finite:
+                ist[I_INFO] = m
+                status = STATUS_NONFINITE
+                break
+            if record and i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0]:
+                k_next = i // nsub
+                rows[n_rows, 0] = k_next * dt
+                for k in range(n):
+                    rows[n_rows, 1 + k] = x[k]
+                    rows[n_rows, 1 + n + k] = x[n + k]
+                    rows[n_rows, 1 + 2 * n + k] = acc0[k]
+                    rows[n_rows, 1 + 3 * n + k] = f_0[k]
+                n_rows += 1
+                k_next += 1
+            continue
+        if t == i * h and not partial:
+            # cruise: whole steps while no guard fires
+            i_stop = min(i_end, i_anchor)
+            i_stop = i + ((i_stop - i) // s) * s
+            if i_stop > i:
+                i_was = i
+                i, k_next, n_rows, cruise = _cruise(
+                    i, i_stop, s, level, m, x, qr, qi, acc0, f_0, dl0, y, q1r, q1i, ft, rotr,
+                    roti, nh, stuck, nbp, bp, pieces, has_state, state_index, states, band,
+                    record, nsub, k_next, rows, n_rows, dt, counters)
+                if cruise == 2:
+                    ist[I_INFO] = m
+                    status = STATUS_NONFINITE
+                    break
+                if i > i_was:
+                    t = i * h
+                    w_valid = False
+                    events_in_step = 0
+                    if i >= i_anchor:
+                        _phasors(excitation, i * h, qr, qi)
+                        i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
+                    continue
+        tau = t_target - t
+        fast = t == i * h and not partial
+        if fast:
+            # one product with the whole-step matrix: end state, accelerations, forces
+            _step(ft, level, m, x, qr, qi, nh, y)
+            counters[C_PRODUCTS] += 1
+            for k in range(d):
+                x1[k] = y[k]
+            for k in range(n):
+                acc1[k] = y[guards + k]
+                f_1[k] = y[guards + n + k]
+                dl1[k] = y[d + 3 * state_index[k] + 2] if state_index[k] >= 0 else 0.0
+            _rotate_by(qr, qi, rotr, roti, level, nh, q1r, q1i)
+        else:
+            if not w_valid:
+                _response(xr, xi, m, qr, qi, nh, p)
+                for k in range(d):
+                    w[k] = x[k] - p[k]
+                w_valid = True
+            _flow(level, m, w, tau, span, phit, psic, at, c, krem, v, term, tmp, counters)
+            _rotate(qr, qi, omega, tau, nh, q1r, q1i)
+            h1, dh1 = _harmonic(q1r, q1i, omega, nh)
+            _response(xr, xi, m, q1r, q1i, nh, p)
+            for k in range(d):
+                x1[k] = v[k] + p[k]
+            _outputs(m, x1, h1, dh1, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe,
+                     stuck, xdot, acc1, f_1, dl1)
+        # guards at the end of the step, and the grazing test inside it
+        ng = 0
+        for j in range(n):
+            if stuck[m, j]:
+                lo = band[j, 0]
+                hi = band[j, 1]
+                if f_1[j] > hi:
+                    gtypes[ng] = ev.GUARD_BAND_HI
+                    graze[ng] = 0
+                elif f_1[j] < lo:
+                    gtypes[ng] = ev.GUARD_BAND_LO
+                    graze[ng] = 0
+                elif graze_suspected(f_0[j] - hi, dl0[j], f_1[j] - hi, dl1[j], tau):
+                    gtypes[ng] = ev.GUARD_BAND_HI
+                    graze[ng] = 1
+                elif graze_suspected(lo - f_0[j], -dl0[j], lo - f_1[j], -dl1[j], tau):
+                    gtypes[ng] = ev.GUARD_BAND_LO
+                    graze[ng] = 1
+                else:
+                    continue
+                gcoup[ng] = j
+                ng += 1
+                continue
+            if nbp[j] > 0:
+                pc = pieces[j]
+                if pc < nbp[j]:
+                    hi = bp[j, pc]
+                    fired = x1[j] > hi
+                    if fired or graze_suspected(x[j] - hi, x[n + j], x1[j] - hi, x1[n + j],
+                                                tau):
+                        gtypes[ng] = ev.GUARD_HI
+                        gcoup[ng] = j
+                        graze[ng] = 0 if fired else 1
+                        ng += 1
+                if pc > 0:
+                    lo = bp[j, pc - 1]
+                    fired = x1[j] < lo
+                    if fired or graze_suspected(lo - x[j], -x[n + j], lo - x1[j], -x1[n + j],
+                                                tau):
+                        gtypes[ng] = ev.GUARD_LO
+                        gcoup[ng] = j
+                        graze[ng] = 0 if fired else 1
+                        ng += 1
+            if has_state[j]:
+                sg = -1.0 if states[j] == SLIP_POS else 1.0
+                fired = sg * x1[n + j] > 0.0
+                if fired or graze_suspected(sg * x[n + j], sg * acc0[j], sg * x1[n + j],
+                                            sg * acc1[j], tau):
+                    gtypes[ng] = ev.GUARD_RATE
+                    gcoup[ng] = j
+                    graze[ng] = 0 if fired else 1
+                    ng += 1
+        tau_event = -1.0
+        which = -1
+        if ng > 0:
+            if not w_valid:
+                _response(xr, xi, m, qr, qi, nh, p)
+                for k in range(d):
+                    w[k] = x[k] - p[k]
+                w_valid = True
+            # d1 = A w + c at the step's start
+            for k in range(d):
+                d1[k] = c[m, k]
+            for jj in range(d):
+                wj = w[jj]
+                for k in range(d):
+                    d1[k] += at[m, jj, k] * wj
+            counters[C_PRODUCTS] += 1
+            degree = max(kloc[level, m], kh[level])
+            for gidx in range(ng):
+                gtype = gtypes[gidx]
+                j = gcoup[gidx]
+                if gtype == ev.GUARD_HI or gtype == ev.GUARD_LO:
+                    sign = 1.0 if gtype == ev.GUARD_HI else -1.0
+                    edge = bp[j, pieces[j]] if gtype == ev.GUARD_HI else bp[j, pieces[j] - 1]
+                    g0 = sign * (x[j] - edge)
+                    for k in range(nh):
+                        hr[k] = xr[m, k, j]
+                        hi_[k] = xi[m, k, j]
+                    guard_polynomial(coef, degree, pw, m, j, sign, d1, g0, qr, qi, hr, hi_, omega,
+                                     nh)
+                elif gtype == ev.GUARD_RATE:
+                    sign = -1.0 if states[j] == SLIP_POS else 1.0
+                    g0 = sign * x[n + j]
+                    for k in range(nh):
+                        hr[k] = xr[m, k, n + j]
+                        hi_[k] = xi[m, k, n + j]
+                    guard_polynomial(coef, degree, pw, m, n + j, sign, d1, g0, qr, qi, hr, hi_,
+                                     omega, nh)
+                else:
+                    sign = 1.0 if gtype == ev.GUARD_BAND_HI else -1.0
+                    g0 = f_0[j] - band[j, 1] if gtype == ev.GUARD_BAND_HI else \
+                        band[j, 0] - f_0[j]
+                    for k in range(nh):
+                        hr[k] = fxr[m, k, j]
+                        hi_[k] = fxi[m, k, j]
+                    guard_polynomial(coef, degree, lpw, m, j, sign, d1, g0, qr, qi, hr, hi_, omega,
+                                     nh)
+                counters[C_POLYNOMIALS] += 1
+                root = first_crossing(coef, degree, tau)
+                if root >= 0.0 and (which < 0 or root < tau_event):
+                    tau_event = root
+                    which = gidx
+            if which < 0:
+                counters[C_FALSE_ALARMS] += 1
+        if which < 0:
+            # no event: accept the step (the grid bookkeeping follows at the loop's top)
+            t = t_target
+            for k in range(d):
+                x[k] = x1[k]
+            if not fast:
+                for k in range(d):
+                    w[k] = v[k]
+            w_valid = not fast
+            for k in range(nh):
+                qr[k] = q1r[k]
+                qi[k] = q1i[k]
+            for k in range(n):
+                acc0[k] = acc1[k]
+                f_0[k] = f_1[k]
+                dl0[k] = dl1[k]
+            if partial:
+                break
+            continue
+        # an event at t + tau_event: land there, switch, finish the step in the new mode
+        gtype = gtypes[which]
+        j = gcoup[which]
+        if tau_event >= tau:
+            tau_event = tau
+            for k in range(d):
+                x[k] = x1[k]
+        else:
+            _flow(level, m, w, tau_event, span, phit, psic, at, c, krem, v, term, tmp, counters)
+            _rotate(qr, qi, omega, tau_event, nh, q1r, q1i)
+            _response(xr, xi, m, q1r, q1i, nh, p)
+            for k in range(d):
+                x[k] = v[k] + p[k]
+        for k in range(nh):
+            qr[k] = q1r[k]
+            qi[k] = q1i[k]
+        t = t_target if tau_event >= tau else min(t + tau_event, t_target)
+        hh, dhh = _harmonic(qr, qi, omega, nh)
+        code_before = code
+        kind = _switch(gtype, j, x, t_mean + hh, h, model, pieces, states, at_bp, band, stuckv,
+                       forces, accel, work_a, work_b, index)
+        _settle(x, t_mean + hh, model, pieces, states, at_bp, band, stuckv, forces, accel,
+                work_a, work_b, index, counters)
+        counters[kind] += 1
+        if graze[which]:
+            counters[ev.EV_GRAZE] += 1
+        code = _encode(pieces, states, has_state, stride)
+        ist[I_CODE] = code
+        events_in_step += 1
+        if log_on:
+            r = ist[I_LOG]
+            if r < log.shape[0]:
+                log[r, 0] = t
+                log[r, 1] = kind
+                log[r, 2] = j
+                log[r, 3] = code_before
+                log[r, 4] = code
+                for k in range(d):
+                    log[r, LOG_FIXED + k] = x[k]
+                ist[I_LOG] = r + 1
+        if events_in_step > ev.MAX_EVENTS_PER_STEP:
+            ist[I_INFO] = code
+            ist[I_INFO2] = gtype * 1000 + j
+            status = STATUS_CHATTER
+            break
+        m = lookup[code]
+        if m < 0 or (log_on and ist[I_LOG] >= log.shape[0]):
+            status = STATUS_NEED_MODE if m < 0 else STATUS_LOG_FULL
+            break
+        visits[m] += 1
+        _response(xr, xi, m, qr, qi, nh, p)
+        for k in range(d):
+            w[k] = x[k] - p[k]
+        w_valid = True
+        _outputs(m, x, hh, dhh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe, stuck,
+                 xdot, acc0, f_0, dl0)
+        if partial and t >= t_end:
+            break
+    fs[0] = t
+    ist[I_STEP] = i
+    ist[I_KNEXT] = k_next
+    return status, n_rows
+
+
+def static_point(scenario) -> np.ndarray:
+    """Return the exact piecewise-linear static state [delta_s, 0] of a scenario.
+
+    Each law's pieces are inverted at the scenario's static forces (the smoothed
+    law's static deflections differ from these by less than a smoothing width).
+    """
+    deflections = [c.law.pieces().deflection(f, field=f'couplings.{c.name}')
+                   for c, f in zip(scenario.driveline.couplings, scenario.static_forces)]
+    return np.concatenate((np.array(deflections, dtype=float), np.zeros(scenario.model.n)))
+
+
+class ExactStepper:
+    """The exact event-driven engine's stepper (``--engine exact``).
+
+    It holds the relative state, the current mode and its configuration (pieces,
+    friction states, friction bands), and the table of modes visited.  Rows follow
+    :class:`rattle_sim.solve.trace.SampleLayout` at the uniform output rate.
+
+    :param scenario: the resolved scenario
+    :param options: :class:`rattle_sim.solve.engines.EngineOptions` (``sample_rate_hz``;
+        ``compiled`` False runs the kernels as Python, slowly)
+    :param record_events: keep a log of every event (time, kind, coupling, modes,
+        state), read with :meth:`event_log`
+    """
+
+    #: Engine name, as ``--engine`` spells it.
+    name = 'exact'
+
+    #: Rows the event log holds between drains.
+    LOG_CAPACITY = 4096
+
+    def __init__(self, scenario, options, *, record_events: bool = False) -> None:
+        self.scenario = scenario
+        self.model = scenario.model
+        self.layout = SampleLayout.from_driveline(scenario.driveline)
+        self.data = PiecewiseData.from_model(scenario.model)
+        self.sample_dt = 1.0 / float(options.sample_rate_hz)
+        radius = spectral_step_bound(self.data)
+        self.nsub = max(1, int(math.ceil(radius * self.sample_dt / RHO_FINE)))
+        self.h = self.sample_dt / self.nsub
+        self.ncoarse = max(1, int(RHO_COARSE / max(radius * self.h, 1e-300)))
+        self.ncoarse = min(self.ncoarse, 1 << 20)
+        self.steps = np.array([self.h, self.h * self.ncoarse, self.sample_dt])
+        self.table = ModeTable(self.data, self.steps[:2])
+        self.compiled = bool(getattr(options, 'compiled', True))
+        self._kernel = advance_kernel if self.compiled else getattr(
+            advance_kernel, 'py_func', advance_kernel)
+        self.counts = np.zeros(C_SIZE, dtype=np.int64)
+        self.ist = np.zeros(I_SIZE, dtype=np.int64)
+        self.fs = np.zeros(2)
+        n = self.data.n
+        self.pieces = np.zeros(n, dtype=np.int64)
+        self.states = np.zeros(n, dtype=np.int64)
+        self.at_bp = np.full(n, -1, dtype=np.int64)
+        self.band = np.zeros((n, 2))
+        self.record_events = bool(record_events)
+        self.log = np.zeros((self.LOG_CAPACITY if record_events else 1, LOG_FIXED + 2 * n))
+        self._events = []
+        self.x = static_point(scenario)
+        self.wall_build_s = 0.0
+        self.excitation = None
+        self.drag_accel = None
+        self.set_load(scenario.excitation, scenario.drag_accel, _initial=True)
+
+    # the stepper interface ------------------------------------------------------------------
+
+    @property
+    def t(self) -> float:
+        """Return the simulated time [s]."""
+        return float(self.fs[0])
+
+    @property
+    def y(self) -> np.ndarray:
+        """Return the state [delta, rate] (a copy; change it with :meth:`set_state`)."""
+        return self.x.copy()
+
+    @property
+    def sample_rate_hz(self) -> float:
+        """Return the output sample rate [Hz]."""
+        return 1.0 / self.sample_dt
+
+    def set_state(self, y: np.ndarray) -> None:
+        """Replace the mechanical state [delta, rate] at the current time.
+
+        The configuration follows from it: pieces from the deflections, a friction
+        coupling at rest sticks if its constraint force allows.
+        """
+        y = np.asarray(y, dtype=float)
+        if y.shape != self.x.shape or not np.all(np.isfinite(y)):
+            msg = f'the state needs {self.x.shape[0]} finite entries'
+            raise ValueError(msg)
+        self.x[:] = y
+        self.ist[I_CODE] = initialize(self.x, self._torque(), self._model(), self.pieces,
+                                      self.states, self.at_bp, self.band, self.counts)
+
+    def set_load(self, excitation: np.ndarray, drag_accel: np.ndarray, *,
+                 _initial: bool = False) -> None:
+        """Change the engine excitation and drags from the current time on.
+
+        The mechanical state is carried over; the forcing part (each mode's harmonic
+        response) is re-seeded at the current time; stuck couplings are re-checked.
+        """
+        excitation = np.ascontiguousarray(excitation, dtype=float).ravel()
+        drag_accel = np.ascontiguousarray(drag_accel, dtype=float).ravel()
+        if drag_accel.shape != (self.data.n,):
+            msg = f'drag_accel needs {self.data.n} entries, got {drag_accel.shape}'
+            raise ValueError(msg)
+        if not (np.all(np.isfinite(excitation)) and np.all(np.isfinite(drag_accel))):
+            raise SimulationError('the engine load is not finite')
+        if (not _initial and np.array_equal(excitation, self.excitation)
+                and np.array_equal(drag_accel, self.drag_accel)):
+            return
+        nh = int(excitation[2])
+        self.table.ensure_harmonics(nh)
+        self.excitation = excitation
+        self.drag_accel = drag_accel
+        omega = excitation[1]
+        k = np.arange(1, max(nh, 1) + 1)
+        angles = np.outer(self.steps[:2], k * omega)
+        self.rotr = np.ascontiguousarray(np.cos(angles))
+        self.roti = np.ascontiguousarray(np.sin(angles))
+        self.kh = np.array([taylor_terms(max(nh, 1) * omega * s) for s in self.steps[:2]],
+                           dtype=np.int64)
+        self.table.refresh(excitation, drag_accel)
+        if _initial:
+            self.ist[I_CODE] = initialize(self.x, self._torque(), self._model(), self.pieces,
+                                          self.states, self.at_bp, self.band, self.counts)
+        else:
+            self.counts[ev.EV_LOAD] += 1
+            self.ist[I_CODE] = settle_config(self.x, self._torque(), self._model(),
+                                             self.pieces, self.states, self.at_bp, self.band,
+                                             self.counts)
+
+    def advance(self, t_end: float, *, record: bool = True) -> np.ndarray:
+        """Propagate to ``t_end`` [s] and return the new sample rows, shape (m, width).
+
+        :param t_end: end time [s]
+        :param record: False skips the output (and steps coarsely): the rows are empty
+        :raises SimulationError: on chattering, a non-finite state or a failed exponential
+        """
+        t_end = float(t_end)
+        if not t_end > self.t:
+            return np.empty((0, self.layout.width))
+        k_next = int(self.ist[I_KNEXT])
+        capacity = max(int(math.floor(t_end / self.sample_dt + 1e-9)) - k_next + 2, 1)
+        rows = np.empty((capacity if record else 1, self.layout.width))
+        written = 0
+        icfg = np.array([self.nsub, self.ncoarse, 1 if self.record_events else 0],
+                        dtype=np.int64)
+        while True:
+            status, count = self._kernel(
+                t_end, record, self._model(), self.table.arrays(),
+                (self.excitation, self.rotr, self.roti, self.kh, self.steps, icfg),
+                (self.x, self.fs, self.ist, self.pieces, self.states, self.at_bp, self.band),
+                (rows[written:], self.counts, self.log))
+            written += count
+            if status == STATUS_DONE:
+                break
+            if status == STATUS_NEED_MODE:
+                start = time.perf_counter()
+                self.table.add(int(self.ist[I_CODE]), self.excitation, self.drag_accel)
+                self.wall_build_s += time.perf_counter() - start
+                continue
+            if status == STATUS_LOG_FULL:
+                self._drain_log()
+                continue
+            self._fail(status)
+        if self.record_events:
+            self._drain_log()
+        if not record:
+            self.ist[I_KNEXT] = max(k_next, int(math.floor(t_end / self.sample_dt + 1e-9)) + 1)
+        return rows[:written]
+
+    def counters(self) -> dict:
+        """Return the work done so far.
+
+        Events by kind (in total and per simulated second), the modes visited, the
+        matrix-vector products and the steps taken.
+        """
+        simulated = max(self.t, 1e-300)
+        events = {kind: int(self.counts[i]) for i, kind in enumerate(ev.EVENT_KINDS)}
+        return {
+            'events': events,
+            'events_per_s': {k: v / simulated for k, v in events.items()},
+            'modes_visited': self.table.size,
+            'modes': self.table.names(),
+            'matrix_vector_products': int(self.counts[C_PRODUCTS]),
+            'steps': int(self.counts[C_STEPS]), 'coarse_steps': int(self.counts[C_COARSE]),
+            'guard_polynomials': int(self.counts[C_POLYNOMIALS]),
+            'graze_false_alarms': int(self.counts[C_FALSE_ALARMS]),
+            'mode_build_s': self.table.build_s,
+        }
+
+    def describe(self) -> dict:
+        """Return the engine's settings (JSON-ready)."""
+        return {'method': self.name, 'sample_rate_hz': self.sample_rate_hz,
+                'step_s': self.h, 'coarse_step_s': float(self.steps[1]),
+                'limit': 'sigma -> infinity (piecewise-linear laws)'}
+
+    # introspection (issue: shooting and Floquet build on these) -----------------------------
+
+    @property
+    def mode_code(self) -> int:
+        """Return the code of the current mode (see :mod:`rattle_sim.solve.modes`)."""
+        return int(self.ist[I_CODE])
+
+    def mode_name(self, code=None) -> str:
+        """Return the readable name of a mode (the current one by default)."""
+        return describe_mode(self.data, self.mode_code if code is None else int(code))
+
+    def event_log(self) -> np.ndarray:
+        """Return the events so far (with ``record_events``), one row per event.
+
+        Columns: t [s], kind (index into :data:`rattle_sim.solve.events.EVENT_KINDS`),
+        coupling, mode code before, mode code after, then the state [delta, rate] there.
+        """
+        self._drain_log()
+        if not self._events:
+            return np.empty((0, self.log.shape[1]))
+        return np.vstack(self._events)
+
+    # internals ------------------------------------------------------------------------------
+
+    def _model(self) -> tuple:
+        d = self.data
+        return (d.mobility, d.engine_gain, d.damping, d.n_breakpoints, d.breakpoints,
+                d.stiffness, d.offset, d.friction, d.gated, d.has_state, d.stride,
+                self.drag_accel, d.state_index)
+
+    def _torque(self) -> float:
+        from rattle_sim.model.engine import engine_torque
+        return float(engine_torque(self.t, self.excitation))
+
+    def _drain_log(self) -> None:
+        count = int(self.ist[I_LOG])
+        if count:
+            self._events.append(self.log[:count].copy())
+            self.ist[I_LOG] = 0
+
+    def _fail(self, status: int) -> None:
+        if status == STATUS_CHATTER:
+            guard, coupling = divmod(int(self.ist[I_INFO2]), 1000)
+            kind = ('lower edge', 'upper edge', 'slip rate', 'friction band (low)',
+                    'friction band (high)')[guard]
+            msg = (f'chattering at t = {self.t:.9f} s: more than {ev.MAX_EVENTS_PER_STEP} '
+                   f'events in one step, last at the {kind} guard of '
+                   f'{self.data.names[coupling]} in mode {self.mode_name(self.ist[I_INFO])}')
+        elif status == STATUS_NONFINITE:
+            code = self.table.codes[int(self.ist[I_INFO])]
+            msg = (f'the state became non-finite at t = {self.t:.9f} s in mode '
+                   f'{self.mode_name(code)}')
+        else:
+            msg = f'the exact engine stopped with status {status} at t = {self.t:.9f} s'
+        raise SimulationError(msg)

@@ -1,0 +1,709 @@
+"""Modes of the piecewise-linear driveline: their exact LTI systems and cached exponentials.
+
+In the non-smooth limit sigma -> infinity every coupling law is piecewise linear
+(:meth:`rattle_sim.model.laws.base.PiecewiseLinear`).  A *mode* fixes, for every
+coupling, the piece its deflection lies in and, for a coupling with Coulomb
+friction (a clutch damper, the DMF spring), whether it slips forward, slips
+back or sticks.  Within a mode the relative equations
+``ddelta = -A f + g_E T_E(t) + g_D`` are exactly linear::
+
+    x' = A_m x + b_m + B_m g_D + e_m T_E(t),       x = [delta, rate]
+
+with the friction force ``+-½H`` of a slipping coupling in ``b_m``.  A sticking
+coupling (Karnopp) has its rate held at zero; its force is the constraint
+force lambda that keeps its acceleration zero, linear in x, g_D and T_E too.
+The same rows give each coupling's force (lambda for a stuck one) and the
+accelerations, exactly, at any state.
+
+The forcing is split off so that a change of load (throttle, speed, torque
+profile) never rebuilds a mode's exponentials:
+
+    x(t0 + tau) = Phi(tau) w0 + Psi(tau) c_m + p_m(t0 + tau),    w0 = x(t0) - p_m(t0)
+
+where ``Phi = expm(A_m tau)``, ``Psi = int_0^tau expm(A_m s) ds`` (one balanced
+``scipy.linalg.expm`` of ``[[A, I], [0, 0]]``), ``c_m = b_m + B_m g_D + e_m T_M``
+and ``p_m(t) = sum_k Re(P_k exp(i k Omega t) X_k)`` is the mode's periodic
+response to the harmonics ``P_k = C_k + i S_k`` with ``X_k = (i k Omega - A_m)^-1 e_m``.
+``Phi`` and ``Psi`` are cached per mode on first visit at ``G + 1`` points of
+each step length (the step and its fractions ``j/G``, used to land events and
+finish a step); the load-dependent ``c_m``, ``Psi c_m`` and ``X_k`` are refreshed by
+:func:`refresh_load` whenever the load changes.  The powers ``A_m^k`` are kept
+for the Taylor polynomials of the guards (:mod:`rattle_sim.solve.events`).
+
+For a state-transition matrix over a period (shooting, Floquet), :class:`ModeTable`
+keeps each mode's ``A_m``, its input and output rows and its exponentials
+accessible by mode code (:meth:`ModeTable.matrices`).
+"""
+
+from dataclasses import dataclass
+import math
+import time
+
+import numpy as np
+import scipy.linalg
+
+from rattle_sim.errors import ParameterError, SimulationError
+from rattle_sim.jit import njit
+
+__all__ = ['decode', 'describe_mode', 'encode', 'GRID', 'ModeMatrices', 'ModeTable',
+           'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK',
+           'taylor_terms']
+
+#: Friction states of a coupling with Coulomb friction (and a coupling's code digit).
+SLIP_POS = 0
+SLIP_NEG = 1
+STICK = 2
+
+#: Names of the friction states.
+STATE_NAMES = ('slip+', 'slip-', 'stick')
+
+#: Fractions of a step at which exponentials are cached: tau = j h / GRID, j = 0..GRID.
+GRID = 16
+
+#: Most Taylor terms a guard polynomial or a flow remainder may need.
+MAX_TAYLOR = 40
+
+#: Truncation of a Taylor series, relative to its largest term.
+TAYLOR_TOLERANCE = 1e-18
+
+#: Largest number of mode codes (the product of pieces and friction states per coupling).
+MAX_CODES = 1 << 24
+
+
+def taylor_terms(rho: float) -> int:
+    """Return the degree K at which the exponential series in ``rho`` may stop.
+
+    The first neglected term ``rho^(K+1) / (K+1)!`` is below :data:`TAYLOR_TOLERANCE`
+    times the series' largest term.
+
+    :param rho: norm (or spectral radius) of the matrix times the time span
+    :raises SimulationError: if more than :data:`MAX_TAYLOR` terms would be needed
+    """
+    rho = float(rho)
+    term, largest = 1.0, 1.0
+    for k in range(1, MAX_TAYLOR + 2):
+        term *= rho / k
+        largest = max(largest, term)
+        if term <= TAYLOR_TOLERANCE * largest and k > 2:
+            return k - 1
+    msg = (f'a time span of {rho:.3g} natural periods/(2 pi) needs more than {MAX_TAYLOR} '
+           'Taylor terms; raise the sample rate')
+    raise SimulationError(msg)
+
+
+@dataclass(frozen=True)
+class PiecewiseData:
+    """The piecewise-linear structure of every coupling, packed for the compiled kernels.
+
+    Coupling ``j`` has ``n_breakpoints[j]`` breakpoints ``breakpoints[j, :]``
+    (padded with +inf) and, per piece ``p``, the elastic line
+    ``stiffness[j, p] delta + offset[j, p]``, the Coulomb friction level
+    ``friction[j, p]`` (½H) and ``gated[j, p]`` (1 where the viscous damping acts).
+
+    :param mobility: A = P M^-1 P^T, shape (n, n)
+    :param engine_gain: g_E, shape (n,)
+    :param damping: viscous damping per coupling [N·m·s/rad or N·s/m], shape (n,)
+    :param n_breakpoints: breakpoints per coupling, shape (n,)
+    :param breakpoints: shape (n, B) [rad or m]
+    :param stiffness: shape (n, B + 1) [N·m/rad or N/m]
+    :param offset: shape (n, B + 1) [N·m or N]
+    :param friction: shape (n, B + 1) [N·m or N]
+    :param gated: shape (n, B + 1), 1.0 or 0.0
+    :param has_state: 1 for a coupling with a stick/slip state (friction somewhere, or a
+        force step that points back from both sides), else 0, shape (n,)
+    :param stride: mixed-radix weight of each coupling's digit in a mode code, shape (n,)
+    :param state_index: each coupling's index among those with a stick/slip state, or -1
+    :param names: coupling names
+    :param kinds: per coupling ``'mesh'`` (pieces are coast, gap, drive) or ``'stage'``
+    """
+
+    mobility: np.ndarray
+    engine_gain: np.ndarray
+    damping: np.ndarray
+    n_breakpoints: np.ndarray
+    breakpoints: np.ndarray
+    stiffness: np.ndarray
+    offset: np.ndarray
+    friction: np.ndarray
+    gated: np.ndarray
+    has_state: np.ndarray
+    stride: np.ndarray
+    state_index: np.ndarray
+    names: tuple
+    kinds: tuple
+
+    @classmethod
+    def from_model(cls, model) -> 'PiecewiseData':
+        """Return the packed structure of a :class:`~rattle_sim.model.driveline.RelativeModel`."""
+        structures = [law.pieces() for law in model.laws]
+        n = len(structures)
+        width = max(1, max(s.n_pieces for s in structures))
+        nbp = np.array([s.n_pieces - 1 for s in structures], dtype=np.int64)
+        bp = np.full((n, max(1, width - 1)), np.inf)
+        k, o, f, g = (np.zeros((n, width)) for _ in range(4))
+        has_state = np.zeros(n, dtype=np.int64)
+        for j, s in enumerate(structures):
+            m = s.n_pieces
+            bp[j, :m - 1] = s.breakpoints
+            k[j, :m], o[j, :m], f[j, :m] = s.stiffness, s.offset, s.friction
+            g[j, :m] = [1.0 if x else 0.0 for x in s.gated]
+            jumps_up = any(s.stiffness[p + 1] * b + s.offset[p + 1] > s.stiffness[p] * b
+                           + s.offset[p] for p, b in enumerate(s.breakpoints))
+            has_state[j] = 1 if any(x > 0.0 for x in s.friction) or jumps_up else 0
+        radix = [int(nbp[j] + 1) * (3 if has_state[j] else 1) for j in range(n)]
+        total = int(np.prod(radix, dtype=object))
+        if total > MAX_CODES:
+            raise ParameterError('couplings', [c.name for c in model.driveline.couplings],
+                                 f'{total} piecewise-linear modes are too many for the exact '
+                                 'engine; use --engine dopri5')
+        stride = np.ones(n, dtype=np.int64)
+        for j in range(1, n):
+            stride[j] = stride[j - 1] * radix[j - 1]
+        kinds = tuple('mesh' if law.translational and s.n_pieces == 3 else 'stage'
+                      for law, s in zip(model.laws, structures))
+        state_index = np.cumsum(has_state) - 1
+        state_index[has_state == 0] = -1
+        return cls(np.ascontiguousarray(model.mobility, dtype=float),
+                   np.ascontiguousarray(model.engine_gain, dtype=float),
+                   np.ascontiguousarray(model.damping, dtype=float), nbp, bp, k, o, f, g,
+                   has_state, stride, state_index.astype(np.int64),
+                   tuple(model.driveline.coupling_names), kinds)
+
+    @property
+    def n(self) -> int:
+        """Return the number of couplings."""
+        return len(self.names)
+
+    @property
+    def n_codes(self) -> int:
+        """Return the number of mode codes."""
+        last = self.n - 1
+        return int(self.stride[last] * (self.n_breakpoints[last] + 1)
+                   * (3 if self.has_state[last] else 1))
+
+    def piece_of(self, j: int, delta: float) -> int:
+        """Return the piece of coupling ``j`` holding ``delta`` (a breakpoint: the one above)."""
+        return int(np.searchsorted(self.breakpoints[j, :self.n_breakpoints[j]], delta,
+                                   side='right'))
+
+
+def step_rows(data: PiecewiseData) -> int:
+    """Return the rows of a whole-step matrix: state, guard rows, accelerations, forces."""
+    return 2 * data.n + 3 * int(np.sum(data.has_state)) + 2 * data.n
+
+
+@njit
+def count_states(state_index) -> int:
+    """Return how many couplings have a stick/slip state."""
+    count = 0
+    for i in range(state_index.shape[0]):
+        if state_index[i] >= 0:
+            count += 1
+    return count
+
+
+def encode(data: PiecewiseData, pieces, states) -> int:
+    """Return the mode code of per-coupling pieces and friction states.
+
+    A stuck coupling's piece does not enter the code: its force is the constraint force.
+    """
+    code = 0
+    for j in range(data.n):
+        if data.has_state[j]:
+            digit = (0 if states[j] == STICK else int(pieces[j])) * 3 + int(states[j])
+        else:
+            digit = int(pieces[j])
+        code += digit * int(data.stride[j])
+    return code
+
+
+def decode(data: PiecewiseData, code: int) -> tuple:
+    """Return the pieces and friction states that a mode's code stands for (see encode)."""
+    pieces = np.zeros(data.n, dtype=np.int64)
+    states = np.zeros(data.n, dtype=np.int64)
+    for j in range(data.n - 1, -1, -1):
+        digit, code = divmod(code, int(data.stride[j]))
+        if data.has_state[j]:
+            pieces[j], states[j] = divmod(digit, 3)
+        else:
+            pieces[j] = digit
+    return pieces, states
+
+
+def describe_mode(data: PiecewiseData, code: int) -> str:
+    """Return a readable name of a mode, e.g. ``clutch_damper piece 4/5 stick, ...``."""
+    pieces, states = decode(data, code)
+    parts = []
+    for j, name in enumerate(data.names):
+        m = int(data.n_breakpoints[j]) + 1
+        if data.kinds[j] == 'mesh':
+            where = ('coast contact', 'gap', 'drive contact')[pieces[j]]
+        elif m == 1:
+            where = 'linear'
+        else:
+            where = f'piece {pieces[j] + 1}/{m}'
+        if data.has_state[j]:
+            where = STATE_NAMES[states[j]] if states[j] == STICK else \
+                f'{where} {STATE_NAMES[states[j]]}'
+        parts.append(f'{name} {where}')
+    return ', '.join(parts)
+
+
+@dataclass(frozen=True)
+class ModeMatrices:
+    """The exact linear system of one mode (see the module docstring).
+
+    ``x' = a x + b0 + bd g_D + be T_E``; coupling forces (the constraint force
+    for a stuck coupling) ``f = fx x + fb0 + fbd g_D + fe T_E``.
+
+    :param a: shape (2n, 2n)
+    :param b0: shape (2n,)
+    :param bd: shape (2n, n)
+    :param be: shape (2n,)
+    :param fx: shape (n, 2n)
+    :param fb0: shape (n,)
+    :param fbd: shape (n, n)
+    :param fe: shape (n,)
+    :param stuck: shape (n,), True for a sticking coupling
+    """
+
+    a: np.ndarray
+    b0: np.ndarray
+    bd: np.ndarray
+    be: np.ndarray
+    fx: np.ndarray
+    fb0: np.ndarray
+    fbd: np.ndarray
+    fe: np.ndarray
+    stuck: np.ndarray
+
+
+def mode_matrices(data: PiecewiseData, pieces, states) -> ModeMatrices:
+    """Return the exact linear system of the mode with ``pieces`` and ``states``."""
+    n = data.n
+    a_mob = data.mobility
+    stuck = np.array([bool(data.has_state[j]) and states[j] == STICK for j in range(n)])
+    free = ~stuck
+    fx = np.zeros((n, 2 * n))
+    fb0 = np.zeros(n)
+    fbd = np.zeros((n, n))
+    fe = np.zeros(n)
+    for j in np.flatnonzero(free):
+        p = int(pieces[j])
+        fx[j, j] = data.stiffness[j, p]
+        fx[j, n + j] = data.damping[j] * data.gated[j, p]
+        sign = 0.0
+        if data.has_state[j]:
+            sign = 1.0 if states[j] == SLIP_POS else -1.0
+        fb0[j] = data.offset[j, p] + sign * data.friction[j, p]
+    s = np.flatnonzero(stuck)
+    f = np.flatnonzero(free)
+    if s.size:
+        # lambda_S = A_SS^-1 (g_E,S T_E + g_D,S - A_SF f_F): zero acceleration of the stuck.
+        inverse = np.linalg.inv(a_mob[np.ix_(s, s)])
+        coupling = inverse @ a_mob[np.ix_(s, f)]
+        fx[s] = -coupling @ fx[f]
+        fb0[s] = -coupling @ fb0[f]
+        fbd[np.ix_(s, s)] = inverse
+        fe[s] = inverse @ data.engine_gain[s]
+    accel_x = -a_mob @ fx
+    accel_b0 = -a_mob @ fb0
+    accel_bd = np.eye(n) - a_mob @ fbd
+    accel_be = data.engine_gain - a_mob @ fe
+    accel_x[s], accel_b0[s], accel_bd[s], accel_be[s] = 0.0, 0.0, 0.0, 0.0
+    a = np.zeros((2 * n, 2 * n))
+    a[f, n + f] = 1.0
+    a[n:] = accel_x
+    b0 = np.concatenate((np.zeros(n), accel_b0))
+    bd = np.vstack((np.zeros((n, n)), accel_bd))
+    be = np.concatenate((np.zeros(n), accel_be))
+    return ModeMatrices(a, b0, bd, be, fx, fb0, fbd, fe, stuck)
+
+
+def _balanced_expm(m: np.ndarray) -> np.ndarray:
+    """Return expm(m) computed on its diagonally balanced form (mixed rad/m units)."""
+    balanced, (scale, _) = scipy.linalg.matrix_balance(m, permute=False, separate=True)
+    e = scipy.linalg.expm(balanced)
+    return (scale[:, None] * e) / scale[None, :]
+
+
+def _balanced_norm(a: np.ndarray) -> float:
+    balanced, _ = scipy.linalg.matrix_balance(a, permute=False, separate=True)
+    return float(np.linalg.norm(balanced, 1))
+
+
+class ModeTable:
+    """The modes visited so far, with their cached matrices, packed for the kernels.
+
+    Arrays are indexed by a mode's slot (in order of first visit); ``lookup[code]``
+    is the slot of a mode code, or -1 before its first visit.  ``levels[l]`` is the
+    step length of level ``l`` (0: the fine step that samples the output, 1: the coarse
+    step used where no output is recorded).
+
+    :param data: the piecewise structure
+    :param steps: the step length of each level [s]
+    :param max_harmonics: room for this many engine harmonics (grows on demand)
+    """
+
+    def __init__(self, data: PiecewiseData, steps, max_harmonics: int = 8) -> None:
+        self.data = data
+        self.steps = np.asarray(steps, dtype=float)
+        self.lookup = np.full(data.n_codes, -1, dtype=np.int64)
+        self.codes = []
+        self.build_s = 0.0
+        self.n_harmonics_capacity = max(1, int(max_harmonics))
+        self._allocate(16)
+
+    # Storage -------------------------------------------------------------------------------
+
+    def _shapes(self, capacity: int) -> dict:
+        n = self.data.n
+        d = 2 * n
+        levels = len(self.steps)
+        nh = self.n_harmonics_capacity
+        return {
+            'a': (capacity, d, d), 'at': (capacity, d, d), 'b0': (capacity, d),
+            'bd': (capacity, d, n), 'be': (capacity, d), 'fx': (capacity, n, d),
+            'fb0': (capacity, n), 'fbd': (capacity, n, n), 'fe': (capacity, n),
+            'phit': (levels, capacity, GRID + 1, d, d),
+            'psi': (levels, capacity, GRID + 1, d, d),
+            'pw': (capacity, MAX_TAYLOR + 1, d, d), 'lpw': (capacity, MAX_TAYLOR + 1, n, d),
+            'c': (capacity, d), 'f0': (capacity, n), 'psic': (levels, capacity, GRID + 1, d),
+            'xr': (capacity, nh, d), 'xi': (capacity, nh, d), 'fxr': (capacity, nh, n),
+            'fxi': (capacity, nh, n),
+            'ft': (levels, capacity, d + 2 * nh + 1, step_rows(self.data)),
+        }
+
+    def _allocate(self, capacity: int) -> None:
+        old = {name: getattr(self, name) for name in self._shapes(1)} if self.codes else {}
+        for name, shape in self._shapes(capacity).items():
+            array = np.zeros(shape)
+            if name in old:
+                if name in ('phit', 'psi', 'psic', 'ft'):
+                    array[:, :old[name].shape[1]] = old[name]
+                else:
+                    index = tuple(slice(0, s) for s in old[name].shape)
+                    array[index] = old[name]
+            setattr(self, name, array)
+        ints = {'kloc': (len(self.steps), capacity), 'krem': (len(self.steps), capacity),
+                'stuck': (capacity, self.data.n), 'visits': (capacity,)}
+        old_ints = {name: getattr(self, name) for name in ints} if self.codes else {}
+        for name, shape in ints.items():
+            array = np.zeros(shape, dtype=np.int64)
+            if name in old_ints:
+                index = tuple(slice(0, s) for s in old_ints[name].shape)
+                array[index] = old_ints[name]
+            setattr(self, name, array)
+        self.capacity = capacity
+
+    def ensure_harmonics(self, n_harmonics: int) -> bool:
+        """Make room for ``n_harmonics`` harmonic responses; return True if arrays moved."""
+        if n_harmonics <= self.n_harmonics_capacity:
+            return False
+        old = {name: getattr(self, name) for name in ('xr', 'xi', 'fxr', 'fxi', 'ft')}
+        self.n_harmonics_capacity = max(n_harmonics, 2 * self.n_harmonics_capacity)
+        for name, array in old.items():
+            shape = list(array.shape)
+            if name == 'ft':
+                shape[2] = 2 * self.data.n + 2 * self.n_harmonics_capacity + 1
+            else:
+                shape[1] = self.n_harmonics_capacity
+            setattr(self, name, np.zeros(shape))
+        return True
+
+    def arrays(self) -> tuple:
+        """Return the table's arrays in the order the kernels take them."""
+        return (self.lookup, self.a, self.at, self.b0, self.bd, self.be, self.fx, self.fb0,
+                self.fbd, self.fe, self.phit, self.psi, self.pw, self.lpw, self.c, self.f0,
+                self.psic, self.xr, self.xi, self.fxr, self.fxi, self.kloc, self.krem,
+                self.stuck, self.visits, self.ft)
+
+    # Modes ---------------------------------------------------------------------------------
+
+    @property
+    def size(self) -> int:
+        """Return the number of modes built."""
+        return len(self.codes)
+
+    def add(self, code: int, excitation: np.ndarray, drag_accel: np.ndarray) -> int:
+        """Build the mode ``code`` (on its first visit) and return its slot.
+
+        :param code: the mode code
+        :param excitation: the current packed excitation (for its load-dependent parts)
+        :param drag_accel: the current g_D
+        :raises SimulationError: if its exponential is not finite (naming the mode)
+        """
+        if self.lookup[code] >= 0:
+            return int(self.lookup[code])
+        start = time.perf_counter()
+        slot = len(self.codes)
+        if slot == self.capacity:
+            self._allocate(2 * self.capacity)
+        pieces, states = decode(self.data, code)
+        m = mode_matrices(self.data, pieces, states)
+        n = self.data.n
+        d = 2 * n
+        self.a[slot], self.at[slot] = m.a, m.a.T
+        self.b0[slot], self.bd[slot], self.be[slot] = m.b0, m.bd, m.be
+        self.fx[slot], self.fb0[slot], self.fbd[slot], self.fe[slot] = m.fx, m.fb0, m.fbd, m.fe
+        self.stuck[slot] = m.stuck
+        frozen = np.concatenate((np.flatnonzero(m.stuck), n + np.flatnonzero(m.stuck)))
+        norm = _balanced_norm(m.a) if np.any(m.a) else 0.0
+        block = np.zeros((2 * d, 2 * d))
+        block[:d, :d] = m.a
+        block[:d, d:] = np.eye(d)
+        for level, h in enumerate(self.steps):
+            with np.errstate(all='ignore'):
+                try:
+                    step = _balanced_expm(block * (h / GRID))
+                except (ValueError, np.linalg.LinAlgError) as exc:
+                    step = np.full_like(block, np.nan)
+                    reason = str(exc)
+                else:
+                    reason = 'non-finite entries'
+            if not np.all(np.isfinite(step)):
+                msg = (f'the exponential of mode {describe_mode(self.data, code)} failed '
+                       f'({reason})')
+                raise SimulationError(msg)
+            power = np.eye(2 * d)
+            for j in range(GRID + 1):
+                phi = power[:d, :d].copy()
+                psi = power[:d, d:].copy()
+                phi[frozen] = 0.0
+                phi[frozen, frozen] = 1.0
+                psi[frozen] = 0.0
+                self.phit[level, slot, j] = phi.T
+                self.psi[level, slot, j] = psi
+                power = power @ step
+            self.kloc[level, slot] = taylor_terms(norm * h)
+            self.krem[level, slot] = taylor_terms(norm * h / (2 * GRID))
+        power = np.eye(d)
+        for k in range(MAX_TAYLOR + 1):
+            self.pw[slot, k] = power
+            self.lpw[slot, k] = m.fx @ power
+            power = power @ m.a
+        self.lookup[code] = slot
+        self.codes.append(int(code))
+        refresh_load(slot, slot + 1, np.ascontiguousarray(excitation, dtype=float),
+                     np.ascontiguousarray(drag_accel, dtype=float), self.steps,
+                     *self._load_arrays())
+        if not (np.all(np.isfinite(self.xr[slot])) and np.all(np.isfinite(self.xi[slot]))):
+            msg = (f'mode {describe_mode(self.data, code)} resonates with an engine harmonic '
+                   '(an undamped mode at a harmonic frequency)')
+            raise SimulationError(msg)
+        self.build_s += time.perf_counter() - start
+        return slot
+
+    def refresh(self, excitation: np.ndarray, drag_accel: np.ndarray) -> None:
+        """Recompute every built mode's load-dependent parts for a new load."""
+        if not self.codes:
+            return
+        refresh_load(0, len(self.codes), np.ascontiguousarray(excitation, dtype=float),
+                     np.ascontiguousarray(drag_accel, dtype=float), self.steps,
+                     *self._load_arrays())
+        size = len(self.codes)
+        if not (np.all(np.isfinite(self.xr[:size])) and np.all(np.isfinite(self.xi[:size]))):
+            bad = next(i for i in range(size) if not np.all(np.isfinite(self.xr[i])))
+            msg = (f'mode {describe_mode(self.data, self.codes[bad])} resonates with an engine '
+                   'harmonic (an undamped mode at a harmonic frequency)')
+            raise SimulationError(msg)
+
+    def _load_arrays(self) -> tuple:
+        return (self.data.mobility, self.data.engine_gain, self.data.state_index, self.a,
+                self.b0, self.bd, self.be, self.fx, self.fb0, self.fbd, self.fe,
+                self.phit, self.psi, self.c, self.f0, self.psic, self.xr, self.xi, self.fxr,
+                self.fxi, self.stuck, self.ft)
+
+    def matrices(self, code: int) -> ModeMatrices:
+        """Return the linear system of mode ``code`` (built or not)."""
+        pieces, states = decode(self.data, code)
+        return mode_matrices(self.data, pieces, states)
+
+    def exponential(self, code: int, tau: float) -> tuple:
+        """Return ``(Phi(tau), Psi(tau))`` of mode ``code`` for any ``tau`` [s] (for Python)."""
+        m = self.matrices(code)
+        d = m.a.shape[0]
+        block = np.zeros((2 * d, 2 * d))
+        block[:d, :d] = m.a
+        block[:d, d:] = np.eye(d)
+        e = _balanced_expm(block * float(tau))
+        return e[:d, :d], e[:d, d:]
+
+    def names(self) -> list:
+        """Return the readable names of the modes built, in order of first visit."""
+        return [describe_mode(self.data, c) for c in self.codes]
+
+
+@njit
+def refresh_load(first, last, excitation, drag_accel, steps, mobility, engine_gain, state_index,
+                 a, b0, bd, be, fx, fb0, fbd, fe, phit, psi, c, f0, psic, xr, xi, fxr, fxi, stuck,
+                 ft):
+    """Recompute the load-dependent parts of mode slots ``first .. last - 1``.
+
+    ``c = b0 + bd g_D + be T_M``, ``f0 = fb0 + fbd g_D + fe T_M``, ``Psi c`` on every
+    cached step fraction, the harmonic responses ``X_k = (i k Omega - A)^-1 be``
+    with their forces ``fx X_k + fe`` (NaN where a harmonic meets an undamped mode),
+    and the whole-step matrix of each level (see :func:`_step_matrix`).
+
+    :param excitation: packed excitation ``[T_M, Omega_p, n_h, C_1..C_nh, S_1..S_nh]``
+    :param drag_accel: g_D, shape (n,)
+    :param steps: the step length of each level [s]
+    """
+    n = fx.shape[1]
+    d = 2 * n
+    t_mean = excitation[0]
+    omega = excitation[1]
+    nh = int(excitation[2])
+    levels = psi.shape[0]
+    points = psi.shape[2]
+    for m in range(first, last):
+        for i in range(d):
+            acc = b0[m, i] + be[m, i] * t_mean
+            for j in range(n):
+                acc += bd[m, i, j] * drag_accel[j]
+            c[m, i] = acc
+        for i in range(n):
+            acc = fb0[m, i] + fe[m, i] * t_mean
+            for j in range(n):
+                acc += fbd[m, i, j] * drag_accel[j]
+            f0[m, i] = acc
+        for level in range(levels):
+            for g in range(points):
+                for i in range(d):
+                    acc = 0.0
+                    for j in range(d):
+                        acc += psi[level, m, g, i, j] * c[m, j]
+                    psic[level, m, g, i] = acc
+        system = np.empty((d, d), dtype=np.complex128)
+        rhs = np.empty(d, dtype=np.complex128)
+        for k in range(nh):
+            w = (k + 1) * omega
+            for i in range(d):
+                for j in range(d):
+                    system[i, j] = -a[m, i, j]
+                system[i, i] += 1j * w
+                rhs[i] = be[m, i]
+            if np.all(be[m] == 0.0):
+                for i in range(d):
+                    xr[m, k, i] = 0.0
+                    xi[m, k, i] = 0.0
+            else:
+                x = np.linalg.solve(system, rhs)
+                for i in range(d):
+                    xr[m, k, i] = x[i].real
+                    xi[m, k, i] = x[i].imag
+            for j in range(n):
+                if stuck[m, j]:
+                    xr[m, k, j] = 0.0
+                    xi[m, k, j] = 0.0
+                    xr[m, k, n + j] = 0.0
+                    xi[m, k, n + j] = 0.0
+            for i in range(n):
+                accr = fe[m, i]
+                acci = 0.0
+                for j in range(d):
+                    accr += fx[m, i, j] * xr[m, k, j]
+                    acci += fx[m, i, j] * xi[m, k, j]
+                fxr[m, k, i] = accr
+                fxi[m, k, i] = acci
+        for level in range(levels):
+            _step_matrix(level, m, steps[level], omega, nh, t_mean, mobility, engine_gain,
+                         drag_accel, fx, f0, fe, stuck, state_index, phit, psic, xr, xi, ft)
+
+
+@njit
+def _step_matrix(level, m, step, omega, nh, t_mean, mobility, engine_gain, drag_accel, fx, f0,
+                 fe, stuck, state_index, phit, psic, xr, xi, ft):
+    """Set the transposed whole-step matrix ``ft[level, m]`` of a mode.
+
+    It maps ``z = [x (2n), Re q (nh), Im q (nh), 1]`` at the start of a step (q the
+    harmonic phasors) to the end of the step: ``x1 = Phi (x - p(q)) + Psi c + p(R q)``
+    with R the phasors' rotation over the step, then the forces ``f = fx x1 + f0 + fe H``
+    (a stuck coupling's constraint force), the accelerations ``g_E T_E + g_D - A f``
+    (zero for the stuck) and the rate of a stuck coupling's constraint force, all
+    linear in z.  Rows (see :func:`step_rows`): ``x1`` (2n); per coupling with a
+    stick/slip state its acceleration, force and force rate (what the guards read); then
+    every acceleration (n) and every force (n) (what the output reads).
+    """
+    n = fx.shape[1]
+    d = 2 * n
+    cols = d + 2 * nh + 1
+    x1 = np.zeros((d, cols))
+    for i in range(d):
+        for j in range(d):
+            x1[i, j] = phit[level, m, GRID, j, i]
+        x1[i, cols - 1] = psic[level, m, GRID, i]
+    hrow = np.zeros(cols)
+    dhrow = np.zeros(cols)
+    hrow[cols - 1] = 0.0
+    for k in range(nh):
+        rr = math.cos((k + 1) * omega * step)
+        ri = math.sin((k + 1) * omega * step)
+        w = (k + 1) * omega
+        # Re(q R X) = qr Yr - qi Yi with Y = R X; Re(q X) = qr Xr - qi Xi
+        for i in range(d):
+            yr = rr * xr[m, k, i] - ri * xi[m, k, i]
+            yi = rr * xi[m, k, i] + ri * xr[m, k, i]
+            pr = 0.0
+            pi = 0.0
+            for j in range(d):
+                pr += phit[level, m, GRID, j, i] * xr[m, k, j]
+                pi += phit[level, m, GRID, j, i] * xi[m, k, j]
+            x1[i, d + k] = yr - pr
+            x1[i, d + nh + k] = -yi + pi
+        hrow[d + k] = rr          # H at the step's end: sum Re(q_k R_k)
+        hrow[d + nh + k] = -ri
+        dhrow[d + k] = -w * ri    # its rate: -sum k Omega Im(q_k R_k)
+        dhrow[d + nh + k] = -w * rr
+    force = np.zeros((n, cols))
+    accel = np.zeros((n, cols))
+    for col in range(cols):
+        one = 1.0 if col == cols - 1 else 0.0
+        for i in range(n):
+            acc = f0[m, i] * one + fe[m, i] * hrow[col]
+            for j in range(d):
+                acc += fx[m, i, j] * x1[j, col]
+            force[i, col] = acc
+        for i in range(n):
+            if stuck[m, i]:
+                continue
+            acc = engine_gain[i] * (t_mean * one + hrow[col]) + drag_accel[i] * one
+            for j in range(n):
+                acc -= mobility[i, j] * force[j, col]
+            accel[i, col] = acc
+    guards = 3 * count_states(state_index)
+    for col in range(cols):
+        for i in range(d):
+            ft[level, m, col, i] = x1[i, col]
+        for i in range(n):
+            ft[level, m, col, d + guards + i] = accel[i, col]
+            ft[level, m, col, d + guards + n + i] = force[i, col]
+            if state_index[i] < 0:
+                continue
+            rate = 0.0
+            if stuck[m, i]:
+                rate = fe[m, i] * dhrow[col]
+                for j in range(n):
+                    if not stuck[m, j]:
+                        rate += fx[m, i, j] * x1[n + j, col]
+                    rate += fx[m, i, n + j] * accel[j, col]
+            g = d + 3 * state_index[i]
+            ft[level, m, col, g] = accel[i, col]
+            ft[level, m, col, g + 1] = force[i, col]
+            ft[level, m, col, g + 2] = rate
+
+
+def spectral_step_bound(data: PiecewiseData) -> float:
+    """Return an estimate of the largest |eigenvalue| over all modes [1/s].
+
+    Every coupling on its stiffest piece with its damping on: stiffer couplings raise the
+    natural frequencies, and a stuck coupling only lowers them (interlacing).
+    """
+    n = data.n
+    k = np.array([np.max(data.stiffness[j, :data.n_breakpoints[j] + 1]) for j in range(n)])
+    a = np.zeros((2 * n, 2 * n))
+    a[:n, n:] = np.eye(n)
+    a[n:, :n] = -data.mobility * k[None, :]
+    a[n:, n:] = -data.mobility * data.damping[None, :]
+    radius = float(np.max(np.abs(np.linalg.eigvals(a)))) if n else 0.0
+    return max(radius, 1e-12) if math.isfinite(radius) else radius
