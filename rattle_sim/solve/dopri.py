@@ -332,9 +332,10 @@ class DopriStepper:
         """Change the engine excitation and drags from the next step on."""
         self.packed = equations.pack_model(self.model, excitation, drag_accel)
 
-    def advance(self, t_end: float) -> np.ndarray:
+    def advance(self, t_end: float, *, record: bool = True) -> np.ndarray:
         """Integrate to ``t_end`` [s] and return the new sample rows, shape (m, width).
 
+        :param record: False returns no rows (the integration is the same)
         :raises SimulationError: on a step-size underflow or an exhausted step budget
         """
         if t_end <= self.t:
@@ -353,7 +354,7 @@ class DopriStepper:
         self.t = t_end
         self.h = h
         self.k_next += count
-        return rows[:count]
+        return rows[:count] if record else rows[:0]
 
     def counters(self) -> dict:
         """Return the work done so far: RHS evaluations, accepted and rejected steps."""

@@ -73,8 +73,10 @@ MAX_EVENTS_PER_STEP = 1000
 #: guard's travel over the step; the exact polynomial then decides.
 GRAZE_MARGIN = 0.05
 
-#: Sub-intervals of a step over which the first crossing is searched.
-SEARCH_SEGMENTS = 8
+#: Sub-intervals of a step over which the first crossing is searched: the step is
+#: under a third of the fastest mode's period (rho <= 1.5), so each holds at most one
+#: extremum of the guard.
+SEARCH_SEGMENTS = 4
 
 #: Relative precision of a located crossing time.
 ROOT_PRECISION = 4e-16

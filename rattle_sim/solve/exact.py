@@ -42,7 +42,8 @@ from rattle_sim.jit import jitable, njit
 from rattle_sim.solve import events as ev
 from rattle_sim.solve.events import constraint_forces, first_crossing, graze_suspected
 from rattle_sim.solve.events import guard_polynomial
-from rattle_sim.solve.modes import count_states, describe_mode, GRID, ModeTable, PiecewiseData
+from rattle_sim.solve.modes import count_states, describe_mode, GRID, MAX_TAYLOR, ModeTable
+from rattle_sim.solve.modes import PiecewiseData
 from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, STICK
 from rattle_sim.solve.modes import taylor_terms
 from rattle_sim.solve.trace import SampleLayout
@@ -65,6 +66,9 @@ STATUS_NEED_MODE = 1
 STATUS_LOG_FULL = 2
 STATUS_CHATTER = 3
 STATUS_NONFINITE = 4
+
+#: Status of a kernel given too little scratch (a bug, never a user error).
+STATUS_SCRATCH = 5
 
 #: Indices of the integer state.
 I_STEP = 0
@@ -91,6 +95,11 @@ GRID_SNAP = 1e-9
 
 #: Grid steps between re-anchorings of the harmonic phasors on exact trigonometry.
 ANCHOR_STEPS = 4096
+
+
+def scratch_size(n: int, n_states: int, n_harmonics: int) -> int:
+    """Return the float scratch the kernel slices (see :func:`advance_kernel`)."""
+    return 27 * n + 3 * n_states + 8 * max(n_harmonics, 1) + MAX_TAYLOR + 2
 
 
 # --- small kernels -------------------------------------------------------------------------
@@ -458,102 +467,13 @@ def _switch(gtype, j, x, torque, span, model, pieces, states, at_bp, band, stuck
 
 
 @jitable
-def _cruise(i, i_stop, s, level, m, x, qr, qi, acc0, f_0, dl0, y, q1r, q1i, ft, rotr, roti,
-            nh, stuck, nbp, bp, pieces, has_state, state_index, states, band, record, nsub,
-            k_next, rows, n_rows, dt, counters):
-    """Take whole steps of ``s`` grid steps (level ``level``) while no guard fires.
-
-    The common case, kept small for the compiler: one product with the mode's
-    whole-step matrix per step (without output, only its state and guard rows), the
-    guards at its end and the cubic grazing test, the output row.  It stops before the
-    first step where a guard fires or the cubic test suspects a crossing (the caller
-    then takes that step with event handling), at grid index ``i_stop``, or on a
-    non-finite state.  ``x``, the phasors and the outputs are left at the returned grid
-    index (without output, only the outputs the guards read).
-
-    :return: ``(i, k_next, n_rows, status)``: status 0 stopped at ``i_stop``, 1 a guard
-        needs the full step, 2 the state is not finite
-    """
-    n = pieces.shape[0]
-    d = 2 * n
-    guards = d + 3 * count_states(state_index)
-    used = y.shape[0] if record else guards
-    span = s * (dt / nsub)
-    ftm = ft[level, m]  # one view per cruise: in-place 4-D indexing costs 60 % more
-    while i + s <= i_stop:
-        _step2(ftm, x, qr, qi, nh, y, used)
-        counters[C_PRODUCTS] += 1
-        check = 0.0
-        for k in range(d):
-            check += y[k]
-        if not math.isfinite(check):
-            return i, k_next, n_rows, 2
-        for j in range(n):
-            g = d + 3 * state_index[j]
-            if stuck[m, j]:
-                lo = band[j, 0]
-                hi = band[j, 1]
-                lam = y[g + 1]
-                rate = y[g + 2]
-                if lam > hi or lam < lo or \
-                        graze_suspected(f_0[j] - hi, dl0[j], lam - hi, rate, span) or \
-                        graze_suspected(lo - f_0[j], -dl0[j], lo - lam, -rate, span):
-                    return i, k_next, n_rows, 1
-                continue
-            if nbp[j] > 0:
-                pc = pieces[j]
-                if pc < nbp[j]:
-                    hi = bp[j, pc]
-                    if y[j] > hi or graze_suspected(x[j] - hi, x[n + j], y[j] - hi, y[n + j],
-                                                    span):
-                        return i, k_next, n_rows, 1
-                if pc > 0:
-                    lo = bp[j, pc - 1]
-                    if y[j] < lo or graze_suspected(lo - x[j], -x[n + j], lo - y[j],
-                                                    -y[n + j], span):
-                        return i, k_next, n_rows, 1
-            if has_state[j]:
-                sg = -1.0 if states[j] == SLIP_POS else 1.0
-                if sg * y[n + j] > 0.0 or graze_suspected(
-                        sg * x[n + j], sg * acc0[j], sg * y[n + j], sg * y[g], span):
-                    return i, k_next, n_rows, 1
-        # accept
-        _rotate_by(qr, qi, rotr, roti, level, nh, q1r, q1i)
-        for k in range(nh):
-            qr[k] = q1r[k]
-            qi[k] = q1i[k]
-        for k in range(d):
-            x[k] = y[k]
-        for j in range(n):
-            if state_index[j] >= 0:
-                g = d + 3 * state_index[j]
-                acc0[j] = y[g]
-                f_0[j] = y[g + 1]
-                dl0[j] = y[g + 2]
-        i += s
-        counters[C_STEPS if level == 0 else C_COARSE] += 1
-        if record:
-            for k in range(n):
-                acc0[k] = y[guards + k]
-                f_0[k] = y[guards + n + k]
-            if i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0]:
-                k_next = i // nsub
-                rows[n_rows, 0] = k_next * dt
-                for k in range(d):
-                    rows[n_rows, 1 + k] = y[k]
-                for k in range(2 * n):
-                    rows[n_rows, 1 + d + k] = y[guards + k]
-                n_rows += 1
-                k_next += 1
-    return i, k_next, n_rows, 0
-
-
-@jitable
-def _flow(level, m, w, tau, span, phit, psic, at, c, krem, v, term, tmp, counters):
+def _flow(level, m, w, tau, span, phit, psic, at, pwt, c, krem, v, term, mt, counters):
     """Set ``v = Phi(tau) w + Psi(tau) c_m`` of mode ``m`` for 0 <= tau <= span.
 
-    From the nearest cached fraction j span / GRID, the rest by the Taylor series of
-    the mode's flow (``krem`` terms, truncated below rounding).
+    From the nearest cached fraction ``g span / GRID``, the rest ``r`` by the Taylor
+    series of the mode's flow, ``v += sum_k r^k / k! A^(k-1) (A v + c)`` with ``krem``
+    terms (truncated below rounding): the matrix polynomial is summed from the cached
+    transposed powers of A (contiguous, vectorized), then applied once.
     """
     d = v.shape[0]
     spacing = span / GRID
@@ -570,44 +490,43 @@ def _flow(level, m, w, tau, span, phit, psic, at, c, krem, v, term, tmp, counter
     counters[C_PRODUCTS] += 1
     if rest == 0.0:
         return
-    # d1 = A v + c; v += sum_k rest^k / k! A^(k-1) d1
+    # term = A v + c
     for i in range(d):
         term[i] = c[m, i]
     for j in range(d):
         vj = v[j]
         for i in range(d):
             term[i] += at[m, j, i] * vj
-    counters[C_PRODUCTS] += 1
-    for i in range(d):
-        term[i] *= rest
-        v[i] += term[i]
+    # mt = sum_k rest^k / k! (A^(k-1))^T
+    coefficient = rest
+    for j in range(d):
+        for i in range(d):
+            mt[j, i] = coefficient * pwt[m, 0, j, i]
     for k in range(2, krem[level, m] + 1):
-        for i in range(d):
-            tmp[i] = 0.0
-        for jj in range(d):
-            tj = term[jj]
+        coefficient *= rest / k
+        for j in range(d):
             for i in range(d):
-                tmp[i] += at[m, jj, i] * tj
-        scale = rest / k
+                mt[j, i] += coefficient * pwt[m, k - 1, j, i]
+    for j in range(d):
+        tj = term[j]
         for i in range(d):
-            term[i] = tmp[i] * scale
-            v[i] += term[i]
-        counters[C_PRODUCTS] += 1
+            v[i] += mt[j, i] * tj
+    counters[C_PRODUCTS] += 3
 
 
 @njit(fastmath=FASTMATH)
-def advance_kernel(t_end, record, model, table, load, state, out):
+def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     """Propagate the state to ``t_end`` [s]; return ``(status, rows written)``.
 
     See :class:`ExactStepper` for the tuples.  The kernel returns early (status
     :data:`STATUS_NEED_MODE` or :data:`STATUS_LOG_FULL`) with a consistent state
     whenever it needs a mode that is not built yet or a fresh event log; the
-    caller provides it and calls again.
+    caller provides it and calls again.  Its scratch arrays come from the caller.
     """
     (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
      stride, drag_accel, state_index) = model
     (lookup, a, at, b0, bd, be, fx, fb0, fbd, fe, phit, psi, pw, lpw, c, f0, psic, xr, xi,
-     fxr, fxi, kloc, krem, stuck, visits, ft) = table
+     fxr, fxi, kloc, krem, stuck, visits, ft, pwt) = table
     (excitation, rotr, roti, kh, steps, icfg) = load
     (x, fs, ist, pieces, states, at_bp, band) = state
     (rows, counters, log) = out
@@ -621,41 +540,73 @@ def advance_kernel(t_end, record, model, table, load, state, out):
     nsub = icfg[0]
     ncoarse = icfg[1]
     log_on = icfg[2]
-    # scratch
-    w = np.empty(d)
-    v = np.empty(d)
+    # scratch, allocated by the caller
+    (fscratch, iscratch, mt, work_a) = scratch
     guards = d + 3 * count_states(state_index)
-    y = np.empty(guards + 2 * n)
-    x1 = np.empty(d)
-    acc1 = np.empty(n)
-    f_1 = np.empty(n)
-    dl1 = np.zeros(n)
-    p = np.empty(d)
-    term = np.empty(d)
-    tmp = np.empty(d)
-    d1 = np.empty(d)
-    xdot = np.empty(d)
-    acc0 = np.empty(n)
-    f_0 = np.empty(n)
-    dl0 = np.zeros(n)
-    qir = np.empty(max(nh, 1))
-    qii = np.empty(max(nh, 1))
-    qr = np.empty(max(nh, 1))
-    qi = np.empty(max(nh, 1))
-    q1r = np.empty(max(nh, 1))
-    q1i = np.empty(max(nh, 1))
-    hr = np.empty(max(nh, 1))
-    hi_ = np.empty(max(nh, 1))
-    coef = np.empty(64)
-    gtypes = np.empty(3 * n + 1, dtype=np.int64)
-    gcoup = np.empty(3 * n + 1, dtype=np.int64)
-    graze = np.empty(3 * n + 1, dtype=np.int64)
-    stuckv = np.zeros(n, dtype=np.int64)
-    forces = np.empty(n)
-    accel = np.empty(n)
-    work_a = np.empty((n, n))
-    work_b = np.empty(n)
-    index = np.empty(n, dtype=np.int64)
+    nq = max(nh, 1)
+    cut = 0
+    w = fscratch[cut:cut + d]
+    cut += d
+    v = fscratch[cut:cut + d]
+    cut += d
+    y = fscratch[cut:cut + guards + 2 * n]
+    cut += guards + 2 * n
+    x1 = fscratch[cut:cut + d]
+    cut += d
+    p = fscratch[cut:cut + d]
+    cut += d
+    term = fscratch[cut:cut + d]
+    cut += d
+    d1 = fscratch[cut:cut + d]
+    cut += d
+    xdot = fscratch[cut:cut + d]
+    cut += d
+    acc1 = fscratch[cut:cut + n]
+    cut += n
+    f_1 = fscratch[cut:cut + n]
+    cut += n
+    dl1 = fscratch[cut:cut + n]
+    cut += n
+    acc0 = fscratch[cut:cut + n]
+    cut += n
+    f_0 = fscratch[cut:cut + n]
+    cut += n
+    dl0 = fscratch[cut:cut + n]
+    cut += n
+    forces = fscratch[cut:cut + n]
+    cut += n
+    accel = fscratch[cut:cut + n]
+    cut += n
+    work_b = fscratch[cut:cut + n]
+    cut += n
+    qir = fscratch[cut:cut + nq]
+    cut += nq
+    qii = fscratch[cut:cut + nq]
+    cut += nq
+    qr = fscratch[cut:cut + nq]
+    cut += nq
+    qi = fscratch[cut:cut + nq]
+    cut += nq
+    q1r = fscratch[cut:cut + nq]
+    cut += nq
+    q1i = fscratch[cut:cut + nq]
+    cut += nq
+    hr = fscratch[cut:cut + nq]
+    cut += nq
+    hi_ = fscratch[cut:cut + nq]
+    cut += nq
+    coef = fscratch[cut:cut + MAX_TAYLOR + 2]
+    cut += MAX_TAYLOR + 2
+    if cut > fscratch.shape[0] or iscratch.shape[0] < 11 * n + 3:
+        return STATUS_SCRATCH, 0
+    for k in range(n):
+        dl0[k] = 0.0
+        dl1[k] = 0.0
+    gtypes = iscratch[0:3 * n + 1]
+    gcoup = iscratch[3 * n + 1:6 * n + 2]
+    graze = iscratch[6 * n + 2:9 * n + 3]
+    stuckv = iscratch[9 * n + 3:10 * n + 3]
+    index = iscratch[10 * n + 3:11 * n + 3]
     n_rows = 0
     t = fs[0]
     code = ist[I_CODE]
@@ -734,27 +685,109 @@ def advance_kernel(t_end, record, model, table, load, state, out):
                 k_next += 1
             continue
         if t == i * h and not partial:
-            # cruise: whole steps while no guard fires
+            # Cruise: whole steps while no guard fires, the common case, written out here
+            # (a helper taking these arrays would pay a reference count per array and call).
+            # One product with the mode's whole-step matrix per step (without output only
+            # its state and guard rows), the guards at its end and the cubic grazing test.
+            # It stops before a step where a guard fires or the cubic test suspects a
+            # crossing: that step is taken below, with event handling.
             i_stop = min(i_end, i_anchor)
             i_stop = i + ((i_stop - i) // s) * s
-            if i_stop > i:
-                i_was = i
-                i, k_next, n_rows, cruise = _cruise(
-                    i, i_stop, s, level, m, x, qr, qi, acc0, f_0, dl0, y, q1r, q1i, ft, rotr,
-                    roti, nh, stuck, nbp, bp, pieces, has_state, state_index, states, band,
-                    record, nsub, k_next, rows, n_rows, dt, counters)
-                if cruise == 2:
-                    ist[I_INFO] = m
-                    status = STATUS_NONFINITE
+            i_was = i
+            ftm = ft[level, m]
+            used = y.shape[0] if record else guards
+            one = d + 2 * nh
+            blocked = False
+            while i + s <= i_stop and not blocked:
+                for r in range(used):
+                    y[r] = ftm[one, r]
+                for jj in range(d):
+                    zj = x[jj]
+                    for r in range(used):
+                        y[r] += ftm[jj, r] * zj
+                for kk in range(nh):
+                    zr = qr[kk]
+                    zi = qi[kk]
+                    for r in range(used):
+                        y[r] += ftm[d + kk, r] * zr + ftm[d + nh + kk, r] * zi
+                counters[C_PRODUCTS] += 1
+                check = 0.0
+                for kk in range(d):
+                    check += y[kk]
+                if not math.isfinite(check):
                     break
-                if i > i_was:
-                    t = i * h
-                    w_valid = False
-                    events_in_step = 0
-                    if i >= i_anchor:
-                        _phasors(excitation, i * h, qr, qi)
-                        i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
-                    continue
+                for jj in range(n):
+                    g = d + 3 * state_index[jj]
+                    if stuck[m, jj]:
+                        lo = band[jj, 0]
+                        hi = band[jj, 1]
+                        lam = y[g + 1]
+                        rate = y[g + 2]
+                        if lam > hi or lam < lo or \
+                                graze_suspected(f_0[jj] - hi, dl0[jj], lam - hi, rate, span) or \
+                                graze_suspected(lo - f_0[jj], -dl0[jj], lo - lam, -rate, span):
+                            blocked = True
+                            break
+                        continue
+                    if nbp[jj] > 0:
+                        pc = pieces[jj]
+                        if pc < nbp[jj]:
+                            hi = bp[jj, pc]
+                            if y[jj] > hi or graze_suspected(x[jj] - hi, x[n + jj], y[jj] - hi,
+                                                             y[n + jj], span):
+                                blocked = True
+                                break
+                        if pc > 0:
+                            lo = bp[jj, pc - 1]
+                            if y[jj] < lo or graze_suspected(lo - x[jj], -x[n + jj], lo - y[jj],
+                                                             -y[n + jj], span):
+                                blocked = True
+                                break
+                    if has_state[jj]:
+                        sg = -1.0 if states[jj] == SLIP_POS else 1.0
+                        if sg * y[n + jj] > 0.0 or graze_suspected(
+                                sg * x[n + jj], sg * acc0[jj], sg * y[n + jj], sg * y[g], span):
+                            blocked = True
+                            break
+                if blocked:
+                    break
+                # accept
+                for kk in range(nh):
+                    a_r = qr[kk]
+                    a_i = qi[kk]
+                    qr[kk] = a_r * rotr[level, kk] - a_i * roti[level, kk]
+                    qi[kk] = a_r * roti[level, kk] + a_i * rotr[level, kk]
+                for kk in range(d):
+                    x[kk] = y[kk]
+                for jj in range(n):
+                    if state_index[jj] >= 0:
+                        g = d + 3 * state_index[jj]
+                        acc0[jj] = y[g]
+                        f_0[jj] = y[g + 1]
+                        dl0[jj] = y[g + 2]
+                i += s
+                counters[C_STEPS if level == 0 else C_COARSE] += 1
+                if record:
+                    for kk in range(n):
+                        acc0[kk] = y[guards + kk]
+                        f_0[kk] = y[guards + n + kk]
+                    if i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0]:
+                        k_next = i // nsub
+                        rows[n_rows, 0] = k_next * dt
+                        for kk in range(d):
+                            rows[n_rows, 1 + kk] = y[kk]
+                        for kk in range(2 * n):
+                            rows[n_rows, 1 + d + kk] = y[guards + kk]
+                        n_rows += 1
+                        k_next += 1
+            if i > i_was:
+                t = i * h
+                w_valid = False
+                events_in_step = 0
+                if i >= i_anchor:
+                    _phasors(excitation, i * h, qr, qi)
+                    i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
+                continue
         tau = t_target - t
         fast = t == i * h and not partial
         if fast:
@@ -774,7 +807,7 @@ def advance_kernel(t_end, record, model, table, load, state, out):
                 for k in range(d):
                     w[k] = x[k] - p[k]
                 w_valid = True
-            _flow(level, m, w, tau, span, phit, psic, at, c, krem, v, term, tmp, counters)
+            _flow(level, m, w, tau, span, phit, psic, at, pwt, c, krem, v, term, mt, counters)
             _rotate(qr, qi, omega, tau, nh, q1r, q1i)
             h1, dh1 = _harmonic(q1r, q1i, omega, nh)
             _response(xr, xi, m, q1r, q1i, nh, p)
@@ -914,7 +947,8 @@ def advance_kernel(t_end, record, model, table, load, state, out):
             for k in range(d):
                 x[k] = x1[k]
         else:
-            _flow(level, m, w, tau_event, span, phit, psic, at, c, krem, v, term, tmp, counters)
+            _flow(level, m, w, tau_event, span, phit, psic, at, pwt, c, krem, v, term, mt,
+                  counters)
             _rotate(qr, qi, omega, tau_event, nh, q1r, q1i)
             _response(xr, xi, m, q1r, q1i, nh, p)
             for k in range(d):
@@ -927,8 +961,13 @@ def advance_kernel(t_end, record, model, table, load, state, out):
         code_before = code
         kind = _switch(gtype, j, x, t_mean + hh, h, model, pieces, states, at_bp, band, stuckv,
                        forces, accel, work_a, work_b, index)
-        _settle(x, t_mean + hh, model, pieces, states, at_bp, band, stuckv, forces, accel,
-                work_a, work_b, index, counters)
+        any_stuck = False
+        for k in range(n):
+            if has_state[k] and states[k] == STICK:
+                any_stuck = True
+        if any_stuck:  # a switch may move every constraint force: re-check the bands
+            _settle(x, t_mean + hh, model, pieces, states, at_bp, band, stuckv, forces, accel,
+                    work_a, work_b, index, counters)
         counters[kind] += 1
         if graze[which]:
             counters[ev.EV_GRAZE] += 1
@@ -1124,7 +1163,7 @@ class ExactStepper:
                 t_end, record, self._model(), self.table.arrays(),
                 (self.excitation, self.rotr, self.roti, self.kh, self.steps, icfg),
                 (self.x, self.fs, self.ist, self.pieces, self.states, self.at_bp, self.band),
-                (rows[written:], self.counts, self.log))
+                (rows[written:], self.counts, self.log), self._scratch())
             written += count
             if status == STATUS_DONE:
                 break
@@ -1192,6 +1231,18 @@ class ExactStepper:
         return np.vstack(self._events)
 
     # internals ------------------------------------------------------------------------------
+
+    def _scratch(self) -> tuple:
+        """Return the kernel's scratch arrays, sized for the current number of harmonics."""
+        n = self.data.n
+        nq = max(int(self.excitation[2]), 1)
+        size = scratch_size(n, int(np.sum(self.data.has_state)), nq)
+        if self.__dict__.get('_fscratch') is None or self._fscratch.shape[0] < size:
+            self._fscratch = np.zeros(size)
+            self._iscratch = np.zeros(11 * n + 3, dtype=np.int64)
+            self._mt = np.zeros((2 * n, 2 * n))
+            self._work = np.zeros((n, n))
+        return (self._fscratch, self._iscratch, self._mt, self._work)
 
     def _model(self) -> tuple:
         d = self.data

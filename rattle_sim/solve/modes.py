@@ -63,6 +63,9 @@ GRID = 16
 #: Most Taylor terms a guard polynomial or a flow remainder may need.
 MAX_TAYLOR = 40
 
+#: Most Taylor terms between two cached fractions of a step.
+MAX_REMAINDER = 16
+
 #: Truncation of a Taylor series, relative to its largest term.
 TAYLOR_TOLERANCE = 1e-18
 
@@ -368,6 +371,7 @@ class ModeTable:
             'phit': (levels, capacity, GRID + 1, d, d),
             'psi': (levels, capacity, GRID + 1, d, d),
             'pw': (capacity, MAX_TAYLOR + 1, d, d), 'lpw': (capacity, MAX_TAYLOR + 1, n, d),
+            'pwt': (capacity, MAX_REMAINDER, d, d),
             'c': (capacity, d), 'f0': (capacity, n), 'psic': (levels, capacity, GRID + 1, d),
             'xr': (capacity, nh, d), 'xi': (capacity, nh, d), 'fxr': (capacity, nh, n),
             'fxi': (capacity, nh, n),
@@ -416,7 +420,7 @@ class ModeTable:
         return (self.lookup, self.a, self.at, self.b0, self.bd, self.be, self.fx, self.fb0,
                 self.fbd, self.fe, self.phit, self.psi, self.pw, self.lpw, self.c, self.f0,
                 self.psic, self.xr, self.xi, self.fxr, self.fxi, self.kloc, self.krem,
-                self.stuck, self.visits, self.ft)
+                self.stuck, self.visits, self.ft, self.pwt)
 
     # Modes ---------------------------------------------------------------------------------
 
@@ -477,10 +481,17 @@ class ModeTable:
                 power = power @ step
             self.kloc[level, slot] = taylor_terms(norm * h)
             self.krem[level, slot] = taylor_terms(norm * h / (2 * GRID))
+            if self.krem[level, slot] > MAX_REMAINDER:
+                msg = (f'mode {describe_mode(self.data, code)} needs '
+                       f'{self.krem[level, slot]} Taylor terms between cached fractions of '
+                       'its step (at most {MAX_REMAINDER}); raise the sample rate')
+                raise SimulationError(msg)
         power = np.eye(d)
         for k in range(MAX_TAYLOR + 1):
             self.pw[slot, k] = power
             self.lpw[slot, k] = m.fx @ power
+            if k < MAX_REMAINDER:
+                self.pwt[slot, k] = power.T
             power = power @ m.a
         self.lookup[code] = slot
         self.codes.append(int(code))

@@ -5,9 +5,17 @@ cycles each, from the static operating point), feeds each window to the
 steady-state detector of :mod:`rattle_sim.solve.trace`, and reports the
 metrics of the steady state: those of the last window for a quiet trace,
 the mean and spread over several windows for a rattling one.
+
+With ``coarse=True`` only the windows the detector needs are recorded and
+analysed: while the trace settles, a pair of adjacent windows every slowest
+decay time tau (so each is compared with the pair one tau earlier, as the
+detector's criterion asks); once a window shows impacts, every window.  The
+engine steps the windows in between without output (the ``exact`` engine in
+coarse steps, exactly).
 """
 
 from dataclasses import dataclass, field, replace
+import math
 import time
 from typing import Callable, Union
 
@@ -17,7 +25,8 @@ from rattle_sim.model.linear import slowest_decay_s
 from rattle_sim.model.scenario import Scenario
 from rattle_sim.solve.engines import DEFAULT_ENGINE, DEFAULT_SAMPLE_RATE_HZ, ENGINE_NAMES
 from rattle_sim.solve.engines import EngineOptions, make_stepper
-from rattle_sim.solve.trace import combine, GearMetrics, SampleLayout, spread, SteadyState
+from rattle_sim.solve.trace import combine, GearMetrics, Impact, SampleLayout, spread
+from rattle_sim.solve.trace import SteadyState
 from rattle_sim.solve.trace import SteadyStateDetector, TraceSpec, window_metrics
 from rattle_sim.solve.trace import WindowMetrics
 
@@ -111,7 +120,7 @@ class RunResult:
 
 def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
              duration_s: Union[float, None] = None, steady: SteadyState = SteadyState(),
-             options: EngineOptions = EngineOptions(),
+             options: EngineOptions = EngineOptions(), coarse: bool = False,
              progress: Union[Callable[[float, str], None], None] = None) -> RunResult:
     """Simulate ``scenario`` from its static point and return its steady-state metrics.
 
@@ -126,6 +135,8 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
     :param steady: window and steady-state options (a decay time of None is taken
         from the scenario's damped linear modes)
     :param options: the engine's settings
+    :param coarse: record and analyse only the windows the steady-state detector needs
+        (see the module docstring); the result is the same steady state
     :param progress: optional callback(fraction done, message)
     """
     if steady.decay_s is None:
@@ -140,18 +151,30 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
     if not end > 0.0:
         raise ValueError(f'duration must be positive, got {end!r}')
     previous = rows = analysed = np.empty((0, layout.width))
+    lag = max(1, math.ceil(steady.decay_s / window - 1e-9)) if math.isfinite(steady.decay_s) \
+        else 1
+    last_full = math.floor(end / window + 1e-9)
+    dense = not coarse
     start = time.perf_counter()
     k = 0
     steady_now = False
     while stepper.t < end - 1e-12:
         k += 1
         t_end = min(k * window, end)
+        wanted = dense or k % lag in (0, lag - 1) or k >= last_full - 1
+        if not wanted:
+            previous, rows = rows, stepper.advance(t_end, record=False)
+            continue
         previous, rows = rows, stepper.advance(t_end)
         if t_end - (k - 1) * window < window * (1.0 - 1e-9):
             break  # a trailing partial window: it only completes the last full window
+        if not len(rows):  # the window was not recorded (coarse): nothing to analyse
+            continue
         metrics = window_metrics(rows, spec, scenario.firing_hz)
         steady_now = detector.add(rows, metrics)
         analysed = rows
+        if metrics.impact != Impact.NONE:
+            dense = True  # impacts: statistics need every window
         if progress is not None:
             progress(t_end / end, f't = {t_end:.3f} s, P-P engaged '
                      f'{metrics.engaged.pp_acceleration_m_s2:.4g}, unloaded '

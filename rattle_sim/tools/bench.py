@@ -1,154 +1,287 @@
-"""Benchmark: real-time factor, work counters and accuracy of every reproduce cell.
+"""Benchmark: the exact and the DOPRI5 engine side by side on every cell of the paper.
 
-The real-time factor is simulated seconds per wall-clock second on one core
-with a warm JIT.  The accuracy check compares each no-impact cell's P-P at the
-default tolerance against the same integrator at rtol 1e-10 (same sample
-rate, same duration).  A step profile attributes integrator steps to the
-clutch's stick phases (hysteresis sign flips), to gear impacts, or to the
-rest (mostly gear-mesh ringing).
+Per cell, in one process, the two engines run alternately (exact, dopri5, then
+dopri5, exact, ...), each ``duration_s`` from the static point with every output
+sample recorded at the output rate ("uniform"); the exact engine runs once more
+recording only the last windows ("coarse", as ``simulate(coarse=True)`` does for a
+fixed duration).  The real-time factor is simulated seconds per second of the
+engine's own work (its ``advance`` calls, wall clock and CPU time); the window
+analysis is the same for both engines and not timed.
+
+Accuracy is measured against DOPRI5 at rtol 1e-9 over the same duration: the P-P
+of the last 20 firing cycles on every no-impact cell, the impact type on every
+cell, and on a rattling cell (chaotic, no single P-P) the mean P-P of the last
+windows against the spread DOPRI5 itself shows across tolerances 1e-6 to 1e-9
+(each tolerance's mean +- two standard errors).
 """
 
+import math
 import statistics
 import time
-from typing import Callable, Union
-
-import numpy as np
+from typing import Callable, Sequence, Union
 
 from rattle_sim.model.scenario import build_scenario
-from rattle_sim.solve.dopri import DEFAULT_RTOL, DopriStepper
-from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ, EngineOptions
+from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ, EngineOptions, make_stepper
 from rattle_sim.solve.simulate import simulate, warm_up
-from rattle_sim.solve.trace import contact_side, NO_IMPACT, relative_change
+from rattle_sim.solve.trace import Impact, relative_change, TraceSpec, window_metrics
 from rattle_sim.tools.reproduce import paper_cells
 
-#: Tolerance of the accuracy reference.
-REFERENCE_RTOL = 1e-10
+__all__ = ['ACCURACY_GOAL', 'bench_cell', 'events_line', 'REFERENCE_RTOL', 'run_bench',
+           'RTF_GOAL', 'sample_rate_study', 'SPEEDUP_GOAL', 'timed_run']
 
-#: Required agreement of the default accuracy with the reference.
+#: Tolerance of the DOPRI5 accuracy reference.
+REFERENCE_RTOL = 1e-9
+
+#: Tolerances whose spread a rattling cell's mean P-P is compared with.
+SPREAD_RTOLS = (1e-6, 1e-7, 1e-8, 1e-9)
+
+#: Required agreement of a no-impact cell's P-P with the reference.
 ACCURACY_GOAL = 0.01
 
-#: Real-time factor goal of the worst cell.
-RTF_GOAL = 10.0
+#: Real-time factor goal of the exact engine's worst cell (uniform 100 kHz output).
+RTF_GOAL = 100.0
 
-#: Chunk length of the step profile [s].
-PROFILE_CHUNK_S = 2e-4
+#: Goal for the exact engine's speedup over DOPRI5 in the same run (worst cell).
+SPEEDUP_GOAL = 8.0
 
-#: Clutch twist rate below which a chunk counts as a stick phase [rad/s].
-STICK_RATE = 1e-2
+#: Firing cycles per analysis window.
+WINDOW_CYCLES = 20
+
+#: Windows at the end of a run whose P-P statistics describe a rattling cell.
+STATISTICS_WINDOWS = 10
 
 
-def step_profile(scenario, *, start_s: float = 0.5, length_s: float = 0.2,
-                 rtol: float = DEFAULT_RTOL) -> dict:
-    """Return the share of steps spent in stick phases, impacts and the rest.
+def timed_run(engine: str, scenario, duration_s: float, *, rtol: float = 1e-6,
+              sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ, coarse: bool = False) -> dict:
+    """Run one engine for ``duration_s`` in windows of 20 firing cycles and time its work.
 
-    The run is advanced in short chunks; each chunk is attributed to a
-    stick phase if the clutch twist rate falls below :data:`STICK_RATE`, else
-    to an impact if a mesh changes contact state, else to the rest.
+    :param engine: engine name
+    :param scenario: the scenario
+    :param duration_s: simulated time [s]
+    :param rtol: DOPRI5 tolerance
+    :param sample_rate_hz: output sample rate [Hz]
+    :param coarse: record only the last :data:`STATISTICS_WINDOWS` windows
+    :return: wall and CPU seconds of the engine's ``advance`` calls, the real-time
+        factors, the metrics of each recorded window, and the engine's counters
     """
-    integrator = DopriStepper(scenario, EngineOptions(rtol=rtol))
-    integrator.advance(start_s)
-    layout = integrator.layout
-    counts = {'clutch_stick': 0, 'gear_impacts': 0, 'other': 0}
-    t = start_s
-    while t < start_s + length_s - 1e-12:
-        before = integrator.nstep + integrator.nreject
-        t += PROFILE_CHUNK_S
-        rows = integrator.advance(t)
-        steps = integrator.nstep + integrator.nreject - before
-        rate = np.abs(rows[:, layout.column('clutch_damper', 'rate')])
-        impact = False
-        for name in ('engaged_mesh', 'unloaded_mesh'):
-            side = contact_side(rows[:, layout.column(name, 'delta')],
-                                scenario.half_backlash(name))
-            impact = impact or bool(np.any(side[1:] != side[:-1]))
-        key = 'clutch_stick' if rate.size and rate.min() < STICK_RATE else (
-            'gear_impacts' if impact else 'other')
-        counts[key] += steps
-    total = max(sum(counts.values()), 1)
-    result = {k: v / total for k, v in counts.items()}
-    result['steps_per_s'] = total / length_s
+    stepper = make_stepper(engine, scenario, EngineOptions(sample_rate_hz=sample_rate_hz,
+                                                           rtol=rtol))
+    spec = TraceSpec.from_driveline(scenario.driveline)
+    window = WINDOW_CYCLES / scenario.firing_hz
+    n_windows = int(math.floor(duration_s / window + 1e-9))
+    wall = cpu = 0.0
+    windows = []
+    for k in range(1, n_windows + 1):
+        record = not coarse or k > n_windows - STATISTICS_WINDOWS
+        start, start_cpu = time.perf_counter(), time.process_time()
+        rows = stepper.advance(k * window, record=record)
+        wall += time.perf_counter() - start
+        cpu += time.process_time() - start_cpu
+        if record and k > n_windows - STATISTICS_WINDOWS:
+            windows.append(window_metrics(rows, spec, scenario.firing_hz))
+    simulated = n_windows * window
+    return {'engine': engine, 'simulated_s': simulated, 'wall_s': wall, 'cpu_s': cpu,
+            'real_time_factor': simulated / wall if wall > 0 else math.inf,
+            'cpu_real_time_factor': simulated / cpu if cpu > 0 else math.inf,
+            'windows': windows, 'solver': dict(stepper.describe(), **stepper.counters())}
+
+
+def _pp(run: dict) -> tuple:
+    """Return the last window's (engaged, unloaded) P-P and impact type."""
+    last = run['windows'][-1]
+    return last.engaged.pp_acceleration_m_s2, last.unloaded.pp_acceleration_m_s2, last.impact
+
+
+def _mean_pp(run: dict) -> dict:
+    """Return the mean and standard error of the recorded windows' P-P per gear pair."""
+    result = {}
+    for gear in ('engaged', 'unloaded'):
+        values = [getattr(w, gear).pp_acceleration_m_s2 for w in run['windows']]
+        se = statistics.stdev(values) / math.sqrt(len(values)) if len(values) > 1 else 0.0
+        result[gear] = {'mean': statistics.fmean(values), 'standard_error': se}
     return result
 
 
-def run_bench(*, duration_s: float = 1.0, rtol: float = DEFAULT_RTOL,
-              sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ, accuracy: bool = True,
-              profile: bool = True, repeat: int = 3,
-              progress: Union[Callable[[str], None], None] = None) -> dict:
-    """Benchmark every reproduce cell and return a JSON-ready report.
+def _summary(run: dict) -> dict:
+    engaged, unloaded, impact = _pp(run)
+    solver = run['solver']
+    keep = ('events_per_s', 'modes_visited', 'matrix_vector_products', 'steps', 'nstep',
+            'nreject', 'nfev', 'rtol', 'mode_build_s')
+    return {'real_time_factor': run['real_time_factor'],
+            'cpu_real_time_factor': run['cpu_real_time_factor'], 'wall_s': run['wall_s'],
+            'engaged_pp_m_s2': engaged, 'unloaded_pp_m_s2': unloaded, 'impact': impact.value,
+            'mean_pp': _mean_pp(run),
+            'solver': {k: solver[k] for k in keep if k in solver}}
 
-    Each cell runs ``repeat`` times; its real-time factor is the median run
-    (the best is reported too).  The goal is checked on the median.
 
-    :param duration_s: simulated duration per cell [s]
-    :param repeat: runs per cell
-    :param rtol: tolerance under test (the default accuracy)
+def bench_cell(scenario, *, duration_s: float = 10.0, repeat: int = 1,
+               reference: bool = True, sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ) -> dict:
+    """Benchmark one scenario: both engines alternately, the coarse figure, the accuracy.
+
+    :param scenario: the scenario
+    :param duration_s: simulated seconds per run
+    :param repeat: runs per engine (alternating; the median sets the real-time factor)
+    :param reference: also run the DOPRI5 references (rtol 1e-9; more on rattling cells)
     :param sample_rate_hz: output sample rate [Hz]
-    :param accuracy: also run the rtol 1e-10 reference on no-impact cells
-    :param profile: also attribute steps to stick phases, impacts and the rest
+    """
+    runs = {'exact': [], 'dopri5': []}
+    for r in range(max(1, repeat)):
+        order = ('exact', 'dopri5') if r % 2 == 0 else ('dopri5', 'exact')
+        for engine in order:
+            runs[engine].append(timed_run(engine, scenario, duration_s,
+                                          sample_rate_hz=sample_rate_hz))
+    coarse = timed_run('exact', scenario, duration_s, sample_rate_hz=sample_rate_hz,
+                       coarse=True)
+    entry = {}
+    for engine, items in runs.items():
+        items.sort(key=lambda run: run['wall_s'])
+        median = items[len(items) // 2]
+        entry[engine] = _summary(median)
+        entry[engine]['real_time_factors'] = [run['real_time_factor'] for run in items]
+    entry['coarse'] = _summary(coarse)
+    entry['speedup'] = entry['exact']['real_time_factor'] / entry['dopri5']['real_time_factor']
+    entry['cpu_speedup'] = (entry['exact']['cpu_real_time_factor']
+                            / entry['dopri5']['cpu_real_time_factor'])
+    if not reference:
+        return entry
+    ref = timed_run('dopri5', scenario, duration_s, rtol=REFERENCE_RTOL,
+                    sample_rate_hz=sample_rate_hz)
+    ref_engaged, ref_unloaded, ref_impact = _pp(ref)
+    quiet = ref_impact == Impact.NONE
+    accuracy = {'reference_rtol': REFERENCE_RTOL, 'reference_impact': ref_impact.value,
+                'reference_engaged_pp_m_s2': ref_engaged,
+                'reference_unloaded_pp_m_s2': ref_unloaded, 'no_impact': quiet}
+    for name in ('exact', 'dopri5', 'coarse'):
+        e = entry[name]
+        accuracy[name] = {'impact_agrees': e['impact'] == ref_impact.value}
+        if quiet:
+            accuracy[name]['engaged_rel_error'] = relative_change(e['engaged_pp_m_s2'],
+                                                                  ref_engaged)
+            accuracy[name]['unloaded_rel_error'] = relative_change(e['unloaded_pp_m_s2'],
+                                                                   ref_unloaded)
+    if not quiet:
+        # a rattling cell: the exact mean P-P against DOPRI5's spread across tolerances
+        means = {1e-6: _mean_pp(runs['dopri5'][0]), REFERENCE_RTOL: _mean_pp(ref)}
+        for rtol in SPREAD_RTOLS:
+            if rtol not in means:
+                means[rtol] = _mean_pp(timed_run('dopri5', scenario, duration_s, rtol=rtol,
+                                                 sample_rate_hz=sample_rate_hz))
+        spread = {}
+        for gear in ('engaged', 'unloaded'):
+            lo = min(m[gear]['mean'] - 2.0 * m[gear]['standard_error'] for m in means.values())
+            hi = max(m[gear]['mean'] + 2.0 * m[gear]['standard_error'] for m in means.values())
+            value = entry['exact']['mean_pp'][gear]['mean']
+            spread[gear] = {'dopri5_means': {f'{r:g}': means[r][gear]['mean']
+                                             for r in SPREAD_RTOLS},
+                            'low': lo, 'high': hi, 'exact_mean': value,
+                            'within': lo <= value <= hi}
+        accuracy['rattling_spread'] = spread
+    entry['accuracy'] = accuracy
+    return entry
+
+
+def run_bench(*, duration_s: float = 10.0, repeat: int = 1, reference: bool = True,
+              sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ,
+              cells: Union[Sequence[str], None] = None,
+              progress: Union[Callable[[str], None], None] = None) -> dict:
+    """Benchmark every paper cell (or those named in ``cells``); return a JSON-ready report.
+
+    :param duration_s: simulated duration per run [s]
+    :param repeat: runs per engine and cell, alternating (the median is reported)
+    :param reference: run the DOPRI5 accuracy references
+    :param sample_rate_hz: output sample rate [Hz]
+    :param cells: ``preset:condition:rpm`` names to run, or None for all
     :param progress: optional callback(message)
     """
     say = progress or (lambda message: None)
-    jit_s = warm_up()
-    say(f'JIT ready in {jit_s:.2f} s')
-    cells = []
+    jit = {engine: warm_up(engine) for engine in ('exact', 'dopri5')}
+    say('JIT ready in ' + ', '.join(f'{k} {v:.2f} s' for k, v in jit.items()))
+    report_cells = []
     for cell in paper_cells():
+        name = f'{cell.preset}:{cell.condition}:{cell.rpm:.0f}'
+        if cells and name not in cells:
+            continue
         scenario = build_scenario(cell.preset, cell.condition, cell.rpm)
-        walls = []
-        for _ in range(max(repeat, 1)):
-            start = time.perf_counter()
-            result = simulate(scenario, duration_s=duration_s,
-                              options=EngineOptions(sample_rate_hz=sample_rate_hz, rtol=rtol))
-            walls.append(time.perf_counter() - start)
-        wall = statistics.median(walls)
-        entry = {'preset': cell.preset, 'condition': cell.condition, 'rpm': cell.rpm,
-                 'real_time_factor': duration_s / wall,
-                 'best_real_time_factor': duration_s / min(walls), 'wall_s': wall,
-                 'simulated_s': duration_s, **result.solver,
-                 'engaged_pp_m_s2': result.engaged.pp_acceleration_m_s2,
-                 'unloaded_pp_m_s2': result.unloaded.pp_acceleration_m_s2,
-                 'impact': result.unloaded.impact}
-        if accuracy and result.unloaded.impact == NO_IMPACT and \
-                result.engaged.impact == NO_IMPACT:
-            ref = simulate(scenario, duration_s=duration_s,
-                           options=EngineOptions(sample_rate_hz=sample_rate_hz,
-                                                 rtol=REFERENCE_RTOL))
-            entry['accuracy'] = {
-                'reference_rtol': REFERENCE_RTOL,
-                'engaged_rel_error': relative_change(result.engaged.pp_acceleration_m_s2,
-                                                     ref.engaged.pp_acceleration_m_s2),
-                'unloaded_rel_error': relative_change(result.unloaded.pp_acceleration_m_s2,
-                                                      ref.unloaded.pp_acceleration_m_s2)}
-        if profile:
-            entry['step_profile'] = step_profile(scenario, rtol=rtol)
-        cells.append(entry)
-        say(f'{cell.preset:16s} {cell.condition:5s} {cell.rpm:5.0f} rpm  '
-            f"RTF {entry['real_time_factor']:5.1f} (best {entry['best_real_time_factor']:5.1f})"
-            f"  steps {entry['nstep']:7d}  "
-            f"rejected {entry['nreject']:6d}  nfev {entry['nfev']:8d}")
-    worst = min(cells, key=lambda c: c['real_time_factor'])
-    errors = [max(c['accuracy']['engaged_rel_error'], c['accuracy']['unloaded_rel_error'])
-              for c in cells if 'accuracy' in c]
-    return {
-        'rtol': rtol, 'sample_rate_hz': sample_rate_hz, 'duration_s': duration_s,
-        'repeat': repeat,
-        'jit_ready_s': jit_s, 'cells': cells,
-        'worst_real_time_factor': worst['real_time_factor'],
+        entry = bench_cell(scenario, duration_s=duration_s, repeat=repeat,
+                           reference=reference, sample_rate_hz=sample_rate_hz)
+        entry.update({'preset': cell.preset, 'condition': cell.condition, 'rpm': cell.rpm})
+        report_cells.append(entry)
+        say(_cell_line(entry))
+    if not report_cells:
+        raise ValueError(f'no paper cell is called {list(cells)}')
+    worst = min(report_cells, key=lambda c: c['exact']['real_time_factor'])
+    slowest = min(report_cells, key=lambda c: c['speedup'])
+    report = {
+        'duration_s': duration_s, 'sample_rate_hz': sample_rate_hz, 'repeat': repeat,
+        'jit_ready_s': jit, 'cells': report_cells,
+        'worst_real_time_factor': worst['exact']['real_time_factor'],
         'worst_cell': f"{worst['preset']} {worst['condition']} {worst['rpm']:.0f}",
-        'rtf_goal': RTF_GOAL, 'rtf_goal_met': worst['real_time_factor'] >= RTF_GOAL,
-        'accuracy_goal': ACCURACY_GOAL,
-        'worst_accuracy_error': max(errors) if errors else None,
-        'accuracy_goal_met': bool(errors) and max(errors) <= ACCURACY_GOAL,
+        'worst_coarse_real_time_factor': min(c['coarse']['real_time_factor']
+                                             for c in report_cells),
+        'worst_cpu_real_time_factor': min(c['exact']['cpu_real_time_factor']
+                                          for c in report_cells),
+        'rtf_goal': RTF_GOAL, 'rtf_goal_met': worst['exact']['real_time_factor'] >= RTF_GOAL,
+        'worst_speedup': slowest['speedup'],
+        'worst_speedup_cell': f"{slowest['preset']} {slowest['condition']} "
+                              f"{slowest['rpm']:.0f}",
+        'speedup_goal': SPEEDUP_GOAL, 'speedup_goal_met': slowest['speedup'] >= SPEEDUP_GOAL,
     }
+    if reference:
+        errors = [max(c['accuracy']['exact']['engaged_rel_error'],
+                      c['accuracy']['exact']['unloaded_rel_error'])
+                  for c in report_cells if c['accuracy']['no_impact']]
+        report.update({
+            'accuracy_goal': ACCURACY_GOAL,
+            'worst_accuracy_error': max(errors) if errors else None,
+            'accuracy_goal_met': all(e <= ACCURACY_GOAL for e in errors),
+            'impact_types_agree': all(c['accuracy']['exact']['impact_agrees']
+                                      for c in report_cells),
+            'rattling_means_within_spread': all(
+                s['within'] for c in report_cells
+                for s in c['accuracy'].get('rattling_spread', {}).values())})
+    return report
+
+
+def _cell_line(entry: dict) -> str:
+    e, d, c = entry['exact'], entry['dopri5'], entry['coarse']
+    line = (f"{entry['preset']:16s} {entry['condition']:5s} {entry['rpm']:5.0f} rpm  "
+            f"exact RTF {e['real_time_factor']:6.1f} (CPU {e['cpu_real_time_factor']:6.1f})  "
+            f"dopri5 {d['real_time_factor']:5.1f}  speedup {entry['speedup']:5.1f}  "
+            f"coarse {c['real_time_factor']:6.1f}")
+    accuracy = entry.get('accuracy')
+    if accuracy:
+        if accuracy['no_impact']:
+            err = max(accuracy['exact']['engaged_rel_error'],
+                      accuracy['exact']['unloaded_rel_error'])
+            line += f'  P-P vs rtol 1e-9 {100 * err:.3f} %'
+        else:
+            spread = accuracy['rattling_spread']['unloaded']
+            line += (f"  mean P-P {spread['exact_mean']:.0f} in [{spread['low']:.0f}, "
+                     f"{spread['high']:.0f}]: {'yes' if spread['within'] else 'NO'}")
+        same = 'same' if accuracy['exact']['impact_agrees'] else 'DIFFERS'
+        line += f"  impact {e['impact']} ({same})"
+    return line
+
+
+def events_line(entry: dict) -> str:
+    """Return a cell's exact-engine work: events per simulated second by kind, modes."""
+    solver = entry['exact']['solver']
+    rates = ', '.join(f'{k} {v:.0f}' for k, v in solver['events_per_s'].items() if v)
+    return (f"  {entry['preset']:16s} {entry['condition']:5s} {entry['rpm']:5.0f}: events/s "
+            f"{rates or 'none'}; modes {solver['modes_visited']}; "
+            f"{solver['matrix_vector_products'] / max(entry['exact']['wall_s'], 1e-300):.3g} "
+            'matrix-vector products per wall second')
 
 
 def sample_rate_study(preset: str = 'clutch_a', condition: str = 'wot', rpm: float = 1800.0, *,
-                      rates=(12.5e3, 25e3, 50e3, 100e3, 200e3, 400e3),
-                      duration_s: float = 1.0) -> list:
+                      rates=(12.5e3, 25e3, 50e3, 100e3, 200e3, 400e3), duration_s: float = 1.0,
+                      engine: str = 'exact') -> list:
     """Return the P-P at rising sample rates, to show convergence of the impact peaks."""
     scenario = build_scenario(preset, condition, rpm)
     rows = []
     for rate in rates:
-        r = simulate(scenario, duration_s=duration_s, options=EngineOptions(sample_rate_hz=rate))
+        r = simulate(scenario, engine=engine, duration_s=duration_s,
+                     options=EngineOptions(sample_rate_hz=rate))
         rows.append({'sample_rate_hz': rate,
                      'engaged_pp_m_s2': r.engaged.pp_acceleration_m_s2,
                      'unloaded_pp_m_s2': r.unloaded.pp_acceleration_m_s2})

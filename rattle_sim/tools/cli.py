@@ -15,7 +15,8 @@ import numpy as np
 import yaml
 
 from rattle_sim import __version__
-from rattle_sim.errors import exit_code, EXIT_INTERRUPTED, EXIT_OK, RattleSimError
+from rattle_sim.errors import exit_code, EXIT_INTERRUPTED, EXIT_OK, ParameterError
+from rattle_sim.errors import RattleSimError
 from rattle_sim.model import units
 from rattle_sim.model.presets import CONDITIONS, INERTIA_READINGS, PRESET_NAMES
 
@@ -162,7 +163,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet:
         _stderr(f'JIT ready in {jit_s:.2f} s')
     result = simulate(scenario, engine=args.engine, duration_s=args.duration,
-                      steady=_steady(args), options=_engine_options(args),
+                      steady=_steady(args), options=_engine_options(args), coarse=args.coarse,
                       progress=_progress(args.quiet))
     data = result.to_dict()
     data['jit_ready_s'] = jit_s
@@ -203,22 +204,37 @@ def _run_summary(result) -> str:
                  f'{m.clutch_torque_range_nm[0]:.1f} .. {m.clutch_torque_range_nm[1]:.1f} N m'
                  + (f', on the stopper {100 * m.stopper_contact_fraction:.1f} %'
                     if m.stopper_contact_fraction else ''))
-    solver = result.solver
-    lines.append('  solver: ' + ', '.join(f'{k} {v:g}' if isinstance(v, float) else f'{k} {v}'
-                                          for k, v in solver.items()))
+    lines.append('  solver: ' + _solver_summary(result.solver, result.simulated_s))
     return '\n'.join(lines)
+
+
+def _solver_summary(solver: dict, simulated_s: float) -> str:
+    """Return the engine's settings and work on one line (events per simulated second)."""
+    parts = []
+    for key, value in solver.items():
+        if key in ('events', 'modes'):
+            continue
+        if key == 'events_per_s':
+            rates = ', '.join(f'{kind} {rate:.0f}' for kind, rate in value.items() if rate)
+            parts.append(f'events/s: {rates or "none"}')
+        elif isinstance(value, float):
+            parts.append(f'{key} {value:g}')
+        else:
+            parts.append(f'{key} {value}')
+    return ', '.join(parts)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run every cell of the paper's Tables 4, 6 and 8 and compare."""
     from rattle_sim.solve.simulate import warm_up
     from rattle_sim.tools.reproduce import markdown_table, reproduce
-    warm_up()
+    warm_up(args.engine)
 
     def progress(i, total, cell):
         if not args.quiet:
             _stderr(f'[{i + 1}/{total}] {cell.preset} {cell.condition} {cell.rpm:g} rpm')
-    records = reproduce(progress=progress, steady=_steady(args), engine=args.engine)
+    records = reproduce(progress=progress, steady=_steady(args), engine=args.engine,
+                        coarse=args.coarse)
     if args.json:
         _print_json(records)
     if args.markdown or not args.json:
@@ -227,40 +243,48 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Benchmark real-time factor, work and accuracy on every reproduce cell."""
-    from rattle_sim.tools.bench import run_bench, sample_rate_study
+    """Benchmark both engines side by side on every paper cell (or the node)."""
+    from rattle_sim.tools.bench import events_line, run_bench, sample_rate_study
     if args.node:
         from rattle_sim.tools.node_bench import run_node_bench
         report = run_node_bench(progress=(lambda m: None) if args.json else print)
         if args.json:
             _print_json(report)
         return EXIT_OK
-    report = run_bench(duration_s=args.duration, accuracy=not args.no_accuracy,
-                       repeat=args.repeat,
-                       profile=not args.no_profile,
-                       progress=None if args.json else print)
+    if args.repeat < 1:
+        raise ParameterError('repeat', args.repeat, 'must be at least 1')
+    cells = [c.strip() for c in args.cells.split(',')] if args.cells else None
+    try:
+        report = run_bench(duration_s=args.duration, repeat=args.repeat,
+                           reference=not args.no_reference, cells=cells,
+                           progress=None if args.json else print)
+    except ValueError as exc:
+        raise ParameterError('cells', args.cells, str(exc)) from None
     if args.sample_rates:
-        report['sample_rate_study'] = sample_rate_study()
+        report['sample_rate_study'] = sample_rate_study(engine=args.engine)
     if args.json:
         _print_json(report)
         return EXIT_OK
-    print(f"worst real-time factor (median of {report['repeat']} runs) "
-          f"{report['worst_real_time_factor']:.1f} "
-          f"({report['worst_cell']}); goal >= {report['rtf_goal']:g}: "
-          f"{'met' if report['rtf_goal_met'] else 'NOT met'}")
-    if report['worst_accuracy_error'] is not None:
-        print(f'accuracy: worst P-P error vs rtol {1e-10:g} on no-impact cells '
-              f"{100 * report['worst_accuracy_error']:.3f} %; goal <= "
+    print(f"worst real-time factor of the exact engine at {report['sample_rate_hz']:g} Hz "
+          f"output over the whole run: {report['worst_real_time_factor']:.1f} "
+          f"({report['worst_cell']}; CPU time {report['worst_cpu_real_time_factor']:.1f}); "
+          f"goal >= {report['rtf_goal']:g}: {'met' if report['rtf_goal_met'] else 'NOT met'}")
+    print(f"worst speedup over dopri5 in the same run {report['worst_speedup']:.1f} "
+          f"({report['worst_speedup_cell']}); goal >= {report['speedup_goal']:g}: "
+          f"{'met' if report['speedup_goal_met'] else 'NOT met'}")
+    print('coarse outside the analysed windows: worst real-time factor '
+          f"{report['worst_coarse_real_time_factor']:.1f}")
+    if 'worst_accuracy_error' in report:
+        worst = report['worst_accuracy_error']
+        print(f'accuracy vs dopri5 rtol 1e-9: worst P-P error on no-impact cells '
+              f"{'-' if worst is None else f'{100 * worst:.3f} %'} (goal <= "
               f"{100 * report['accuracy_goal']:g} %: "
-              f"{'met' if report['accuracy_goal_met'] else 'NOT met'}")
+              f"{'met' if report['accuracy_goal_met'] else 'NOT met'}); impact types "
+              f"{'identical' if report['impact_types_agree'] else 'DIFFER'}; rattling means "
+              f"{'within' if report['rattling_means_within_spread'] else 'NOT within'} "
+              "dopri5's spread over rtol 1e-6..1e-9")
     for cell in report['cells']:
-        profile = cell.get('step_profile')
-        if profile:
-            print(f"  steps {cell['preset']:16s} {cell['condition']:5s} {cell['rpm']:5.0f}: "
-                  f"{profile['steps_per_s']:8.0f}/s, clutch stick "
-                  f"{100 * profile['clutch_stick']:4.1f} %, gear impacts "
-                  f"{100 * profile['gear_impacts']:4.1f} %, other "
-                  f"{100 * profile['other']:4.1f} %")
+        print(events_line(cell))
     for row in report.get('sample_rate_study', []):
         print(f"  sample rate {row['sample_rate_hz']:8.0f} Hz: P-P engaged "
               f"{row['engaged_pp_m_s2']:.5g}, unloaded {row['unloaded_pp_m_s2']:.5g} m/s^2")
@@ -341,21 +365,26 @@ def build_parser() -> argparse.ArgumentParser:
                             f'(default: {SteadyState.max_duration_s:g})')
         p.add_argument('--quiet', action='store_true', help='no progress on stderr')
 
-    def add_engine(p):
+    def add_engine(p, *, coarse: bool = True):
         from rattle_sim.solve.engines import DEFAULT_ENGINE, ENGINE_NAMES
         p.add_argument('--engine', choices=ENGINE_NAMES, default=DEFAULT_ENGINE,
-                       help=f'integration engine (default: {DEFAULT_ENGINE}); dopri5 is the '
-                            'smoothed reference')
+                       help=f'integration engine (default: {DEFAULT_ENGINE}, the exact '
+                            'event-driven sigma -> infinity limit); dopri5 integrates the '
+                            "paper's smoothed laws (the reference)")
+        if coarse:
+            p.add_argument('--coarse', action='store_true',
+                           help='record and analyse only the windows the steady-state '
+                                'detector needs (faster; same steady state)')
 
     p = sub.add_parser('run', help='simulate one scenario and report rattle metrics',
-                       description='Integrate from the static operating point with DOPRI5 '
-                                   'until the P-P accelerations of successive windows agree, '
-                                   'or for --duration seconds; report P-P and impact types.')
+                       description='Integrate from the static operating point (exact '
+                                   'event-driven engine, or DOPRI5) to the steady state, or '
+                                   'for --duration seconds; report P-P and impact types.')
     _add_scenario_arguments(p)
     p.add_argument('--duration', type=_positive_float, default=None, metavar='S',
                    help='fixed simulated duration [s] instead of steady-state detection')
     p.add_argument('--rtol', type=_positive_float, default=1e-6,
-                   help='integrator relative tolerance (default: 1e-6)')
+                   help='relative tolerance of the dopri5 engine (default: 1e-6)')
     p.add_argument('--sample-rate', type=_positive_float, default=1e5, metavar='HZ',
                    help='output sample rate [Hz] (default: 100000)')
     p.add_argument('--json', action='store_true', help='print JSON')
@@ -374,20 +403,30 @@ def build_parser() -> argparse.ArgumentParser:
     add_engine(p)
     p.set_defaults(func=cmd_reproduce)
 
-    p = sub.add_parser('bench', help='real-time factor, work counters and accuracy',
-                       description='Benchmark every reproduce cell on one core with a warm JIT.')
+    p = sub.add_parser('bench', help='both engines side by side: real-time factor, work, '
+                                     'accuracy',
+                       description='Benchmark the exact and the dopri5 engine alternately, '
+                                   'cell by cell, on one core with a warm JIT: real-time '
+                                   'factor at the uniform output rate, the speedup, the '
+                                   'coarse figure, events and modes, and the accuracy '
+                                   'against dopri5 at rtol 1e-9.')
     p.add_argument('--json', action='store_true', help='print JSON')
-    p.add_argument('--duration', type=_positive_float, default=1.0, metavar='S',
-                   help='simulated seconds per cell (default: 1)')
-    p.add_argument('--repeat', type=int, default=3, metavar='N',
-                   help='runs per cell; the median sets the real-time factor (default: 3)')
-    p.add_argument('--no-accuracy', action='store_true', help='skip the rtol 1e-10 reference')
-    p.add_argument('--no-profile', action='store_true', help='skip the step profile')
+    p.add_argument('--duration', type=_positive_float, default=10.0, metavar='S',
+                   help='simulated seconds per run (default: 10)')
+    p.add_argument('--repeat', type=int, default=1, metavar='N',
+                   help='runs per engine and cell, alternating; the median counts (default: 1)')
+    p.add_argument('--cells', metavar='LIST',
+                   help='comma-separated preset:condition:rpm, e.g. clutch_a:wot:1800 '
+                        '(default: every paper cell)')
+    p.add_argument('--no-reference', action='store_true',
+                   help='skip the dopri5 accuracy references (rtol 1e-9; rtol 1e-7 and 1e-8 '
+                        'too on rattling cells)')
     p.add_argument('--sample-rates', action='store_true',
                    help='also show P-P convergence with rising sample rate')
     p.add_argument('--node', action='store_true',
                    help='benchmark the ROS node instead: start-up latency and achieved '
                         'real-time factor with recording on and off')
+    add_engine(p, coarse=False)
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser('demo', help='the main job: live node run with a tip-out, recorded '
