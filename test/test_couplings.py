@@ -387,3 +387,91 @@ def test_wot_driveline_has_no_stopper(preset: str) -> None:
     far = -(abs(TABLE_1[preset]['neg'][-1]) + 5.0) * DEG
     slope = float(law.elastic(far - 0.02) - law.elastic(far)) / -0.02
     assert slope == pytest.approx(k_last, rel=1e-9)
+
+
+# --- the non-smooth limit (pieces) against the same piecewise definitions --------------------
+
+def _preload(delta, preset: str) -> np.ndarray:
+    """Eq. 20 in the limit sigma -> inf: T_Pr1 above phi_Pr = 0, T_Pr2 below (clutch B only)."""
+    if preset != 'clutch_b':
+        return np.zeros_like(np.asarray(delta, dtype=float))
+    return np.where(np.asarray(delta) >= 0.0, PRELOAD_B[0] * G, PRELOAD_B[1] * G)
+
+
+@pytest.mark.parametrize('preset,condition', PRESET_CASES)
+def test_pieces_are_table_1s_piecewise_linear_law(preset: str, condition: str) -> None:
+    """Breakpoints at the stage transitions (and the stopper), Table 1's curve, ½H per stage."""
+    t = _si_table(preset, condition)
+    pieces = _law(preset, condition).pieces()
+    transitions = sorted(set(_transitions(t)))   # a zero-width stage adds no breakpoint
+    np.testing.assert_allclose(pieces.breakpoints, transitions, rtol=1e-14, atol=1e-15)
+    stopper_k = STOPPER_KGFM_PER_DEG * KGFM_PER_DEG if t['stopper'] is not None else None
+    grid = _grid_away_from(transitions + [0.0], 1e-6)
+    expected = np.array([piecewise_stiffness_torque(d, t['k'], t['pos'], t['neg'], stopper_k,
+                                                    None, t['stopper']) for d in grid])
+    np.testing.assert_allclose(pieces.elastic(grid), expected + _preload(grid, preset),
+                               rtol=1e-12, atol=1e-9)
+    edges = [-1.0] + transitions + [1.0]
+    for p in range(pieces.n_pieces):
+        middle = 0.5 * (edges[p] + edges[p + 1])
+        assert pieces.piece(middle) == p
+        assert pieces.friction[p] == pytest.approx(
+            0.5 * piecewise_width(middle, t['H'], t['pos'], t['neg']), rel=1e-12)
+    assert all(pieces.gated)
+
+
+def test_clutch_b_pieces_start_the_positive_side_in_stage_2_with_the_preload_step() -> None:
+    """phi_p1 = 0: a breakpoint at 0 where the slope goes k1 -> k2 and the force steps up."""
+    pieces = _law('clutch_b').pieces()
+    k1, k2 = (v * KGFM_PER_DEG for v in TABLE_1['clutch_b']['k'])
+    h1, h2 = (v * G for v in TABLE_1['clutch_b']['H'])
+    assert pieces.breakpoints == pytest.approx((math.radians(-11.0), 0.0), rel=1e-14)
+    assert pieces.stiffness == pytest.approx((k2, k1, k2), rel=1e-12)
+    # the elastic force just below and at/above zero: T_Pr2 = -0.17 and T_Pr1 = +0.78 kgf m
+    assert pieces.offset[1:] == pytest.approx((PRELOAD_B[1] * G, PRELOAD_B[0] * G), rel=1e-12)
+    assert float(pieces.elastic(-1e-12)) == pytest.approx(-0.17 * G, rel=1e-9)
+    assert float(pieces.elastic(0.0)) == pytest.approx(0.78 * G, rel=1e-12)
+    assert pieces.friction == pytest.approx((0.5 * h2, 0.5 * h1, 0.5 * h2), rel=1e-12)
+    # the step is the static deflection for any load inside it
+    assert pieces.deflection(0.3 * G) == 0.0
+
+
+def test_clutch_c_pieces_skip_its_zero_width_stages() -> None:
+    """Stages 3 (+15..+15 deg) and 2 (-5..-5 deg) vanish: four breakpoints, k4 k3 k1 k2 k4."""
+    pieces = _law('clutch_c').pieces()
+    k = [v * KGFM_PER_DEG for v in TABLE_1['clutch_c']['k']]
+    h = [v * G for v in TABLE_1['clutch_c']['H']]
+    np.testing.assert_allclose(pieces.breakpoints, np.radians([-15.0, -5.0, 6.0, 15.0]),
+                               rtol=1e-14)
+    assert pieces.stiffness == pytest.approx((k[3], k[2], k[0], k[1], k[3]), rel=1e-12)
+    widths = (h[3], h[2], h[0], h[1], h[3])
+    assert pieces.friction == pytest.approx(tuple(0.5 * x for x in widths), rel=1e-12)
+    # continuous at every breakpoint (no preload)
+    for p, b in enumerate(pieces.breakpoints):
+        below = pieces.stiffness[p] * b + pieces.offset[p]
+        above = pieces.stiffness[p + 1] * b + pieces.offset[p + 1]
+        assert above == pytest.approx(below, rel=1e-12, abs=1e-12)
+
+
+def test_coast_stopper_pieces_end_clutch_a_at_minus_8_51_deg() -> None:
+    """Beyond -8.51 deg the slope is 4 x 3.27 kgf m/deg and the friction stays ½H_4."""
+    pieces = _law('clutch_a', 'coast').pieces()
+    assert pieces.breakpoints[0] == pytest.approx(math.radians(-8.51), rel=1e-14)
+    assert pieces.breakpoints[1] == pytest.approx(math.radians(-5.0), rel=1e-14)
+    assert pieces.stiffness[0] == pytest.approx(STOPPER_KGFM_PER_DEG * KGFM_PER_DEG, rel=1e-12)
+    assert pieces.stiffness[1] == pytest.approx(3.27 * KGFM_PER_DEG, rel=1e-12)
+    assert pieces.friction[0] == pieces.friction[1] == pytest.approx(0.5 * 2.7 * G, rel=1e-12)
+    assert len(_law('clutch_a', 'wot').pieces().breakpoints) == 6
+
+
+def test_mesh_pieces_are_coast_contact_gap_drive_contact_with_gated_damping() -> None:
+    """The mesh: k (d + b/2), then 0 in the gap, then k (d - b/2); damped only in contact."""
+    k, b = 2.7e8, 1e-4
+    pieces = GearMesh(k, b).pieces()
+    assert pieces.breakpoints == pytest.approx((-b / 2, b / 2), rel=1e-15)
+    assert pieces.gated == (True, False, True)
+    assert pieces.friction == (0.0, 0.0, 0.0)
+    grid = np.linspace(-3e-4, 3e-4, 601)
+    np.testing.assert_allclose(pieces.elastic(grid), _mesh_piecewise(grid, k, b / 2),
+                               rtol=1e-12, atol=1e-9)
+    assert GearMesh(k, 0.0).pieces().breakpoints == ()

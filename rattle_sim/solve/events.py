@@ -63,8 +63,11 @@ EVENT_KINDS = ('stage', 'contact', 'separation', 'stick', 'breakaway', 'reversal
                'graze', 'load')
 
 #: A crossing of a force step pointing back from both sides whose return would take less
-#: than this fraction of a step is held at the breakpoint (see the module docstring).
-HOLD_FRACTION = 1e-3
+#: than this fraction of a step is held at the breakpoint (see the module docstring): the
+#: motion dropped is a bounce of amplitude a tau^2 / 8 (1e-13 rad at 100 kHz), and
+#: bouncing can cost at most 1 / HOLD_FRACTION events per step, well within
+#: :data:`MAX_EVENTS_PER_STEP`.
+HOLD_FRACTION = 1e-2
 
 #: The most events in one step before the run stops as chattering.
 MAX_EVENTS_PER_STEP = 1000

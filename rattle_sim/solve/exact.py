@@ -540,6 +540,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     nsub = icfg[0]
     ncoarse = icfg[1]
     log_on = icfg[2]
+    max_events = icfg[3]
     # scratch, allocated by the caller
     (fscratch, iscratch, mt, work_a) = scratch
     guards = d + 3 * count_states(state_index)
@@ -673,7 +674,10 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                 ist[I_INFO] = m
                 status = STATUS_NONFINITE
                 break
-            if record and i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0]:
+            if record and i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0] \
+                    and (i // nsub) * dt <= t_end:
+                # (a sample whose time rounds past t_end comes first in the next call, as
+                # the dopri5 engine does)
                 k_next = i // nsub
                 rows[n_rows, 0] = k_next * dt
                 for k in range(n):
@@ -771,7 +775,8 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                     for kk in range(n):
                         acc0[kk] = y[guards + kk]
                         f_0[kk] = y[guards + n + kk]
-                    if i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0]:
+                    if i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0] \
+                            and (i // nsub) * dt <= t_end:
                         k_next = i // nsub
                         rows[n_rows, 0] = k_next * dt
                         for kk in range(d):
@@ -985,7 +990,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                 for k in range(d):
                     log[r, LOG_FIXED + k] = x[k]
                 ist[I_LOG] = r + 1
-        if events_in_step > ev.MAX_EVENTS_PER_STEP:
+        if events_in_step > max_events:
             ist[I_INFO] = code
             ist[I_INFO2] = gtype * 1000 + j
             status = STATUS_CHATTER
@@ -1046,11 +1051,14 @@ class ExactStepper:
         self.layout = SampleLayout.from_driveline(scenario.driveline)
         self.data = PiecewiseData.from_model(scenario.model)
         self.sample_dt = 1.0 / float(options.sample_rate_hz)
-        radius = spectral_step_bound(self.data)
+        # the fastest motion: the stiffest mode or the highest engine harmonic
+        excitation = np.asarray(scenario.excitation, dtype=float)
+        radius = max(spectral_step_bound(self.data), excitation[2] * abs(excitation[1]))
         self.nsub = max(1, int(math.ceil(radius * self.sample_dt / RHO_FINE)))
         self.h = self.sample_dt / self.nsub
         self.ncoarse = max(1, int(RHO_COARSE / max(radius * self.h, 1e-300)))
         self.ncoarse = min(self.ncoarse, 1 << 20)
+        self.coarse_enabled = self.ncoarse > 1
         self.steps = np.array([self.h, self.h * self.ncoarse, self.sample_dt])
         self.table = ModeTable(self.data, self.steps[:2])
         self.compiled = bool(getattr(options, 'compiled', True))
@@ -1130,8 +1138,18 @@ class ExactStepper:
         angles = np.outer(self.steps[:2], k * omega)
         self.rotr = np.ascontiguousarray(np.cos(angles))
         self.roti = np.ascontiguousarray(np.sin(angles))
-        self.kh = np.array([taylor_terms(max(nh, 1) * omega * s) for s in self.steps[:2]],
-                           dtype=np.int64)
+        try:
+            fine = taylor_terms(max(nh, 1) * abs(omega) * self.steps[0])
+        except SimulationError:
+            msg = (f'{nh} harmonics of {abs(omega) / (2 * math.pi):.4g} Hz are too fast for '
+                   f'the output rate of {self.sample_rate_hz:g} Hz; raise the sample rate')
+            raise SimulationError(msg) from None
+        try:
+            coarse = taylor_terms(max(nh, 1) * abs(omega) * self.steps[1])
+            self.coarse_enabled = self.ncoarse > 1
+        except SimulationError:  # too many harmonics for the coarse step: fine steps only
+            coarse, self.coarse_enabled = fine, False
+        self.kh = np.array([fine, coarse], dtype=np.int64)
         self.table.refresh(excitation, drag_accel)
         if _initial:
             self.ist[I_CODE] = initialize(self.x, self._torque(), self._model(), self.pieces,
@@ -1156,8 +1174,9 @@ class ExactStepper:
         capacity = max(int(math.floor(t_end / self.sample_dt + 1e-9)) - k_next + 2, 1)
         rows = np.empty((capacity if record else 1, self.layout.width))
         written = 0
-        icfg = np.array([self.nsub, self.ncoarse, 1 if self.record_events else 0],
-                        dtype=np.int64)
+        icfg = np.array([self.nsub, self.ncoarse if self.coarse_enabled else 1,
+                         1 if self.record_events else 0,
+                         ev.MAX_EVENTS_PER_STEP], dtype=np.int64)
         while True:
             status, count = self._kernel(
                 t_end, record, self._model(), self.table.arrays(),
@@ -1266,7 +1285,7 @@ class ExactStepper:
             kind = ('lower edge', 'upper edge', 'slip rate', 'friction band (low)',
                     'friction band (high)')[guard]
             msg = (f'chattering at t = {self.t:.9f} s: more than {ev.MAX_EVENTS_PER_STEP} '
-                   f'events in one step, last at the {kind} guard of '
+                   f'events in one step, the last at the {kind} guard of '
                    f'{self.data.names[coupling]} in mode {self.mode_name(self.ist[I_INFO])}')
         elif status == STATUS_NONFINITE:
             code = self.table.codes[int(self.ist[I_INFO])]
