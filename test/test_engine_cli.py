@@ -1,0 +1,108 @@
+"""The engine choice on the command line: --engine and --coarse for run, reproduce and bench."""
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+from rattle_sim.tools.cli import main
+
+SCRIPT = Path(sys.executable).with_name('rattle-sim')
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    """Run the installed console script."""
+    return subprocess.run([str(SCRIPT), *args], capture_output=True, text=True, timeout=600,
+                          env=dict(os.environ))
+
+
+@pytest.mark.parametrize('engine', ['exact', 'dopri5'])
+def test_run_json_reports_each_engines_solver_and_work(engine: str) -> None:
+    """`rattle-sim run --engine E --json`: the solver block names the engine and its work."""
+    result = _cli('run', '--preset', 'clutch_c', '--duration', '0.2', '--json', '--quiet',
+                  '--engine', engine)
+    assert result.returncode == 0, result.stderr
+    data = json.loads(result.stdout)
+    solver = data['solver']
+    assert solver['method'] == engine
+    assert solver['sample_rate_hz'] == pytest.approx(100000.0)
+    if engine == 'exact':
+        assert set(solver['events_per_s']) >= {'stage', 'contact', 'separation', 'stick',
+                                               'breakaway', 'reversal', 'hold', 'graze'}
+        assert solver['events']['stick'] > 0 and solver['events']['breakaway'] > 0
+        assert solver['modes_visited'] == len(solver['modes']) >= 2
+        assert solver['matrix_vector_products'] >= solver['steps'] > 0
+    else:
+        assert solver['nfev'] > 0 and solver['rtol'] == 1e-6
+    assert data['unloaded']['impact'] in ('no-impact', 'single-sided', 'double-sided')
+
+
+def test_the_default_engine_is_exact_and_its_summary_gives_events_per_second(
+        capsys: pytest.CaptureFixture) -> None:
+    """Without --engine, `run` uses the exact engine; the text summary lists events/s."""
+    assert main(['run', '--preset', 'clutch_a', '--duration', '0.1', '--quiet']) == 0
+    out = capsys.readouterr().out
+    assert 'solver: method exact' in out
+    assert 'events/s: ' in out and 'contact' in out
+
+
+def test_an_unknown_engine_is_a_usage_error() -> None:
+    """`--engine rk4` exits with status 2 and names the choices."""
+    result = _cli('run', '--preset', 'clutch_c', '--duration', '0.1', '--engine', 'rk4')
+    assert result.returncode == 2
+    assert "invalid choice: 'rk4'" in result.stderr and 'exact' in result.stderr
+
+
+def test_run_coarse_reaches_the_same_steady_state(capsys: pytest.CaptureFixture) -> None:
+    """`run --coarse` records only the windows the detector needs: same steady state."""
+    argv = ['run', '--preset', 'clutch_c', '--condition', 'coast', '--json', '--quiet',
+            '--max-duration', '30']
+    assert main(argv) == 0
+    dense = json.loads(capsys.readouterr().out)
+    assert main(argv + ['--coarse']) == 0
+    coarse = json.loads(capsys.readouterr().out)
+    assert dense['steady_state']['kind'] == coarse['steady_state']['kind'] == 'quiet'
+    assert len(coarse['windows']) < len(dense['windows'])
+    for gear in ('engaged', 'unloaded'):
+        assert coarse[gear]['pp_acceleration_m_s2'] == pytest.approx(
+            dense[gear]['pp_acceleration_m_s2'], rel=0.01)
+    assert coarse['solver']['coarse_steps'] > 0
+
+
+def test_bench_runs_both_engines_side_by_side(capsys: pytest.CaptureFixture) -> None:
+    """`bench --cells C --no-reference --json`: both engines' figures and the speedup."""
+    assert main(['bench', '--cells', 'clutch_c:wot:1800', '--duration', '0.4',
+                 '--no-reference', '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    (cell,) = report['cells']
+    assert (cell['preset'], cell['condition'], cell['rpm']) == ('clutch_c', 'wot', 1800.0)
+    for engine in ('exact', 'dopri5', 'coarse'):
+        assert cell[engine]['real_time_factor'] > 0.0
+        assert cell[engine]['impact'] in ('no-impact', 'single-sided', 'double-sided')
+    assert cell['speedup'] == pytest.approx(cell['exact']['real_time_factor']
+                                            / cell['dopri5']['real_time_factor'])
+    assert cell['exact']['solver']['modes_visited'] >= 2
+    assert cell['dopri5']['solver']['nfev'] > 0
+    assert report['worst_cell'] == 'clutch_c wot 1800'
+    assert report['rtf_goal'] == 100.0 and report['speedup_goal'] == 8.0
+
+
+def test_bench_with_an_unknown_cell_is_a_usage_error() -> None:
+    """`bench --cells nope` exits with status 2 and a one-line message."""
+    result = _cli('bench', '--cells', 'clutch_x:wot:1800', '--duration', '0.1',
+                  '--no-reference')
+    assert result.returncode == 2
+    assert result.stderr.strip().startswith('rattle-sim: error:')
+    assert 'cells' in result.stderr and 'Traceback' not in result.stderr
+
+
+def test_reproduce_takes_the_reference_engine(capsys: pytest.CaptureFixture) -> None:
+    """`reproduce --engine dopri5` runs every cell with DOPRI5."""
+    assert main(['reproduce', '--json', '--quiet', '--max-duration', '0.1',
+                 '--engine', 'dopri5']) == 0
+    records = json.loads(capsys.readouterr().out)
+    assert len(records) == 12
+    assert {r['simulated']['solver']['method'] for r in records} == {'dopri5'}
