@@ -6,6 +6,8 @@ bag I/O) imports without rclpy; the ROS 2 node is a thin layer over it.
 
 import os
 
+__all__ = ['__version__']
+
 __version__ = '0.1.0'
 
 # The numerical core works on matrices of a few dozen rows at most, where BLAS worker

@@ -97,7 +97,7 @@ class RunResult:
             'preset': s.preset.name, 'condition': s.condition, 'rpm': s.rpm,
             'throttle': s.throttle,
             'engaged': m.engaged.to_dict(), 'unloaded': m.unloaded.to_dict(),
-            'impact': m.impact.value,
+            'impact': m.impact.value, 'band_hz': m.band_hz,
             'clutch': {'deflection_min_rad': m.clutch_deflection_range_rad[0],
                        'deflection_max_rad': m.clutch_deflection_range_rad[1],
                        'torque_min_nm': m.clutch_torque_range_nm[0],
@@ -121,6 +121,7 @@ class RunResult:
 def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
              duration_s: Union[float, None] = None, steady: SteadyState = SteadyState(),
              options: EngineOptions = EngineOptions(), coarse: bool = False,
+             band_hz: Union[float, None] = None,
              progress: Union[Callable[[float, str], None], None] = None) -> RunResult:
     """Simulate ``scenario`` from its static point and return its steady-state metrics.
 
@@ -137,6 +138,9 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
     :param options: the engine's settings
     :param coarse: record and analyse only the windows the steady-state detector needs
         (see the module docstring); the result is the same steady state
+    :param band_hz: measurement band [Hz]: also report each pair's P-P after a zero-phase
+        low-pass there (:func:`rattle_sim.solve.trace.band_limited`); the raw P-P stays
+        the metric that the steady state is judged on
     :param progress: optional callback(fraction done, message)
     """
     if steady.decay_s is None:
@@ -170,7 +174,7 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
             break  # a trailing partial window: it only completes the last full window
         if not len(rows):  # the window was not recorded (coarse): nothing to analyse
             continue
-        metrics = window_metrics(rows, spec, scenario.firing_hz)
+        metrics = window_metrics(rows, spec, scenario.firing_hz, band_hz=band_hz)
         steady_now = detector.add(rows, metrics)
         analysed = rows
         if metrics.impact != Impact.NONE:
@@ -206,7 +210,7 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
         if not len(rows):
             msg = f'the run ({stepper.t:.4g} s) produced no sample'
             raise ValueError(msg)
-        metrics = window_metrics(rows, spec, scenario.firing_hz)
+        metrics = window_metrics(rows, spec, scenario.firing_hz, band_hz=band_hz)
     solver = dict(stepper.describe(), **stepper.counters())
     return RunResult(scenario, metrics, bool(steady_now), kind if steady_now or kind == _FIXED
                      else None, steady, stepper.t, wall, rows, layout,

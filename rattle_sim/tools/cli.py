@@ -6,43 +6,72 @@ for bad arguments or parameters (with a one-line message naming the field).
 
 import argparse
 import json
-import math
 from pathlib import Path
 import sys
-from typing import Sequence, Union
+from typing import Callable, Sequence, Union
 
 import numpy as np
+import pydantic
 import yaml
 
 from rattle_sim import __version__
-from rattle_sim.errors import exit_code, EXIT_INTERRUPTED, EXIT_OK, ParameterError
-from rattle_sim.errors import RattleSimError
-from rattle_sim.model import units
-from rattle_sim.model.presets import CONDITIONS, INERTIA_READINGS, PRESET_NAMES
+from rattle_sim.errors import (
+    exit_code, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParameterError, RattleSimError)
+from rattle_sim.model import schema, units
+from rattle_sim.model.conditions import CONDITIONS
+from rattle_sim.model.presets import INERTIA_READINGS, PRESET_NAMES
+
+__all__ = ['build_parser', 'main']
 
 
 def _stderr(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f'must be a finite positive number, got {text!r}')
-    return value
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr, with exit code 2."""
+
+    def error(self, message: str):
+        """Print ``prog: error: message`` on one line and exit with EXIT_USAGE."""
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
 
 
-def _ratio(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not math.isfinite(value) or value < 0.0:
-        raise argparse.ArgumentTypeError(f'must be a finite number >= 0, got {text!r}')
-    return value
+def _value(kind) -> Callable[[str], object]:
+    """Return an argparse ``type=`` that parses a value of the schema type ``kind``.
+
+    The bounds are those of :mod:`rattle_sim.model.schema`, the one source of each.
+    """
+    adapter = pydantic.TypeAdapter(kind)
+
+    def parse(text: str):
+        value = text
+        for read in (int, float):
+            try:
+                value = read(text)
+                break
+            except ValueError:
+                pass
+        try:
+            return adapter.validate_python(value)
+        except pydantic.ValidationError as exc:
+            reason = exc.errors(include_url=False)[0]['msg']
+            reason = reason[len('Value error, '):] if reason.startswith('Value error, ') \
+                else reason
+            raise argparse.ArgumentTypeError(f'{reason}, got {text!r}') from None
+    return parse
+
+
+def _plot_file(text: str) -> str:
+    """Return ``text`` if it names an image file matplotlib can write (by its suffix)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+    formats = FigureCanvasBase.get_supported_filetypes()
+    path = Path(text)
+    if path.suffix.lower().lstrip('.') not in formats:
+        raise argparse.ArgumentTypeError(f'must end in an image format '
+                                         f'({", ".join(sorted(formats))}), got {text!r}')
+    if any(parent.exists() and not parent.is_dir() for parent in path.parents):
+        raise argparse.ArgumentTypeError(f'its folder is a file, got {text!r}')
+    return text
 
 
 def _add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required: bool = True,
@@ -52,9 +81,10 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required:
     parser.add_argument('--condition', choices=CONDITIONS, default=default_condition,
                         help='wot: wide-open throttle; coast: tip-out with the clutch stopper '
                              f'(default: {default_condition})')
-    parser.add_argument('--rpm', type=_positive_float, default=None, metavar='R',
+    parser.add_argument('--rpm', type=_value(schema.EngineSpeedRpm), default=None, metavar='R',
                         help='engine speed [rev/min] (default: 1800 for wot, 3000 for coast)')
-    parser.add_argument('--damping-ratio', type=_ratio, default=None, metavar='Z',
+    parser.add_argument('--damping-ratio', type=_value(schema.DampingRatio), default=None,
+                        metavar='Z',
                         help="damping ratio per coupling (default: the preset's, 0.05; the "
                              'unloaded mesh uses 0.2 Z)')
     parser.add_argument('--inertia-reading', choices=INERTIA_READINGS, default='corrected',
@@ -148,6 +178,26 @@ def _steady(args: argparse.Namespace):
                        max_duration_s=args.max_duration)
 
 
+def _check_run(args: argparse.Namespace, scenario) -> None:
+    """Refuse a band above the Nyquist frequency, or a window of too many samples.
+
+    :raises ParameterError: naming the option, if ``--band-hz`` is not below half the
+        sample rate or a window holds more than
+        :data:`~rattle_sim.model.schema.WINDOW_SAMPLES_MAX` samples
+    """
+    if args.band_hz is not None and not args.band_hz < 0.5 * args.sample_rate:
+        raise ParameterError('--band-hz', args.band_hz, 'must lie below the Nyquist frequency '
+                             f'{0.5 * args.sample_rate:g} Hz of --sample-rate')
+    window_s = min(args.cycles / scenario.firing_hz,
+                   args.duration if args.duration is not None else args.max_duration)
+    samples = window_s * args.sample_rate
+    if samples > schema.WINDOW_SAMPLES_MAX:
+        raise ParameterError('--cycles', args.cycles, f'a window of {window_s:.4g} s at '
+                             f'--sample-rate {args.sample_rate:g} Hz holds {samples:.3g} '
+                             f'samples, more than {schema.WINDOW_SAMPLES_MAX:g}; lower '
+                             '--cycles or --sample-rate')
+
+
 def _engine_options(args: argparse.Namespace):
     from rattle_sim.solve.engines import EngineOptions
     return EngineOptions(sample_rate_hz=args.sample_rate, rtol=args.rtol)
@@ -157,6 +207,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario to steady state (or for a fixed duration) and report."""
     from rattle_sim.solve.simulate import simulate, warm_up
     scenario = _scenario(args)
+    _check_run(args, scenario)
     if not args.quiet:
         _stderr(_damping_line(scenario))
     jit_s = warm_up(args.engine)
@@ -164,7 +215,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         _stderr(f'JIT ready in {jit_s:.2f} s')
     result = simulate(scenario, engine=args.engine, duration_s=args.duration,
                       steady=_steady(args), options=_engine_options(args), coarse=args.coarse,
-                      progress=_progress(args.quiet))
+                      band_hz=args.band_hz, progress=_progress(args.quiet))
     data = result.to_dict()
     data['jit_ready_s'] = jit_s
     if args.json:
@@ -196,6 +247,8 @@ def _run_summary(result) -> str:
         if stats:
             pp += f' (mean of {stats["windows"]} windows, sd ' \
                   f'{stats[f"{name}_pp_m_s2"]["std"]:.3g})'
+        if g.pp_band_limited_m_s2 is not None:
+            pp += f' ({g.pp_band_limited_m_s2:.4g} below {m.band_hz:g} Hz)'
         lines.append(f'  {name:9s} {pp}  {g.impact.value:13s} out of contact '
                      f'{100 * g.out_of_contact_fraction:5.1f} %  impacts/cycle '
                      f'{g.impacts_per_cycle:.2f}')
@@ -243,8 +296,22 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Benchmark both engines side by side on every paper cell (or the node)."""
+    """Benchmark both engines on every paper cell (or the node, recording or studies)."""
+    if args.record:
+        from rattle_sim.tools.record_bench import run_record_bench
+        report = run_record_bench(progress=(lambda m: None) if args.json else print)
+        if args.json:
+            _print_json(report)
+        return EXIT_OK
     from rattle_sim.tools.bench import events_line, run_bench, sample_rate_study
+    if args.study:
+        from rattle_sim.studies.bench import format_study_bench, run_study_bench
+        report = run_study_bench(progress=None if args.json else print)
+        if args.json:
+            _print_json(report)
+        else:
+            print(format_study_bench(report))
+        return EXIT_OK
     if args.node:
         from rattle_sim.tools.node_bench import run_node_bench
         report = run_node_bench(progress=(lambda m: None) if args.json else print)
@@ -323,9 +390,95 @@ def cmd_overview(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _study_options(args: argparse.Namespace) -> dict:
+    return {'out': args.out, 'workers': args.workers, 'scheduler': args.scheduler,
+            'engine': args.engine, 'duration_s': args.duration,
+            'stream': None if args.quiet else sys.stderr, 'plots': not args.no_plots}
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """Run a design study on Dask; list the built-in studies; or report the guidelines."""
+    from rattle_sim.errors import EXIT_FAILURE, InputError
+    from rattle_sim.studies import api
+    from rattle_sim.studies.runner import StudyInterrupted
+    if args.list:
+        print(api.list_text())
+        return EXIT_OK
+    try:
+        if args.guidelines:
+            from rattle_sim.studies.guidelines import format_report
+            options = _study_options(args)
+            findings, runs = api.run_guidelines(args.study, **options)
+            if args.json:
+                _print_json({'guidelines': [f.to_dict() for f in findings],
+                             'studies': {r.spec.name: str(r.outcome.out) for r in runs}})
+            else:
+                engines = sorted({c.settings.engine for r in runs for c in r.cells})
+                print(format_report(findings, engine=', '.join(engines)))
+            return EXIT_OK
+        if not args.study:
+            raise InputError('study: give a STUDY (a study file or a built-in name), '
+                             '--list or --guidelines')
+        study = api.run(args.study, resume=args.resume, **_study_options(args))
+    except StudyInterrupted as exc:
+        o = exc.outcome
+        _stderr(f'rattle-sim: interrupted: {len(o.records)} of {o.total} cells done, kept in '
+                f'{o.out}; rerun with --resume to finish')
+        return EXIT_INTERRUPTED
+    if args.json:
+        _print_json(study.outcome.to_dict())
+    else:
+        print(api.summary(study))
+    return EXIT_FAILURE if study.outcome.failed else EXIT_OK
+
+
+def cmd_design_check(args: argparse.Namespace) -> int:
+    """Check a clutch: rattle-free (exit 0) or rattling (exit 3), and guideline violations."""
+    from rattle_sim.errors import EXIT_FAILURE, EXIT_RATTLE
+    from rattle_sim.studies import api
+    from rattle_sim.studies.design_check import format_check
+    from rattle_sim.studies.runner import StudyInterrupted
+    try:
+        check, study = api.run_design_check(args.preset, resume=args.resume,
+                                            **_study_options(args))
+    except StudyInterrupted as exc:
+        _stderr(f'rattle-sim: interrupted; finished cells kept in {exc.outcome.out}')
+        return EXIT_INTERRUPTED
+    if args.json:
+        data = check.to_dict()
+        data['out'] = str(study.outcome.out)
+        _print_json(data)
+    else:
+        print(format_check(check))
+        for path in study.figures:
+            print(f'figure: {path}')
+    if check.failed:
+        return EXIT_FAILURE
+    return EXIT_OK if check.rattle_free else EXIT_RATTLE
+
+
+def _add_study_arguments(p: argparse.ArgumentParser) -> None:
+    from rattle_sim.solve.engines import ENGINE_NAMES
+    p.add_argument('--out', metavar='DIR', default=None,
+                   help='output folder (default: studies/<name>/)')
+    p.add_argument('--workers', type=int, default=None, metavar='N',
+                   help='worker processes of the local Dask cluster (default: one per core)')
+    p.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                   help='use an existing Dask cluster, e.g. tcp://host:8786 (see the README)')
+    p.add_argument('--engine', choices=ENGINE_NAMES, default=None,
+                   help="integration engine (default: the study's, else the default engine)")
+    p.add_argument('--duration', type=_value(schema.SimulatedDuration), default=None,
+                   metavar='S',
+                   help="fixed simulated seconds per cell (default: the study's, else run "
+                        'each cell to steady state)')
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--no-plots', action='store_true', help='draw no figures')
+    p.add_argument('--quiet', action='store_true', help='no progress line on stderr')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``rattle-sim``."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog='rattle-sim',
         description='Driveline gear-rattle simulator after Yoon & Kim (2015): a 6-DOF '
                     '(7-DOF with a dual-mass flywheel) torsional model with a multi-staged '
@@ -348,18 +501,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_arguments(p)
     p.add_argument('--json', action='store_true',
                    help='print JSON (key natural_frequencies_hz, sorted, in Hz)')
-    p.add_argument('--plot', metavar='FILE.png', help='draw mode shapes and mobility (Fig. 5)')
+    p.add_argument('--plot', type=_plot_file, metavar='FILE.png',
+                   help='draw mode shapes and mobility (Fig. 5)')
     p.set_defaults(func=cmd_modes)
 
     from rattle_sim.solve.trace import SteadyState
 
     def add_steady(p):
-        p.add_argument('--cycles', type=int, default=20, metavar='N',
+        p.add_argument('--cycles', type=_value(schema.WindowCycles), default=20, metavar='N',
                        help='firing cycles per steady-state window (default: 20)')
-        p.add_argument('--tolerance', type=_positive_float, default=SteadyState.tolerance,
+        p.add_argument('--tolerance', type=_value(schema.Tolerance), default=SteadyState.tolerance,
                        help='largest drift of a quiet trace still to come, relative '
                             f'(default: {SteadyState.tolerance:g}); see the README')
-        p.add_argument('--max-duration', type=_positive_float,
+        p.add_argument('--max-duration', type=_value(schema.SimulatedDuration),
                        default=SteadyState.max_duration_s, metavar='S',
                        help='stop unconverged after S simulated seconds '
                             f'(default: {SteadyState.max_duration_s:g})')
@@ -381,15 +535,19 @@ def build_parser() -> argparse.ArgumentParser:
                                    'event-driven engine, or DOPRI5) to the steady state, or '
                                    'for --duration seconds; report P-P and impact types.')
     _add_scenario_arguments(p)
-    p.add_argument('--duration', type=_positive_float, default=None, metavar='S',
+    p.add_argument('--duration', type=_value(schema.SimulatedDuration), default=None,
+                   metavar='S',
                    help='fixed simulated duration [s] instead of steady-state detection')
-    p.add_argument('--rtol', type=_positive_float, default=1e-6,
+    p.add_argument('--rtol', type=_value(schema.RelativeTolerance), default=1e-6,
                    help='relative tolerance of the dopri5 engine (default: 1e-6)')
-    p.add_argument('--sample-rate', type=_positive_float, default=1e5, metavar='HZ',
+    p.add_argument('--sample-rate', type=_value(schema.SampleRateHz), default=1e5, metavar='HZ',
                    help='output sample rate [Hz] (default: 100000)')
     p.add_argument('--json', action='store_true', help='print JSON')
-    p.add_argument('--plot', metavar='FILE.png',
+    p.add_argument('--plot', type=_plot_file, metavar='FILE.png',
                    help='draw clutch torque and gear relative motions (Fig. 7)')
+    p.add_argument('--band-hz', type=_value(schema.BandHz), default=None, metavar='HZ',
+                   help='also report P-P after a zero-phase low-pass at HZ (a measurement '
+                        "band, e.g. 1000: the paper's quiet-cell P-P hold no mesh ringing)")
     add_steady(p)
     add_engine(p)
     p.set_defaults(func=cmd_run)
@@ -411,9 +569,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    'coarse figure, events and modes, and the accuracy '
                                    'against dopri5 at rtol 1e-9.')
     p.add_argument('--json', action='store_true', help='print JSON')
-    p.add_argument('--duration', type=_positive_float, default=10.0, metavar='S',
-                   help='simulated seconds per run (default: 10)')
-    p.add_argument('--repeat', type=int, default=1, metavar='N',
+    p.add_argument('--duration', type=_value(schema.SimulatedDuration), default=10.0,
+                   metavar='S', help='simulated seconds per run (default: 10)')
+    p.add_argument('--repeat', type=_value(schema.Repeat), default=1, metavar='N',
                    help='runs per engine and cell, alternating; the median counts (default: 1)')
     p.add_argument('--cells', metavar='LIST',
                    help='comma-separated preset:condition:rpm, e.g. clutch_a:wot:1800 '
@@ -426,6 +584,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--node', action='store_true',
                    help='benchmark the ROS node instead: start-up latency and achieved '
                         'real-time factor with recording on and off')
+    p.add_argument('--study', action='store_true',
+                   help='benchmark studies instead: cells per minute of the fixed 24-cell '
+                        'study with 1 and 2 Dask workers, and the scaling')
+    p.add_argument('--record', action='store_true',
+                   help='benchmark recording instead: MB and CPU s per simulated s of the node '
+                        'and its bag writer, the real-time factor the writer sustains, and '
+                        "rattle-analyze's peak memory on a 120-s recording")
     add_engine(p, coarse=False)
     p.set_defaults(func=cmd_bench)
 
@@ -435,7 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    '/throttle, stop after about 3 s of coast, record a bag '
                                    'under runs/ and analyse it.')
     p.add_argument('--preset', default='clutch_a', help='preset (default: clutch_a)')
-    p.add_argument('--rpm', type=_positive_float, default=1800.0,
+    p.add_argument('--rpm', type=_value(schema.EngineSpeedRpm), default=1800.0,
                    help='engine speed [rev/min] (default: 1800)')
     p.add_argument('--runs-dir', default='runs', help='where bags and plots go (default: runs)')
     p.set_defaults(func=cmd_demo)
@@ -444,6 +609,35 @@ def build_parser() -> argparse.ArgumentParser:
                        description='Clutch modes in WOT and coast and the static operating '
                                    'point of every preset.')
     p.set_defaults(func=cmd_overview)
+
+    p = sub.add_parser('study', help='a design study on Dask: a factorial over preset paths, '
+                                     'speeds and conditions',
+                       description='Run every cell of a study file (or a built-in study) on '
+                                   'Dask distributed, store one row per cell in '
+                                   'results.parquet / results.csv under --out, and draw the '
+                                   'rattle map and one-factor curves. Exit 1 if a cell failed.')
+    p.add_argument('study', nargs='?', metavar='STUDY',
+                   help='a study YAML file or a built-in study name (see --list)')
+    p.add_argument('--list', action='store_true', help='list the built-in studies')
+    p.add_argument('--guidelines', action='store_true',
+                   help="judge the paper's five design guidelines on the built-in studies "
+                        '(or only on STUDY), reusing stored results')
+    p.add_argument('--resume', action='store_true',
+                   help='reuse the finished cells in --out; compute only the missing ones')
+    _add_study_arguments(p)
+    p.set_defaults(func=cmd_study)
+
+    p = sub.add_parser('design-check', help='is a clutch rattle-free? which guidelines does '
+                                            'it violate?',
+                       description='Run a clutch at WOT and coast over 1800-3000 rpm (a study '
+                                   'on Dask), say where it rattles and which design '
+                                   'guidelines it violates. Exit 0: rattle-free; 3: it '
+                                   'rattles; 1: a cell failed.')
+    p.add_argument('preset', metavar='PRESET', help='a preset YAML file or a preset name')
+    p.add_argument('--resume', action='store_true',
+                   help='reuse the finished cells in --out; compute only the missing ones')
+    _add_study_arguments(p)
+    p.set_defaults(func=cmd_design_check)
     return parser
 
 
