@@ -12,6 +12,7 @@ from rattle_sim.live.runner import LiveRunner
 from rattle_sim.live.simulation import LiveSimulation
 from rattle_sim.live.window import CycleWindow
 from rattle_sim.ros.shutdown import StopRequest
+from rattle_sim.solve.engines import DEFAULT_ENGINE
 from rattle_sim.solve.trace import TraceSpec
 
 
@@ -242,7 +243,7 @@ def test_a_tip_out_reverses_the_mean_clutch_torque():
 
 def test_headline_names_the_preset_engine_and_damping(live):
     line = live.headline()
-    assert line.startswith('clutch_c at 1800 rpm') and 'engine dopri5' in line
+    assert line.startswith('clutch_c at 1800 rpm') and f'engine {DEFAULT_ENGINE}' in line
     assert 'clutch_damper=' in line
 
 

@@ -174,7 +174,7 @@ def test_help_text_lists_every_parameter_and_topic():
         assert f'  {spec.name} (default ' in text
     for topic in topics.TOPICS:
         assert f'  {topic.name} ({topic.msgtype}, {topic.role})' in text
-    assert '[1800, 3000]' in text and 'one of dopri5' in text
+    assert '[1800, 3000]' in text and f'one of {", ".join(ENGINE_NAMES)}' in text
 
 
 # Stop requests -------------------------------------------------------------------------------

@@ -19,6 +19,7 @@ import pytest
 from rattle_sim.errors import EXIT_INTERRUPTED
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario
+from rattle_sim.solve.engines import DEFAULT_ENGINE
 from rattle_sim.solve.simulate import simulate, SteadyState
 from rattle_sim.studies.expand import expand
 from rattle_sim.studies.runner import dask_client, run_study
@@ -79,7 +80,7 @@ def test_a_study_on_two_workers_gives_the_rows_of_a_serial_run(client, tmp_path:
         assert record['clutch'] == serial['clutch']
         assert record['simulated_s'] == serial['simulated_s']
         assert record['converged'] == serial['converged']
-        assert record['error'] is None and record['engine'] == 'dopri5'
+        assert record['error'] is None and record['engine'] == DEFAULT_ENGINE
     assert seen == {(c, r, h) for c in ('wot', 'coast') for r in (1800.0, 3000.0)
                     for h in (2.0, 4.0)}
     import pandas as pd

@@ -9,6 +9,7 @@ always ends by requesting a stop itself, so that whoever waits for the stop
 request (the node's main thread) learns that the simulation ended.
 """
 
+import math
 import sys
 import threading
 import time
@@ -141,5 +142,9 @@ class LiveRunner:
         """Return a one-line account of the run so far."""
         wall = (self.wall_end or time.monotonic()) - self.wall_start
         t = self.sim.t
+        median, p99 = self.pacer.lateness()
+        lateness = '' if math.isnan(median) else \
+            f', chunk lateness median {1e3 * median:.3f} ms, p99 {1e3 * p99:.3f} ms'
         return (f'simulated {t:.3f} s in {wall:.3f} s wall (real-time factor '
-                f'{t / wall if wall > 0 else 0.0:.3f}), missed deadlines {self.pacer.missed}')
+                f'{t / wall if wall > 0 else 0.0:.3f}), missed deadlines {self.pacer.missed}'
+                + lateness)

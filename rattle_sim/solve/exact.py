@@ -1174,15 +1174,10 @@ class ExactStepper:
         capacity = max(int(math.floor(t_end / self.sample_dt + 1e-9)) - k_next + 2, 1)
         rows = np.empty((capacity if record else 1, self.layout.width))
         written = 0
-        icfg = np.array([self.nsub, self.ncoarse if self.coarse_enabled else 1,
-                         1 if self.record_events else 0,
-                         ev.MAX_EVENTS_PER_STEP], dtype=np.int64)
         while True:
-            status, count = self._kernel(
-                t_end, record, self._model(), self.table.arrays(),
-                (self.excitation, self.rotr, self.roti, self.kh, self.steps, icfg),
-                (self.x, self.fs, self.ist, self.pieces, self.states, self.at_bp, self.band),
-                (rows[written:], self.counts, self.log), self._scratch())
+            model, table, load, state, scratch = self._arguments()
+            status, count = self._kernel(t_end, record, model, table, load, state,
+                                         (rows[written:], self.counts, self.log), scratch)
             written += count
             if status == STATUS_DONE:
                 break
@@ -1251,11 +1246,28 @@ class ExactStepper:
 
     # internals ------------------------------------------------------------------------------
 
+    def _arguments(self) -> tuple:
+        """Return the kernel's argument tuples, rebuilt only when an array changed."""
+        key = (self.table.size, self.table.capacity, self.table.n_harmonics_capacity,
+               id(self.excitation), id(self.drag_accel), self.coarse_enabled,
+               ev.MAX_EVENTS_PER_STEP, self.record_events)
+        if self.__dict__.get('_argument_key') != key:
+            icfg = np.array([self.nsub, self.ncoarse if self.coarse_enabled else 1,
+                             1 if self.record_events else 0, ev.MAX_EVENTS_PER_STEP],
+                            dtype=np.int64)
+            self._argument_cache = (
+                self._model(), self.table.arrays(),
+                (self.excitation, self.rotr, self.roti, self.kh, self.steps, icfg),
+                (self.x, self.fs, self.ist, self.pieces, self.states, self.at_bp, self.band),
+                self._scratch())
+            self._argument_key = key
+        return self._argument_cache
+
     def _scratch(self) -> tuple:
         """Return the kernel's scratch arrays, sized for the current number of harmonics."""
         n = self.data.n
         nq = max(int(self.excitation[2]), 1)
-        size = scratch_size(n, int(np.sum(self.data.has_state)), nq)
+        size = scratch_size(n, int(np.count_nonzero(self.data.has_state)), nq)
         if self.__dict__.get('_fscratch') is None or self._fscratch.shape[0] < size:
             self._fscratch = np.zeros(size)
             self._iscratch = np.zeros(11 * n + 3, dtype=np.int64)

@@ -1,9 +1,10 @@
-"""Benchmarks of the node: start-up latency and real-time headroom, recording on and off.
+"""Benchmarks of the node: start-up latency, real-time headroom, and the two engines.
 
 Runs the installed ``sim_node`` in subprocesses on a private ROS domain with
 discovery on localhost, and reads the node's own end-of-run summary line.
 """
 
+import os
 import random
 import re
 import statistics
@@ -67,6 +68,61 @@ def run_summary(params: dict) -> dict:
             'real_time_factor': float(factor), 'missed_deadlines': int(missed)}
 
 
+_LATENESS = re.compile(r'chunk lateness median ([\d.]+) ms, p99 ([\d.]+) ms')
+
+#: Simulated seconds of the short and the long run at real time: the CPU rate is their
+#: difference over the difference of durations, so start-up cancels.
+ENGINE_RUNS_S = (3.0, 13.0)
+
+
+def _cpu_run(params: dict) -> tuple:
+    """Run the node to its duration; return (CPU s of the node and the writer, its log)."""
+    with tempfile.TemporaryFile() as log:
+        proc = subprocess.Popen(sim_node_command(params),
+                                env=ros_environment(random.randint(101, 200)),
+                                stdout=log, stderr=subprocess.STDOUT)
+        _, status, usage = os.wait4(proc.pid, 0)  # the node and the writer it waited for
+        log.seek(0)
+        text = log.read().decode(errors='replace')
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f'sim_node failed:\n{text}')
+    return usage.ru_utime + usage.ru_stime, text
+
+
+def engine_comparison(*, preset: str = 'clutch_a', rpm: float = 1800.0,
+                      progress=print) -> dict:
+    """Return, per engine, the node at real_time_factor 1 recording: CPU and lateness.
+
+    CPU seconds per simulated second count the node and its bag writer together (the
+    difference of a short and a long run); the chunk lateness (median and 99th
+    percentile of the recent 1 ms chunks) and the missed deadlines are the long run's.
+    """
+    report = {}
+    short_s, long_s = ENGINE_RUNS_S
+    with tempfile.TemporaryDirectory() as tmp:
+        for engine in ('exact', 'dopri5'):
+            cpu, text = {}, ''
+            for duration in ENGINE_RUNS_S:
+                params = {'preset': preset, 'engine_rpm': rpm, 'duration_s': duration,
+                          'real_time_factor': 1.0, 'engine': engine,
+                          'record_path': f'{tmp}/{engine}_{duration:g}'}
+                cpu[duration], text = _cpu_run(params)
+            summary = _SUMMARY.search(text)
+            late = _LATENESS.search(text)
+            entry = {'cpu_s_per_simulated_s': (cpu[long_s] - cpu[short_s]) / (long_s - short_s),
+                     'real_time_factor': float(summary.group(3)) if summary else None,
+                     'missed_deadlines': int(summary.group(4)) if summary else None,
+                     'lateness_median_ms': float(late.group(1)) if late else None,
+                     'lateness_p99_ms': float(late.group(2)) if late else None}
+            report[engine] = entry
+            progress(f'engine {engine:6s} at real-time factor 1, recording: node + writer '
+                     f"{entry['cpu_s_per_simulated_s']:.3f} CPU s per simulated s, chunk "
+                     f"lateness median {entry['lateness_median_ms']} ms, p99 "
+                     f"{entry['lateness_p99_ms']} ms, missed deadlines "
+                     f"{entry['missed_deadlines']}")
+    return report
+
+
 def run_node_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0,
                    duration_s: float = 5.0, progress=print) -> dict:
     """Return start-up latency and real-time figures of the node, recording on and off."""
@@ -90,4 +146,5 @@ def run_node_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0,
             r = report[label]
             progress(f'{label:24s} achieved real-time factor {r["real_time_factor"]:.2f}, '
                      f'missed deadlines {r["missed_deadlines"]}')
+    report['engines'] = engine_comparison(preset=preset, rpm=rpm, progress=progress)
     return report
