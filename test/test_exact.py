@@ -327,6 +327,22 @@ def test_output_does_not_depend_on_how_the_run_is_chunked() -> None:
     assert np.max(np.abs(parts - whole) / scale) < 1e-9
 
 
+def test_chunk_ends_that_drift_off_the_grid_by_rounding_lose_no_sample() -> None:
+    """The node's chunk ends t + 1e-3 + 1e-3 ... drift by rounding: every sample comes once.
+
+    After a second the drift reaches 1e-14 s, the tolerance of a grid time.
+    """
+    scenario = build_scenario('clutch_c', 'wot', 1800.0)
+    stepper = ExactStepper(scenario, EngineOptions())
+    rows = []
+    while stepper.t < 1.5:
+        rows.append(stepper.advance(stepper.t + 1e-3))
+    times = np.vstack(rows)[:, 0]
+    k = np.rint(times / 1e-5).astype(int)
+    np.testing.assert_array_equal(k, np.arange(len(k)))
+    np.testing.assert_array_equal(times, k * 1e-5)
+
+
 def test_coarse_steps_without_output_reach_the_same_state() -> None:
     """advance(record=False) takes coarse steps; they are exact too."""
     scenario = build_scenario('clutch_c', 'coast', 3000.0)

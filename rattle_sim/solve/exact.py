@@ -90,7 +90,8 @@ C_SIZE = C_PRODUCTS + 5
 #: Columns of an event-log row before the state: t, kind, coupling, code before, after.
 LOG_FIXED = 5
 
-#: A time within this fraction of a step of a grid time is on it.
+#: A time within this fraction of a step of a grid time is on it (a caller's chunk ends
+#: accumulate rounding: t + 1e-3 + 1e-3 ... drifts by 1e-14 s after a second).
 GRID_SNAP = 1e-9
 
 #: Grid steps between re-anchorings of the harmonic phasors on exact trigonometry.
@@ -640,6 +641,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
         k_next += 1
     i_end = int(math.floor(t_end / h + GRID_SNAP))
     i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
+    nominal = -1.0
     status = STATUS_DONE
     events_in_step = 0
     while True:
@@ -653,7 +655,9 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
         partial = i + s > i_end
         t_target = t_end if partial else (i + s) * h
         if partial and t_end - t <= GRID_SNAP * h:
-            t = t_end
+            # t_end is this grid time but for rounding: the state stays at the grid time
+            # (the next call resumes on the grid), the stepper reports t_end
+            nominal = t_end
             break
         if not partial and t >= t_target:
             # arrived on the grid
@@ -1009,6 +1013,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
         if partial and t >= t_end:
             break
     fs[0] = t
+    fs[1] = nominal if nominal >= 0.0 else t
     ist[I_STEP] = i
     ist[I_KNEXT] = k_next
     return status, n_rows
@@ -1085,8 +1090,12 @@ class ExactStepper:
 
     @property
     def t(self) -> float:
-        """Return the simulated time [s]."""
-        return float(self.fs[0])
+        """Return the simulated time [s]: the ``t_end`` of the last advance.
+
+        The state itself may sit at the grid time that ``t_end`` rounds to (within 1e-9
+        of a step), so that the next advance resumes exactly on the output grid.
+        """
+        return float(self.fs[1])
 
     @property
     def y(self) -> np.ndarray:
@@ -1283,7 +1292,7 @@ class ExactStepper:
 
     def _torque(self) -> float:
         from rattle_sim.model.engine import engine_torque
-        return float(engine_torque(self.t, self.excitation))
+        return float(engine_torque(self.fs[0], self.excitation))
 
     def _drain_log(self) -> None:
         count = int(self.ist[I_LOG])
