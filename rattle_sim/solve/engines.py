@@ -4,21 +4,28 @@ A *stepper* holds the relative state of one scenario and advances it:
 
 * ``t`` [s] and ``y`` (the state ``[delta, rate]``);
 * ``layout``, the :class:`~rattle_sim.solve.trace.SampleLayout` of its rows;
-* ``advance(t_end)`` integrates to ``t_end`` and returns the new uniformly
-  sampled rows; it raises :class:`~rattle_sim.errors.SimulationError` on failure;
+* ``advance(t_end, record=True)`` integrates to ``t_end`` and returns the new
+  uniformly sampled rows (none with ``record=False``); it raises
+  :class:`~rattle_sim.errors.SimulationError` on failure;
 * ``set_load(excitation, drag_accel)`` changes the engine torque and drags from
   the current time on, the mechanical state carried over;
 * ``counters()`` and ``describe()`` report its work and settings.
 
-Every engine is built from a scenario and one :class:`EngineOptions`.
-``dopri5`` is the compiled Dormand-Prince integration of the smoothed model
-(the paper's method, and the reference engine).
+Every engine is built from a scenario and one :class:`EngineOptions`:
+
+* ``exact`` (the default): the event-driven propagation of the laws' non-smooth
+  limit sigma -> infinity, mode by mode with cached exponentials
+  (:mod:`rattle_sim.solve.exact`); its ``advance(t_end, record=False)`` steps
+  coarsely without output;
+* ``dopri5``: the compiled Dormand-Prince integration of the smoothed model
+  (the paper's method, and the reference engine).
 """
 
 from dataclasses import dataclass
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.solve.dopri import DEFAULT_RTOL, DopriStepper
+from rattle_sim.solve.exact import ExactStepper
 
 __all__ = ['DEFAULT_ENGINE', 'DEFAULT_SAMPLE_RATE_HZ', 'ENGINE_NAMES', 'EngineOptions',
            'make_stepper']
@@ -27,13 +34,13 @@ __all__ = ['DEFAULT_ENGINE', 'DEFAULT_SAMPLE_RATE_HZ', 'ENGINE_NAMES', 'EngineOp
 DEFAULT_SAMPLE_RATE_HZ = 100_000.0
 
 #: Stepper class of each engine, by name.
-ENGINES = {DopriStepper.name: DopriStepper}
+ENGINES = {ExactStepper.name: ExactStepper, DopriStepper.name: DopriStepper}
 
 #: Names of the engines, as ``--engine`` spells them.
 ENGINE_NAMES = tuple(ENGINES)
 
 #: The engine used unless told otherwise.
-DEFAULT_ENGINE = 'dopri5'
+DEFAULT_ENGINE = 'exact'
 
 
 @dataclass(frozen=True)
@@ -41,7 +48,7 @@ class EngineOptions:
     """Settings of an engine; each engine reads those it has.
 
     :param sample_rate_hz: output sample rate [Hz]
-    :param rtol: relative tolerance (``dopri5``)
+    :param rtol: relative tolerance (``dopri5``; the ``exact`` engine has none)
     :param compiled: run the compiled kernels (False runs the same code as Python)
     """
 
