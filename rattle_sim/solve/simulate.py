@@ -45,7 +45,8 @@ class RunResult:
     :param metrics: the steady-state metrics (one window, or several combined)
     :param converged: whether the steady state was reached (a fixed-duration run
         reports whether its last windows were steady)
-    :param steady_kind: ``quiet``, ``statistical``, ``fixed-duration`` or None (not reached)
+    :param steady_kind: ``quiet``, ``statistical``, ``fixed-duration``, ``periodic`` (an
+        orbit found by shooting) or None (not reached)
     :param steady: the criterion used, its decay time resolved
     :param simulated_s: simulated time [s]
     :param wall_s: wall-clock time of the integration [s]
@@ -54,6 +55,9 @@ class RunResult:
     :param windows: per window: end time, P-P, damper mean, impact (JSON-ready)
     :param statistics: for a statistical steady state, the spread of each pair's P-P
     :param solver: the engine's settings and work counters
+    :param method: how the steady state was found: ``simulate`` or ``shooting``
+        (:func:`rattle_sim.solve.steady.steady_state`)
+    :param orbit: what shooting found (JSON-ready), where it was tried, or None
     """
 
     scenario: Scenario
@@ -68,6 +72,8 @@ class RunResult:
     windows: list = field(default_factory=list)
     statistics: Union[dict, None] = None
     solver: dict = field(default_factory=dict)
+    method: str = 'simulate'
+    orbit: Union[dict, None] = None
 
     @property
     def engaged(self) -> GearMetrics:
@@ -104,7 +110,8 @@ class RunResult:
                        'torque_max_nm': m.clutch_torque_range_nm[1],
                        'stopper_contact_fraction': m.stopper_contact_fraction},
             'converged': self.converged,
-            'steady_state': {'kind': self.steady_kind, 'cycles': self.steady.cycles,
+            'steady_state': {'kind': self.steady_kind, 'method': self.method,
+                             'cycles': self.steady.cycles,
                              'tolerance': self.steady.tolerance,
                              'decay_s': self.steady.decay_s,
                              'statistics_windows': self.steady.statistics_windows,
@@ -113,7 +120,7 @@ class RunResult:
             'statistics': self.statistics,
             'simulated_s': self.simulated_s, 'wall_s': self.wall_s,
             'real_time_factor': self.real_time_factor, 'window_s': self.window_s,
-            'windows': self.windows, 'solver': self.solver,
+            'windows': self.windows, 'solver': self.solver, 'orbit': self.orbit,
             'damping': dict(zip(s.driveline.coupling_names, map(float, s.damping))),
         }
 
