@@ -24,6 +24,7 @@ Shooting needs the exact engine; a fixed ``duration_s`` always simulates.
 """
 
 from dataclasses import dataclass, replace
+import math
 import time
 from typing import Callable, Union
 
@@ -35,8 +36,8 @@ from rattle_sim.orbits.shooting import contact_margins, find_orbit, PeriodicOrbi
 from rattle_sim.orbits.shooting import ShootingOptions, window_periods
 from rattle_sim.solve.engines import DEFAULT_ENGINE, EngineOptions
 from rattle_sim.solve.simulate import RunResult, simulate
-from rattle_sim.solve.trace import Impact, SteadyState, TraceSpec, window_metrics
-from rattle_sim.solve.trace import WindowMetrics
+from rattle_sim.solve.trace import BAND_EDGE_PERIODS, Impact, last_window, SteadyState
+from rattle_sim.solve.trace import TraceSpec, window_metrics, WindowMetrics
 
 __all__ = ['DEFAULT_METHOD', 'METHODS', 'OrbitSolution', 'solve_orbit', 'steady_state']
 
@@ -53,7 +54,8 @@ class OrbitSolution:
 
     :param orbit: the orbit found (converged or not)
     :param rows: its samples over ``periods`` periods
-    :param periods: the periods recorded
+    :param periods: the periods of the window (a band's P-P sees a few more: the low-pass
+        cuts its start-up from both ends)
     :param metrics: the trace metrics of the window (None without gear-pair roles)
     :param margins: the contact margin of every gear mesh
     :param accepted: whether ``auto`` accepts it (converged, stable, no impact)
@@ -136,12 +138,22 @@ def solve_orbit(scenario: Scenario, *, options: EngineOptions = EngineOptions(),
     else:
         orbit = find_orbit(pmap, options=shooting)
     periods = window_periods(orbit.period_s, pmap.stepper.sample_dt, cycles)
-    _, rows, _ = pmap.run(orbit.state, periods)
+    extra = 0
+    if band_hz is not None:  # the low-pass cuts its start-up from both ends of what it sees
+        extra = math.ceil(2.0 * BAND_EDGE_PERIODS / band_hz / orbit.period_s - 1e-9)
+    _, recorded, _ = pmap.run(orbit.state, periods + extra)
+    rows = last_window(recorded, periods * orbit.period_s) if extra else recorded
     roles = scenario.driveline.roles
     metrics = None
     if all(r in roles for r in ('engaged_mesh', 'unloaded_mesh', 'clutch')):
-        metrics = window_metrics(rows, TraceSpec.from_driveline(scenario.driveline),
-                                 scenario.firing_hz, band_hz=band_hz)
+        spec = TraceSpec.from_driveline(scenario.driveline)
+        metrics = window_metrics(rows, spec, scenario.firing_hz)
+        if band_hz is not None:
+            banded = window_metrics(recorded, spec, scenario.firing_hz, band_hz=band_hz)
+            metrics = replace(metrics, band_hz=banded.band_hz, engaged=replace(
+                metrics.engaged, pp_band_limited_m_s2=banded.engaged.pp_band_limited_m_s2),
+                unloaded=replace(metrics.unloaded,
+                                 pp_band_limited_m_s2=banded.unloaded.pp_band_limited_m_s2))
     margins = contact_margins(rows, pmap.stepper, scenario)
     reason = _verdict(orbit, metrics, margins, shooting.tolerance)
     return OrbitSolution(orbit, rows, periods, metrics, margins, reason is None, reason, pmap,

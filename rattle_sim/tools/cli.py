@@ -49,6 +49,36 @@ def _plot_file(text: str) -> str:
     return text
 
 
+def _finite_number(text: str) -> float:
+    """Return ``text`` as a finite float (an argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'must be a number, got {text!r}') from None
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f'must be finite, got {text!r}')
+    return value
+
+
+def _fraction(text: str) -> float:
+    """Return ``text`` as a step fraction in [1e-4, 1] (an argparse type)."""
+    value = _finite_number(text)
+    if not 1e-4 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f'must lie in [0.0001, 1], got {text!r}')
+    return value
+
+
+def _point_count(text: str) -> int:
+    """Return ``text`` as a whole number of branch points in [2, 10000] (an argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'must be a whole number, got {text!r}') from None
+    if not 2 <= value <= 10000:
+        raise argparse.ArgumentTypeError(f'must lie in [2, 10000], got {text!r}')
+    return value
+
+
 def _add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required: bool = True,
                             default_condition: str = 'wot') -> None:
     parser.add_argument('--preset', required=preset_required, metavar='P',
@@ -179,8 +209,9 @@ def _engine_options(args: argparse.Namespace):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """Simulate one scenario to steady state (or for a fixed duration) and report."""
-    from rattle_sim.solve.simulate import simulate, warm_up
+    """Find one scenario's steady state (shooting or simulation), or simulate it, and report."""
+    from rattle_sim.orbits.steady import steady_state
+    from rattle_sim.solve.simulate import warm_up
     scenario = _scenario(args)
     _check_run(args, scenario)
     if not args.quiet:
@@ -188,9 +219,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     jit_s = warm_up(args.engine)
     if not args.quiet:
         _stderr(f'JIT ready in {jit_s:.2f} s')
-    result = simulate(scenario, engine=args.engine, duration_s=args.duration,
-                      steady=_steady(args), options=_engine_options(args), coarse=args.coarse,
-                      band_hz=args.band_hz, progress=_progress(args.quiet))
+    result = steady_state(scenario, method=args.method, engine=args.engine,
+                          duration_s=args.duration, steady=_steady(args),
+                          options=_engine_options(args), coarse=args.coarse,
+                          band_hz=args.band_hz, progress=_progress(args.quiet))
     data = result.to_dict()
     data['jit_ready_s'] = jit_s
     if args.json:
@@ -211,11 +243,22 @@ def cmd_run(args: argparse.Namespace) -> int:
 def _run_summary(result) -> str:
     """Return the text report of ``rattle-sim run``."""
     scenario, m = result.scenario, result.metrics
-    kind = {'quiet': 'steady (quiet)', 'statistical': 'steady (rattling: statistics)',
-            'fixed-duration': 'fixed duration'}.get(result.steady_kind, 'NOT converged')
+    kinds = {'quiet': 'steady (quiet)', 'statistical': 'steady (rattling: statistics)',
+             'fixed-duration': 'fixed duration',
+             'periodic': 'steady (periodic orbit, by shooting)'}
+    kind = kinds.get(result.steady_kind, 'NOT converged')
     lines = [f'{scenario.preset.name}, {scenario.condition} at {scenario.rpm:g} rpm: {kind} '
-             f'after {result.simulated_s:.3f} s simulated in {result.wall_s:.2f} s '
+             f'after {result.simulated_s:.3f} s simulated in {result.wall_s:.3g} s '
              f'(real-time factor {result.real_time_factor:.1f})']
+    orbit = result.orbit
+    if orbit and orbit.get('newton_iterations') is not None:
+        verdict = 'accepted' if orbit['accepted'] else f"not accepted: {orbit['reason']}"
+        lines.append(f"  orbit: {orbit['newton_iterations']} Newton iterations, scaled "
+                     f"residual {orbit['residual']:.2g}, largest |mu| "
+                     f"{orbit['max_multiplier']:.5f} (slowest decay {orbit['decay_s']:.3g} s), "
+                     f"contact margin {orbit['contact_margin']:.3g}; {verdict}")
+    elif orbit:
+        lines.append(f"  orbit: not accepted: {orbit['reason']}")
     stats = result.statistics
     for name, g in (('engaged', m.engaged), ('unloaded', m.unloaded)):
         pp = f'P-P {g.pp_acceleration_m_s2:10.4g} m/s^2'
@@ -262,7 +305,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if not args.quiet:
             _stderr(f'[{i + 1}/{total}] {cell.preset} {cell.condition} {cell.rpm:g} rpm')
     records = reproduce(progress=progress, steady=_steady(args), engine=args.engine,
-                        coarse=args.coarse)
+                        coarse=args.coarse, method=args.method)
     if args.json:
         _print_json(records)
     if args.markdown or not args.json:
@@ -362,6 +405,41 @@ def cmd_overview(args: argparse.Namespace) -> int:
                   f'{np.degrees(s.static_deflections[0]):7.2f}° '
                   f'{units.nm_per_rad_to_kgfm_per_deg(s.stiffness[0]):7.3f} kgfm/° '
                   f'{m.frequencies_hz[m.mode_of(s.driveline.coupling_names[0])]:9.1f} Hz')
+    return EXIT_OK
+
+
+def cmd_continue(args: argparse.Namespace) -> int:
+    """Follow a preset's periodic orbit over a parameter: table, diagram, events."""
+    from rattle_sim.orbits.continuation import ContinuationOptions, continue_orbit
+    from rattle_sim.solve.simulate import warm_up
+    from rattle_sim.tools import bifurcation
+    family = bifurcation.family(args.preset, args.condition, args.param, start=args.start,
+                                stop=args.stop, rpm=args.rpm, damping_ratio=args.damping_ratio,
+                                inertia_reading=args.inertia_reading)
+    for note in family(args.start).notes:
+        _stderr(f'warning: {note}')
+    warm_up('exact')
+    settings = ContinuationOptions(step=args.step, max_points=args.max_points)
+    branch = continue_orbit(family, args.start, args.stop, parameter=args.param,
+                            options=_engine_options(args), settings=settings,
+                            progress=None if args.quiet else _stderr)
+    title = (f'{args.preset}, {args.condition}' +
+             (f' at {args.rpm:g} rpm' if args.rpm is not None else '') +
+             f': periodic orbit over {args.param} from {args.start:g} to {args.stop:g}')
+    path = None
+    if not args.no_plot:
+        target = args.plot or bifurcation.default_plot_path(args.preset, args.condition,
+                                                            args.param)
+        path = bifurcation.plot_branch(branch, target, title=title)
+    if args.json:
+        data = branch.to_dict()
+        data.update({'preset': args.preset, 'condition': args.condition, 'rpm': args.rpm,
+                     'figure': str(path) if path else None})
+        _print_json(data)
+    else:
+        print(bifurcation.format_branch(branch, title=title))
+        if path:
+            print(f'figure: {path}')
     return EXIT_OK
 
 
@@ -542,6 +620,15 @@ def build_parser() -> argparse.ArgumentParser:
                            help='record and analyse only the windows the steady-state '
                                 'detector needs (faster; same steady state)')
 
+    def add_method(p):
+        from rattle_sim.orbits.steady import DEFAULT_METHOD, METHODS
+        p.add_argument('--method', choices=METHODS, default=DEFAULT_METHOD,
+                       help='how the steady state is found: shooting (the periodic orbit by '
+                            'Newton on the exact period map), simulate (from the static '
+                            "point to the detector's steady state) or auto (shooting, "
+                            'accepted if converged, stable and free of impacts, else '
+                            f'simulate; default: {DEFAULT_METHOD})')
+
     p = sub.add_parser('run', help='simulate one scenario and report rattle metrics',
                        description='Integrate from the static operating point (exact '
                                    'event-driven engine, or DOPRI5) to the steady state, or '
@@ -562,6 +649,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "band, e.g. 1000: the paper's quiet-cell P-P hold no mesh ringing)")
     add_steady(p)
     add_engine(p)
+    add_method(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser('reproduce', help="the paper's Tables 4, 6 and 8 beside the model",
@@ -571,6 +659,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--markdown', action='store_true', help='print a markdown table')
     add_steady(p)
     add_engine(p)
+    add_method(p)
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser('bench', help='both engines side by side: real-time factor, work, '
@@ -605,6 +694,36 @@ def build_parser() -> argparse.ArgumentParser:
                         "rattle-analyze's peak memory on a 120-s recording")
     add_engine(p, coarse=False)
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser('continue', help='follow the periodic orbit over a parameter: grazing '
+                                        'and stability loss',
+                       description='Continue the periodic orbit of a preset (pseudo-arclength, '
+                                   'secant predictor, exact monodromy) over the engine speed '
+                                   'or any number of the preset, detect and locate grazing of '
+                                   'the gear meshes (the onset of rattle) and multipliers '
+                                   'crossing the unit circle (fold, period doubling, '
+                                   'Neimark-Sacker); print the table and draw the diagram.')
+    _add_scenario_arguments(p)
+    p.add_argument('--param', required=True, metavar='PATH',
+                   help='rpm, or a preset path in the study-file syntax, e.g. '
+                        "clutch.hysteresis_kgfm[3] (in the preset's units)")
+    p.add_argument('--from', dest='start', type=_finite_number, required=True, metavar='A',
+                   help='first value (its orbit by shooting from the static point)')
+    p.add_argument('--to', dest='stop', type=_finite_number, required=True, metavar='B',
+                   help='last value')
+    p.add_argument('--step', type=_fraction, default=0.05, metavar='F',
+                   help='first step as a fraction of the range (default: 0.05)')
+    p.add_argument('--max-points', type=_point_count, default=200, metavar='N',
+                   help='most orbits on the branch (default: 200)')
+    p.add_argument('--sample-rate', type=_value(schema.SampleRateHz), default=1e5, metavar='HZ',
+                   help="output sample rate of each orbit's window [Hz] (default: 100000)")
+    p.add_argument('--plot', type=_plot_file, metavar='FILE.png',
+                   help='bifurcation diagram (default: continuation/<preset>_<condition>_'
+                        '<param>.png)')
+    p.add_argument('--no-plot', action='store_true', help='draw no diagram')
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    p.set_defaults(func=cmd_continue, rtol=1e-6)
 
     p = sub.add_parser('demo', help='the main job: live node run with a tip-out, recorded '
                                     'and analysed',

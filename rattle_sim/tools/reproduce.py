@@ -13,7 +13,7 @@ from typing import Callable, List, Union
 
 from rattle_sim.model.presets import read_yaml
 from rattle_sim.model.scenario import build_scenario
-from rattle_sim.solve.simulate import simulate
+from rattle_sim.orbits.steady import steady_state
 from rattle_sim.solve.trace import format_pp
 
 __all__ = ['PAPER_BAND_HZ', 'comparison', 'markdown_table', 'paper_cells', 'PaperCell',
@@ -68,11 +68,11 @@ def run_cell(cell: PaperCell, **options) -> dict:
     """Simulate one cell to steady state and return the side-by-side record.
 
     :param cell: the paper's cell
-    :param options: passed to :func:`rattle_sim.solve.simulate.simulate` (``band_hz``
-        defaults to :data:`PAPER_BAND_HZ`)
+    :param options: passed to :func:`rattle_sim.orbits.steady.steady_state` (``method``,
+        ``engine``, ...; ``band_hz`` defaults to :data:`PAPER_BAND_HZ`)
     """
     options.setdefault('band_hz', PAPER_BAND_HZ)
-    result = simulate(build_scenario(cell.preset, cell.condition, cell.rpm), **options)
+    result = steady_state(build_scenario(cell.preset, cell.condition, cell.rpm), **options)
     simulated = result.to_dict()
     return {'preset': cell.preset, 'condition': cell.condition, 'rpm': cell.rpm,
             'damping_ratio': result.scenario.damping_ratio,
@@ -138,7 +138,7 @@ def reproduce(*, progress: Union[Callable[[int, int, PaperCell], None], None] = 
     """Run every cell; return the list of side-by-side records.
 
     :param progress: optional callback(index, total, cell) before each cell
-    :param options: passed to :func:`rattle_sim.solve.simulate.simulate`
+    :param options: passed to :func:`rattle_sim.orbits.steady.steady_state`
     """
     cells = paper_cells()
     records = []
