@@ -34,7 +34,7 @@ from typing import Callable, List, Union
 import numpy as np
 from scipy.optimize import brentq
 
-from rattle_sim.errors import SimulationError
+from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.orbits.shooting import contact_margins, find_orbit, MapValue, PeriodicOrbit
 from rattle_sim.orbits.shooting import PeriodMap, same_model, ShootingOptions, window_periods
 from rattle_sim.solve.engines import EngineOptions
@@ -63,6 +63,9 @@ FD_STEP = 1e-7
 
 #: Relative precision of a located event on the arclength of its step.
 EVENT_XTOL = 1e-9
+
+#: A multiplier this close to +1 lets the parameter turn back (a fold).
+FOLD_NEIGHBOURHOOD = 0.05
 
 #: Most maps (one per driveline model) kept while a branch is followed.
 MAX_MAPS = 4
@@ -259,7 +262,7 @@ class _Follower:
         for iteration in range(MAX_CORRECTOR + 1):
             try:
                 value, pmap = self.evaluate(x, p)
-            except SimulationError:
+            except (SimulationError, ParameterError):  # the engine, or no scenario at p
                 return None
             x = value.start
             residual = (value.end - value.start) / self.scale
@@ -277,7 +280,7 @@ class _Follower:
                 m = pmap.jacobian(value)
                 dp = FD_STEP * self.span
                 shifted, _ = self.evaluate(value.start, p + dp)
-            except SimulationError:
+            except (SimulationError, ParameterError):
                 return None
             rp = (shifted.end - value.end) / self.scale / FD_STEP
             ms = m * (1.0 / self.scale)[:, None] * self.scale[None, :]
@@ -434,9 +437,9 @@ def continue_orbit(family: Callable[[float], object], start: float, stop: float,
         else:
             step_tangent, sigma = tangent, h
         solved = follower.correct(guess, step_tangent, y, sigma)
-        turned = solved is not None and previous_y is not None and \
-            float((follower.scaled(solved.x, solved.p) - y) @ tangent) <= 0.0
-        if solved is None or turned:
+        if solved is not None and not _onward(solved, current, branch, direction):
+            solved = None
+        if solved is None:
             h *= 0.5
             if h < MIN_STEP:
                 branch.stopped = (f'the corrector failed at {parameter} = {current.p:.6g} '
@@ -455,10 +458,14 @@ def continue_orbit(family: Callable[[float], object], start: float, stop: float,
                 progress(f'{event.kind} at {parameter} = {event.value:.6g}: {event.detail}')
         branch.points.append(point)
         _report(progress, point, parameter)
-        previous_y, y, current = y, new_y, solved
+        # past an event the branch has a corner (grazing is a non-smooth bifurcation): the
+        # secant through it points off the branch, so the next step starts afresh
+        previous_y, y, current = (None if located else y), new_y, solved
         if final:
             break
-        if solved.iterations <= FAST_CORRECTOR:
+        if located:
+            h = min(h, settings.step)
+        elif solved.iterations <= FAST_CORRECTOR:
             h = min(h * GROW, settings.max_step)
         elif solved.iterations >= MAX_CORRECTOR - 2:
             h = max(h * 0.7, MIN_STEP)
@@ -467,6 +474,26 @@ def continue_orbit(family: Callable[[float], object], start: float, stop: float,
     branch.wall_s = time.perf_counter() - clock
     branch.evaluations = follower.evaluations + orbit.evaluations
     return branch
+
+
+def _onward(solved: _Solved, current: _Solved, branch: Branch, direction: float) -> bool:
+    """Return False if a step turned back along the branch without a fold.
+
+    The parameter may reverse only where the branch folds, i.e. where the largest
+    multiplier is near +1 at either end of the step; elsewhere a reversal means the
+    corrector jumped back along the branch (off a corner, say).
+    """
+    points = branch.points
+    progress = (solved.p - current.p) * direction
+    if len(points) < 2:
+        return progress > 0.0
+    heading = (points[-1].value - points[-2].value) * direction
+    if progress * heading > 0.0 or progress == 0.0 and heading == 0.0:
+        return True
+    ends = [points[-1].orbit.multipliers]
+    if solved.value._monodromy is not None:
+        ends.append(np.linalg.eigvals(solved.value._monodromy))
+    return any(np.any(np.abs(mu - 1.0) < FOLD_NEIGHBOURHOOD) for mu in ends)
 
 
 def _report(progress, point: BranchPoint, parameter: str) -> None:

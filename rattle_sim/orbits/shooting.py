@@ -327,10 +327,11 @@ def contact_margins(rows: np.ndarray, stepper, scenario) -> list:
 
     :param rows: sample rows of the orbit (``SampleLayout``), at least two
     :param stepper: the exact engine's stepper (its piecewise structure names the meshes)
-    :param scenario: the scenario (its static deflections give the resting flank)
+    :param scenario: the scenario (its static point gives each mesh's margin at rest)
     """
     data = stepper.data
     n = data.n
+    resting = static_point(scenario)
     margins = []
     for j, kind in enumerate(data.kinds):
         if kind != 'mesh':
@@ -351,7 +352,7 @@ def contact_margins(rows: np.ndarray, stepper, scenario) -> list:
                                         g[b], rate[b], accel[b])
             if value < best:
                 best_t, best = t, value
-        static = side * (float(scenario.static_deflections[j]) - centre) - half
+        static = side * (float(resting[j]) - centre) - half
         margins.append(MeshMargin(data.names[j], side, best, static, best_t))
     return margins
 
