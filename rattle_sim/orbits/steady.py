@@ -33,7 +33,7 @@ import numpy as np
 from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.model.scenario import Scenario
 from rattle_sim.orbits.shooting import contact_margins, find_orbit, PeriodicOrbit, PeriodMap
-from rattle_sim.orbits.shooting import ShootingOptions, window_periods
+from rattle_sim.orbits.shooting import same_model, ShootingOptions, window_periods
 from rattle_sim.solve.engines import DEFAULT_ENGINE, EngineOptions
 from rattle_sim.solve.simulate import RunResult, simulate
 from rattle_sim.solve.trace import BAND_EDGE_PERIODS, Impact, last_window, SteadyState
@@ -62,6 +62,8 @@ class OrbitSolution:
     :param reason: why it was not accepted, or None
     :param pmap: the period map it came from (to continue from it)
     :param wall_s: wall-clock time of shooting and recording [s]
+    :param simulated_s: time the engine integrated to find and record it [s] (a reused
+        period map's earlier work not counted)
     """
 
     orbit: PeriodicOrbit
@@ -73,6 +75,7 @@ class OrbitSolution:
     reason: Union[str, None]
     pmap: PeriodMap
     wall_s: float
+    simulated_s: float = 0.0
 
     @property
     def contact_margin(self) -> float:
@@ -127,6 +130,7 @@ def solve_orbit(scenario: Scenario, *, options: EngineOptions = EngineOptions(),
     :raises SimulationError: if the engine fails
     """
     clock = time.perf_counter()
+    simulated0 = pmap.simulated_s if pmap is not None else 0.0
     if pmap is None:
         pmap = PeriodMap(scenario, options, phase=start.phase if start is not None else 0.0)
     elif pmap.scenario is not scenario:
@@ -157,7 +161,7 @@ def solve_orbit(scenario: Scenario, *, options: EngineOptions = EngineOptions(),
     margins = contact_margins(rows, pmap.stepper, scenario)
     reason = _verdict(orbit, metrics, margins, shooting.tolerance)
     return OrbitSolution(orbit, rows, periods, metrics, margins, reason is None, reason, pmap,
-                         time.perf_counter() - clock)
+                         time.perf_counter() - clock, pmap.simulated_s - simulated0)
 
 
 def _result(solution: OrbitSolution, steady: SteadyState) -> RunResult:
@@ -171,8 +175,9 @@ def _result(solution: OrbitSolution, steady: SteadyState) -> RunResult:
     criterion = replace(steady, cycles=solution.periods, decay_s=decay)
     solver = dict(stepper.describe(), **stepper.counters())
     return RunResult(pmap.scenario, solution.metrics, orbit.converged and orbit.stable,
-                     'periodic', criterion, pmap.simulated_s, solution.wall_s, solution.rows,
-                     stepper.layout, solver=solver, method='shooting', orbit=solution.to_dict())
+                     'periodic', criterion, solution.simulated_s, solution.wall_s, solution.rows,
+                     stepper.layout, solver=solver, method='shooting', orbit=solution.to_dict(),
+                     solution=solution)
 
 
 def steady_state(scenario: Scenario, *, method: str = DEFAULT_METHOD,
@@ -180,7 +185,7 @@ def steady_state(scenario: Scenario, *, method: str = DEFAULT_METHOD,
                  steady: SteadyState = SteadyState(), options: EngineOptions = EngineOptions(),
                  coarse: bool = False, band_hz: Union[float, None] = None,
                  shooting: ShootingOptions = ShootingOptions(),
-                 start: Union[PeriodicOrbit, None] = None,
+                 seed: Union[OrbitSolution, None] = None,
                  progress: Union[Callable[[float, str], None], None] = None) -> RunResult:
     """Return the steady state of ``scenario`` by ``method`` (see the module docstring).
 
@@ -194,7 +199,10 @@ def steady_state(scenario: Scenario, *, method: str = DEFAULT_METHOD,
     :param coarse: the simulation records only the windows the detector needs
     :param band_hz: measurement band of the band-limited P-P [Hz], or None
     :param shooting: Newton settings
-    :param start: a neighbouring orbit to start Newton from, or None
+    :param seed: the accepted orbit of a neighbouring scenario (e.g. the previous engine
+        speed of a sweep): Newton starts from it, on its period map where the driveline model
+        is the same; an orbit from it that is not accepted is shot again from the static
+        point, so the answer does not depend on the seed
     :param progress: optional callback(fraction done, message) of the simulation
     :raises ParameterError: for an unknown method, or shooting without the exact engine or
         with a fixed duration
@@ -217,9 +225,22 @@ def steady_state(scenario: Scenario, *, method: str = DEFAULT_METHOD,
 
     if method == 'simulate' or engine != 'exact' or duration_s is not None:
         return simulation(None)
+    if seed is not None:
+        try:
+            reuse = seed.pmap if same_model(scenario, seed.pmap.scenario) else None
+            seeded = solve_orbit(scenario, options=options, shooting=shooting,
+                                 cycles=steady.cycles, band_hz=band_hz, start=seed.orbit,
+                                 pmap=reuse)
+        except SimulationError:
+            seeded = None
+        if seeded is not None and seeded.accepted:
+            return _result(seeded, steady)
     try:
         solution = solve_orbit(scenario, options=options, shooting=shooting,
-                               cycles=steady.cycles, band_hz=band_hz, start=start)
+                               cycles=steady.cycles, band_hz=band_hz)
+        if seed is not None and seeded is not None:  # the seeded try's work counts too
+            solution.wall_s += seeded.wall_s
+            solution.simulated_s += seeded.simulated_s
     except SimulationError as exc:
         if method == 'shooting':
             raise

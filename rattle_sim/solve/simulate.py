@@ -58,6 +58,7 @@ class RunResult:
     :param method: how the steady state was found: ``simulate`` or ``shooting``
         (:func:`rattle_sim.solve.steady.steady_state`)
     :param orbit: what shooting found (JSON-ready), where it was tried, or None
+    :param solution: the accepted periodic orbit itself (shooting), to seed a neighbour
     """
 
     scenario: Scenario
@@ -74,6 +75,7 @@ class RunResult:
     solver: dict = field(default_factory=dict)
     method: str = 'simulate'
     orbit: Union[dict, None] = None
+    solution: object = field(default=None, repr=False, compare=False)
 
     @property
     def engaged(self) -> GearMetrics:

@@ -56,7 +56,8 @@ def run(study: Union[str, StudySpec], *, out: Union[str, Path, None] = None,
         workers: Optional[int] = None, scheduler: Optional[str] = None, resume: bool = False,
         engine: Optional[str] = None, duration_s: Optional[float] = None,
         stream: Union[TextIO, None] = sys.stderr, plots: bool = True,
-        client=None, band_hz: Optional[float] = None) -> StudyRun:
+        client=None, band_hz: Optional[float] = None,
+        method: Optional[str] = None) -> StudyRun:
     """Run a study into its store and draw its figures.
 
     :param study: a study file path, a built-in study name, or a StudySpec
@@ -70,9 +71,10 @@ def run(study: Union[str, StudySpec], *, out: Union[str, Path, None] = None,
     :param plots: draw the figures into ``out``
     :param client: a connected Dask client to use
     :param band_hz: measurement band [Hz] overriding the study's (``options.band_hz``)
+    :param method: steady-state method overriding the study's (``options.method``)
     """
     spec = load_study(study) if isinstance(study, str) else study
-    cells = expand(spec, engine=engine, duration_s=duration_s, band_hz=band_hz)
+    cells = expand(spec, engine=engine, duration_s=duration_s, band_hz=band_hz, method=method)
     out = Path(out) if out is not None else default_out(spec)
     outcome = run_study(cells, name=spec.name, out=out, study_text=spec.text, resume=resume,
                         client=client, workers=workers, scheduler=scheduler, stream=stream)
@@ -87,8 +89,8 @@ def run_guidelines(study: Optional[str] = None, *, out: Union[str, Path, None] =
                    workers: Optional[int] = None, scheduler: Optional[str] = None,
                    engine: Optional[str] = None, duration_s: Optional[float] = None,
                    stream: Union[TextIO, None] = sys.stderr, plots: bool = True,
-                   client=None, band_hz: Optional[float] = None
-                   ) -> Tuple[List[Finding], List[StudyRun]]:
+                   client=None, band_hz: Optional[float] = None,
+                   method: Optional[str] = None) -> Tuple[List[Finding], List[StudyRun]]:
     """Run the guidelines' studies (or only ``study``) and judge the five guidelines.
 
     Stored results are reused (as with ``--resume``).  With one ``study`` its results go to
@@ -101,7 +103,7 @@ def run_guidelines(study: Optional[str] = None, *, out: Union[str, Path, None] =
     names = [study] if study else guideline_studies()
     specs = [load_study(name) for name in names]
     for spec in specs:  # every study is validated before a cluster starts
-        expand(spec, engine=engine, duration_s=duration_s, band_hz=band_hz)
+        expand(spec, engine=engine, duration_s=duration_s, band_hz=band_hz, method=method)
     runs = []
     with (nullcontext(client) if client is not None else
           dask_client(workers=workers, scheduler=scheduler)) as connected:
@@ -110,7 +112,7 @@ def run_guidelines(study: Optional[str] = None, *, out: Union[str, Path, None] =
                 (Path(out) if out is not None else DEFAULT_ROOT) / spec.name)
             runs.append(run(spec, out=target, resume=True, engine=engine,
                             duration_s=duration_s, stream=stream, plots=plots,
-                            client=connected, band_hz=band_hz))
+                            client=connected, band_hz=band_hz, method=method))
     findings = evaluate({r.spec.name: r.pairs() for r in runs})
     return findings, runs
 
@@ -120,13 +122,13 @@ def run_design_check(preset: str, *, out: Union[str, Path, None] = None,
                      resume: bool = False, engine: Optional[str] = None,
                      duration_s: Optional[float] = None,
                      stream: Union[TextIO, None] = sys.stderr,
-                     plots: bool = True,
-                     band_hz: Optional[float] = None) -> Tuple[DesignCheck, StudyRun]:
+                     plots: bool = True, band_hz: Optional[float] = None,
+                     method: Optional[str] = None) -> Tuple[DesignCheck, StudyRun]:
     """Check a clutch (a preset name or file): run its check study and assess it."""
     spec = design_check_spec(preset)
     study = run(spec, out=out, workers=workers, scheduler=scheduler, resume=resume,
                 engine=engine, duration_s=duration_s, stream=stream, plots=plots,
-                band_hz=band_hz)
+                band_hz=band_hz, method=method)
     return assess(study.pairs(), preset=preset), study
 
 

@@ -30,8 +30,8 @@ from rattle_sim.model.presets import Preset
 from rattle_sim.model.scenario import build_scenario, describe, Scenario
 
 __all__ = ['Cell', 'Settings', 'canonical', 'cell_record', 'code_fingerprint', 'error_record',
-           'preset_from_data', 'preset_of', 'run_cell', 'scenario_hash', 'scenario_of',
-           'stopper_fraction']
+           'line_key', 'preset_from_data', 'preset_of', 'run_cell', 'run_line', 'scenario_hash',
+           'scenario_of', 'stopper_fraction']
 
 #: Hex digits kept of a SHA-256 hash.
 HASH_DIGITS = 16
@@ -51,6 +51,8 @@ class Settings:
     :param sample_rate_hz: output sample rate [Hz], or None for the default
     :param band_hz: measurement band [Hz]: each pair's P-P is also reported after a
         zero-phase low-pass there (``pp_band_limited_m_s2``), or None
+    :param method: how the steady state is found (``auto``, ``shooting``, ``simulate``;
+        :mod:`rattle_sim.orbits.steady`)
     """
 
     engine: str
@@ -59,6 +61,12 @@ class Settings:
     rtol: Optional[float] = None
     sample_rate_hz: Optional[float] = None
     band_hz: Optional[float] = None
+    method: str = 'auto'
+
+    @property
+    def shoots(self) -> bool:
+        """Return True if the cells may be solved by shooting (steady state, exact engine)."""
+        return self.method != 'simulate' and self.duration_s is None and self.engine == 'exact'
 
     def _options(self):
         from rattle_sim.solve.engines import EngineOptions
@@ -67,18 +75,18 @@ class Settings:
         return EngineOptions(**given)
 
     def simulate_options(self) -> dict:
-        """Return the keyword arguments of ``simulate`` (defaults left to it)."""
+        """Return the keyword arguments of ``steady_state`` (defaults left to it)."""
         from rattle_sim.solve.simulate import SteadyState
         return {'engine': self.engine, 'duration_s': self.duration_s,
                 'steady': SteadyState(**dict(self.steady)), 'options': self._options(),
-                'band_hz': self.band_hz}
+                'band_hz': self.band_hz, 'method': self.method}
 
     def key(self) -> dict:
         """Return the resolved settings, defaults filled in (what the cell hash covers)."""
         from rattle_sim.solve.simulate import SteadyState
         key = {'engine': self.engine, 'duration_s': self.duration_s,
                'steady': _fields(SteadyState(**dict(self.steady))),
-               'options': _fields(self._options())}
+               'options': _fields(self._options()), 'method': self.method}
         if self.band_hz is not None:  # (so that the hashes of unbanded cells stay)
             key['band_hz'] = self.band_hz
         return key
@@ -160,9 +168,18 @@ def _digest(value: Any) -> str:
 
 @lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """Return the fingerprint of the numerical code (its sources and numba's version)."""
+    """Return the fingerprint of the numerical code (its sources and numba's version).
+
+    The compiled code's fingerprint (the JIT cache's) and the periodic-orbit code
+    (``rattle_sim/orbits``, which compiles nothing but decides every shot cell).
+    """
     from rattle_sim.jit import source_fingerprint
-    return source_fingerprint()
+    digest = hashlib.sha256(source_fingerprint().encode())
+    folder = Path(__file__).resolve().parents[1] / 'orbits'
+    for path in sorted(folder.rglob('*.py')):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:HASH_DIGITS]
 
 
 def scenario_hash(scenario: Scenario) -> str:
@@ -201,10 +218,14 @@ def scenario_of(cell: Cell) -> Scenario:
                           damping_ratio=cell.damping_ratio)
 
 
-def _simulate(scenario: Scenario, settings: Settings):
-    """Run the scenario: the one call to the simulation of a study."""
-    from rattle_sim.solve.simulate import simulate
-    return simulate(scenario, **settings.simulate_options())
+def _simulate(scenario: Scenario, settings: Settings, seed=None):
+    """Solve the scenario: the one call to the steady state of a study.
+
+    :param seed: the :class:`~rattle_sim.orbits.steady.OrbitSolution` of a neighbouring cell
+        to start shooting from, or None
+    """
+    from rattle_sim.orbits.steady import steady_state
+    return steady_state(scenario, seed=seed, **settings.simulate_options())
 
 
 def _crash_once(marker: Optional[str]) -> None:
@@ -224,6 +245,49 @@ def run_cell(cell: Cell) -> dict:
     _crash_once(cell.crash_marker)
     result = _simulate(scenario_of(cell), cell.settings)
     return cell_record(cell, result)
+
+
+def line_key(cell: Cell) -> str:
+    """Return what a cell shares with its neighbours along the engine speed (a hash).
+
+    Cells with the same key differ only in ``rpm``: one line of a rattle map.
+    """
+    return _digest({'base': cell.base, 'data': cell.data, 'condition': cell.condition,
+                    'damping_ratio': cell.damping_ratio, 'reading': cell.inertia_reading,
+                    'settings': cell.settings.key()})
+
+
+def run_line(cells) -> list:
+    """Solve the cells of one line (see :func:`line_key`) in order of speed, each seeded.
+
+    Shooting at each speed starts from the orbit accepted at the previous speed (and reuses
+    its period map, the modes built, where the driveline model is the same); a seeded orbit
+    that is not accepted is shot again from the static point, so that a cell's answer never
+    depends on its neighbour but for the Newton path to it.  A cell that raises runs once
+    more, unseeded (as a task of its own would be retried); if it raises again its entry is
+    the error message and the line goes on, unseeded.
+
+    :param cells: the cells of one line
+    :return: per cell, in the order given, its record or the message of its failure
+    """
+    order = sorted(range(len(cells)), key=lambda i: cells[i].rpm)
+    results = [None] * len(cells)
+    seed = None
+    for i in order:
+        cell = cells[i]
+        result = None
+        for attempt in (seed, None):
+            try:
+                _crash_once(cell.crash_marker)
+                result = _simulate(scenario_of(cell), cell.settings, attempt)
+                break
+            except Exception as exc:  # noqa: B902 - a cell's own failure, reported as a row
+                text = str(exc).splitlines()[0] if str(exc) else ''
+                results[i] = f'{type(exc).__name__}: {text}' if text else type(exc).__name__
+        seed = result.solution if result is not None and result.method == 'shooting' else None
+        if result is not None:
+            results[i] = cell_record(cell, result)
+    return results
 
 
 def stopper_fraction(record: Mapping) -> Optional[float]:

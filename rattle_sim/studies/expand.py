@@ -23,15 +23,18 @@ __all__ = ['expand', 'resolve_settings']
 
 def resolve_settings(spec: StudySpec, *, engine: Optional[str] = None,
                      duration_s: Optional[float] = None,
-                     band_hz: Optional[float] = None) -> Settings:
+                     band_hz: Optional[float] = None,
+                     method: Optional[str] = None) -> Settings:
     """Return the engine settings of ``spec``, with command-line overrides.
 
     :param spec: the study
     :param engine: engine name overriding ``options.engine``
     :param duration_s: fixed duration [s] overriding ``options.duration_s``
     :param band_hz: measurement band [Hz] overriding ``options.band_hz``
-    :raises ParameterError: for an unknown engine or bad steady-state options
+    :param method: steady-state method overriding ``options.method``
+    :raises ParameterError: for an unknown engine or method, or bad steady-state options
     """
+    from rattle_sim.orbits.steady import DEFAULT_METHOD, METHODS
     from rattle_sim.solve.simulate import DEFAULT_ENGINE, DEFAULT_SAMPLE_RATE_HZ, ENGINE_NAMES
     from rattle_sim.solve.simulate import SteadyState
     options = spec.options
@@ -49,8 +52,12 @@ def resolve_settings(spec: StudySpec, *, engine: Optional[str] = None,
         field = '--band-hz' if band_hz is not None else f'{spec.source}: options.band_hz'
         raise ParameterError(field, band, f'must lie below the Nyquist frequency '
                              f'{0.5 * rate:g} Hz of the sample rate')
+    how = method or options.method or DEFAULT_METHOD
+    if how not in METHODS:
+        raise ParameterError('method', how, f'must be one of {list(METHODS)}')
     return Settings(name, duration_s if duration_s is not None else options.duration_s,
-                    tuple(sorted(steady.items())), options.rtol, options.sample_rate_hz, band)
+                    tuple(sorted(steady.items())), options.rtol, options.sample_rate_hz, band,
+                    how)
 
 
 def _base_preset(base: str, field: str, spec: StudySpec) -> Tuple[str, Preset]:
@@ -125,7 +132,8 @@ def _speed_range(preset: Preset) -> Tuple[float, float]:
 
 
 def expand(spec: StudySpec, *, engine: Optional[str] = None,
-           duration_s: Optional[float] = None, band_hz: Optional[float] = None) -> List[Cell]:
+           duration_s: Optional[float] = None, band_hz: Optional[float] = None,
+           method: Optional[str] = None) -> List[Cell]:
     """Return the cells of ``spec``, resolved, validated and hashed, in study order.
 
     The order is base, then the axes' combinations (or the explicit cells), then the
@@ -135,9 +143,11 @@ def expand(spec: StudySpec, *, engine: Optional[str] = None,
     :param engine: engine name overriding the study's
     :param duration_s: fixed simulated duration [s] overriding the study's
     :param band_hz: measurement band [Hz] overriding the study's
+    :param method: steady-state method overriding the study's
     :raises ParameterError: naming the study field and the value of the first bad cell
     """
-    settings = resolve_settings(spec, engine=engine, duration_s=duration_s, band_hz=band_hz)
+    settings = resolve_settings(spec, engine=engine, duration_s=duration_s, band_hz=band_hz,
+                                method=method)
     bases = {}
     for i, base in enumerate(spec.bases):
         label, preset = _base_preset(base, 'base' if len(spec.bases) == 1 else f'base[{i}]',

@@ -6,7 +6,9 @@ an existing cluster instead (``dask scheduler`` / ``dask worker tcp://...``).
 Dask does the scheduling, the retries and the handling of dead workers:
 
 * each distinct cell is one task, submitted with ``retries=1`` (a cell that
-  raises runs once more);
+  raises runs once more); cells solved by shooting that differ only in engine speed
+  run as one task per line (up to :data:`LINE_CELLS`), each seeded from its
+  neighbour;
 * a worker that dies while running a cell has the cell run again elsewhere
   (on the local cluster a cell may kill :data:`ALLOWED_FAILURES` + 1 workers
   before it counts as failed; an external scheduler uses its own setting);
@@ -22,6 +24,7 @@ from contextlib import contextmanager
 import copy
 from dataclasses import dataclass
 import logging
+import math
 import os
 from pathlib import Path
 import signal
@@ -31,7 +34,7 @@ import time
 from typing import Dict, Iterator, List, Optional, TextIO, Union
 
 from rattle_sim.errors import InputError, RattleSimError
-from rattle_sim.studies.cells import Cell, error_record, labels, run_cell
+from rattle_sim.studies.cells import Cell, error_record, labels, line_key, run_cell, run_line
 from rattle_sim.studies.progress import Progress
 from rattle_sim.studies.store import ResultStore
 
@@ -43,6 +46,9 @@ RETRIES = 1
 
 #: Worker deaths a cell may cause on the local cluster before it is reported as failed.
 ALLOWED_FAILURES = 1
+
+#: Most cells of one line (neighbours along the engine speed, solved in turn) per task.
+LINE_CELLS = 16
 
 
 def default_workers() -> int:
@@ -279,6 +285,34 @@ def run_study(cells: List[Cell], *, name: str, out: Union[str, Path], study_text
     return outcome
 
 
+def _lines(groups: Dict[str, List[Cell]], workers: int = 1) -> List[List[str]]:
+    """Return the tasks: the distinct cells' hashes, neighbours along the speed together.
+
+    Cells solved by shooting that differ only in engine speed form a line
+    (:func:`~rattle_sim.studies.cells.line_key`), run as tasks of at most
+    :data:`LINE_CELLS` cells in order of speed, each seeded from the one before
+    (:func:`~rattle_sim.studies.cells.run_line`); every other cell is a task of its own.
+    A small study's lines are cut shorter, so that there are some four tasks per worker
+    to share out.
+
+    :param groups: the distinct cells by hash
+    :param workers: the cluster's workers
+    """
+    size = max(1, min(LINE_CELLS, math.ceil(len(groups) / (4 * max(workers, 1)))))
+    lines: Dict[str, List[str]] = {}
+    tasks = []
+    for digest, group in groups.items():
+        cell = group[0]
+        if cell.settings.shoots:
+            lines.setdefault(line_key(cell), []).append(digest)
+        else:
+            tasks.append([digest])
+    for digests in lines.values():
+        digests.sort(key=lambda d: groups[d][0].rpm)
+        tasks.extend(digests[i:i + size] for i in range(0, len(digests), size))
+    return tasks
+
+
 def _compute(client, groups: Dict[str, List[Cell]], store: ResultStore, progress: Progress,
              outcome: StudyOutcome) -> None:
     """Submit one task per distinct cell and store each result as it comes back."""
@@ -291,25 +325,37 @@ def _compute(client, groups: Dict[str, List[Cell]], store: ResultStore, progress
     if not client.scheduler_info().get('workers'):
         progress.note(f'[{progress.name}] the scheduler has no workers yet: the cells wait '
                       'for the first one (start one with: dask worker ADDRESS)')
-    futures = {client.submit(run_cell, group[0], pure=False, retries=RETRIES): digest
-               for digest, group in groups.items()}
+    futures = {}
+    workers = len(client.scheduler_info().get('workers', {})) or 1
+    for digests in _lines(groups, workers):
+        if len(digests) == 1:
+            future = client.submit(run_cell, groups[digests[0]][0], pure=False, retries=RETRIES)
+        else:
+            future = client.submit(run_line, [groups[d][0] for d in digests], pure=False,
+                                   retries=RETRIES)
+        futures[future] = digests
     try:
         for future in as_completed(futures):
-            group = groups[futures.pop(future)]
+            digests = futures.pop(future)
             try:
-                result, message = future.result(), None
+                results, message = future.result(), None
             except Exception as exc:  # noqa: B902 - a cell's own failure, reported as a row
-                result, message = None, _failure(exc)
+                results, message = None, _failure(exc)
             future.release()
-            for cell in group:
-                record = error_record(cell, message) if message else _relabel(result, cell)
-                store.add(record)
-                outcome.computed += 1
-                outcome.failed += int(bool(message))
-                if message:
-                    progress.note(f'[{progress.name}] cell {cell.index} ({cell.label()}) '
-                                  f'failed: {message}')
-                progress.cell_done(failed=bool(message))
+            if len(digests) == 1 and not isinstance(results, list):
+                results = [results]
+            for i, digest in enumerate(digests):
+                result = results[i] if results is not None else None
+                failure = message or (result if isinstance(result, str) else None)
+                for cell in groups[digest]:
+                    record = error_record(cell, failure) if failure else _relabel(result, cell)
+                    store.add(record)
+                    outcome.computed += 1
+                    outcome.failed += int(bool(failure))
+                    if failure:
+                        progress.note(f'[{progress.name}] cell {cell.index} ({cell.label()}) '
+                                      f'failed: {failure}')
+                    progress.cell_done(failed=bool(failure))
     finally:
         if futures:
             with _interrupts_ignored():

@@ -148,6 +148,9 @@ class Options(pydantic.BaseModel):
     """Engine settings of every cell; unset values take the engine's defaults.
 
     :param engine: integration engine (one of ``ENGINE_NAMES`` of rattle_sim.solve.engines)
+    :param method: how each cell's steady state is found: ``auto`` (the default: shooting,
+        accepted for a stable orbit without impacts, else simulation), ``shooting`` or
+        ``simulate`` (:mod:`rattle_sim.orbits.steady`)
     :param duration_s: fixed simulated duration per cell [s]; unset: run to steady state
     :param steady: the steady-state criterion
     :param rtol: integrator relative tolerance
@@ -159,6 +162,7 @@ class Options(pydantic.BaseModel):
 
     model_config = _STRICT
     engine: Optional[str] = None
+    method: Optional[str] = None
     duration_s: Optional[schema.SimulatedDuration] = None
     steady: SteadyOptions = Field(default_factory=SteadyOptions)
     rtol: Optional[schema.RelativeTolerance] = None
@@ -172,6 +176,14 @@ class Options(pydantic.BaseModel):
         from rattle_sim.solve.engines import ENGINE_NAMES
         if value is not None and value not in ENGINE_NAMES:
             raise ValueError(f'must be one of {list(ENGINE_NAMES)}')
+        return value
+
+    @pydantic.field_validator('method')
+    @classmethod
+    def _known_method(cls, value: Optional[str]) -> Optional[str]:
+        from rattle_sim.orbits.steady import METHODS
+        if value is not None and value not in METHODS:
+            raise ValueError(f'must be one of {list(METHODS)}')
         return value
 
     @pydantic.field_validator('band_hz')

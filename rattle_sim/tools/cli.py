@@ -446,6 +446,7 @@ def cmd_continue(args: argparse.Namespace) -> int:
 def _study_options(args: argparse.Namespace) -> dict:
     return {'out': args.out, 'workers': args.workers, 'scheduler': args.scheduler,
             'engine': args.engine, 'duration_s': args.duration, 'band_hz': args.band_hz,
+            'method': args.method,
             'stream': None if args.quiet else sys.stderr, 'plots': not args.no_plots}
 
 
@@ -554,6 +555,11 @@ def _add_study_arguments(p: argparse.ArgumentParser) -> None:
     _add_cluster_arguments(p)
     p.add_argument('--engine', choices=ENGINE_NAMES, default=None,
                    help="integration engine (default: the study's, else the default engine)")
+    from rattle_sim.orbits.steady import METHODS
+    p.add_argument('--method', choices=METHODS, default=None,
+                   help="how each cell's steady state is found (default: the study's "
+                        'options.method, else auto: shooting where the orbit is stable and '
+                        'free of impacts, else simulation)')
     p.add_argument('--duration', type=_value(schema.SimulatedDuration), default=None,
                    metavar='S',
                    help="fixed simulated seconds per cell (default: the study's, else run "

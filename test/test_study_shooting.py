@@ -1,0 +1,120 @@
+"""Studies solved by shooting: the rows' stability columns, seeded lines, the methods agree.
+
+The rows are checked against references computed apart from the study code: the decay time
+from the row's own multiplier and the firing period of a 4-cylinder four-stroke engine
+(two firings per revolution), an unseeded shot of each cell, and a simulation to the steady
+state of the same cell.
+"""
+
+import math
+from pathlib import Path
+import subprocess
+import sys
+
+import pandas as pd
+
+from rattle_sim.model.scenario import build_scenario
+from rattle_sim.orbits.steady import steady_state
+from rattle_sim.studies.cells import line_key, run_cell, run_line
+from rattle_sim.studies.expand import expand
+from rattle_sim.studies.runner import _lines
+from rattle_sim.studies.spec import load_study
+
+RATTLE_SIM = Path(sys.executable).with_name('rattle-sim')
+
+#: Lines of clutch C at WOT (quiet at every speed) and of clutch A at WOT (rattles at 2400
+#: and 2700 rpm, quiet at 3000 rpm); on one worker they run as tasks of two seeded cells.
+STUDY = ('name: shot\nbase: [clutch_c, clutch_a]\nconditions: [wot]\n'
+         'rpm: [2400, 2700, 3000]\n')
+
+
+def _study(tmp_path: Path, text: str = STUDY) -> Path:
+    path = tmp_path / 'shot.yaml'
+    path.write_text(text, encoding='utf-8')
+    return path
+
+
+def test_a_study_with_method_auto_reports_the_stability_of_each_cell(tmp_path: Path) -> None:
+    """Rows name the method, Newton iterations, residual, largest |mu| and the decay time."""
+    out = tmp_path / 'out'
+    done = subprocess.run([str(RATTLE_SIM), 'study', str(_study(tmp_path)), '--out', str(out),
+                           '--workers', '1', '--no-plots', '--quiet', '--json'],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    table = pd.read_csv(out / 'results.csv')
+    assert len(table) == 6 and table['error'].isna().all()
+    for _, row in table.iterrows():
+        quiet = row['preset'] == 'clutch_c' or row['rpm'] == 3000.0
+        assert row['steady_state.method'] == ('shooting' if quiet else 'simulate'), row['preset']
+        if not quiet:  # clutch A at WOT 2400, 2700 rpm rattles: the orbit is refused, why said
+            assert row['orbit.accepted'] in (False, 'False')
+            assert isinstance(row['orbit.reason'], str) and row['orbit.reason']
+            assert row['impact'] != 'no-impact'
+            continue
+        assert 1 <= row['orbit.newton_iterations'] <= 20
+        assert 0.0 <= row['orbit.residual'] < 1e-6
+        mu = row['orbit.max_multiplier']
+        assert 0.0 < mu < 1.0
+        period = 60.0 / (2.0 * row['rpm'])  # one firing of a 4-cylinder four-stroke [s]
+        assert math.isclose(row['orbit.period_s'], period, rel_tol=1e-12)
+        assert math.isclose(row['orbit.decay_s'], -period / math.log(mu), rel_tol=1e-9)
+        assert row['impact'] == 'no-impact'
+
+
+def test_a_seeded_line_gives_the_pp_of_unseeded_shooting(tmp_path: Path) -> None:
+    """Each cell of a line seeded from its neighbour equals its own shot from the static point.
+
+    The line crosses clutch A's onset of rattle (2400 rpm rattles, 2900 and 3000 are quiet),
+    so a seed is dropped and taken up again on the way.
+    """
+    spec = load_study(str(_study(tmp_path, 'name: line\nbase: clutch_a\nconditions: [wot]\n'
+                                 'rpm: [3000, 2400, 2900]\n')))
+    cells = expand(spec)
+    assert len({line_key(c) for c in cells}) == 1  # one line: they differ only in speed
+    records = run_line(cells)
+    for cell, record in zip(cells, records):
+        assert isinstance(record, dict), record
+        alone = steady_state(build_scenario('clutch_a', 'wot', cell.rpm), method='auto')
+        assert record['steady_state']['method'] == alone.method
+        for gear in ('engaged', 'unloaded'):
+            pp = getattr(alone.metrics, gear).pp_acceleration_m_s2
+            assert math.isclose(record[gear]['pp_acceleration_m_s2'], pp, rel_tol=1e-6), (
+                cell.rpm, gear)
+    assert [r['steady_state']['method'] for r in records] == ['shooting', 'simulate', 'shooting']
+
+
+def test_study_method_simulate_agrees_with_shooting_on_a_quiet_cell(tmp_path: Path) -> None:
+    """Clutch C at WOT 3000 rpm: --method simulate and shooting within 0.3 % in P-P."""
+    spec = load_study(str(_study(tmp_path, 'name: one\nbase: clutch_c\nconditions: [wot]\n'
+                                 'rpm: [3000]\n')))
+    simulated = run_cell(expand(spec, method='simulate')[0])
+    shot = run_cell(expand(spec, method='shooting')[0])
+    assert simulated['steady_state']['method'] == 'simulate' and simulated['orbit'] is None
+    assert shot['steady_state']['method'] == 'shooting'
+    for gear in ('engaged', 'unloaded'):
+        a = simulated[gear]['pp_acceleration_m_s2']
+        b = shot[gear]['pp_acceleration_m_s2']
+        assert abs(a - b) <= 3e-3 * abs(a), (gear, a, b)
+
+
+def test_an_unknown_method_in_a_study_file_is_a_one_line_error(tmp_path: Path) -> None:
+    """options.method outside auto/shooting/simulate: exit 2, one line naming the field."""
+    path = _study(tmp_path, STUDY + 'options: {method: newton}\n')
+    done = subprocess.run([str(RATTLE_SIM), 'study', str(path), '--out', str(tmp_path / 'o'),
+                           '--quiet'], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'options.method' in lines[0] and 'newton' in lines[0], lines
+
+
+def test_shot_cells_of_one_line_are_tasks_of_neighbours_in_order_of_speed(tmp_path: Path) -> None:
+    """Forty speeds on one worker: four tasks of ten, in order; fixed-duration cells alone."""
+    text = 'name: many\nbase: clutch_c\nconditions: [wot]\nrpm: {from: 1800, to: 2190, step: 10}\n'
+    cells = expand(load_study(str(_study(tmp_path, text))))
+    groups = {c.hash: [c] for c in reversed(cells)}
+    tasks = _lines(groups, workers=1)
+    assert [len(t) for t in tasks] == [10, 10, 10, 10]
+    speeds = [groups[d][0].rpm for t in tasks for d in t]
+    assert speeds == [1800.0 + 10.0 * i for i in range(40)]
+    fixed = expand(load_study(str(_study(tmp_path, text + 'options: {duration_s: 0.1}\n'))))
+    assert _lines({c.hash: [c] for c in fixed}, workers=1) == [[c.hash] for c in fixed]
