@@ -379,8 +379,9 @@ def test_a_tip_out_carries_the_state_over_and_matches_dopri5() -> None:
     stopper and back: both engines follow the same clutch torque within 0.5 % of its range
     (99 % of the samples; the rest sit on the friction steps).
     """
-    wot = build_scenario('clutch_a', 'wot', 3000.0)
-    coast = build_scenario('clutch_a', 'coast', 3000.0)   # the node's driveline: stopper on
+    # zeta = 0.05, where the swing reaches the stopper deep and comes back far
+    wot = build_scenario('clutch_a', 'wot', 3000.0, damping_ratio=0.05)
+    coast = build_scenario('clutch_a', 'coast', 3000.0, damping_ratio=0.05)  # stopper on
     exact = ExactStepper(coast, EngineOptions())
     reference = DopriStepper(coast, EngineOptions(rtol=1e-8))
     traces = []
@@ -441,5 +442,6 @@ def test_chattering_stops_with_an_error_naming_the_guard(monkeypatch: pytest.Mon
     monkeypatch.setattr(events, 'MAX_EVENTS_PER_STEP', 0)
     scenario = build_scenario('clutch_c', 'wot', 1800.0)
     stepper = ExactStepper(scenario, EngineOptions())
-    with pytest.raises(SimulationError, match='chattering at t = 0.00288.* clutch_damper'):
+    with pytest.raises(SimulationError, match=r'chattering at t = 0\.00[0-9]+ s: .* guard of '
+                                              r'clutch_damper in mode clutch_damper'):
         stepper.advance(0.01)

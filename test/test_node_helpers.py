@@ -191,6 +191,7 @@ def test_help_text_lists_every_parameter_and_topic():
 # Stop requests -------------------------------------------------------------------------------
 
 def test_signals_request_a_stop_and_never_raise():
+    before = signal.getsignal(signal.SIGINT)  # SIG_IGN in a job started in the background
     stop = StopRequest().install()
     try:
         os.kill(os.getpid(), signal.SIGINT)
@@ -206,7 +207,7 @@ def test_signals_request_a_stop_and_never_raise():
         assert stop.unreported() == ['SIGTERM', 'SIGINT'] and stop.unreported() == []
     finally:
         stop.restore()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before  # restored as it was
 
 
 def test_a_programs_request_comes_first_and_later_signals_are_late():

@@ -35,6 +35,7 @@ from rattle_sim.ros.state_recorder import ANALYSIS, decode_state, FULL, state_me
 from rattle_sim.ros.state_recorder import STATE_TOPIC, StateRecorder
 from rattle_sim.solve.trace import RollingWindow, SampleLayout, TraceSpec
 from rattle_sim.tools.analyze import analyze_bag, format_table
+from rattle_sim.tools.peak_memory import run_measuring_peak
 from ros_harness import diagnostics_values, executable, next_domain_id, NodeProcess, Probe
 from ros_harness import ros_env
 
@@ -408,7 +409,8 @@ def test_absurd_options_give_one_line_and_exit_2(inprocess, tool, option):
     result = _run([executable(tool), str(inprocess['analysis']), *option])
     assert result.returncode == EXIT_USAGE, result.stderr
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
-    assert option[0] in result.stderr and 'must be' in result.stderr
+    assert option[0] in result.stderr and option[1] in result.stderr
+    assert 'must' in result.stderr  # 'must lie in [lo, hi]' or 'must be finite'
 
 
 def test_analyze_json_into_a_closed_pipe_ends_quietly(inprocess):
@@ -821,14 +823,11 @@ def test_analysing_a_120_s_recording_stays_under_500_mb(tmp_path):
     state.flush()
     recorder.close()
     assert recorder.error is None and recorder.dropped == 0
-    with open(tmp_path / 'stderr', 'w+') as err:
-        proc = subprocess.Popen([executable('rattle-analyze'), str(bag), '--json'],
-                                stdout=subprocess.PIPE, stderr=err, text=True)
-        out = proc.stdout.read()
-        _, status, usage = os.wait4(proc.pid, 0)  # this child's own peak resident set
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        err.seek(0)
-        assert proc.returncode == 0, err.read()
+    # The analysis reports its own peak resident set (run_measuring_peak: getrusage would
+    # charge the child with the memory of this whole test run, which forked it).
+    proc, peak_kb = run_measuring_peak('rattle_sim.tools.analyze', [str(bag), '--json'])
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
     report = json.loads(out)
     wot, coast = report['segments']
     assert (wot['condition'], coast['condition']) == ('wot', 'coast')
@@ -837,5 +836,5 @@ def test_analysing_a_120_s_recording_stays_under_500_mb(tmp_path):
     assert coast['unloaded']['pp_acceleration_m_s2'] == pytest.approx(100.0, rel=1e-6)
     assert (wot['unloaded']['impact'], coast['unloaded']['impact']) == ('no-impact',
                                                                         'double-sided')
-    assert usage.ru_maxrss < 500_000, usage.ru_maxrss  # kB
-    print(f'peak RSS of rattle-analyze on 120 s: {usage.ru_maxrss / 1024:.0f} MiB')
+    assert peak_kb < 500_000, peak_kb  # kB
+    print(f'peak RSS of rattle-analyze on 120 s: {peak_kb / 1024:.0f} MiB')

@@ -171,7 +171,8 @@ def test_a_killed_study_resumes_computing_only_the_missing_cells(tmp_path: Path)
     total = 12
     study = _write(tmp_path, 'name: killed\nbase: clutch_c\nconditions: [wot, coast]\n'
                    'rpm: {from: 1800, to: 3000, step: 240}\n'
-                   'options: {duration_s: 1.0, steady: {cycles: 5}}\n')
+                   # cells of ~0.5 s wall (dopri5, 3 s): the kill lands mid-study
+                   'options: {duration_s: 3.0, engine: dopri5, steady: {cycles: 5}}\n')
     out = tmp_path / 'out'
     proc = _start(study, out)
     _kill_after(proc, out, 2, signal.SIGINT)

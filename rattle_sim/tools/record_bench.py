@@ -25,12 +25,13 @@ import os
 from pathlib import Path
 import re
 import subprocess
-import sys
 import tempfile
 import time
 
 import numpy as np
 import yaml
+
+from rattle_sim.tools.peak_memory import run_measuring_peak
 
 __all__ = ['LONG_S', 'run_record_bench', 'writer_headroom']
 
@@ -206,18 +207,14 @@ def analysis_memory(*, preset: str, rpm: float, duration_s: float, directory: Pa
     bag = directory / 'long'
     node = _node_run({'preset': preset, 'engine_rpm': rpm, 'real_time_factor': 0.0,
                       'duration_s': duration_s, 'record_path': bag}, 101 + os.getpid() % 100)
-    command = [str(Path(sys.executable).parent / 'rattle-analyze'), str(bag), '--json']
     start = time.monotonic()
-    with tempfile.TemporaryFile() as out:
-        proc = subprocess.Popen(command, stdout=out, stderr=subprocess.DEVNULL)
-        _, status, usage = os.wait4(proc.pid, 0)
-        out.seek(0)
-        report = json.loads(out.read() or b'{}')
+    proc, peak_kb = run_measuring_peak('rattle_sim.tools.analyze', [str(bag), '--json'])
+    report = json.loads(proc.stdout or '{}')
     segments = report.get('segments') or [{}]
     return {'simulated_s': duration_s, 'bag_mb': _bag_figures(bag)['bytes'] / 1e6,
             'record_real_time_factor': node['real_time_factor'],
-            'analyze_exit_code': os.waitstatus_to_exitcode(status),
-            'analyze_peak_rss_mb': usage.ru_maxrss / 1024.0,
+            'analyze_exit_code': proc.returncode,
+            'analyze_peak_rss_mb': peak_kb / 1024.0,
             'analyze_wall_s': time.monotonic() - start,
             'unloaded_pp_m_s2': segments[-1].get('unloaded', {}).get('pp_acceleration_m_s2')}
 
