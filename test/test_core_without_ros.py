@@ -32,3 +32,15 @@ def test_core_modules_do_not_import_rclpy():
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 0, result.stderr
+
+
+def test_the_bag_reader_and_replay_import_neither_the_writer_nor_the_node():
+    """Reading a bag needs the message format, not the bag writer or the ROS node."""
+    code = ('import sys\n'
+            'import rattle_sim.ros.bag_reader, rattle_sim.tools.analyze\n'
+            "bad = [m for m in ('rattle_sim.ros.recording', 'rattle_sim.ros.node') "
+            'if m in sys.modules]\n'
+            'assert not bad, bad\n')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr

@@ -30,9 +30,9 @@ from rattle_sim.errors import EXIT_TRUNCATED, EXIT_USAGE, ParameterError, Record
 from rattle_sim.live.simulation import LiveSimulation
 from rattle_sim.model.scenario import describe
 from rattle_sim.ros.bag_reader import BagReader, is_finalized, read_state, read_topic_counts
-from rattle_sim.ros.recording import BagRecorder, typestore
+from rattle_sim.ros.recording import BagRecorder
 from rattle_sim.ros.state_recorder import ANALYSIS, decode_state, FULL, state_message
-from rattle_sim.ros.state_recorder import STATE_TOPIC, StateRecorder
+from rattle_sim.ros.state_recorder import STATE_TOPIC, StateRecorder, typestore
 from rattle_sim.solve.trace import RollingWindow, SampleLayout, TraceSpec
 from rattle_sim.tools.analyze import analyze_bag, format_table
 from rattle_sim.tools.peak_memory import run_measuring_peak

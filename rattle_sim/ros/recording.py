@@ -48,11 +48,11 @@ import time
 from typing import Union
 
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-from rosbags.typesys import get_typestore, Stores
 
 from rattle_sim.errors import RecordingError
+from rattle_sim.ros.state_recorder import typestore
 
-__all__ = ['BAG_VERSION', 'BagRecorder', 'typestore', 'write_bag']
+__all__ = ['BAG_VERSION', 'BagRecorder', 'write_bag']
 
 #: Metadata version written (rosbag2 on Jazzy reads 9).
 BAG_VERSION = 9
@@ -71,11 +71,6 @@ CUSTOM_PREFIX = 'rattle_sim.'
 
 
 @functools.lru_cache(maxsize=1)
-def typestore():
-    """Return the rosbags type store of ROS 2 Jazzy (built once per process)."""
-    return get_typestore(Stores.ROS2_JAZZY)
-
-
 def _describe(exc: BaseException) -> str:
     if isinstance(exc, OSError) and exc.errno is not None:
         name = errno.errorcode.get(exc.errno, str(exc.errno))

@@ -33,9 +33,9 @@ import threading
 from typing import Sequence, Union
 
 import numpy as np
+from rosbags.typesys import get_typestore, Stores
 
 from rattle_sim.errors import ParameterError
-from rattle_sim.ros.recording import typestore
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
 from rattle_sim.solve.trace import FIELDS, SampleLayout
 
@@ -71,6 +71,11 @@ ROLE_QUANTITIES = (('engaged_mesh', ('delta', 'accel')), ('unloaded_mesh', ('del
 
 #: The first word of the sample dimension's label.
 SAMPLE_LABEL = 'sample'
+
+
+def typestore():
+    """Return the rosbags type store of ROS 2 Jazzy (the message definitions; cached)."""
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def analysis_columns(layout: SampleLayout) -> list:

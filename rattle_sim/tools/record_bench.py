@@ -128,7 +128,7 @@ def node_recording(*, preset: str, rpm: float, directory: Path, repeat: int = RE
 def _one_second(preset: str, rpm: float) -> tuple:
     """Return 1 s of chunks (rows) from a live simulation and CDR of the node's messages."""
     from rattle_sim.live.simulation import LiveSimulation
-    from rattle_sim.ros.recording import typestore
+    from rattle_sim.ros.state_recorder import typestore
 
     sim = LiveSimulation(preset, rpm=rpm)
     store = typestore()
