@@ -7,7 +7,9 @@ names the field path and the value as the user wrote it, or a
 :class:`~rattle_sim.errors.ConfigError` for a file that cannot be read.
 """
 
+from dataclasses import dataclass
 import difflib
+from importlib import resources
 from pathlib import Path
 import re
 import typing
@@ -18,7 +20,7 @@ import yaml
 
 from rattle_sim.errors import ConfigError, ParameterError
 
-__all__ = ['field_path', 'read_yaml', 'validate']
+__all__ = ['Document', 'field_path', 'read_document', 'read_yaml', 'shipped_names', 'validate']
 
 Schema = TypeVar('Schema', bound=pydantic.BaseModel)
 
@@ -162,3 +164,56 @@ def read_yaml(source: Union[str, Path], text: Union[str, None] = None) -> Any:
     except (ValueError, RecursionError) as exc:  # e.g. a NUL byte, absurd nesting
         raise ConfigError(f'{source}: malformed YAML: {str(exc).splitlines()[0]}') from None
     return {} if data is None else data
+
+
+@dataclass(frozen=True)
+class Document:
+    """A YAML document read from a shipped data file or from a user's file.
+
+    :param raw: the parsed YAML
+    :param source: where it came from, for messages (``builtin:NAME`` or the path)
+    :param text: its text ('' if it could not be read as text)
+    :param directory: the folder of a user's file (relative paths in it start there), or None
+    :param default_name: the name it goes by when it names none itself
+    """
+
+    raw: Any
+    source: str
+    text: str
+    directory: Union[Path, None]
+    default_name: str
+
+
+def _shipped_folder(folder: str):
+    return resources.files('rattle_sim').joinpath('data', folder)
+
+
+def shipped_names(folder: str) -> list:
+    """Return the names of the YAML files shipped in ``rattle_sim/data/<folder>``, sorted."""
+    return sorted(e.name[:-len('.yaml')] for e in _shipped_folder(folder).iterdir()
+                  if e.name.endswith('.yaml'))
+
+
+def read_document(name: str, folder: str, kind: str) -> Document:
+    """Read a shipped document by name (in ``rattle_sim/data/<folder>``), or a file by path.
+
+    :param name: a shipped name, or the path of a YAML file
+    :param folder: the shipped documents' folder, e.g. ``studies``
+    :param kind: what the documents are, for messages, e.g. ``study``
+    :raises ConfigError: if there is no such document, or it cannot be read or parsed
+    """
+    entry = _shipped_folder(folder).joinpath(f'{name}.yaml')
+    if '/' not in name and not name.endswith(('.yaml', '.yml')) and entry.is_file():
+        text = entry.read_text('utf-8')
+        return Document(read_yaml(f'builtin:{name}', text), f'builtin:{name}', text, None, name)
+    path = Path(name)
+    if not path.exists():
+        raise ConfigError(f'{name}: no such {kind} file, and not a shipped one '
+                          f'(shipped: {", ".join(shipped_names(folder))})')
+    text = None
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError):
+        pass  # read_yaml reports it in one line
+    raw = read_yaml(path, text)
+    return Document(raw, str(path), text or '', path.resolve().parent, path.stem)

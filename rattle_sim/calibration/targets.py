@@ -30,7 +30,6 @@ file, the field path and the value.
 """
 
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Dict, List, Literal, Optional, Tuple, Union
 
@@ -43,7 +42,7 @@ from rattle_sim.model.conditions import CONDITIONS
 from rattle_sim.solve.trace import IMPACT_TYPES
 from rattle_sim.studies.paths import parse_path, PathError
 from rattle_sim.studies.spec import Options
-from rattle_sim.validation import read_yaml, validate
+from rattle_sim.validation import read_document, shipped_names, validate
 
 __all__ = ['FitOptions', 'MAX_PARAMETERS', 'MAX_TARGET_CELLS', 'PAIRS', 'Parameter',
            'TargetCell', 'Targets', 'builtin_targets', 'load_targets', 'parse_targets']
@@ -304,17 +303,12 @@ def _default_rate() -> float:
     return DEFAULT_SAMPLE_RATE_HZ
 
 
-def _builtin_folder():
-    return resources.files('rattle_sim').joinpath('data', 'targets')
-
-
 def builtin_targets() -> Dict[str, str]:
-    """Return ``{name: description}`` of the targets files shipped with rattle_sim."""
+    """Return ``{name: description}`` of the targets files shipped with rattle_sim, sorted."""
     result = {}
-    for entry in sorted(_builtin_folder().iterdir(), key=lambda e: e.name):
-        if entry.name.endswith('.yaml'):
-            targets = load_targets(entry.name[:-len('.yaml')])
-            result[targets.name] = targets.description
+    for name in shipped_names('targets'):
+        document = load_targets(name)
+        result[document.name] = document.description
     return result
 
 
@@ -325,23 +319,6 @@ def load_targets(name: str) -> Targets:
     :raises ConfigError: if the file does not exist or cannot be read
     :raises ParameterError: if a field is invalid
     """
-    entry = _builtin_folder().joinpath(f'{name}.yaml')
-    if '/' not in name and not name.endswith(('.yaml', '.yml')) and entry.is_file():
-        text = entry.read_text('utf-8')
-        return parse_targets(read_yaml(f'builtin:{name}', text), source=f'builtin:{name}',
-                             text=text, default_name=name)
-    path = Path(name)
-    if not path.exists():
-        names = ', '.join(e.name[:-5] for e in sorted(_builtin_folder().iterdir(),
-                                                      key=lambda e: e.name)
-                          if e.name.endswith('.yaml'))
-        raise ConfigError(f'{name}: no such targets file, and not a shipped one '
-                          f'(shipped: {names})')
-    text = None
-    try:
-        text = path.read_text(encoding='utf-8')
-    except (OSError, UnicodeDecodeError):
-        pass  # read_yaml reports it in one line
-    raw = read_yaml(path, text)
-    return parse_targets(raw, source=str(path), directory=path.resolve().parent,
-                         text=text or '', default_name=path.stem)
+    doc = read_document(name, 'targets', 'targets')
+    return parse_targets(doc.raw, source=doc.source, directory=doc.directory, text=doc.text,
+                         default_name=doc.default_name)

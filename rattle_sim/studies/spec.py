@@ -21,7 +21,6 @@ failure is one :class:`~rattle_sim.errors.ParameterError` naming the file, the f
 """
 
 from dataclasses import dataclass
-from importlib import resources
 import math
 from pathlib import Path
 from typing import Any, Dict, List, Literal, Optional, Union
@@ -34,7 +33,7 @@ from rattle_sim.model import schema
 from rattle_sim.model.conditions import CONDITIONS
 from rattle_sim.model.presets import INERTIA_READINGS
 from rattle_sim.studies.paths import parse_path, PathError
-from rattle_sim.validation import read_yaml, validate
+from rattle_sim.validation import read_document, shipped_names, validate
 
 __all__ = ['AxisDef', 'CellDef', 'MAX_CELLS', 'Options', 'SteadyOptions', 'StudySpec',
            'builtin_studies', 'load_study', 'parse_study']
@@ -365,17 +364,12 @@ def parse_study(raw: Any, *, source: str, directory: Union[Path, None] = None,
                      cells, data.options, source, directory, text)
 
 
-def _builtin_folder():
-    return resources.files('rattle_sim').joinpath('data', 'studies')
-
-
 def builtin_studies() -> Dict[str, str]:
-    """Return ``{name: description}`` of the studies shipped with rattle_sim, sorted by name."""
+    """Return ``{name: description}`` of the study files shipped with rattle_sim, sorted."""
     result = {}
-    for entry in sorted(_builtin_folder().iterdir(), key=lambda e: e.name):
-        if entry.name.endswith('.yaml'):
-            spec = load_study(entry.name[:-len('.yaml')])
-            result[spec.name] = spec.description
+    for name in shipped_names('studies'):
+        document = load_study(name)
+        result[document.name] = document.description
     return result
 
 
@@ -386,23 +380,6 @@ def load_study(name: str) -> StudySpec:
     :raises ConfigError: if the study does not exist or cannot be read
     :raises ParameterError: if a field is invalid
     """
-    entry = _builtin_folder().joinpath(f'{name}.yaml')
-    if '/' not in name and not name.endswith(('.yaml', '.yml')) and entry.is_file():
-        text = entry.read_text('utf-8')
-        return parse_study(read_yaml(f'builtin:{name}', text), source=f'builtin:{name}',
-                           text=text, default_name=name)
-    path = Path(name)
-    if not path.exists():
-        names = ', '.join(e.name[:-5] for e in sorted(_builtin_folder().iterdir(),
-                                                      key=lambda e: e.name)
-                          if e.name.endswith('.yaml'))
-        raise ConfigError(f'{name}: no such study file, and not a built-in study '
-                          f'(built-in: {names})')
-    text = None
-    try:
-        text = path.read_text(encoding='utf-8')
-    except (OSError, UnicodeDecodeError):
-        pass  # read_yaml reports it in one line
-    raw = read_yaml(path, text)
-    return parse_study(raw, source=str(path), directory=path.resolve().parent, text=text or '',
-                       default_name=path.stem)
+    doc = read_document(name, 'studies', 'study')
+    return parse_study(doc.raw, source=doc.source, directory=doc.directory, text=doc.text,
+                       default_name=doc.default_name)
