@@ -15,6 +15,7 @@ import pandas as pd
 
 from rattle_sim.model.scenario import build_scenario
 from rattle_sim.orbits.steady import steady_state
+from rattle_sim.studies.bench import format_map_bench
 from rattle_sim.studies.cells import line_key, run_cell, run_line
 from rattle_sim.studies.expand import expand
 from rattle_sim.studies.runner import _lines
@@ -118,3 +119,21 @@ def test_shot_cells_of_one_line_are_tasks_of_neighbours_in_order_of_speed(tmp_pa
     assert speeds == [1800.0 + 10.0 * i for i in range(40)]
     fixed = expand(load_study(str(_study(tmp_path, text + 'options: {duration_s: 0.1}\n'))))
     assert _lines({c.hash: [c] for c in fixed}, workers=1) == [[c.hash] for c in fixed]
+
+
+def test_the_map_bench_study_runs_to_steady_state_and_its_summary_judges_the_goals() -> None:
+    """bench_map: 3 x 2 x 25 cells, none of fixed duration; goals met or not as the numbers say."""
+    cells = expand(load_study('bench_map'))
+    assert len(cells) == 3 * 2 * 25 and all(c.settings.shoots for c in cells)
+    quiet = [{'cell': 'a', 'auto_method': 'shooting', 'shooting_s': 0.004,
+              'simulate_10s_s': 0.06, 'speedup': 15.0},
+             {'cell': 'b', 'auto_method': 'simulate', 'shooting_s': 0.5,
+              'simulate_10s_s': 0.06, 'speedup': 0.12}]
+    report = {'study': 'bench_map', 'workers': 2, 'map_cells': 1000, 'map_goal_s': 30.0,
+              'speedup': 9.0, 'runs': [{'method': 'simulate', 'map_s': 270.0},
+                                       {'method': 'auto', 'map_s': 30.0}]}
+    text = format_map_bench(report, quiet)
+    assert 'at most 4.0 ms, at least 15.0x' in text and text.count('NOT met') == 0
+    assert '270.0 s' in text and ' 30.0 s' in text and '9.0x' in text
+    quiet[0]['shooting_s'] = 0.011  # over the 10-ms goal
+    assert 'NOT met' in format_map_bench(report, quiet)

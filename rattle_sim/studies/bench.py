@@ -21,7 +21,9 @@ from rattle_sim.studies.runner import dask_client, run_study, warm_workers
 from rattle_sim.studies.spec import load_study
 from rattle_sim.studies.store import ResultStore
 
-__all__ = ['BENCH_STUDY', 'MAP_CELLS', 'format_study_bench', 'run_study_bench']
+__all__ = ['BENCH_STUDY', 'MAP_CELLS', 'MAP_GOAL_S', 'MAP_METHODS', 'MAP_STUDY', 'QUIET_CELLS',
+           'SHOT_CELL_GOAL_S', 'SHOT_SPEEDUP_GOAL', 'format_map_bench', 'format_study_bench',
+           'quiet_cells_bench', 'run_map_bench', 'run_study_bench', 'warm_orbits']
 
 #: The fixed study of the benchmark.
 BENCH_STUDY = 'bench_24'
@@ -98,6 +100,121 @@ def run_study_bench(*, workers: Sequence[int] = (1, 2), study: str = BENCH_STUDY
     return report
 
 
+#: The mostly quiet map of the shooting comparison: its cells run to steady state.
+MAP_STUDY = 'bench_map'
+
+#: The methods the map is timed with, side by side (without and with shooting).
+MAP_METHODS = ('simulate', 'auto')
+
+#: The no-impact cells timed one by one: shooting against a 10-s exact run (issue 13).
+QUIET_CELLS = (('clutch_b', 'wot', 1800.0), ('clutch_b', 'wot', 3000.0),
+               ('clutch_c', 'wot', 1800.0), ('clutch_c', 'wot', 3000.0),
+               ('clutch_a', 'wot', 3000.0), ('clutch_c', 'coast', 3000.0),
+               ('clutch_modified', 'wot', 3000.0), ('clutch_modified', 'coast', 3000.0),
+               ('dmf', 'coast', 3000.0))
+
+#: Goals of issue 13: a shot no-impact cell [s], its speed-up over a 10-s run, a
+#: 1,000-cell mostly quiet map on this 2-core machine [s].
+SHOT_CELL_GOAL_S = 0.010
+SHOT_SPEEDUP_GOAL = 10.0
+MAP_GOAL_S = 30.0
+
+
+def warm_orbits() -> None:
+    """Compile everything a shot and a seeded cell call (so that timings exclude it)."""
+    from rattle_sim.model.scenario import build_scenario
+    from rattle_sim.orbits.steady import steady_state
+    from rattle_sim.solve.simulate import warm_up
+    warm_up('exact')
+    first = steady_state(build_scenario('clutch_c', 'wot', 3000.0), method='shooting')
+    steady_state(build_scenario('clutch_c', 'wot', 2900.0), method='shooting',
+                 seed=first.solution)
+
+
+def _best(call, repeat: int) -> float:
+    """Return the shortest wall time of ``repeat`` calls [s]."""
+    walls = []
+    for _ in range(max(repeat, 1)):
+        begin = time.perf_counter()
+        call()
+        walls.append(time.perf_counter() - begin)
+    return min(walls)
+
+
+def quiet_cells_bench(cells=QUIET_CELLS, *, repeat: int = 3) -> list:
+    """Time each no-impact cell by shooting and by a 10-s exact run, in this process.
+
+    :return: per cell: its label, the shot's and the run's best wall time [s], the speed-up
+        and the method ``auto`` chose
+    """
+    from rattle_sim.model.scenario import build_scenario
+    from rattle_sim.orbits.steady import steady_state
+    from rattle_sim.solve.simulate import simulate
+    warm_orbits()
+    rows = []
+    for preset, condition, rpm in cells:
+        scenario = build_scenario(preset, condition, rpm)
+        method = steady_state(scenario).method
+        shot = _best(lambda: steady_state(scenario, method='shooting'), repeat)
+        run = _best(lambda: simulate(scenario, engine='exact', duration_s=10.0), repeat)
+        rows.append({'cell': f'{preset} {condition} {rpm:g}', 'auto_method': method,
+                     'shooting_s': shot, 'simulate_10s_s': run, 'speedup': run / shot})
+    return rows
+
+
+def run_map_bench(*, study: str = MAP_STUDY, workers: int = 2, methods=MAP_METHODS,
+                  progress: Optional[Callable[[str], None]] = None) -> dict:
+    """Run the map ``study`` with each of ``methods`` on one warm cluster; time each.
+
+    Each run goes into a fresh temporary store on the same LocalCluster, whose workers
+    compiled the engine and the orbit code first.  The map time of
+    :data:`MAP_CELLS` cells is projected from the measured rate.
+
+    :param study: a built-in study name or a study file (cells run to steady state)
+    :param workers: worker processes of the cluster
+    :param methods: steady-state methods to compare
+    :param progress: optional callback(message)
+    """
+    say = progress or (lambda message: None)
+    spec = load_study(study)
+    _warm_store()
+    runs = []
+    with dask_client(workers=workers) as client:
+        client.run(warm_orbits)
+        for method in methods:
+            cells = expand(spec, method=method)
+            load = os.getloadavg()[0]
+            with tempfile.TemporaryDirectory(prefix='rattle_bench_') as tmp:
+                begin = time.perf_counter()
+                outcome = run_study(cells, name=spec.name, out=Path(tmp) / spec.name,
+                                    client=client, stream=None)
+                wall = time.perf_counter() - begin
+            ok = [r for r in outcome.records if not r.get('error')]
+            by = {}
+            for record in ok:
+                by.setdefault(record['steady_state']['method'], []).append(record)
+            entry = {'method': method, 'cells': len(cells), 'failed': outcome.failed,
+                     'wall_s': wall, 'load_average_1min': load,
+                     'map_s': wall * MAP_CELLS / len(cells),
+                     'solved_by': {k: len(v) for k, v in sorted(by.items())},
+                     'cell_wall_s_median': {k: statistics.median(r['wall_s'] for r in v)
+                                            for k, v in sorted(by.items())},
+                     'simulated_s_per_cell': {k: statistics.mean(r['simulated_s'] for r in v)
+                                              for k, v in sorted(by.items())}}
+            runs.append(entry)
+            parts = ', '.join(f'{n} by {k} (median {1e3 * entry["cell_wall_s_median"][k]:.1f} '
+                              f'ms, {entry["simulated_s_per_cell"][k]:.2f} s simulated)'
+                              for k, n in entry['solved_by'].items())
+            say(f'method {method}: {len(cells)} cells in {wall:.2f} s on {workers} workers '
+                f'({parts}; load average {load:.1f}) -> {MAP_CELLS} cells in '
+                f'{entry["map_s"]:.1f} s')
+    report = {'study': spec.name, 'workers': workers, 'map_cells': MAP_CELLS,
+              'map_goal_s': MAP_GOAL_S, 'runs': runs}
+    if len(runs) >= 2:
+        report['speedup'] = runs[0]['wall_s'] / runs[-1]['wall_s']
+    return report
+
+
 def format_study_bench(report: dict) -> str:
     """Return the summary lines of :func:`run_study_bench`'s report."""
     lines = []
@@ -109,4 +226,30 @@ def format_study_bench(report: dict) -> str:
                  f"would take {report['map_minutes']:.1f} min with {report['map_workers']} "
                  f"worker{'s' if report['map_workers'] != 1 else ''} (goal with the exact "
                  'engine: 2 min)')
+    return '\n'.join(lines)
+
+
+def format_map_bench(report: dict, quiet: list) -> str:
+    """Return the summary lines of :func:`run_map_bench` and :func:`quiet_cells_bench`."""
+    lines = []
+    for row in quiet:
+        lines.append(f"{row['cell']:<28} shooting {1e3 * row['shooting_s']:6.1f} ms, 10-s exact "
+                     f"run {1e3 * row['simulate_10s_s']:6.1f} ms: {row['speedup']:5.1f}x "
+                     f"(auto: {row['auto_method']})")
+    if quiet:
+        shots = [r for r in quiet if r['auto_method'] == 'shooting']
+        worst = max(shots, key=lambda r: r['shooting_s']) if shots else None
+        if worst is not None:
+            slowest = min(r['speedup'] for r in shots)
+            met = worst['shooting_s'] <= SHOT_CELL_GOAL_S and slowest >= SHOT_SPEEDUP_GOAL
+            lines.append(f"no-impact cells by shooting: at most {1e3 * worst['shooting_s']:.1f} ms"
+                         f', at least {slowest:.1f}x faster than a 10-s run (goal '
+                         f'<= {1e3 * SHOT_CELL_GOAL_S:g} ms and >= {SHOT_SPEEDUP_GOAL:g}x): '
+                         f"{'met' if met else 'NOT met'}")
+    for run in report['runs']:
+        lines.append(f"{report['map_cells']}-cell map ({report['study']}'s mix) with method "
+                     f"{run['method']:<8}: {run['map_s']:6.1f} s on {report['workers']} workers "
+                     f"(goal with shooting: <= {report['map_goal_s']:g} s)")
+    if 'speedup' in report:
+        lines.append(f"shooting speeds the map up {report['speedup']:.1f}x")
     return '\n'.join(lines)

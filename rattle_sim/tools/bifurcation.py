@@ -176,15 +176,21 @@ def plot_branch(branch: Branch, path: Union[str, Path], *, title: str = '') -> P
         ax_m.plot([], [], '-', color=mesh_colors[name], label=name)
     ax_pp.plot([], [], '-', color='0.3', label='stable')
     ax_pp.plot([], [], '--', color='0.3', label='unstable')
+    values = [p.value for p in branch.points]
+    span = (max(values) - min(values)) if values else 0.0
+    labelled = []  # (parameter, level) of the labels drawn: close events step down
     for e in branch.events:
         marker = EVENT_MARKERS.get(e.kind, 'x')
+        near = [level for value, level in labelled if abs(value - e.value) < 0.08 * span]
+        level = max(near) + 1 if near else 0
+        labelled.append((e.value, level))
         for ax in (ax_pp, ax_m):
             ax.axvline(e.value, color='0.5', linewidth=0.8, linestyle=':')
         if e.point.pp:
             ax_pp.plot([e.value] * 2, e.point.pp, marker, color='k', markersize=7)
         ax_m.plot([e.value], [e.point.contact_margin], marker, color='k', markersize=7)
         ax_pp.annotate(f'{e.kind}\n{e.value:.5g}', (e.value, 1.0),
-                       xycoords=('data', 'axes fraction'), xytext=(3, -3),
+                       xycoords=('data', 'axes fraction'), xytext=(3, -3 - 22 * level),
                        textcoords='offset points', va='top', fontsize=8)
     ax_pp.set_yscale('log')
     ax_pp.set_ylabel('P-P relative mesh acceleration [m/s²]')

@@ -323,12 +323,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
         return EXIT_OK
     from rattle_sim.tools.bench import events_line, run_bench, sample_rate_study
     if args.study:
-        from rattle_sim.studies.bench import format_study_bench, run_study_bench
-        report = run_study_bench(progress=None if args.json else print)
+        from rattle_sim.studies.bench import format_map_bench, format_study_bench
+        from rattle_sim.studies.bench import quiet_cells_bench, run_map_bench, run_study_bench
+        say = None if args.json else print
+        report = run_study_bench(progress=say)
+        if not args.json:
+            print(format_study_bench(report))
+        report['quiet_cells'] = quiet_cells_bench()
+        report['map'] = run_map_bench(progress=say)
         if args.json:
             _print_json(report)
         else:
-            print(format_study_bench(report))
+            print(format_map_bench(report['map'], report['quiet_cells']))
         return EXIT_OK
     if args.node:
         from rattle_sim.tools.node_bench import run_node_bench
@@ -693,7 +699,9 @@ def build_parser() -> argparse.ArgumentParser:
                         'real-time factor with recording on and off')
     p.add_argument('--study', action='store_true',
                    help='benchmark studies instead: cells per minute of the fixed 24-cell '
-                        'study with 1 and 2 Dask workers, and the scaling')
+                        'study with 1 and 2 Dask workers, and the scaling; no-impact cells '
+                        'by shooting against 10-s runs; the mostly quiet map bench_map '
+                        'with and without shooting')
     p.add_argument('--record', action='store_true',
                    help='benchmark recording instead: MB and CPU s per simulated s of the node '
                         'and its bag writer, the real-time factor the writer sustains, and '
