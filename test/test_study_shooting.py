@@ -6,6 +6,7 @@ from the row's own multiplier and the firing period of a 4-cylinder four-stroke 
 state of the same cell.
 """
 
+import json
 import math
 from pathlib import Path
 import subprocess
@@ -137,3 +138,31 @@ def test_the_map_bench_study_runs_to_steady_state_and_its_summary_judges_the_goa
     assert '270.0 s' in text and ' 30.0 s' in text and '9.0x' in text
     quiet[0]['shooting_s'] = 0.011  # over the 10-ms goal
     assert 'NOT met' in format_map_bench(report, quiet)
+
+
+def test_run_json_reports_the_method_and_the_orbits_stability() -> None:
+    """Run --json: a quiet cell shot with its stability, a rattling one simulated, why said.
+
+    The shot reports Newton iterations, residual, largest |mu| and the decay time -T/ln|mu|
+    (T one firing period); the output is strict JSON.
+    """
+    for rpm, method in ((3000.0, 'shooting'), (2400.0, 'simulate')):
+        done = subprocess.run([str(RATTLE_SIM), 'run', '--preset', 'clutch_a', '--condition',
+                               'wot', '--rpm', f'{rpm:g}', '--json', '--quiet'],
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+
+        def strict(constant):
+            raise ValueError(f'not JSON: {constant}')
+
+        data = json.loads(done.stdout, parse_constant=strict)
+        orbit = data['orbit']
+        assert data['steady_state']['method'] == method
+        assert orbit['accepted'] is (method == 'shooting')
+        mu = orbit['max_multiplier']
+        assert math.isclose(orbit['decay_s'], -60.0 / (2.0 * rpm) / math.log(mu), rel_tol=1e-9)
+        if method == 'shooting':
+            assert orbit['residual'] < 1e-6 and mu < 1.0 and orbit['newton_iterations'] >= 1
+            assert data['impact'] == 'no-impact'
+        else:
+            assert 'impacts' in orbit['reason'] and data['impact'] != 'no-impact'
