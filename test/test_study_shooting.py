@@ -83,6 +83,11 @@ def test_a_seeded_line_gives_the_pp_of_unseeded_shooting(tmp_path: Path) -> None
             assert math.isclose(record[gear]['pp_acceleration_m_s2'], pp, rel_tol=1e-6), (
                 cell.rpm, gear)
     assert [r['steady_state']['method'] for r in records] == ['shooting', 'simulate', 'shooting']
+    for record in records:  # each cell's own work: its events over its own simulated time
+        solver = record['solver']
+        for kind, count in solver['events'].items():
+            assert math.isclose(solver['events_per_s'][kind] * record['simulated_s'], count,
+                                rel_tol=1e-6, abs_tol=1e-6), (record['rpm'], kind)
 
 
 def test_study_method_simulate_agrees_with_shooting_on_a_quiet_cell(tmp_path: Path) -> None:

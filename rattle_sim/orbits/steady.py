@@ -23,7 +23,7 @@
 Shooting needs the exact engine; a fixed ``duration_s`` always simulates.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 import math
 import time
 from typing import Callable, Union
@@ -64,6 +64,8 @@ class OrbitSolution:
     :param wall_s: wall-clock time of shooting and recording [s]
     :param simulated_s: time the engine integrated to find and record it [s] (a reused
         period map's earlier work not counted)
+    :param work: the engine's counters of that work (``counters()`` of the exact stepper,
+        a reused period map's earlier work subtracted)
     """
 
     orbit: PeriodicOrbit
@@ -76,6 +78,7 @@ class OrbitSolution:
     pmap: PeriodMap
     wall_s: float
     simulated_s: float = 0.0
+    work: dict = field(default_factory=dict)
 
     @property
     def contact_margin(self) -> float:
@@ -131,6 +134,7 @@ def solve_orbit(scenario: Scenario, *, options: EngineOptions = EngineOptions(),
     """
     clock = time.perf_counter()
     simulated0 = pmap.simulated_s if pmap is not None else 0.0
+    before = pmap.stepper.counters() if pmap is not None else None
     if pmap is None:
         pmap = PeriodMap(scenario, options, phase=start.phase if start is not None else 0.0)
     elif pmap.scenario is not scenario:
@@ -160,8 +164,31 @@ def solve_orbit(scenario: Scenario, *, options: EngineOptions = EngineOptions(),
                                  pp_band_limited_m_s2=banded.unloaded.pp_band_limited_m_s2))
     margins = contact_margins(rows, pmap.stepper, scenario)
     reason = _verdict(orbit, metrics, margins, shooting.tolerance)
+    simulated = pmap.simulated_s - simulated0
     return OrbitSolution(orbit, rows, periods, metrics, margins, reason is None, reason, pmap,
-                         time.perf_counter() - clock, pmap.simulated_s - simulated0)
+                         time.perf_counter() - clock, simulated,
+                         _work(before, pmap.stepper.counters(), simulated))
+
+
+def _work(before: Union[dict, None], after: dict, simulated_s: float) -> dict:
+    """Return the engine's counters of the work between two ``counters()`` snapshots.
+
+    :param before: the counters before (None: the stepper was new)
+    :param after: the counters after
+    :param simulated_s: the time simulated in between [s]
+    """
+    if before is None:
+        return after
+    work = dict(after)
+    for key, value in after.items():
+        if key == 'events':
+            work[key] = {k: v - before[key].get(k, 0) for k, v in value.items()}
+        elif key != 'modes_visited' and isinstance(value, (int, float)):
+            work[key] = value - before.get(key, 0)
+    if 'events_per_s' in after:
+        work['events_per_s'] = {k: v / max(simulated_s, 1e-300)
+                                for k, v in work['events'].items()}
+    return work
 
 
 def _result(solution: OrbitSolution, steady: SteadyState) -> RunResult:
@@ -173,7 +200,7 @@ def _result(solution: OrbitSolution, steady: SteadyState) -> RunResult:
                              'the driveline names no gear pairs and clutch: no rattle metrics')
     decay = orbit.decay_s if np.isfinite(orbit.decay_s) and orbit.decay_s > 0.0 else None
     criterion = replace(steady, cycles=solution.periods, decay_s=decay)
-    solver = dict(stepper.describe(), **stepper.counters())
+    solver = dict(stepper.describe(), **(solution.work or stepper.counters()))
     return RunResult(pmap.scenario, solution.metrics, orbit.converged and orbit.stable,
                      'periodic', criterion, solution.simulated_s, solution.wall_s, solution.rows,
                      stepper.layout, solver=solver, method='shooting', orbit=solution.to_dict(),
@@ -238,7 +265,7 @@ def steady_state(scenario: Scenario, *, method: str = DEFAULT_METHOD,
     try:
         solution = solve_orbit(scenario, options=options, shooting=shooting,
                                cycles=steady.cycles, band_hz=band_hz)
-        if seed is not None and seeded is not None:  # the seeded try's work counts too
+        if seed is not None and seeded is not None:  # the seeded try's time counts too
             solution.wall_s += seeded.wall_s
             solution.simulated_s += seeded.simulated_s
     except SimulationError as exc:
