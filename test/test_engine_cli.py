@@ -59,7 +59,7 @@ def test_an_unknown_engine_is_a_usage_error() -> None:
 def test_run_coarse_reaches_the_same_steady_state(capsys: pytest.CaptureFixture) -> None:
     """`run --coarse` records only the windows the detector needs: same steady state."""
     argv = ['run', '--preset', 'clutch_c', '--condition', 'coast', '--json', '--quiet',
-            '--max-duration', '30']
+            '--max-duration', '30', '--method', 'simulate']
     assert main(argv) == 0
     dense = json.loads(capsys.readouterr().out)
     assert main(argv + ['--coarse']) == 0

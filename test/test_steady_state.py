@@ -25,14 +25,18 @@ def test_reproduce_pp_of_a_quiet_cell_is_within_1_percent_of_a_20_s_run(
     """P-P of both gear pairs from ``reproduce`` lie within 1 % of a 20-s run's last window."""
     cell = next(c for c in paper_cells() if (c.preset, c.condition, c.rpm) ==
                 (preset, condition, rpm))
-    record = run_cell(cell)
-    simulated = record['simulated']
-    assert simulated['converged'] and simulated['steady_state']['kind'] == 'quiet'
-    assert simulated['impact'] == 'no-impact'
     reference = simulate(build_scenario(preset, condition, rpm), duration_s=20.0)
-    for gear in ('engaged', 'unloaded'):
-        got = simulated[gear]['pp_acceleration_m_s2']
-        expected = getattr(reference, gear).pp_acceleration_m_s2
-        assert got == pytest.approx(expected, rel=0.01), gear
-    # it needed more than one decay time of the slowest mode, and much less than 20 s
-    assert simulated['steady_state']['decay_s'] < simulated['simulated_s'] < 15.0
+    # the simulation's detector, and the default (auto: the orbit by shooting, accepted)
+    for method, kind in (('simulate', 'quiet'), ('auto', 'periodic')):
+        simulated = run_cell(cell, method=method)['simulated']
+        assert simulated['converged'] and simulated['steady_state']['kind'] == kind, method
+        assert simulated['steady_state']['method'] == ('simulate' if kind == 'quiet'
+                                                       else 'shooting')
+        assert simulated['impact'] == 'no-impact'
+        for gear in ('engaged', 'unloaded'):
+            got = simulated[gear]['pp_acceleration_m_s2']
+            expected = getattr(reference, gear).pp_acceleration_m_s2
+            assert got == pytest.approx(expected, rel=0.01), (method, gear)
+        if method == 'simulate':
+            # it needed more than one decay time of the slowest mode, and much less than 20 s
+            assert simulated['steady_state']['decay_s'] < simulated['simulated_s'] < 15.0
