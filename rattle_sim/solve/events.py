@@ -14,7 +14,10 @@ step's end, and a cubic Hermite test on its values and rates at both ends
 contact).  Where either fires, the guard's exact value over the step is a
 polynomial in tau (the Taylor series of the mode's flow, truncated below rounding:
 :func:`guard_polynomial`), whose first crossing (:func:`first_crossing`) is found
-by safeguarded Newton steps in a bracket.  The event lands there exactly; the
+by safeguarded Newton steps in a bracket (Newton from the secant point, bisection
+where a step would leave the bracket or fails to halve it), to rounding: the last
+Newton step is below :data:`ROOT_TOLERANCE` of the step, and Newton's quadratic
+convergence leaves an error of its square.  The event lands there exactly; the
 switching rules are in :mod:`rattle_sim.solve.exact`.
 
 Stick and slip follow Karnopp: a stuck coupling's rate is held at zero and its
@@ -81,8 +84,13 @@ GRAZE_MARGIN = 0.05
 #: extremum of the guard.
 SEARCH_SEGMENTS = 4
 
-#: Relative precision of a located crossing time.
-ROOT_PRECISION = 4e-16
+#: A located crossing time is final when a Newton step moves it by less than this fraction
+#: of the step (the error left is of the order of its square, far below rounding).
+ROOT_TOLERANCE = 1e-12
+
+#: The most iterations of a crossing's refinement (bisection halves the bracket in each
+#: that Newton does not serve, so 60 reach the rounding of the step).
+MAX_ROOT_ITERATIONS = 200
 
 
 @jitable
@@ -137,35 +145,55 @@ def polynomial_value(coef, degree, tau):
 
 
 @jitable
-def _refine(coef, degree, lo, hi, derivative):
+def polynomial_slope(coef, degree, tau):
+    """Return ``(g, g')`` of the polynomial ``g = sum coef[k] tau^k`` at ``tau``."""
+    value = coef[degree]
+    slope = 0.0
+    for k in range(degree - 1, -1, -1):
+        slope = slope * tau + value
+        value = value * tau + coef[k]
+    return value, slope
+
+
+@jitable
+def _refine(coef, degree, lo, hi, f_lo, f_hi, span, derivative):
     """Return the root in [lo, hi] of the polynomial g (or of g') by safeguarded Newton.
 
-    The function is <= 0 at ``lo`` and > 0 at ``hi`` (for g': > 0 at ``lo`` and
-    < 0 at ``hi``); a Newton step that leaves the bracket is replaced by bisection.
+    The function is <= 0 at ``lo`` (value ``f_lo``) and > 0 at ``hi`` (``f_hi``); for
+    ``derivative`` the function is g', > 0 at ``lo`` and < 0 at ``hi``.  Newton starts
+    from the secant point; a step that would leave the bracket, or that the last two
+    steps show is not halving it, is replaced by bisection (rtsafe).  It stops when a
+    step moves the root by less than :data:`ROOT_TOLERANCE` of ``span``.
     """
+    if derivative:  # orient g' like g: <= 0 at lo
+        f_lo, f_hi = -f_lo, -f_hi
     tau = 0.5 * (lo + hi)
-    for _ in range(200):
-        g, dg, ddg = polynomial_value(coef, degree, tau)
+    if f_hi - f_lo > 0.0:
+        secant = lo - f_lo * (hi - lo) / (f_hi - f_lo)
+        if lo < secant < hi:
+            tau = secant
+    tolerance = ROOT_TOLERANCE * span
+    step_old = hi - lo
+    step = step_old
+    for _ in range(MAX_ROOT_ITERATIONS):
         if derivative:
-            f, df = dg, ddg
-            if f > 0.0:
-                lo = tau
-            else:
-                hi = tau
+            _, f, df = polynomial_value(coef, degree, tau)
+            f, df = -f, -df
         else:
-            f, df = g, dg
-            if f > 0.0:
-                hi = tau
-            else:
-                lo = tau
+            f, df = polynomial_slope(coef, degree, tau)
+        if f > 0.0:
+            hi = tau
+        else:
+            lo = tau
         new = 0.5 * (lo + hi)
-        if df != 0.0:
+        if df != 0.0 and abs(2.0 * f) <= abs(step_old * df):
             candidate = tau - f / df
             if lo < candidate < hi:
                 new = candidate
-        done = abs(new - tau) <= ROOT_PRECISION * hi or hi - lo <= ROOT_PRECISION * hi
+        step_old = step
+        step = abs(new - tau)
         tau = new
-        if done:
+        if step <= tolerance or hi - lo <= tolerance:
             break
     return tau
 
@@ -188,18 +216,20 @@ def first_crossing(coef, degree, span):
         # its slope): the next order decides.
         coef[1] = 0.0
     prev_t = 0.0
+    prev_g = coef[0]
     prev_d = coef[1]
     for i in range(1, SEARCH_SEGMENTS + 1):
         ti = span * i / SEARCH_SEGMENTS
-        gi, di, _ = polynomial_value(coef, degree, ti)
+        gi, di = polynomial_slope(coef, degree, ti)
         if gi > 0.0:
-            return _refine(coef, degree, prev_t, ti, False)
+            return _refine(coef, degree, prev_t, ti, prev_g, gi, span, False)
         if prev_d > 0.0 and di < 0.0:
-            tm = _refine(coef, degree, prev_t, ti, True)
-            gm, _, _ = polynomial_value(coef, degree, tm)
+            tm = _refine(coef, degree, prev_t, ti, prev_d, di, span, True)
+            gm, _ = polynomial_slope(coef, degree, tm)
             if gm > 0.0:
-                return _refine(coef, degree, prev_t, tm, False)
+                return _refine(coef, degree, prev_t, tm, prev_g, gm, span, False)
         prev_t = ti
+        prev_g = gi
         prev_d = di
     return -1.0
 

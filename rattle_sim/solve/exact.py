@@ -44,8 +44,9 @@ from rattle_sim.solve.events import constraint_forces, first_crossing, graze_sus
 from rattle_sim.solve.events import guard_polynomial
 from rattle_sim.solve.modes import count_states, describe_mode, GRID, MAX_TAYLOR, ModeTable
 from rattle_sim.solve.modes import PiecewiseData
-from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, STICK
+from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, state_stride, STICK
 from rattle_sim.solve.modes import taylor_terms
+from rattle_sim.solve.simd import matvec, padded_rows
 from rattle_sim.solve.trace import SampleLayout
 
 __all__ = ['ExactStepper', 'static_point']
@@ -99,65 +100,24 @@ ANCHOR_STEPS = 4096
 
 
 def scratch_size(n: int, n_states: int, n_harmonics: int) -> int:
-    """Return the float scratch the kernel slices (see :func:`advance_kernel`)."""
-    return 27 * n + 3 * n_states + 8 * max(n_harmonics, 1) + MAX_TAYLOR + 2
+    """Return the float scratch the kernel slices (see :func:`advance_kernel`).
+
+    Vectors that a SIMD product writes have room for its padded rows, and the state
+    vectors one more entry (the 1 of an augmented product).
+    """
+    d = 2 * n
+    aug = max(state_stride(n), d + 1)
+    rows = padded_rows(step_rows_of(n, n_states))
+    nq = max(n_harmonics, 1)
+    return 7 * aug + rows + (d + 2 * nq + 1) + d + 9 * n + 8 * nq + MAX_TAYLOR + 2
+
+
+def step_rows_of(n: int, n_states: int) -> int:
+    """Return the rows of a whole-step matrix of ``n`` couplings, ``n_states`` with a state."""
+    return 4 * n + 3 * n_states
 
 
 # --- small kernels -------------------------------------------------------------------------
-
-@jitable
-def _matvec_t(mt, v, out, add):
-    """Set ``out = M v + add`` from the transpose ``mt`` of M (column-wise, vectorizable)."""
-    d = out.shape[0]
-    for i in range(d):
-        out[i] = add[i]
-    for j in range(v.shape[0]):
-        vj = v[j]
-        if vj != 0.0:
-            for i in range(d):
-                out[i] += mt[j, i] * vj
-
-
-@jitable
-def _step(ft, level, m, x, qr, qi, nh, y):
-    """Set ``y = F z`` for ``z = [x, Re q, Im q, 1]``, F the whole-step matrix ``ft[level, m]``.
-
-    ``y`` is [state, accelerations, forces, force rates] at the step's end.  The arrays
-    are indexed in place (no views: each view would cost a reference count).
-    """
-    d = x.shape[0]
-    rows = y.shape[0]
-    one = d + 2 * nh
-    for r in range(rows):
-        y[r] = ft[level, m, one, r]
-    for j in range(d):
-        zj = x[j]
-        for r in range(rows):
-            y[r] += ft[level, m, j, r] * zj
-    for k in range(nh):
-        zr = qr[k]
-        zi = qi[k]
-        for r in range(rows):
-            y[r] += ft[level, m, d + k, r] * zr + ft[level, m, d + nh + k, r] * zi
-
-
-@jitable
-def _step2(ftm, x, qr, qi, nh, y, rows):
-    """Set the first ``rows`` rows of :func:`_step`'s product from the 2-D matrix ``ftm``."""
-    d = x.shape[0]
-    one = d + 2 * nh
-    for r in range(rows):
-        y[r] = ftm[one, r]
-    for j in range(d):
-        zj = x[j]
-        for r in range(rows):
-            y[r] += ftm[j, r] * zj
-    for k in range(nh):
-        zr = qr[k]
-        zi = qi[k]
-        for r in range(rows):
-            y[r] += ftm[d + k, r] * zr + ftm[d + nh + k, r] * zi
-
 
 @jitable
 def _phasors(excitation, t, qr, qi):
@@ -206,19 +166,6 @@ def _harmonic(qr, qi, omega, nh):
         h += qr[k]
         dh -= (k + 1) * omega * qi[k]
     return h, dh
-
-
-@jitable
-def _response(xr, xi, m, qr, qi, nh, out):
-    """Set ``out = p_m = sum_k Re(q_k X_k)``, the mode's harmonic response."""
-    d = out.shape[0]
-    for i in range(d):
-        out[i] = 0.0
-    for k in range(nh):
-        a = qr[k]
-        b = qi[k]
-        for i in range(d):
-            out[i] += xr[m, k, i] * a - xi[m, k, i] * b
 
 
 @jitable
@@ -468,51 +415,41 @@ def _switch(gtype, j, x, torque, span, model, pieces, states, at_bp, band, stuck
 
 
 @jitable
-def _flow(level, m, w, tau, span, phit, psic, at, pwt, c, krem, v, term, mt, counters):
-    """Set ``v = Phi(tau) w + Psi(tau) c_m`` of mode ``m`` for 0 <= tau <= span.
+def _flow(flowv, acv, fbase, abase, stride, d, w, tau, span, nrem, v, u, s):
+    """Set ``v = Phi(tau) w + Psi(tau) c_m`` of a mode for 0 <= tau <= span; return the products.
 
-    From the nearest cached fraction ``g span / GRID``, the rest ``r`` by the Taylor
-    series of the mode's flow, ``v += sum_k r^k / k! A^(k-1) (A v + c)`` with ``krem``
-    terms (truncated below rounding): the matrix polynomial is summed from the cached
-    transposed powers of A (contiguous, vectorized), then applied once.
+    From the nearest cached fraction ``g span / GRID`` (one product with its
+    ``[Phi | Psi c]``, ``w[d]`` being 1), the rest ``r`` by the Taylor series of the
+    mode's flow, ``v += sum_k r^k / k! A^(k-1) (A v + c)`` with ``nrem`` terms
+    (truncated below rounding), one product with ``A`` per term.
+
+    :param fbase: offset of fraction 0 of this level and mode in ``flowv``
+    :param abase: offset of the mode's ``[A | c]`` in ``acv``
+    :param stride: padded rows of a state column
+    :param w: ``[w, 1]``, the state without its harmonic response
+    :param v: out, room for ``max(stride, d + 1)`` entries; ``u``, ``s``: scratch as large
     """
-    d = v.shape[0]
     spacing = span / GRID
     g = int(tau / spacing + 0.5)
     if g > GRID:
         g = GRID
     rest = tau - g * spacing
-    for i in range(d):
-        v[i] = psic[level, m, g, i]
-    for j in range(d):
-        wj = w[j]
-        for i in range(d):
-            v[i] += phit[level, m, g, j, i] * wj
-    counters[C_PRODUCTS] += 1
+    matvec(flowv, fbase + g * (d + 1) * stride, stride, w, 0, d + 1, v, 0, d)
     if rest == 0.0:
-        return
-    # term = A v + c
+        return 1
+    v[d] = 1.0
+    matvec(acv, abase, stride, v, 0, d + 1, u, 0, d)      # u = A v + c
     for i in range(d):
-        term[i] = c[m, i]
-    for j in range(d):
-        vj = v[j]
+        u[i] *= rest
+    for k in range(2, nrem + 1):
+        matvec(acv, abase, stride, u, 0, d, s, 0, d)      # s = A u
+        coefficient = rest / k
         for i in range(d):
-            term[i] += at[m, j, i] * vj
-    # mt = sum_k rest^k / k! (A^(k-1))^T
-    coefficient = rest
-    for j in range(d):
-        for i in range(d):
-            mt[j, i] = coefficient * pwt[m, 0, j, i]
-    for k in range(2, krem[level, m] + 1):
-        coefficient *= rest / k
-        for j in range(d):
-            for i in range(d):
-                mt[j, i] += coefficient * pwt[m, k - 1, j, i]
-    for j in range(d):
-        tj = term[j]
-        for i in range(d):
-            v[i] += mt[j, i] * tj
-    counters[C_PRODUCTS] += 3
+            v[i] += u[i]
+            u[i] = coefficient * s[i]
+    for i in range(d):
+        v[i] += u[i]
+    return nrem + 1
 
 
 @njit(fastmath=FASTMATH)
@@ -523,13 +460,17 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     :data:`STATUS_NEED_MODE` or :data:`STATUS_LOG_FULL`) with a consistent state
     whenever it needs a mode that is not built yet or a fresh event log; the
     caller provides it and calls again.  Its scratch arrays come from the caller.
+
+    The working vector ``z = [x, Re q, Im q, 1]`` (the state, the harmonic phasors and
+    the constant) is what the whole-step matrices multiply; the state ``x`` lives in
+    it while the kernel runs and is copied out whenever it returns.
     """
     (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
      stride, drag_accel, state_index) = model
-    (lookup, a, at, b0, bd, be, fx, fb0, fbd, fe, phit, psi, pw, lpw, c, f0, psic, xr, xi,
-     fxr, fxi, kloc, krem, stuck, visits, ft, pwt) = table
+    (lookup, a, b0, bd, be, fx, fb0, fbd, fe, pw, lpw, c, f0, xr, xi, fxr, fxi, kloc, krem,
+     stuck, visits, ft, flow, ac, resp, ftv, flowv, acv, respv) = table
     (excitation, rotr, roti, kh, steps, icfg) = load
-    (x, fs, ist, pieces, states, at_bp, band) = state
+    (x_io, fs, ist, pieces, states, at_bp, band) = state
     (rows, counters, log) = out
     n = pieces.shape[0]
     d = 2 * n
@@ -542,25 +483,40 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     ncoarse = icfg[1]
     log_on = icfg[2]
     max_events = icfg[3]
+    # the padded column-major matrices (see rattle_sim.solve.modes): offsets in the flat views
+    capacity = ft.shape[1]
+    rp = ft.shape[3]
+    ft_block = ft.shape[2] * rp
+    dp = flow.shape[4]
+    flow_block = (GRID + 1) * (d + 1) * dp
+    ac_block = (d + 1) * dp
+    resp_block = resp.shape[1] * dp
+    n_cols = d + 2 * nh + 1
     # scratch, allocated by the caller
-    (fscratch, iscratch, mt, work_a) = scratch
+    (fscratch, iscratch, work_a) = scratch
     guards = d + 3 * count_states(state_index)
+    n_rows_ft = guards + 2 * n
     nq = max(nh, 1)
+    aug = max(dp, d + 1)
     cut = 0
-    w = fscratch[cut:cut + d]
-    cut += d
-    v = fscratch[cut:cut + d]
-    cut += d
-    y = fscratch[cut:cut + guards + 2 * n]
-    cut += guards + 2 * n
-    x1 = fscratch[cut:cut + d]
-    cut += d
-    p = fscratch[cut:cut + d]
-    cut += d
-    term = fscratch[cut:cut + d]
-    cut += d
-    d1 = fscratch[cut:cut + d]
-    cut += d
+    zv = fscratch[cut:cut + d + 2 * nq + 1]
+    cut += d + 2 * nq + 1
+    w = fscratch[cut:cut + aug]
+    cut += aug
+    v = fscratch[cut:cut + aug]
+    cut += aug
+    u = fscratch[cut:cut + aug]
+    cut += aug
+    s2 = fscratch[cut:cut + aug]
+    cut += aug
+    p = fscratch[cut:cut + aug]
+    cut += aug
+    d1 = fscratch[cut:cut + aug]
+    cut += aug
+    x1 = fscratch[cut:cut + aug]
+    cut += aug
+    y = fscratch[cut:cut + rp]
+    cut += rp
     xdot = fscratch[cut:cut + d]
     cut += d
     acc1 = fscratch[cut:cut + n]
@@ -585,22 +541,31 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     cut += nq
     qii = fscratch[cut:cut + nq]
     cut += nq
-    qr = fscratch[cut:cut + nq]
-    cut += nq
-    qi = fscratch[cut:cut + nq]
-    cut += nq
-    q1r = fscratch[cut:cut + nq]
-    cut += nq
-    q1i = fscratch[cut:cut + nq]
-    cut += nq
+    q1 = fscratch[cut:cut + 2 * nq]       # the phasors at the step's target time
+    cut += 2 * nq
+    qe = fscratch[cut:cut + 2 * nq]       # the phasors at an event
+    cut += 2 * nq
     hr = fscratch[cut:cut + nq]
     cut += nq
     hi_ = fscratch[cut:cut + nq]
     cut += nq
     coef = fscratch[cut:cut + MAX_TAYLOR + 2]
     cut += MAX_TAYLOR + 2
-    if cut > fscratch.shape[0] or iscratch.shape[0] < 11 * n + 3:
+    if cut > fscratch.shape[0] or iscratch.shape[0] < 11 * n + 3 or ft.shape[3] < n_rows_ft \
+            or dp < d or ft.shape[2] < n_cols:
         return STATUS_SCRATCH, 0
+    x = zv[0:d]
+    qr = zv[d:d + nh]
+    qi = zv[d + nh:d + 2 * nh]
+    q = zv[d:d + 2 * nh]
+    q1r = q1[0:nh]
+    q1i = q1[nh:2 * nh]
+    qer = qe[0:nh]
+    qei = qe[nh:2 * nh]
+    zv[d + 2 * nh] = 1.0
+    w[d] = 1.0
+    for k in range(d):
+        x[k] = x_io[k]
     for k in range(n):
         dl0[k] = 0.0
         dl1[k] = 0.0
@@ -622,10 +587,12 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     _phasors(excitation, i * h, qir, qii)
     _rotate(qir, qii, omega, t - i * h, nh, qr, qi)
     hh, dhh = _harmonic(qr, qi, omega, nh)
-    _response(xr, xi, m, qr, qi, nh, p)
+    matvec(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
     for k in range(d):
         w[k] = x[k] - p[k]
     w_valid = True
+    target_ready = False
+    have_y = False
     _outputs(m, x, hh, dhh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe, stuck,
              xdot, acc0, f_0, dl0)
     k_next = ist[I_KNEXT]
@@ -665,6 +632,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
             i += s
             counters[C_STEPS if level == 0 else C_COARSE] += 1
             events_in_step = 0
+            target_ready = False
             if i >= i_anchor:
                 # re-anchor the phasors on exact trigonometry
                 _phasors(excitation, i * h, qr, qi)
@@ -695,34 +663,19 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
         if t == i * h and not partial:
             # Cruise: whole steps while no guard fires, the common case, written out here
             # (a helper taking these arrays would pay a reference count per array and call).
-            # One product with the mode's whole-step matrix per step (without output only
-            # its state and guard rows), the guards at its end and the cubic grazing test.
-            # It stops before a step where a guard fires or the cubic test suspects a
-            # crossing: that step is taken below, with event handling.
+            # One SIMD product with the mode's whole-step matrix per step (the state, the
+            # guard rows, the accelerations and forces), the guards at its end and the
+            # cubic grazing test.  It stops at a step where a guard fires or the cubic test
+            # suspects a crossing, and hands that step's product to the event handling below.
             i_stop = min(i_end, i_anchor)
             i_stop = i + ((i_stop - i) // s) * s
             i_was = i
-            ftm = ft[level, m]
-            used = y.shape[0] if record else guards
-            one = d + 2 * nh
+            ft_base = (level * capacity + m) * ft_block
             blocked = False
-            while i + s <= i_stop and not blocked:
-                for r in range(used):
-                    y[r] = ftm[one, r]
-                for jj in range(d):
-                    zj = x[jj]
-                    for r in range(used):
-                        y[r] += ftm[jj, r] * zj
-                for kk in range(nh):
-                    zr = qr[kk]
-                    zi = qi[kk]
-                    for r in range(used):
-                        y[r] += ftm[d + kk, r] * zr + ftm[d + nh + kk, r] * zi
-                counters[C_PRODUCTS] += 1
-                check = 0.0
-                for kk in range(d):
-                    check += y[kk]
+            while i + s <= i_stop:
+                check = matvec(ftv, ft_base, rp, zv, 0, n_cols, y, 0, n_rows_ft)
                 if not math.isfinite(check):
+                    blocked = True
                     break
                 for jj in range(n):
                     g = d + 3 * state_index[jj]
@@ -774,7 +727,6 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                         f_0[jj] = y[g + 1]
                         dl0[jj] = y[g + 2]
                 i += s
-                counters[C_STEPS if level == 0 else C_COARSE] += 1
                 if record:
                     for kk in range(n):
                         acc0[kk] = y[guards + kk]
@@ -789,20 +741,34 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                             rows[n_rows, 1 + d + kk] = y[guards + kk]
                         n_rows += 1
                         k_next += 1
+            taken = (i - i_was) // s
+            counters[C_PRODUCTS] += taken + (1 if blocked else 0)
+            counters[C_STEPS if level == 0 else C_COARSE] += taken
             if i > i_was:
                 t = i * h
                 w_valid = False
+                target_ready = False
                 events_in_step = 0
                 if i >= i_anchor:
                     _phasors(excitation, i * h, qr, qi)
                     i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
-                continue
+            if not blocked:
+                if i > i_was:
+                    continue
+                # no whole step fits before the anchor or t_end: the general step below
+            else:
+                # the step from i to i + s: its product is in y
+                have_y = True
+                t_target = (i + s) * h
         tau = t_target - t
         fast = t == i * h and not partial
         if fast:
             # one product with the whole-step matrix: end state, accelerations, forces
-            _step(ft, level, m, x, qr, qi, nh, y)
-            counters[C_PRODUCTS] += 1
+            if not have_y:
+                matvec(ftv, (level * capacity + m) * ft_block, rp, zv, 0, n_cols, y, 0,
+                       n_rows_ft)
+                counters[C_PRODUCTS] += 1
+            have_y = False
             for k in range(d):
                 x1[k] = y[k]
             for k in range(n):
@@ -810,16 +776,23 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                 f_1[k] = y[guards + n + k]
                 dl1[k] = y[d + 3 * state_index[k] + 2] if state_index[k] >= 0 else 0.0
             _rotate_by(qr, qi, rotr, roti, level, nh, q1r, q1i)
+            target_ready = True
         else:
             if not w_valid:
-                _response(xr, xi, m, qr, qi, nh, p)
+                matvec(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
+                counters[C_PRODUCTS] += 1
                 for k in range(d):
                     w[k] = x[k] - p[k]
                 w_valid = True
-            _flow(level, m, w, tau, span, phit, psic, at, pwt, c, krem, v, term, mt, counters)
-            _rotate(qr, qi, omega, tau, nh, q1r, q1i)
+            counters[C_PRODUCTS] += _flow(flowv, acv, (level * capacity + m) * flow_block,
+                                          m * ac_block, dp, d, w, tau, span, krem[level, m],
+                                          v, u, s2)
+            if not target_ready:
+                _rotate(qr, qi, omega, tau, nh, q1r, q1i)
+                target_ready = True
             h1, dh1 = _harmonic(q1r, q1i, omega, nh)
-            _response(xr, xi, m, q1r, q1i, nh, p)
+            matvec(respv, m * resp_block, dp, q1, 0, 2 * nh, p, 0, d)
+            counters[C_PRODUCTS] += 1
             for k in range(d):
                 x1[k] = v[k] + p[k]
             _outputs(m, x1, h1, dh1, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe,
@@ -880,17 +853,13 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
         which = -1
         if ng > 0:
             if not w_valid:
-                _response(xr, xi, m, qr, qi, nh, p)
+                matvec(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
+                counters[C_PRODUCTS] += 1
                 for k in range(d):
                     w[k] = x[k] - p[k]
                 w_valid = True
             # d1 = A w + c at the step's start
-            for k in range(d):
-                d1[k] = c[m, k]
-            for jj in range(d):
-                wj = w[jj]
-                for k in range(d):
-                    d1[k] += at[m, jj, k] * wj
+            matvec(acv, m * ac_block, dp, w, 0, d + 1, d1, 0, d)
             counters[C_PRODUCTS] += 1
             degree = max(kloc[level, m], kh[level])
             for gidx in range(ng):
@@ -938,9 +907,9 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                 for k in range(d):
                     w[k] = v[k]
             w_valid = not fast
-            for k in range(nh):
-                qr[k] = q1r[k]
-                qi[k] = q1i[k]
+            for k in range(2 * nh):
+                q[k] = q1[k]
+            target_ready = False
             for k in range(n):
                 acc0[k] = acc1[k]
                 f_0[k] = f_1[k]
@@ -955,16 +924,19 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
             tau_event = tau
             for k in range(d):
                 x[k] = x1[k]
+            for k in range(2 * nh):
+                q[k] = q1[k]
         else:
-            _flow(level, m, w, tau_event, span, phit, psic, at, pwt, c, krem, v, term, mt,
-                  counters)
-            _rotate(qr, qi, omega, tau_event, nh, q1r, q1i)
-            _response(xr, xi, m, q1r, q1i, nh, p)
+            counters[C_PRODUCTS] += _flow(flowv, acv, (level * capacity + m) * flow_block,
+                                          m * ac_block, dp, d, w, tau_event, span,
+                                          krem[level, m], v, u, s2)
+            _rotate(qr, qi, omega, tau_event, nh, qer, qei)
+            matvec(respv, m * resp_block, dp, qe, 0, 2 * nh, p, 0, d)
+            counters[C_PRODUCTS] += 1
             for k in range(d):
                 x[k] = v[k] + p[k]
-        for k in range(nh):
-            qr[k] = q1r[k]
-            qi[k] = q1i[k]
+            for k in range(2 * nh):
+                q[k] = qe[k]
         t = t_target if tau_event >= tau else min(t + tau_event, t_target)
         hh, dhh = _harmonic(qr, qi, omega, nh)
         code_before = code
@@ -1004,14 +976,19 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
             status = STATUS_NEED_MODE if m < 0 else STATUS_LOG_FULL
             break
         visits[m] += 1
-        _response(xr, xi, m, qr, qi, nh, p)
+        matvec(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
+        counters[C_PRODUCTS] += 1
         for k in range(d):
             w[k] = x[k] - p[k]
         w_valid = True
+        if t >= t_target:
+            target_ready = False
         _outputs(m, x, hh, dhh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe, stuck,
                  xdot, acc0, f_0, dl0)
         if partial and t >= t_end:
             break
+    for k in range(d):
+        x_io[k] = x[k]
     fs[0] = t
     fs[1] = nominal if nominal >= 0.0 else t
     ist[I_STEP] = i
@@ -1280,9 +1257,8 @@ class ExactStepper:
         if self.__dict__.get('_fscratch') is None or self._fscratch.shape[0] < size:
             self._fscratch = np.zeros(size)
             self._iscratch = np.zeros(11 * n + 3, dtype=np.int64)
-            self._mt = np.zeros((2 * n, 2 * n))
             self._work = np.zeros((n, n))
-        return (self._fscratch, self._iscratch, self._mt, self._work)
+        return (self._fscratch, self._iscratch, self._work)
 
     def _model(self) -> tuple:
         d = self.data

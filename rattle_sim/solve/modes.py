@@ -30,6 +30,12 @@ finish a step); the load-dependent ``c_m``, ``Psi c_m`` and ``X_k`` are refreshe
 :func:`refresh_load` whenever the load changes.  The powers ``A_m^k`` are kept
 for the Taylor polynomials of the guards (:mod:`rattle_sim.solve.events`).
 
+The matrices the kernels multiply per step or per event are stored column-major
+with each column padded to a multiple of 4 rows, for the explicit SIMD products of
+:mod:`rattle_sim.solve.simd`: the whole-step matrix ``ft``, each cached fraction's
+``[Phi | Psi c]`` (``flow``), ``[A | c]`` (``ac``) and the harmonic responses
+``[Re X_1 .. Re X_nh, -Im X_1 .. -Im X_nh]`` (``resp``), so that ``p_m = resp [Re q, Im q]``.
+
 For a state-transition matrix over a period (shooting, Floquet), :class:`ModeTable`
 keeps each mode's ``A_m``, its input and output rows and its exponentials
 accessible by mode code (:meth:`ModeTable.matrices`).
@@ -44,6 +50,7 @@ import scipy.linalg
 
 from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.jit import njit
+from rattle_sim.solve.simd import padded_rows
 
 __all__ = ['decode', 'describe_mode', 'encode', 'GRID', 'ModeMatrices', 'ModeTable',
            'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK',
@@ -193,6 +200,11 @@ class PiecewiseData:
 def step_rows(data: PiecewiseData) -> int:
     """Return the rows of a whole-step matrix: state, guard rows, accelerations, forces."""
     return 2 * data.n + 3 * int(np.sum(data.has_state)) + 2 * data.n
+
+
+def state_stride(n: int) -> int:
+    """Return the padded rows of a state column (2n rounded up to a multiple of 4)."""
+    return padded_rows(2 * n)
 
 
 @njit
@@ -364,18 +376,19 @@ class ModeTable:
         d = 2 * n
         levels = len(self.steps)
         nh = self.n_harmonics_capacity
+        dp = state_stride(n)
         return {
-            'a': (capacity, d, d), 'at': (capacity, d, d), 'b0': (capacity, d),
+            'a': (capacity, d, d), 'b0': (capacity, d),
             'bd': (capacity, d, n), 'be': (capacity, d), 'fx': (capacity, n, d),
             'fb0': (capacity, n), 'fbd': (capacity, n, n), 'fe': (capacity, n),
-            'phit': (levels, capacity, GRID + 1, d, d),
             'psi': (levels, capacity, GRID + 1, d, d),
             'pw': (capacity, MAX_TAYLOR + 1, d, d), 'lpw': (capacity, MAX_TAYLOR + 1, n, d),
-            'pwt': (capacity, MAX_REMAINDER, d, d),
-            'c': (capacity, d), 'f0': (capacity, n), 'psic': (levels, capacity, GRID + 1, d),
+            'c': (capacity, d), 'f0': (capacity, n),
             'xr': (capacity, nh, d), 'xi': (capacity, nh, d), 'fxr': (capacity, nh, n),
             'fxi': (capacity, nh, n),
-            'ft': (levels, capacity, d + 2 * nh + 1, step_rows(self.data)),
+            'ft': (levels, capacity, d + 2 * nh + 1, padded_rows(step_rows(self.data))),
+            'flow': (levels, capacity, GRID + 1, d + 1, dp), 'ac': (capacity, d + 1, dp),
+            'resp': (capacity, 2 * nh, dp),
         }
 
     def _allocate(self, capacity: int) -> None:
@@ -383,7 +396,7 @@ class ModeTable:
         for name, shape in self._shapes(capacity).items():
             array = np.zeros(shape)
             if name in old:
-                if name in ('phit', 'psi', 'psic', 'ft'):
+                if name in ('psi', 'ft', 'flow'):
                     array[:, :old[name].shape[1]] = old[name]
                 else:
                     index = tuple(slice(0, s) for s in old[name].shape)
@@ -404,23 +417,31 @@ class ModeTable:
         """Make room for ``n_harmonics`` harmonic responses; return True if arrays moved."""
         if n_harmonics <= self.n_harmonics_capacity:
             return False
-        old = {name: getattr(self, name) for name in ('xr', 'xi', 'fxr', 'fxi', 'ft')}
+        names = ('xr', 'xi', 'fxr', 'fxi', 'ft', 'resp')
+        old = {name: getattr(self, name) for name in names}
         self.n_harmonics_capacity = max(n_harmonics, 2 * self.n_harmonics_capacity)
         for name, array in old.items():
             shape = list(array.shape)
             if name == 'ft':
                 shape[2] = 2 * self.data.n + 2 * self.n_harmonics_capacity + 1
+            elif name == 'resp':
+                shape[1] = 2 * self.n_harmonics_capacity
             else:
                 shape[1] = self.n_harmonics_capacity
             setattr(self, name, np.zeros(shape))
         return True
 
     def arrays(self) -> tuple:
-        """Return the table's arrays in the order the kernels take them."""
-        return (self.lookup, self.a, self.at, self.b0, self.bd, self.be, self.fx, self.fb0,
-                self.fbd, self.fe, self.phit, self.psi, self.pw, self.lpw, self.c, self.f0,
-                self.psic, self.xr, self.xi, self.fxr, self.fxi, self.kloc, self.krem,
-                self.stuck, self.visits, self.ft, self.pwt)
+        """Return the table's arrays in the order the kernels take them.
+
+        The padded column-major matrices come last, also as flat views (for
+        :func:`rattle_sim.solve.simd.matvec`).
+        """
+        return (self.lookup, self.a, self.b0, self.bd, self.be, self.fx, self.fb0, self.fbd,
+                self.fe, self.pw, self.lpw, self.c, self.f0, self.xr, self.xi, self.fxr,
+                self.fxi, self.kloc, self.krem, self.stuck, self.visits, self.ft, self.flow,
+                self.ac, self.resp, self.ft.reshape(-1), self.flow.reshape(-1),
+                self.ac.reshape(-1), self.resp.reshape(-1))
 
     # Modes ---------------------------------------------------------------------------------
 
@@ -447,7 +468,8 @@ class ModeTable:
         m = mode_matrices(self.data, pieces, states)
         n = self.data.n
         d = 2 * n
-        self.a[slot], self.at[slot] = m.a, m.a.T
+        self.a[slot] = m.a
+        self.ac[slot, :d, :d] = m.a.T
         self.b0[slot], self.bd[slot], self.be[slot] = m.b0, m.bd, m.be
         self.fx[slot], self.fb0[slot], self.fbd[slot], self.fe[slot] = m.fx, m.fb0, m.fbd, m.fe
         self.stuck[slot] = m.stuck
@@ -476,7 +498,7 @@ class ModeTable:
                 phi[frozen] = 0.0
                 phi[frozen, frozen] = 1.0
                 psi[frozen] = 0.0
-                self.phit[level, slot, j] = phi.T
+                self.flow[level, slot, j, :d, :d] = phi.T
                 self.psi[level, slot, j] = psi
                 power = power @ step
             self.kloc[level, slot] = taylor_terms(norm * h)
@@ -484,14 +506,12 @@ class ModeTable:
             if self.krem[level, slot] > MAX_REMAINDER:
                 msg = (f'mode {describe_mode(self.data, code)} needs '
                        f'{self.krem[level, slot]} Taylor terms between cached fractions of '
-                       'its step (at most {MAX_REMAINDER}); raise the sample rate')
+                       f'its step (at most {MAX_REMAINDER}); raise the sample rate')
                 raise SimulationError(msg)
         power = np.eye(d)
         for k in range(MAX_TAYLOR + 1):
             self.pw[slot, k] = power
             self.lpw[slot, k] = m.fx @ power
-            if k < MAX_REMAINDER:
-                self.pwt[slot, k] = power.T
             power = power @ m.a
         self.lookup[code] = slot
         self.codes.append(int(code))
@@ -522,8 +542,8 @@ class ModeTable:
     def _load_arrays(self) -> tuple:
         return (self.data.mobility, self.data.engine_gain, self.data.state_index, self.a,
                 self.b0, self.bd, self.be, self.fx, self.fb0, self.fbd, self.fe,
-                self.phit, self.psi, self.c, self.f0, self.psic, self.xr, self.xi, self.fxr,
-                self.fxi, self.stuck, self.ft)
+                self.flow, self.psi, self.c, self.f0, self.ac, self.xr, self.xi, self.fxr,
+                self.fxi, self.resp, self.stuck, self.ft)
 
     def matrices(self, code: int) -> ModeMatrices:
         """Return the linear system of mode ``code`` (built or not)."""
@@ -547,14 +567,15 @@ class ModeTable:
 
 @njit
 def refresh_load(first, last, excitation, drag_accel, steps, mobility, engine_gain, state_index,
-                 a, b0, bd, be, fx, fb0, fbd, fe, phit, psi, c, f0, psic, xr, xi, fxr, fxi, stuck,
-                 ft):
+                 a, b0, bd, be, fx, fb0, fbd, fe, flow, psi, c, f0, ac, xr, xi, fxr, fxi, resp,
+                 stuck, ft):
     """Recompute the load-dependent parts of mode slots ``first .. last - 1``.
 
-    ``c = b0 + bd g_D + be T_M``, ``f0 = fb0 + fbd g_D + fe T_M``, ``Psi c`` on every
-    cached step fraction, the harmonic responses ``X_k = (i k Omega - A)^-1 be``
-    with their forces ``fx X_k + fe`` (NaN where a harmonic meets an undamped mode),
-    and the whole-step matrix of each level (see :func:`_step_matrix`).
+    ``c = b0 + bd g_D + be T_M`` (also the last column of ``ac``), ``f0 = fb0 + fbd g_D
+    + fe T_M``, ``Psi c`` on every cached step fraction (the last column of ``flow``),
+    the harmonic responses ``X_k = (i k Omega - A)^-1 be`` (and their columns in
+    ``resp``) with their forces ``fx X_k + fe`` (NaN where a harmonic meets an
+    undamped mode), and the whole-step matrix of each level (see :func:`_step_matrix`).
 
     :param excitation: packed excitation ``[T_M, Omega_p, n_h, C_1..C_nh, S_1..S_nh]``
     :param drag_accel: g_D, shape (n,)
@@ -573,6 +594,7 @@ def refresh_load(first, last, excitation, drag_accel, steps, mobility, engine_ga
             for j in range(n):
                 acc += bd[m, i, j] * drag_accel[j]
             c[m, i] = acc
+            ac[m, d, i] = acc
         for i in range(n):
             acc = fb0[m, i] + fe[m, i] * t_mean
             for j in range(n):
@@ -584,7 +606,7 @@ def refresh_load(first, last, excitation, drag_accel, steps, mobility, engine_ga
                     acc = 0.0
                     for j in range(d):
                         acc += psi[level, m, g, i, j] * c[m, j]
-                    psic[level, m, g, i] = acc
+                    flow[level, m, g, d, i] = acc
         system = np.empty((d, d), dtype=np.complex128)
         rhs = np.empty(d, dtype=np.complex128)
         for k in range(nh):
@@ -609,6 +631,9 @@ def refresh_load(first, last, excitation, drag_accel, steps, mobility, engine_ga
                     xi[m, k, j] = 0.0
                     xr[m, k, n + j] = 0.0
                     xi[m, k, n + j] = 0.0
+            for i in range(d):
+                resp[m, k, i] = xr[m, k, i]
+                resp[m, nh + k, i] = -xi[m, k, i]
             for i in range(n):
                 accr = fe[m, i]
                 acci = 0.0
@@ -619,12 +644,12 @@ def refresh_load(first, last, excitation, drag_accel, steps, mobility, engine_ga
                 fxi[m, k, i] = acci
         for level in range(levels):
             _step_matrix(level, m, steps[level], omega, nh, t_mean, mobility, engine_gain,
-                         drag_accel, fx, f0, fe, stuck, state_index, phit, psic, xr, xi, ft)
+                         drag_accel, fx, f0, fe, stuck, state_index, flow, xr, xi, ft)
 
 
 @njit
 def _step_matrix(level, m, step, omega, nh, t_mean, mobility, engine_gain, drag_accel, fx, f0,
-                 fe, stuck, state_index, phit, psic, xr, xi, ft):
+                 fe, stuck, state_index, flow, xr, xi, ft):
     """Set the transposed whole-step matrix ``ft[level, m]`` of a mode.
 
     It maps ``z = [x (2n), Re q (nh), Im q (nh), 1]`` at the start of a step (q the
@@ -642,8 +667,8 @@ def _step_matrix(level, m, step, omega, nh, t_mean, mobility, engine_gain, drag_
     x1 = np.zeros((d, cols))
     for i in range(d):
         for j in range(d):
-            x1[i, j] = phit[level, m, GRID, j, i]
-        x1[i, cols - 1] = psic[level, m, GRID, i]
+            x1[i, j] = flow[level, m, GRID, j, i]
+        x1[i, cols - 1] = flow[level, m, GRID, d, i]
     hrow = np.zeros(cols)
     dhrow = np.zeros(cols)
     hrow[cols - 1] = 0.0
@@ -658,8 +683,8 @@ def _step_matrix(level, m, step, omega, nh, t_mean, mobility, engine_gain, drag_
             pr = 0.0
             pi = 0.0
             for j in range(d):
-                pr += phit[level, m, GRID, j, i] * xr[m, k, j]
-                pi += phit[level, m, GRID, j, i] * xi[m, k, j]
+                pr += flow[level, m, GRID, j, i] * xr[m, k, j]
+                pi += flow[level, m, GRID, j, i] * xi[m, k, j]
             x1[i, d + k] = yr - pr
             x1[i, d + nh + k] = -yi + pi
         hrow[d + k] = rr          # H at the step's end: sum Re(q_k R_k)
