@@ -46,7 +46,7 @@ from rattle_sim.solve.modes import count_states, describe_mode, GRID, MAX_TAYLOR
 from rattle_sim.solve.modes import PiecewiseData
 from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, state_stride, STICK
 from rattle_sim.solve.modes import taylor_terms
-from rattle_sim.solve.simd import matvec, padded_rows
+from rattle_sim.solve.simd import matvec, matvec_inline, padded_rows
 from rattle_sim.solve.trace import SampleLayout
 
 __all__ = ['ExactStepper', 'static_point']
@@ -673,7 +673,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
             ft_base = (level * capacity + m) * ft_block
             blocked = False
             while i + s <= i_stop:
-                check = matvec(ftv, ft_base, rp, zv, 0, n_cols, y, 0, n_rows_ft)
+                check = matvec_inline(ftv, ft_base, rp, zv, 0, n_cols, y, 0, n_rows_ft)
                 if not math.isfinite(check):
                     blocked = True
                     break
@@ -684,9 +684,13 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                         hi = band[jj, 1]
                         lam = y[g + 1]
                         rate = y[g + 2]
-                        if lam > hi or lam < lo or \
-                                graze_suspected(f_0[jj] - hi, dl0[jj], lam - hi, rate, span) or \
-                                graze_suspected(lo - f_0[jj], -dl0[jj], lo - lam, -rate, span):
+                        # (the cubic test can fire only where the guard rises, then falls:
+                        # tested here first, the call is rare)
+                        r0 = dl0[jj]
+                        if lam > hi or lam < lo or (r0 > 0.0 and rate < 0.0 and graze_suspected(
+                                f_0[jj] - hi, r0, lam - hi, rate, span)) or (
+                                r0 < 0.0 and rate > 0.0 and graze_suspected(
+                                    lo - f_0[jj], -r0, lo - lam, -rate, span)):
                             blocked = True
                             break
                         continue
@@ -694,20 +698,26 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                         pc = pieces[jj]
                         if pc < nbp[jj]:
                             hi = bp[jj, pc]
-                            if y[jj] > hi or graze_suspected(x[jj] - hi, x[n + jj], y[jj] - hi,
-                                                             y[n + jj], span):
+                            r0 = x[n + jj]
+                            r1 = y[n + jj]
+                            if y[jj] > hi or (r0 > 0.0 and r1 < 0.0 and graze_suspected(
+                                    x[jj] - hi, r0, y[jj] - hi, r1, span)):
                                 blocked = True
                                 break
                         if pc > 0:
                             lo = bp[jj, pc - 1]
-                            if y[jj] < lo or graze_suspected(lo - x[jj], -x[n + jj], lo - y[jj],
-                                                             -y[n + jj], span):
+                            r0 = x[n + jj]
+                            r1 = y[n + jj]
+                            if y[jj] < lo or (r0 < 0.0 and r1 > 0.0 and graze_suspected(
+                                    lo - x[jj], -r0, lo - y[jj], -r1, span)):
                                 blocked = True
                                 break
                     if has_state[jj]:
                         sg = -1.0 if states[jj] == SLIP_POS else 1.0
-                        if sg * y[n + jj] > 0.0 or graze_suspected(
-                                sg * x[n + jj], sg * acc0[jj], sg * y[n + jj], sg * y[g], span):
+                        if sg * y[n + jj] > 0.0 or (sg * acc0[jj] > 0.0 and sg * y[g] < 0.0 and
+                                                    graze_suspected(sg * x[n + jj], sg * acc0[jj],
+                                                                    sg * y[n + jj], sg * y[g],
+                                                                    span)):
                             blocked = True
                             break
                 if blocked:
@@ -731,9 +741,10 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                     for kk in range(n):
                         acc0[kk] = y[guards + kk]
                         f_0[kk] = y[guards + n + kk]
-                    if i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0] \
-                            and (i // nsub) * dt <= t_end:
-                        k_next = i // nsub
+                    # (no integer division where every step is a sample, the common case)
+                    sample = i if nsub == 1 else (i // nsub if i % nsub == 0 else -1)
+                    if sample >= k_next and n_rows < rows.shape[0] and sample * dt <= t_end:
+                        k_next = sample
                         rows[n_rows, 0] = k_next * dt
                         for kk in range(d):
                             rows[n_rows, 1 + kk] = y[kk]

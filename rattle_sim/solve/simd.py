@@ -16,7 +16,7 @@ import numpy as np
 
 from rattle_sim.jit import HAVE_NUMBA
 
-__all__ = ['LANES', 'matvec', 'padded_rows']
+__all__ = ['LANES', 'matvec', 'matvec_inline', 'padded_rows']
 
 #: Rows per vector register (float64 in 256 bits).
 LANES = 4
@@ -49,6 +49,15 @@ def matvec(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
     out = z[zbase:zbase + ncols] @ block if ncols > 0 else np.zeros(rows)
     y[ybase:ybase + rows] = out
     return float(np.sum(out))
+
+
+def matvec_inline(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
+    """Do what :func:`matvec` does, its code emitted at the call site (no call).
+
+    For the hottest loop only: a call passes every array's fields on the stack, and each
+    call site of this one compiles the whole product again.
+    """
+    return matvec(f, fbase, stride, z, zbase, ncols, y, ybase, nrows)
 
 
 if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
@@ -184,8 +193,11 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
 
         return sig, codegen
 
-    @overload(matvec)
-    def _matvec_overload(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
+    def _matvec_impl(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
+        """Return the compiled body of :func:`matvec` (for its overloads)."""
         def impl(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
             return _matvec_simd(f, fbase, stride, z, zbase, ncols, y, ybase, nrows)
         return impl
+
+    overload(matvec)(_matvec_impl)
+    overload(matvec_inline, inline='always')(_matvec_impl)
