@@ -1,0 +1,73 @@
+"""The explicit SIMD products of the exact engine against numpy's matrix products."""
+
+import numpy as np
+import pytest
+
+from rattle_sim.jit import HAVE_NUMBA, njit
+from rattle_sim.solve.simd import LANES, matvec, matvec_inline, padded_rows
+
+
+@njit
+def _compiled(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
+    """Run the compiled products (both forms) from compiled code; return both sums."""
+    y2 = y.copy()
+    s1 = matvec(f, fbase, stride, z, zbase, ncols, y, ybase, nrows)
+    s2 = matvec_inline(f, fbase, stride, z, zbase, ncols, y2, ybase, nrows)
+    return s1, s2, y2
+
+
+def _case(nrows: int, ncols: int, seed: int) -> tuple:
+    """Return a column-major padded matrix M (nrows x ncols) inside a larger flat array."""
+    rng = np.random.default_rng(seed)
+    stride = padded_rows(nrows) + LANES          # columns further apart than their rows
+    fbase = 3 * stride
+    f = rng.standard_normal(fbase + ncols * stride + 7)
+    z = rng.standard_normal(ncols + 5)
+    m = f[fbase:fbase + ncols * stride].reshape(ncols, stride).T   # (stride, ncols)
+    return f, fbase, stride, z, m
+
+
+@pytest.mark.parametrize('nrows', [1, 3, 4, 5, 12, 24, 27, 32, 33, 41, 64, 70])
+def test_matvec_is_numpys_product_with_its_padding_rows(nrows: int) -> None:
+    """Every padded row is M z, nothing outside them is written; the sum is theirs."""
+    ncols = 23
+    f, fbase, stride, z, m = _case(nrows, ncols, nrows)
+    rows = padded_rows(nrows)
+    zbase, ybase = 2, 3
+    expected = m[:rows] @ z[zbase:zbase + ncols]
+    y = np.full(ybase + rows + 4, 7.5)
+    if HAVE_NUMBA:
+        s1, s2, y2 = _compiled(f, fbase, stride, z, zbase, ncols, y, ybase, nrows)
+        np.testing.assert_allclose(y2, y, rtol=0, atol=0)
+        assert s2 == pytest.approx(s1, rel=1e-14)
+    else:
+        s1 = matvec(f, fbase, stride, z, zbase, ncols, y, ybase, nrows)
+    np.testing.assert_allclose(y[ybase:ybase + rows], expected, rtol=1e-13, atol=1e-13)
+    assert np.all(y[:ybase] == 7.5) and np.all(y[ybase + rows:] == 7.5)
+    assert s1 == pytest.approx(float(np.sum(expected)), rel=1e-12, abs=1e-12)
+    # called from Python, it is numpy's product
+    y_py = np.full_like(y, 7.5)
+    s_py = matvec(f, fbase, stride, z, zbase, ncols, y_py, ybase, nrows)
+    np.testing.assert_allclose(y_py[ybase:ybase + rows], expected, rtol=1e-13, atol=1e-13)
+    assert np.all(y_py[:ybase] == 7.5) and np.all(y_py[ybase + rows:] == 7.5)
+    assert s_py == pytest.approx(float(np.sum(expected)), rel=1e-12, abs=1e-12)
+
+
+def test_matvec_sum_flags_a_non_finite_entry() -> None:
+    """A NaN or infinity in the product makes the returned sum non-finite."""
+    f, fbase, stride, z, _ = _case(10, 6, 1)
+    y = np.zeros(padded_rows(10))
+    f[fbase + 2 * stride + 5] = np.inf
+    result = _compiled(f, fbase, stride, z, 0, 6, y, 0, 10)[0] if HAVE_NUMBA else \
+        matvec(f, fbase, stride, z, 0, 6, y, 0, 10)
+    assert not np.isfinite(result)
+    assert not np.isfinite(y[5])
+
+
+def test_matvec_of_no_column_is_zero() -> None:
+    """No column: the padded rows are zero."""
+    f, fbase, stride, z, _ = _case(6, 0, 2)
+    y = np.full(padded_rows(6), 3.0)
+    result = _compiled(f, fbase, stride, z, 0, 0, y, 0, 6)[0] if HAVE_NUMBA else \
+        matvec(f, fbase, stride, z, 0, 0, y, 0, 6)
+    assert result == 0.0 and np.all(y == 0.0)
