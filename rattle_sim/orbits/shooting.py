@@ -15,9 +15,12 @@ monodromy matrix ``M = dP/dx`` (:mod:`rattle_sim.orbits.monodromy`).
   the period is exactly zero there, so on the orbit it is zero at the section too:
   it is set to zero and left out of the unknowns.
 * **Damped Newton.** ``(I - M) dx = P(x) - x`` on the remaining coordinates, scaled
-  by the orbit's size per coordinate; a step that does not lower the scaled
-  residual is halved (at most :data:`MAX_HALVINGS` times), and where no halving
-  helps, one plain period ``x <- P(x)`` is taken instead.
+  by the size per coordinate of the states visited; a step that does not lower the
+  scaled residual is halved (at most :data:`MAX_HALVINGS` times), and where no halving
+  helps, one plain period ``x <- P(x)`` is taken instead.  Convergence is judged in the
+  orbit's own size (the run-in's or the neighbour's, and the last period's states),
+  never in a scale inflated by a far start; where the Newton correction left is still
+  above the tolerance, one more step is taken (:func:`_polish`).
 * **The start.** The static point, run in for a few periods (:data:`RUN_IN_PERIODS`),
   whose last period also gives the orbit's size per coordinate and the section's
   phase (the middle of the longest stretch without events, so that no event sits on
@@ -482,6 +485,32 @@ def _newton_step(pmap: PeriodMap, value: MapValue, scale: np.ndarray) -> np.ndar
     return step * scale
 
 
+def _polish(pmap: PeriodMap, value: MapValue, scale: np.ndarray, residual: float,
+            tolerance: float, history: list) -> tuple:
+    """Return the converged evaluation, with one more Newton step where it is still far.
+
+    A small residual r = P(x) - x leaves x at the distance (I - M)^-1 r from the orbit,
+    up to r / (1 - |mu|) for a multiplier mu near 1: where that Newton correction exceeds
+    the tolerance (in the scale), it is taken once (the Jacobian is needed for the
+    multipliers anyway), and kept if the residual falls.
+
+    :return: (the evaluation, its scaled residual)
+    """
+    try:
+        step = _newton_step(pmap, value, scale)
+    except SimulationError:
+        return value, residual
+    if not np.max(np.abs(step) / scale) > tolerance:
+        return value, residual
+    trial = value.start + step
+    for i in _stuck_rates(pmap, value.end_code):
+        trial[i] = 0.0
+    candidate = pmap(trial)
+    r = _residual(candidate, scale)
+    history.append(r)
+    return (candidate, r) if r < residual else (value, residual)
+
+
 def _gaps_phase(events: np.ndarray, t0: float, period: float) -> Union[float, None]:
     """Return the middle of the longest stretch of a period without events (a phase), or None."""
     if not len(events):
@@ -523,12 +552,14 @@ def find_orbit(pmap: PeriodMap, start: Union[np.ndarray, None] = None, *,
             x = pmap.shift_phase(phase, x)
     else:
         x = np.asarray(start, dtype=float).copy()
+    size = None if scale is None else scale.copy()  # the orbit's size: run-in or neighbour
     value = pmap(x)
     scale = _update_scale(scale, value, n, omega)
     residual = _residual(value, scale)
     history = [residual]
     iterations = 0
-    while residual >= options.tolerance and iterations < options.max_iterations:
+    while (_residual(value, _update_scale(size, value, n, omega)) >= options.tolerance
+           and iterations < options.max_iterations):
         iterations += 1
         try:
             step = _newton_step(pmap, value, scale)
@@ -555,6 +586,12 @@ def find_orbit(pmap: PeriodMap, start: Union[np.ndarray, None] = None, *,
             residual = _residual(accepted, scale)
             history.append(residual)
         value = accepted
+    # judged in the orbit's own size, not in the merit's scale (which grows with every
+    # state a far start visits, and would let a far start pass as converged)
+    scale = _update_scale(size, value, n, omega)
+    residual = _residual(value, scale)
+    if residual < options.tolerance:
+        value, residual = _polish(pmap, value, scale, residual, options.tolerance, history)
     try:
         monodromy = pmap.jacobian(value)
         multipliers = np.linalg.eigvals(monodromy)
