@@ -106,3 +106,19 @@ def test_reproduce_takes_the_reference_engine(capsys: pytest.CaptureFixture) -> 
     records = json.loads(capsys.readouterr().out)
     assert len(records) == 12
     assert {r['simulated']['solver']['method'] for r in records} == {'dopri5'}
+
+
+def test_bench_line_says_how_far_a_rattling_mean_lies_outside_the_spread() -> None:
+    """A mean outside DOPRI5's spread is reported with its distance from the nearer edge."""
+    from rattle_sim.tools.bench import _cell_line
+    run = {'real_time_factor': 40.0, 'cpu_real_time_factor': 40.0, 'impact': 'double-sided'}
+    spread = {'exact_mean': 5202.0, 'low': 5199.0, 'high': 5200.0, 'within': False}
+    entry = {'preset': 'clutch_a', 'condition': 'wot', 'rpm': 1800.0, 'speedup': 10.0,
+             'exact': run, 'dopri5': run, 'coarse': run,
+             'accuracy': {'no_impact': False, 'exact': {'impact_agrees': True},
+                          'rattling_spread': {'unloaded': spread}}}
+    assert 'NO (0.04 % outside)' in _cell_line(entry)  # 2 / 5200
+    spread.update(exact_mean=5190.0)
+    assert 'NO (0.17 % outside)' in _cell_line(entry)  # 9 / 5199
+    spread.update(exact_mean=5199.5, within=True)
+    assert _cell_line(entry).endswith('in [5199, 5200]: yes  impact double-sided (same)')

@@ -258,9 +258,18 @@ def _cell_line(entry: dict) -> str:
             spread = accuracy['rattling_spread']['unloaded']
             line += (f"  mean P-P {spread['exact_mean']:.0f} in [{spread['low']:.0f}, "
                      f"{spread['high']:.0f}]: {'yes' if spread['within'] else 'NO'}")
+            if not spread['within']:
+                line += f' ({100 * _outside(spread):.2f} % outside)'
         same = 'same' if accuracy['exact']['impact_agrees'] else 'DIFFERS'
         line += f"  impact {e['impact']} ({same})"
     return line
+
+
+def _outside(spread: dict) -> float:
+    """Return how far the exact mean lies outside DOPRI5's spread, relative to the edge."""
+    value, lo, hi = spread['exact_mean'], spread['low'], spread['high']
+    edge = lo if value < lo else hi
+    return abs(value - edge) / abs(edge) if edge else math.inf
 
 
 def events_line(entry: dict) -> str:
