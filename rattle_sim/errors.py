@@ -4,14 +4,14 @@ Every error the package raises derives from :class:`RattleSimError`.  Bad input
 (a preset, params, study or targets file, a command-line value, a topic
 message, a bag that cannot be read) is an :class:`InputError`: the tools print
 its one-line message and exit with :data:`EXIT_USAGE`.  A run that fails for
-another reason is a :class:`SimulationError` or a :class:`RecordingError`
-(:data:`EXIT_FAILURE`).
+another reason is a :class:`SimulationError`, a :class:`RecordingError` or an
+:class:`OutputError` (:data:`EXIT_FAILURE`).
 """
 
 __all__ = [
     'EXIT_FAILURE', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_RATTLE', 'EXIT_TRUNCATED',
-    'EXIT_USAGE', 'BagError', 'ConfigError', 'InputError', 'ParameterError', 'RattleSimError',
-    'RecordingError', 'SimulationError', 'UnknownPresetError', 'exit_code',
+    'EXIT_USAGE', 'BagError', 'ConfigError', 'InputError', 'OutputError', 'ParameterError',
+    'RattleSimError', 'RecordingError', 'SimulationError', 'UnknownPresetError', 'exit_code',
 ]
 
 #: Success.
@@ -83,6 +83,10 @@ class SimulationError(RattleSimError):
 
 class RecordingError(RattleSimError):
     """A recording could not be started or written."""
+
+
+class OutputError(RattleSimError):
+    """An output file (a figure) could not be written: a missing or read-only folder, full disk."""
 
 
 def _short(value: object, limit: int = 80) -> str:

@@ -1,6 +1,8 @@
 """Command-line smoke tests, run in-process through rattle_sim.tools.cli.main."""
 
+import errno
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -93,3 +95,38 @@ def test_reproduce_runs_every_paper_cell(capsys: pytest.CaptureFixture) -> None:
     """`reproduce --json` returns 0 with one record per paper cell."""
     records = _json(capsys, ['reproduce', '--json', '--quiet', '--max-duration', '0.2'])
     assert len(records) == 12
+
+
+@pytest.mark.parametrize('argv', (
+    ['run', '--preset', 'clutch_c', '--duration', '0.03', '--quiet'],
+    ['modes', '--preset', 'clutch_a'],
+    ['continue', '--preset', 'clutch_c', '--param', 'rpm', '--from', '3000', '--to', '2990',
+     '--quiet'],
+))
+def test_a_figure_that_cannot_be_written_is_one_line_after_the_results(
+        argv: list, tmp_path: Path, capsys: pytest.CaptureFixture,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A full disk while the figure is written: the results first, then one line, exit 1."""
+    from matplotlib.figure import Figure
+
+    def full_disk(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(Figure, 'savefig', full_disk)
+    path = tmp_path / 'figure.png'
+    assert main(argv + ['--plot', str(path)]) == 1
+    captured = capsys.readouterr()
+    assert 'P-P' in captured.out or 'f [Hz]' in captured.out  # the results were printed
+    lines = [line for line in captured.err.splitlines() if 'error' in line]
+    assert lines == [f"rattle-sim: error: cannot write the figure '{path}': "
+                     f'{os.strerror(errno.ENOSPC)}']
+    assert 'Traceback' not in captured.err
+
+
+def test_continue_over_an_empty_range_is_a_one_line_usage_error(
+        capsys: pytest.CaptureFixture) -> None:
+    """`continue --from X --to X` names --to and exits 2."""
+    assert main(['continue', '--preset', 'clutch_a', '--param', 'rpm', '--from', '3000',
+                 '--to', '3000']) == 2
+    assert capsys.readouterr().err.strip() == (
+        'rattle-sim: error: --to = 3000.0: must differ from --from (an empty range)')

@@ -22,6 +22,8 @@ from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from rattle_sim.figures import save_figure
+
 __all__ = ['IMPACT_MARKERS', 'plot_one_factor', 'plot_rattle_map', 'plot_study', 'varied']
 
 #: Figure resolution [dots per inch].
@@ -84,13 +86,6 @@ def _label(record: dict, keys: Sequence[str]) -> str:
     return ', '.join(parts) or str(record['inputs'].get('base', ''))
 
 
-def _save(fig: Figure, path: Union[str, Path]) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    return path
-
-
 def _impact_legend(fig: Figure) -> None:
     handles = [Line2D([], [], linestyle='', marker=m, color='0.3', markersize=7, label=name)
                for name, m in IMPACT_MARKERS.items()]
@@ -143,7 +138,7 @@ def plot_rattle_map(records: Sequence[dict], path: Union[str, Path], *, title: s
         bar.set_label('unloaded pair P-P [m/s²]')
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _numeric(values: Sequence[Any]) -> bool:
@@ -209,7 +204,7 @@ def plot_one_factor(records: Sequence[dict], key: str, path: Union[str, Path], *
     _impact_legend(fig)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _curves(records: Sequence[dict], key: str) -> int:

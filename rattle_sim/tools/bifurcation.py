@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 import numpy as np
 
 from rattle_sim.errors import ParameterError
+from rattle_sim.figures import save_figure
 from rattle_sim.model.presets import load_preset, Preset
 from rattle_sim.model.scenario import build_scenario
 from rattle_sim.orbits.continuation import Branch
@@ -57,6 +58,8 @@ def family(preset: Union[str, Preset], condition: str, parameter: str, *, start:
     """
     from rattle_sim.studies.cells import preset_from_data
     from rattle_sim.studies.paths import get_path, parse_path, PathError, set_path
+    if start == stop:
+        raise ParameterError('--to', stop, 'must differ from --from (an empty range)')
     base = preset if isinstance(preset, Preset) else load_preset(
         preset, inertia_reading=inertia_reading)
     if parameter == 'rpm':
@@ -207,7 +210,4 @@ def plot_branch(branch: Branch, path: Union[str, Path], *, title: str = '') -> P
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    return path
+    return save_figure(fig, path)

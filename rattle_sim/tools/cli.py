@@ -15,7 +15,7 @@ import yaml
 
 from rattle_sim import __version__
 from rattle_sim.errors import (
-    exit_code, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, ParameterError, RattleSimError)
+    exit_code, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, OutputError, ParameterError, RattleSimError)
 from rattle_sim.model import schema, units
 from rattle_sim.model.conditions import CONDITIONS
 from rattle_sim.model.presets import INERTIA_READINGS, PRESET_NAMES
@@ -432,11 +432,14 @@ def cmd_continue(args: argparse.Namespace) -> int:
     title = (f'{args.preset}, {args.condition}' +
              (f' at {args.rpm:g} rpm' if args.rpm is not None else '') +
              f': periodic orbit over {args.param} from {args.start:g} to {args.stop:g}')
-    path = None
+    path = failure = None
     if not args.no_plot:
         target = args.plot or bifurcation.default_plot_path(args.preset, args.condition,
                                                             args.param)
-        path = bifurcation.plot_branch(branch, target, title=title)
+        try:
+            path = bifurcation.plot_branch(branch, target, title=title)
+        except OutputError as exc:  # the branch is printed all the same, then the error
+            failure = exc
     if args.json:
         data = branch.to_dict()
         data.update({'preset': args.preset, 'condition': args.condition, 'rpm': args.rpm,
@@ -446,6 +449,8 @@ def cmd_continue(args: argparse.Namespace) -> int:
         print(bifurcation.format_branch(branch, title=title))
         if path:
             print(f'figure: {path}')
+    if failure is not None:
+        raise failure
     return EXIT_OK
 
 

@@ -10,6 +10,7 @@ from typing import Sequence, Union
 from matplotlib.figure import Figure
 import numpy as np
 
+from rattle_sim.figures import save_figure
 from rattle_sim.model import units
 from rattle_sim.model.linear import Modes
 from rattle_sim.solve.trace import SampleLayout
@@ -52,7 +53,7 @@ def plot_modes(modes: Modes, frequencies_hz: np.ndarray, mobility: np.ndarray,
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_rattle(rows: np.ndarray, layout: SampleLayout, half_backlash: Sequence[float],
@@ -91,7 +92,7 @@ def plot_rattle(rows: np.ndarray, layout: SampleLayout, half_backlash: Sequence[
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_clutch_curve(law, path: Union[str, Path], *, title: str = '') -> Path:
@@ -111,11 +112,4 @@ def plot_clutch_curve(law, path: Union[str, Path], *, title: str = '') -> Path:
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    return _save(fig, path)
-
-
-def _save(fig: Figure, path: Union[str, Path]) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    return path
+    return save_figure(fig, path)
