@@ -265,3 +265,39 @@ def test_grazing_found_by_continuation_lies_between_simulated_speeds_that_change
     assert low < grazes[0].value < high
     assert 'unloaded_mesh' in grazes[0].detail
     assert all(p.stable for p in branch.points)
+
+
+def test_the_diagram_draws_each_run_of_stability_in_its_own_style() -> None:
+    """A lone unstable orbit between stable ones: dashed there, solid on either side."""
+    from types import SimpleNamespace
+
+    from rattle_sim.tools.bifurcation import _runs, run_style
+    pattern = (True, True, False, True, True)
+    points = [SimpleNamespace(value=float(i), stable=s) for i, s in enumerate(pattern)]
+    runs = _runs(points)
+    assert [[p.value for p in run] for run in runs] == [[0, 1], [1, 2], [2, 3, 4]]
+    assert [run_style(run) for run in runs] == ['-', '--', '-']
+
+
+def test_an_unstable_rattling_orbit_grows_a_perturbation_as_its_multiplier_says() -> None:
+    """Clutch A WOT 2380.5 rpm: the period-1 rattle orbit has mu < -1 (from the saltation).
+
+    The multiplier is checked against the period map itself: a small perturbation along
+    its eigenvector, run on for k periods, grows as |mu|^k (no linearisation involved).
+    """
+    from rattle_sim.orbits.steady import solve_orbit
+    solution = solve_orbit(build_scenario('clutch_a', 'wot', 2380.52))
+    orbit, pmap = solution.orbit, solution.pmap
+    assert orbit.converged and solution.metrics.unloaded.impact != Impact.NONE
+    values, vectors = np.linalg.eig(orbit.monodromy)
+    k = int(np.argmax(np.abs(values)))
+    mu = values[k]
+    assert abs(mu.imag) < 1e-9 and mu.real < -1.1  # a real multiplier beyond -1
+    direction = np.real(vectors[:, k])
+    dx = 1e-7 * direction / np.max(np.abs(direction) / orbit.scale)
+    for periods in (1, 3, 6):
+        reference, _, _ = pmap.run(orbit.state, periods, record=False)
+        perturbed, _, _ = pmap.run(orbit.state + dx, periods, record=False)
+        growth = np.max(np.abs(perturbed - reference) / orbit.scale) / \
+            np.max(np.abs(dx) / orbit.scale)
+        assert growth == pytest.approx(abs(mu) ** periods, rel=5e-3)

@@ -20,7 +20,9 @@ range):
     the orbit) changes sign, the onset (or the end) of rattle on that mesh;
   - *stability loss*: the largest Floquet multiplier crosses the unit circle, named by
     where it crosses: +1 a *fold*, -1 a *period doubling*, a complex pair a
-    *Neimark-Sacker* bifurcation.
+    *Neimark-Sacker* bifurcation.  Where bisection finds no crossing, |mu| jumps across
+    the circle instead (the orbit's sequence of contacts changes between the bracket's
+    ends, a non-smooth transition): a *stability jump*, reported with the bracket.
 
 Each point carries the orbit's P-P and impact type (over the window that samples it
 like a long simulation), its contact margins and its multipliers.
@@ -44,7 +46,7 @@ __all__ = ['Branch', 'BranchEvent', 'BranchPoint', 'continue_orbit', 'Continuati
            'EVENT_NAMES']
 
 #: Event kinds, as reported.
-EVENT_NAMES = ('grazing', 'fold', 'period-doubling', 'neimark-sacker')
+EVENT_NAMES = ('grazing', 'fold', 'period-doubling', 'neimark-sacker', 'stability-jump')
 
 #: Corrector iterations before a step is given up.
 MAX_CORRECTOR = 8
@@ -553,10 +555,13 @@ def _events(follower: _Follower, before: BranchPoint, after: BranchPoint, start:
         at, located = locate_root(follower.stability_at)
         point = follower.point(at, before.arclength + float(
             np.linalg.norm(follower.scaled(at.x, at.p) - anchor)))
-        kind, detail = _crossing_kind(point.orbit.multipliers)
+        if located:
+            kind, detail = _crossing_kind(point.orbit.multipliers)
+        else:  # no multiplier crosses: |mu| jumps where the orbit's event sequence changes
+            kind = 'stability-jump'
+            detail = (f'|mu|max jumps from {gb + 1.0:.4g} to {ga + 1.0:.4g} within the bracket '
+                      '(no continuous crossing: a non-smooth transition of the orbit)')
         detail += '; stability lost' if gb < 0.0 else '; stability gained'
-        if not located:
-            detail += ' (bracketed, not located)'
         found.append(BranchEvent(kind, at.p, point, detail, bracket))
     found.sort(key=lambda e: e.point.arclength)
     return found

@@ -22,7 +22,7 @@ from rattle_sim.model.scenario import build_scenario
 from rattle_sim.orbits.continuation import Branch
 from rattle_sim.solve.trace import format_pp
 
-__all__ = ['default_plot_path', 'family', 'format_branch', 'plot_branch']
+__all__ = ['default_plot_path', 'family', 'format_branch', 'plot_branch', 'run_style']
 
 #: Figure resolution [dots per inch].
 DPI = 110
@@ -31,7 +31,8 @@ DPI = 110
 CACHED_SCENARIOS = 16
 
 #: Marker of each event kind on the diagram.
-EVENT_MARKERS = {'grazing': 'v', 'fold': 's', 'period-doubling': 'D', 'neimark-sacker': 'o'}
+EVENT_MARKERS = {'grazing': 'v', 'fold': 's', 'period-doubling': 'D', 'neimark-sacker': 'o',
+                 'stability-jump': 'x'}
 
 
 def _speed_range(preset: Preset) -> tuple:
@@ -139,7 +140,11 @@ def format_branch(branch: Branch, *, title: str = '') -> str:
 
 
 def _runs(points: list) -> list:
-    """Return consecutive runs of points with the same stability."""
+    """Return consecutive runs of points with the same stability.
+
+    Each run after the first starts with the last point of the run before (so that the
+    curve stays connected); its own stability is that of its other points.
+    """
     runs, current = [], []
     for p in points:
         if current and current[-1].stable != p.stable:
@@ -149,6 +154,14 @@ def _runs(points: list) -> list:
     if current:
         runs.append(current)
     return runs
+
+
+def run_style(run: list) -> str:
+    """Return the line style of a run of :func:`_runs`: solid if stable, dashed if not.
+
+    The run's own stability is its last point's: its first may be the previous run's last.
+    """
+    return '-' if run[-1].stable else '--'
 
 
 def plot_branch(branch: Branch, path: Union[str, Path], *, title: str = '') -> Path:
@@ -164,7 +177,7 @@ def plot_branch(branch: Branch, path: Union[str, Path], *, title: str = '') -> P
     names = [m.name for m in branch.points[0].margins] if branch.points else []
     mesh_colors = dict(zip(names, ('tab:green', 'tab:purple', 'tab:orange', 'tab:brown')))
     for run in _runs(branch.points):
-        style = '-' if run[-1].stable and run[0].stable else '--'
+        style = run_style(run)
         x = [p.value for p in run]
         if all(p.pp for p in run):
             for i, pair in enumerate(('engaged', 'unloaded')):
