@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from oscillators import C, forced_oscillator, GAIN, harmonic_response, HARMONICS, K
+from oscillators import MOBILITY, OMEGA, T_MEAN, two_inertias
 from rattle_sim.errors import SimulationError
-from rattle_sim.model.driveline import Coupling, Driveline, Inertia
 from rattle_sim.model.engine import TorqueProfile
-from rattle_sim.model.laws import ClutchDamper, GearMesh, LinearShaft
+from rattle_sim.model.laws import ClutchDamper, GearMesh
 from rattle_sim.model.scenario import build_scenario, Scenario
 from rattle_sim.solve import events, modes
 from rattle_sim.solve.dopri import DopriStepper
@@ -29,14 +30,8 @@ from rattle_sim.solve.engines import EngineOptions
 from rattle_sim.solve.exact import ExactStepper
 from rattle_sim.solve.modes import mode_matrices
 
+
 KINDS = {name: i for i, name in enumerate(events.EVENT_KINDS)}
-
-
-def _pair(law, damping: float, profile: TorqueProfile, omega: float, factory,
-          inertias=(0.2, 0.05)) -> Scenario:
-    driveline = Driveline('pair', (Inertia('a', inertias[0]), Inertia('b', inertias[1])),
-                          (Coupling('clutch_damper', law, {'a': 1.0, 'b': -1.0}),), 'a')
-    return factory(driveline, [damping], profile, omega)
 
 
 def _stepper(scenario: Scenario, y0, rate_hz: float, **kwargs) -> ExactStepper:
@@ -47,13 +42,6 @@ def _stepper(scenario: Scenario, y0, rate_hz: float, **kwargs) -> ExactStepper:
 
 # --- a linear forced oscillator ------------------------------------------------------------
 
-I_A, I_B = 0.2, 0.05
-K, C = 100.0, 0.05
-MOBILITY = 1.0 / I_A + 1.0 / I_B
-GAIN = 1.0 / I_A
-T_MEAN = 5.0
-HARMONICS = ((3.0, 0.4), (1.5, -1.1), (0.7, 2.0))   # amplitude [N m], phase [rad]
-OMEGA = 2.0 * math.pi * 13.0
 X0, V0 = 0.01, -0.5
 
 
@@ -63,17 +51,7 @@ def _oscillator_closed_form(t: np.ndarray) -> tuple:
     w0 = math.sqrt(MOBILITY * K)
     alpha = 0.5 * MOBILITY * C
     wd = math.sqrt(w0 ** 2 - alpha ** 2)
-    x_mean = GAIN * T_MEAN / (MOBILITY * K)
-    z = [GAIN * a * np.exp(1j * ph) / (MOBILITY * K - (k * OMEGA) ** 2 + 1j * k * OMEGA
-                                       * MOBILITY * C)
-         for k, (a, ph) in enumerate(HARMONICS, start=1)]
-
-    def particular(s: np.ndarray, order: int) -> np.ndarray:
-        total = (x_mean if order == 0 else 0.0) + np.zeros_like(s)
-        for k, zk in enumerate(z, start=1):
-            total = total + ((1j * k * OMEGA) ** order * zk * np.exp(1j * k * OMEGA * s)).real
-        return total
-
+    particular = harmonic_response
     a0 = X0 - particular(np.zeros(1), 0)[0]
     b0 = (V0 - particular(np.zeros(1), 1)[0] + alpha * a0) / wd
     decay = np.exp(-alpha * t)
@@ -86,15 +64,10 @@ def _oscillator_closed_form(t: np.ndarray) -> tuple:
     return x, v, accel
 
 
-def _oscillator(factory) -> Scenario:
-    amplitudes, phases = zip(*HARMONICS)
-    return _pair(LinearShaft(K), C, TorqueProfile(T_MEAN, amplitudes, phases), OMEGA, factory)
-
-
 def test_linear_forced_oscillator_matches_its_closed_form_to_1e_10(
         scenario_factory: Callable[..., Scenario]) -> None:
     """Three harmonics, a transient: every sample of x, x', x'' within 1e-10 of the scale."""
-    stepper = _stepper(_oscillator(scenario_factory), [X0, V0], 2000.0)
+    stepper = _stepper(forced_oscillator(scenario_factory), [X0, V0], 2000.0)
     rows = np.vstack([stepper.advance(t) for t in (0.3137, 0.9, 2.0)])
     x, v, accel = _oscillator_closed_form(rows[:, 0])
     assert len(rows) == 4001 and rows[0, 0] == 0.0
@@ -117,7 +90,8 @@ MESH_C = 2.0 * ZETA * MESH_W / MESH_A
 
 
 def _free_play(factory, profile=TorqueProfile(0.0, (), ()), omega=100.0) -> Scenario:
-    return _pair(GearMesh(MESH_K, BACKLASH), MESH_C, profile, omega, factory, (M_A, M_B))
+    return two_inertias(GearMesh(MESH_K, BACKLASH), MESH_C, profile, omega, factory,
+                        (M_A, M_B))
 
 
 def test_free_play_contacts_follow_the_closed_form_flight_and_restitution(
@@ -188,7 +162,7 @@ FRICTION = 0.5 * F_H
 
 def _coulomb(factory, profile=TorqueProfile(0.0, (), ()), omega=100.0) -> Scenario:
     law = ClutchDamper((F_K,), (F_H,), (50.0,), (50.0,))
-    return _pair(law, 0.0, profile, omega, factory, F_I)
+    return two_inertias(law, 0.0, profile, omega, factory, F_I)
 
 
 def test_coulomb_oscillator_loses_4f_over_k_per_cycle_and_sticks_inside_the_band(
@@ -409,7 +383,7 @@ def test_a_preload_step_pointing_back_holds_the_coordinate_without_chattering(
     """No friction, a force step of +-P at zero: it is held there instead of chattering."""
     law = ClutchDamper((50.0,), (0.0,), (1.0,), (1.0,), preload_positive=2.0,
                        preload_negative=-2.0)
-    scenario = _pair(law, 2.0, TorqueProfile(0.0, (), ()), 100.0, scenario_factory)
+    scenario = two_inertias(law, 2.0, TorqueProfile(0.0, (), ()), 100.0, scenario_factory)
     stepper = _stepper(scenario, [0.01, 0.0], 10e3, record_events=True)
     rows = stepper.advance(2.0)
     counts = stepper.counters()['events']

@@ -18,9 +18,10 @@ from typing import Callable
 import numpy as np
 import pytest
 
-from rattle_sim.model.driveline import Coupling, Driveline, Inertia
+from oscillators import C, forced_oscillator, harmonic_response, K, MOBILITY
+from oscillators import two_inertias
 from rattle_sim.model.engine import TorqueProfile
-from rattle_sim.model.laws import GearMesh, LinearShaft
+from rattle_sim.model.laws import GearMesh
 from rattle_sim.model.scenario import build_scenario, Scenario
 from rattle_sim.orbits.continuation import ContinuationOptions, continue_orbit
 from rattle_sim.orbits.shooting import find_orbit, PeriodMap, ShootingOptions, window_periods
@@ -89,39 +90,15 @@ def test_monodromy_matches_central_differences_within_1_percent(cell, kinds) -> 
 
 # --- a linear forced oscillator ------------------------------------------------------------
 
-I_A, I_B = 0.2, 0.05
-K, C = 100.0, 0.05
-MOBILITY = 1.0 / I_A + 1.0 / I_B
-GAIN = 1.0 / I_A
-T_MEAN = 5.0
-HARMONICS = ((3.0, 0.4), (1.5, -1.1), (0.7, 2.0))   # amplitude [N m], phase [rad]
-OMEGA = 2.0 * math.pi * 13.0
-
-
-def _pair(law, damping: float, profile: TorqueProfile, omega: float, factory,
-          inertias=(I_A, I_B)) -> Scenario:
-    driveline = Driveline('pair', (Inertia('a', inertias[0]), Inertia('b', inertias[1])),
-                          (Coupling('link', law, {'a': 1.0, 'b': -1.0}),), 'a')
-    return factory(driveline, [damping], profile, omega)
-
-
 def test_linear_forced_oscillator_orbit_matches_its_closed_form_to_1e_9(
         scenario_factory: Callable[..., Scenario]) -> None:
     """The periodic response of x'' + A c x' + A k x = g T(t), multipliers e^(lambda T)."""
-    amplitudes, phases = zip(*HARMONICS)
-    scenario = _pair(LinearShaft(K), C, TorqueProfile(T_MEAN, amplitudes, phases), OMEGA,
-                     scenario_factory)
+    scenario = forced_oscillator(scenario_factory, name='link')
     pmap = PeriodMap(scenario)
     orbit = find_orbit(pmap, options=ShootingOptions(tolerance=1e-12, run_in_periods=1))
     assert orbit.converged and orbit.iterations <= 2
     t = orbit.phase * orbit.period_s
-    x = GAIN * T_MEAN / (MOBILITY * K)
-    v = 0.0
-    for k, (a, ph) in enumerate(HARMONICS, start=1):
-        w = k * OMEGA
-        z = GAIN * a * np.exp(1j * ph) / (MOBILITY * K - w ** 2 + 1j * w * MOBILITY * C)
-        x += (z * np.exp(1j * w * t)).real
-        v += (1j * w * z * np.exp(1j * w * t)).real
+    x, v = float(harmonic_response(t, 0)), float(harmonic_response(t, 1))
     assert orbit.state[0] == pytest.approx(x, rel=1e-9)
     assert orbit.state[1] == pytest.approx(v, abs=1e-9 * orbit.scale[1])
     alpha = 0.5 * MOBILITY * C
@@ -157,9 +134,9 @@ def test_impact_oscillator_grazes_where_the_linear_amplitude_equals_the_gap(
     grazing = u0 * abs(MESH_A * MESH_K - FORCING ** 2 + 1j * MESH_A * MESH_C * FORCING) / gain
 
     def family(amplitude: float) -> Scenario:
-        scenario = _pair(GearMesh(MESH_K, BACKLASH), MESH_C,
-                         TorqueProfile(MEAN_FORCE, (amplitude,), (0.0,)), FORCING,
-                         scenario_factory, (M_A, M_B))
+        scenario = two_inertias(GearMesh(MESH_K, BACKLASH), MESH_C,
+                                TorqueProfile(MEAN_FORCE, (amplitude,), (0.0,)), FORCING,
+                                scenario_factory, (M_A, M_B), name='link')
         # rest on the drive flank: the static force of the mean load
         return dataclasses.replace(scenario, static_forces=np.array([MESH_K * u0]))
     branch = continue_orbit(family, 0.5 * grazing, 1.05 * grazing, parameter='amplitude',
