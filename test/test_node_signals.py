@@ -110,3 +110,23 @@ def test_a_signal_during_start_up_while_recording_leaves_no_broken_bag(tmp_path,
     code = node.stop(signal.SIGINT, group=True)
     assert code == 0, node.output()
     assert not bag.exists() or is_finalized(bag), node.output()
+
+
+@needs_writer
+def test_sigints_until_the_very_end_of_the_process_leave_exit_0(tmp_path):
+    """A forwarded SIGINT may come at any moment of the exit, even after the summary line.
+
+    SIGINT goes to the group every 20 ms from the first until the process is gone: none
+    may end it by the signal (exit -2) or with a traceback.
+    """
+    bag = tmp_path / 'bag'
+    node = _running({'preset': 'clutch_c', 'record_path': str(bag)})
+    deadline = time.monotonic() + 60.0
+    while node.proc.poll() is None and time.monotonic() < deadline:
+        try:
+            node.signal_group(signal.SIGINT)
+        except ProcessLookupError:  # the whole group is gone
+            break
+        time.sleep(0.02)
+    _clean_exit(node, node.wait(30.0))
+    assert is_finalized(bag)

@@ -55,6 +55,17 @@ class StopRequest:
             signal.signal(signum, handler)
         self._previous.clear()
 
+    def ignore(self) -> None:
+        """Ignore the stop signals from now on, for a process that is ending.
+
+        A signal after the node has finished (``ros2 launch``'s forwarded SIGINT may come
+        that late) would otherwise meet the restored default handler and end the process
+        by SIGINT (exit -2) during the interpreter's teardown.
+        """
+        for signum in self._signals:
+            signal.signal(signum, signal.SIG_IGN)
+        self._previous.clear()
+
     def _on_signal(self, signum: int, frame) -> None:
         # Runs in the main thread between two bytecodes: record only, never print or raise.
         self.received.append(signum)
@@ -90,4 +101,4 @@ def sim_node_main(args=None) -> int:
         from rattle_sim.ros.node import main
         return main(args, stop=stop)
     finally:
-        stop.restore()
+        stop.ignore()  # to the very end of the process: a late signal must not kill it
