@@ -13,14 +13,15 @@ from importlib import resources
 from pathlib import Path
 import re
 import typing
-from typing import Any, Sequence, Type, TypeVar, Union
+from typing import Any, Callable, Dict, Sequence, Type, TypeVar, Union
 
 import pydantic
 import yaml
 
 from rattle_sim.errors import ConfigError, ParameterError
 
-__all__ = ['Document', 'field_path', 'read_document', 'read_yaml', 'shipped_names', 'validate']
+__all__ = ['Document', 'field_path', 'read_document', 'read_yaml', 'shipped_descriptions',
+           'shipped_names', 'validate']
 
 Schema = TypeVar('Schema', bound=pydantic.BaseModel)
 
@@ -192,6 +193,19 @@ def shipped_names(folder: str) -> list:
     """Return the names of the YAML files shipped in ``rattle_sim/data/<folder>``, sorted."""
     return sorted(e.name[:-len('.yaml')] for e in _shipped_folder(folder).iterdir()
                   if e.name.endswith('.yaml'))
+
+
+def shipped_descriptions(folder: str, load: Callable[[str], Any]) -> Dict[str, str]:
+    """Return ``{name: description}`` of the documents shipped in ``rattle_sim/data/<folder>``.
+
+    :param load: the loader of one document by its shipped name (it validates it); the
+        result has ``name`` and ``description``
+    """
+    result = {}
+    for name in shipped_names(folder):
+        document = load(name)
+        result[document.name] = document.description
+    return result
 
 
 def read_document(name: str, folder: str, kind: str) -> Document:

@@ -42,7 +42,7 @@ from rattle_sim.model.conditions import CONDITIONS
 from rattle_sim.solve.trace import IMPACT_TYPES
 from rattle_sim.studies.paths import parse_path, PathError
 from rattle_sim.studies.spec import Options
-from rattle_sim.validation import read_document, shipped_names, validate
+from rattle_sim.validation import read_document, shipped_descriptions, validate
 
 __all__ = ['FitOptions', 'MAX_PARAMETERS', 'MAX_TARGET_CELLS', 'PAIRS', 'Parameter',
            'TargetCell', 'Targets', 'builtin_targets', 'load_targets', 'parse_targets']
@@ -305,11 +305,7 @@ def _default_rate() -> float:
 
 def builtin_targets() -> Dict[str, str]:
     """Return ``{name: description}`` of the targets files shipped with rattle_sim, sorted."""
-    result = {}
-    for name in shipped_names('targets'):
-        document = load_targets(name)
-        result[document.name] = document.description
-    return result
+    return shipped_descriptions('targets', load_targets)
 
 
 def load_targets(name: str) -> Targets:

@@ -317,15 +317,7 @@ def initialize(x, torque, model, pieces, states, at_bp, band, counters):
         else:
             states[j] = 0
             at_bp[j] = -1
-    stuckv = np.zeros(n, dtype=np.int64)
-    forces = np.zeros(n)
-    accel = np.zeros(n)
-    work_a = np.zeros((n, n))
-    work_b = np.zeros(n)
-    index = np.zeros(n, dtype=np.int64)
-    _settle(x, torque, model, pieces, states, at_bp, band, stuckv, forces, accel, work_a,
-            work_b, index, counters)
-    return _encode(pieces, states, has_state, stride)
+    return settle_config(x, torque, model, pieces, states, at_bp, band, counters)
 
 
 @njit

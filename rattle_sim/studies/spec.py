@@ -33,7 +33,7 @@ from rattle_sim.model import schema
 from rattle_sim.model.conditions import CONDITIONS
 from rattle_sim.model.presets import INERTIA_READINGS
 from rattle_sim.studies.paths import parse_path, PathError
-from rattle_sim.validation import read_document, shipped_names, validate
+from rattle_sim.validation import read_document, shipped_descriptions, validate
 
 __all__ = ['AxisDef', 'CellDef', 'MAX_CELLS', 'Options', 'SteadyOptions', 'StudySpec',
            'builtin_studies', 'load_study', 'parse_study']
@@ -378,11 +378,7 @@ def parse_study(raw: Any, *, source: str, directory: Union[Path, None] = None,
 
 def builtin_studies() -> Dict[str, str]:
     """Return ``{name: description}`` of the study files shipped with rattle_sim, sorted."""
-    result = {}
-    for name in shipped_names('studies'):
-        document = load_study(name)
-        result[document.name] = document.description
-    return result
+    return shipped_descriptions('studies', load_study)
 
 
 def load_study(name: str) -> StudySpec:
