@@ -11,7 +11,7 @@ import hashlib
 import os
 from pathlib import Path
 
-__all__ = ['default_cache_dir', 'HAVE_NUMBA', 'jitable', 'njit', 'source_fingerprint']
+__all__ = ['borrowed', 'default_cache_dir', 'HAVE_NUMBA', 'jitable', 'njit', 'source_fingerprint']
 
 try:  # pragma: no cover - exercised implicitly
     import numba
@@ -86,3 +86,52 @@ def njit(func=None, *, fastmath=False):
             return f
         return numba.njit(cache=True, fastmath=fastmath, nogil=True)(f)
     return compile_ if func is None else compile_(func)
+
+
+def borrowed(arrays):
+    """Return an array (or a tuple of arrays) for use in a kernel without reference counting.
+
+    Compiled, each array is the same (data, shape, strides) without its memory-info
+    pointer: numba's reference counting of it (an atomic add at every assignment of
+    an array variable and at every call that passes one) then does nothing.  Other
+    entries of a tuple pass unchanged.  The kernel may use the result only while
+    its caller holds the arrays, and must never return or store it.  From Python it
+    is ``arrays`` itself.
+    """
+    return arrays
+
+
+if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
+    from numba.core import cgutils as _cgutils
+    from numba.core import types as _types
+    from numba.extending import intrinsic as _intrinsic
+    from numba.extending import overload as _overload
+
+    def _unmanage(context, builder, typ, value):
+        """Return ``value`` (of numba type ``typ``) with its arrays' meminfo and parent null."""
+        if isinstance(typ, _types.Array):
+            source = context.make_array(typ)(context, builder, value=value)
+            view = context.make_array(typ)(context, builder)
+            _cgutils.copy_struct(view, source)
+            view.meminfo = _cgutils.get_null_value(view.meminfo.type)
+            view.parent = _cgutils.get_null_value(view.parent.type)
+            return view._getvalue()
+        if isinstance(typ, _types.BaseTuple):
+            for i, item in enumerate(typ):
+                value = builder.insert_value(
+                    value, _unmanage(context, builder, item, builder.extract_value(value, i)),
+                    i)
+        return value
+
+    @_intrinsic
+    def _unmanaged(typingctx, arrays):
+        """Type and emit :func:`borrowed`."""
+        def codegen(context, builder, signature, args):
+            return _unmanage(context, builder, arrays, args[0])
+
+        return arrays(arrays), codegen
+
+    @_overload(borrowed, inline='always')
+    def _borrowed_impl(arrays):
+        """Compile :func:`borrowed`."""
+        return lambda arrays: _unmanaged(arrays)

@@ -38,7 +38,7 @@ import time
 import numpy as np
 
 from rattle_sim.errors import SimulationError
-from rattle_sim.jit import jitable, njit
+from rattle_sim.jit import borrowed, jitable, njit
 from rattle_sim.solve import events as ev
 from rattle_sim.solve.events import constraint_forces, first_crossing, graze_suspected
 from rattle_sim.solve.events import guard_polynomial
@@ -46,7 +46,7 @@ from rattle_sim.solve.modes import count_states, describe_mode, GRID, MAX_TAYLOR
 from rattle_sim.solve.modes import PiecewiseData
 from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, state_stride, STICK
 from rattle_sim.solve.modes import taylor_terms
-from rattle_sim.solve.simd import matvec, matvec_inline, padded_rows
+from rattle_sim.solve.simd import copy, matvec, matvec_inline, padded_rows
 from rattle_sim.solve.trace import SampleLayout
 
 __all__ = ['ExactStepper', 'static_point']
@@ -456,7 +456,17 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     The working vector ``z = [x, Re q, Im q, 1]`` (the state, the harmonic phasors and
     the constant) is what the whole-step matrices multiply; the state ``x`` lives in
     it while the kernel runs and is copied out whenever it returns.
+
+    Its arrays are borrowed (:func:`rattle_sim.jit.borrowed`): every helper call and
+    array variable would otherwise cost atomic reference counts, a sixth of an
+    event-heavy run.
     """
+    model = borrowed(model)
+    table = borrowed(table)
+    load = borrowed(load)
+    state = borrowed(state)
+    out = borrowed(out)
+    scratch = borrowed(scratch)
     (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
      stride, drag_accel, state_index) = model
     (lookup, a, b0, bd, be, fx, fb0, fbd, fe, pw, lpw, c, f0, xr, xi, fxr, fxi, kloc, krem,
@@ -464,6 +474,8 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     (excitation, rotr, roti, kh, steps, icfg) = load
     (x_io, fs, ist, pieces, states, at_bp, band) = state
     (rows, counters, log) = out
+    width = rows.shape[1]
+    flat_rows = rows.reshape(rows.shape[0] * width)
     n = pieces.shape[0]
     d = 2 * n
     t_mean = excitation[0]
@@ -730,18 +742,16 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                         dl0[jj] = y[g + 2]
                 i += s
                 if record:
-                    for kk in range(n):
-                        acc0[kk] = y[guards + kk]
-                        f_0[kk] = y[guards + n + kk]
+                    copy(y, guards, acc0, 0, n)
+                    copy(y, guards + n, f_0, 0, n)
                     # (no integer division where every step is a sample, the common case)
                     sample = i if nsub == 1 else (i // nsub if i % nsub == 0 else -1)
                     if sample >= k_next and n_rows < rows.shape[0] and sample * dt <= t_end:
                         k_next = sample
-                        rows[n_rows, 0] = k_next * dt
-                        for kk in range(d):
-                            rows[n_rows, 1 + kk] = y[kk]
-                        for kk in range(2 * n):
-                            rows[n_rows, 1 + d + kk] = y[guards + kk]
+                        base = n_rows * width
+                        flat_rows[base] = k_next * dt
+                        copy(y, 0, flat_rows, base + 1, d)
+                        copy(y, guards, flat_rows, base + 1 + d, 2 * n)
                         n_rows += 1
                         k_next += 1
             taken = (i - i_was) // s

@@ -5,8 +5,15 @@ off: numba disabled it for miscompilations), and a product whose output rows sta
 memory, or whose indices may be negative, runs as scalar code.  :func:`matvec` is the
 one product the exact engine's hot paths need, written in LLVM vector instructions:
 a column-major matrix (each column a contiguous run of rows, padded to a multiple of
-4) times a vector, with up to 32 output rows held in eight 4-wide registers over the
+:data:`LANES`) times a vector, the output rows held in vector registers over the
 column loop, one fused multiply-add per register and column.
+
+A product's latency, not its arithmetic, bounds the engine (each step's product
+needs the last one's result): one chain of fused multiply-adds per register would
+take the adder's latency (4 cycles) per column.  So the columns are split into up to
+:data:`MAX_GROUPS` interleaved groups, each with its own registers, summed at the
+end; the registers kept (:data:`ACCUMULATORS`) fit the host's register file.  A host
+with AVX-512 gets 8-wide vectors (32 registers), others 4-wide (AVX2, 16).
 
 Called from Python (or with numba absent) it runs the same product in numpy, so the
 kernels stay runnable as plain Python.
@@ -16,13 +23,36 @@ import numpy as np
 
 from rattle_sim.jit import HAVE_NUMBA
 
-__all__ = ['LANES', 'matvec', 'matvec_inline', 'padded_rows']
+__all__ = ['copy', 'LANES', 'matvec', 'matvec_inline', 'padded_rows']
 
-#: Rows per vector register (float64 in 256 bits).
-LANES = 4
 
-#: Vector registers that one pass over the columns keeps (32 rows).
+def _host_lanes() -> int:
+    """Return the float64 lanes of the widest vector registers numba compiles for (8 or 4)."""
+    if not HAVE_NUMBA:
+        return 4
+    from numba.core import config
+    if config.CPU_NAME:  # a fixed target (NUMBA_CPU_NAME): its named features only
+        return 8 if '+avx512f' in (config.CPU_FEATURES or '') else 4
+    import llvmlite.binding as llvm
+    return 8 if llvm.get_host_cpu_features().get('avx512f') else 4
+
+
+#: Rows per vector register (float64 in 512 bits with AVX-512, else 256 bits).
+LANES = _host_lanes()
+
+#: Vector registers of output rows that one pass over the columns keeps.
 PASS_VECTORS = 8
+
+#: Accumulator registers a pass may use (its rows' registers times its column groups).
+ACCUMULATORS = 16 if LANES == 8 else 12
+
+#: The most interleaved column groups of a pass.
+MAX_GROUPS = 4
+
+
+def column_groups(registers: int) -> int:
+    """Return the column groups of a pass whose output rows fill ``registers`` registers."""
+    return max(1, min(MAX_GROUPS, ACCUMULATORS // max(int(registers), 1)))
 
 
 def padded_rows(rows: int) -> int:
@@ -51,6 +81,16 @@ def matvec(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
     return float(np.sum(out))
 
 
+def copy(src, sbase, dst, dbase, count):
+    """Set ``dst[dbase:dbase + count] = src[sbase:sbase + count]`` (float64, contiguous).
+
+    Compiled, it is vector moves with the offsets taken as they are: an indexed loop
+    whose offsets numba cannot prove non-negative gets a wrap-around test per entry,
+    which LLVM vectorizes into gathers and scatters.
+    """
+    dst[dbase:dbase + count] = src[sbase:sbase + count]
+
+
 def matvec_inline(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
     """Do what :func:`matvec` does, its code emitted at the call site (no call).
 
@@ -67,48 +107,91 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
     from numba.extending import intrinsic, overload
 
     _F64 = ir.DoubleType()
-    _V4 = ir.VectorType(_F64, LANES)
+    _VEC = ir.VectorType(_F64, LANES)
     _I64 = ir.IntType(64)
     _I32 = ir.IntType(32)
 
-    def _pass(builder, fma, fptr, zptr, ncols, stride, count, total):
-        """Emit one pass over the columns for ``count`` registers; return (sums, total)."""
-        entry = builder.block
-        loop = builder.append_basic_block('matvec.columns')
-        body = builder.append_basic_block('matvec.column')
-        done = builder.append_basic_block('matvec.pass_done')
-        zero = ir.Constant(_V4, [0.0] * LANES)
-        builder.branch(loop)
-        builder.position_at_end(loop)
-        col = builder.phi(_I64)
-        col.add_incoming(ir.Constant(_I64, 0), entry)
-        sums = []
-        for _ in range(count):
-            phi = builder.phi(_V4)
-            phi.add_incoming(zero, entry)
-            sums.append(phi)
-        builder.cbranch(builder.icmp_signed('<', col, ncols), body, done)
-        builder.position_at_end(body)
+    def _fma_column(builder, fma, fptr, zptr, col, stride, sums):
+        """Emit ``sums[k] += column col's rows k * z[col]`` for each register; return them."""
         zc = builder.load(builder.gep(zptr, [col]))
         splat = builder.shuffle_vector(
-            builder.insert_element(ir.Constant(_V4, ir.Undefined), zc, ir.Constant(_I32, 0)),
-            ir.Constant(_V4, ir.Undefined), ir.Constant(ir.VectorType(_I32, LANES),
-                                                        [0] * LANES))
+            builder.insert_element(ir.Constant(_VEC, ir.Undefined), zc, ir.Constant(_I32, 0)),
+            ir.Constant(_VEC, ir.Undefined), ir.Constant(ir.VectorType(_I32, LANES),
+                                                         [0] * LANES))
         column = builder.gep(fptr, [builder.mul(col, stride)])
         new = []
-        for k in range(count):
+        for k, acc in enumerate(sums):
             address = builder.bitcast(builder.gep(column, [ir.Constant(_I64, LANES * k)]),
-                                      _V4.as_pointer())
-            new.append(builder.call(fma, [builder.load(address, align=8), splat, sums[k]]))
-        end = builder.block
-        col.add_incoming(builder.add(col, ir.Constant(_I64, 1)), end)
+                                      _VEC.as_pointer())
+            new.append(builder.call(fma, [builder.load(address, align=8), splat, acc]))
+        return new
+
+    def _pass(builder, fma, fptr, zptr, ncols, stride, count, total):
+        """Emit one pass over the columns for ``count`` registers; return (sums, total).
+
+        The columns go :func:`column_groups` at a time, each group into its own
+        registers, then one at a time into the first group's; the groups are summed.
+        """
+        groups = column_groups(count)
+        zero = ir.Constant(_VEC, [0.0] * LANES)
+        col = ir.Constant(_I64, 0)
+        sums = [[zero] * count for _ in range(groups)]
+        if groups > 1:
+            entry = builder.block
+            head = builder.append_basic_block('matvec.groups')
+            body = builder.append_basic_block('matvec.group')
+            tail = builder.append_basic_block('matvec.tail')
+            builder.branch(head)
+            builder.position_at_end(head)
+            col = builder.phi(_I64)
+            col.add_incoming(ir.Constant(_I64, 0), entry)
+            sums = [[builder.phi(_VEC) for _ in range(count)] for _ in range(groups)]
+            for group in sums:
+                for phi in group:
+                    phi.add_incoming(zero, entry)
+            last = builder.add(col, ir.Constant(_I64, groups))
+            builder.cbranch(builder.icmp_signed('<=', last, ncols), body, tail)
+            builder.position_at_end(body)
+            new = [_fma_column(builder, fma, fptr, zptr,
+                               builder.add(col, ir.Constant(_I64, g)), stride, sums[g])
+                   for g in range(groups)]
+            col.add_incoming(last, builder.block)
+            for g in range(groups):
+                for k in range(count):
+                    sums[g][k].add_incoming(new[g][k], builder.block)
+            builder.branch(head)
+            builder.position_at_end(tail)
+        # the remaining columns, one at a time, into the first group's registers
+        before = builder.block
+        loop = builder.append_basic_block('matvec.columns')
+        step = builder.append_basic_block('matvec.column')
+        done = builder.append_basic_block('matvec.pass_done')
+        builder.branch(loop)
+        builder.position_at_end(loop)
+        at = builder.phi(_I64)
+        at.add_incoming(col, before)
+        first = []
         for k in range(count):
-            sums[k].add_incoming(new[k], end)
+            phi = builder.phi(_VEC)
+            phi.add_incoming(sums[0][k], before)
+            first.append(phi)
+        builder.cbranch(builder.icmp_signed('<', at, ncols), step, done)
+        builder.position_at_end(step)
+        new = _fma_column(builder, fma, fptr, zptr, at, stride, first)
+        at.add_incoming(builder.add(at, ir.Constant(_I64, 1)), builder.block)
+        for k in range(count):
+            first[k].add_incoming(new[k], builder.block)
         builder.branch(loop)
         builder.position_at_end(done)
+        result = []
         for k in range(count):
-            total = builder.fadd(total, sums[k])
-        return sums, total
+            parts = [first[k]] + [sums[g][k] for g in range(1, groups)]
+            while len(parts) > 1:   # a balanced sum
+                parts = [builder.fadd(parts[i], parts[i + 1]) if i + 1 < len(parts)
+                         else parts[i] for i in range(0, len(parts), 2)]
+            result.append(parts[0])
+            total = builder.fadd(total, parts[0])
+        return result, total
 
     @intrinsic
     def _matvec_simd(typingctx, f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
@@ -134,22 +217,22 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             fbase_v, stride_v, zbase_v = as_i64(1), as_i64(2), as_i64(4)
             ncols_v, ybase_v, nrows_v = as_i64(5), as_i64(7), as_i64(8)
             fma = cgutils.get_or_insert_function(
-                builder.module, ir.FunctionType(_V4, [_V4] * 3), 'llvm.fma.v4f64')
+                builder.module, ir.FunctionType(_VEC, [_VEC] * 3), f'llvm.fma.v{LANES}f64')
             fptr = builder.gep(fa.data, [fbase_v])
             zptr = builder.gep(za.data, [zbase_v])
             yptr = builder.gep(ya.data, [ybase_v])
-            vectors = builder.ashr(builder.add(nrows_v, ir.Constant(_I64, LANES - 1)),
-                                   ir.Constant(_I64, 2))
+            vectors = builder.sdiv(builder.add(nrows_v, ir.Constant(_I64, LANES - 1)),
+                                   ir.Constant(_I64, LANES))
             entry = builder.block
             outer = builder.append_basic_block('matvec.outer')
             dispatch = builder.append_basic_block('matvec.dispatch')
             latch = builder.append_basic_block('matvec.latch')
             finish = builder.append_basic_block('matvec.finish')
-            zero = ir.Constant(_V4, [0.0] * LANES)
+            zero = ir.Constant(_VEC, [0.0] * LANES)
             builder.branch(outer)
             builder.position_at_end(outer)
-            done_v = builder.phi(_I64)         # registers (4-row groups) done
-            total = builder.phi(_V4)
+            done_v = builder.phi(_I64)         # registers (LANES rows each) done
+            total = builder.phi(_VEC)
             done_v.add_incoming(ir.Constant(_I64, 0), entry)
             total.add_incoming(zero, entry)
             left = builder.sub(vectors, done_v)
@@ -172,12 +255,12 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
                                        total)
                 for k in range(count):
                     address = builder.bitcast(builder.gep(pass_y, [ir.Constant(_I64, LANES * k)]),
-                                              _V4.as_pointer())
+                                              _VEC.as_pointer())
                     builder.store(sums[k], address, align=8)
                 latch_in.append((subtotal, builder.block))
                 builder.branch(latch)
             builder.position_at_end(latch)
-            merged = builder.phi(_V4)
+            merged = builder.phi(_VEC)
             merged.add_incoming(total, dispatch)   # unreachable default: count is 1..8
             for value, block in latch_in:
                 merged.add_incoming(value, block)
@@ -185,11 +268,16 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             total.add_incoming(merged, latch)
             builder.branch(outer)
             builder.position_at_end(finish)
-            result = builder.extract_element(total, ir.Constant(_I32, 0))
-            for lane in range(1, LANES):
-                result = builder.fadd(result,
-                                      builder.extract_element(total, ir.Constant(_I32, lane)))
-            return result
+            # the lanes' sum by halves (a tree, not a chain of LANES - 1 additions)
+            width = LANES
+            while width > 1:
+                width //= 2
+                upper = builder.shuffle_vector(
+                    total, ir.Constant(_VEC, ir.Undefined),
+                    ir.Constant(ir.VectorType(_I32, LANES),
+                                [width + (i % width) for i in range(LANES)]))
+                total = builder.fadd(total, upper)
+            return builder.extract_element(total, ir.Constant(_I32, 0))
 
         return sig, codegen
 
@@ -201,3 +289,59 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
 
     overload(matvec)(_matvec_impl)
     overload(matvec_inline, inline='always')(_matvec_impl)
+
+    @intrinsic
+    def _copy_simd(typingctx, src, sbase, dst, dbase, count):
+        """Type and emit the compiled body of :func:`copy` (same arguments)."""
+        if not all(isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float64
+                   and a.layout == 'C' for a in (src, dst)):
+            return None
+        if not all(isinstance(i, types.Integer) for i in (sbase, dbase, count)):
+            return None
+        sig = types.void(src, sbase, dst, dbase, count)
+
+        def codegen(context, builder, signature, args):
+            tys = signature.args
+            sa = context.make_array(tys[0])(context, builder, args[0])
+            da = context.make_array(tys[2])(context, builder, args[2])
+            sptr = builder.gep(sa.data, [context.cast(builder, args[1], tys[1], types.int64)])
+            dptr = builder.gep(da.data, [context.cast(builder, args[3], tys[3], types.int64)])
+            count_v = context.cast(builder, args[4], tys[4], types.int64)
+            entry = builder.block
+            vloop = builder.append_basic_block('copy.vectors')
+            vbody = builder.append_basic_block('copy.vector')
+            sloop = builder.append_basic_block('copy.scalars')
+            sbody = builder.append_basic_block('copy.scalar')
+            done = builder.append_basic_block('copy.done')
+            builder.branch(vloop)
+            builder.position_at_end(vloop)
+            at = builder.phi(_I64)
+            at.add_incoming(ir.Constant(_I64, 0), entry)
+            nxt = builder.add(at, ir.Constant(_I64, LANES))
+            builder.cbranch(builder.icmp_signed('<=', nxt, count_v), vbody, sloop)
+            builder.position_at_end(vbody)
+            value = builder.load(builder.bitcast(builder.gep(sptr, [at]), _VEC.as_pointer()),
+                                 align=8)
+            builder.store(value, builder.bitcast(builder.gep(dptr, [at]), _VEC.as_pointer()),
+                          align=8)
+            at.add_incoming(nxt, vbody)
+            builder.branch(vloop)
+            builder.position_at_end(sloop)
+            rest = builder.phi(_I64)
+            rest.add_incoming(at, vloop)
+            builder.cbranch(builder.icmp_signed('<', rest, count_v), sbody, done)
+            builder.position_at_end(sbody)
+            builder.store(builder.load(builder.gep(sptr, [rest])), builder.gep(dptr, [rest]))
+            rest.add_incoming(builder.add(rest, ir.Constant(_I64, 1)), sbody)
+            builder.branch(sloop)
+            builder.position_at_end(done)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    @overload(copy, inline='always')
+    def _copy_impl(src, sbase, dst, dbase, count):
+        """Return the compiled body of :func:`copy`."""
+        def impl(src, sbase, dst, dbase, count):
+            _copy_simd(src, sbase, dst, dbase, count)
+        return impl
