@@ -109,7 +109,7 @@ def scratch_size(n: int, n_states: int, n_harmonics: int) -> int:
     aug = max(state_stride(n), d + 1)
     rows = padded_rows(step_rows_of(n, n_states))
     nq = max(n_harmonics, 1)
-    return 7 * aug + rows + (d + 2 * nq + 1) + d + 9 * n + 8 * nq + MAX_TAYLOR + 2
+    return 7 * aug + 2 * rows + (d + 2 * nq + 1) + d + 15 * n + 8 * nq + MAX_TAYLOR + 2
 
 
 def step_rows_of(n: int, n_states: int) -> int:
@@ -211,6 +211,16 @@ def _outputs(m, x, h, dh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe,
                 dlam[i] = acc
             else:
                 dlam[i] = 0.0
+
+
+@jitable
+def _add_guard(rows, signs, edges, count, value, rate, sign, edge):
+    """Append a cruise guard ``sign (y[value] - edge)`` with rate row ``rate``; return the count."""
+    rows[2 * count] = value
+    rows[2 * count + 1] = rate
+    signs[count] = sign
+    edges[count] = edge
+    return count + 1
 
 
 @jitable
@@ -521,6 +531,12 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     cut += aug
     y = fscratch[cut:cut + rp]
     cut += rp
+    yp = fscratch[cut:cut + rp]        # the cruise's last step (its guard rows)
+    cut += rp
+    g_signs = fscratch[cut:cut + 3 * n]
+    cut += 3 * n
+    g_edges = fscratch[cut:cut + 3 * n]
+    cut += 3 * n
     xdot = fscratch[cut:cut + d]
     cut += d
     acc1 = fscratch[cut:cut + n]
@@ -555,7 +571,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     cut += nq
     coef = fscratch[cut:cut + MAX_TAYLOR + 2]
     cut += MAX_TAYLOR + 2
-    if cut > fscratch.shape[0] or iscratch.shape[0] < 11 * n + 3 or ft.shape[3] < n_rows_ft \
+    if cut > fscratch.shape[0] or iscratch.shape[0] < 17 * n + 3 or ft.shape[3] < n_rows_ft \
             or dp < d or ft.shape[2] < n_cols:
         return STATUS_SCRATCH, 0
     x = zv[0:d]
@@ -578,6 +594,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     graze = iscratch[6 * n + 2:9 * n + 3]
     stuckv = iscratch[9 * n + 3:10 * n + 3]
     index = iscratch[10 * n + 3:11 * n + 3]
+    g_rows = iscratch[11 * n + 3:17 * n + 3]   # the cruise guards' value and rate rows
     n_rows = 0
     t = fs[0]
     code = ist[I_CODE]
@@ -665,65 +682,63 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                 k_next += 1
             continue
         if t == i * h and not partial:
-            # Cruise: whole steps while no guard fires, the common case, written out here
-            # (a helper taking these arrays would pay a reference count per array and call).
+            # Cruise: whole steps while no guard fires, the common case, written out here.
             # One SIMD product with the mode's whole-step matrix per step (the state, the
-            # guard rows, the accelerations and forces), the guards at its end and the
-            # cubic grazing test.  It stops at a step where a guard fires or the cubic test
-            # suspects a crossing, and hands that step's product to the event handling below.
+            # guard rows, and where recorded the accelerations and forces), then every
+            # active guard of the mode, each a row of that product against a threshold,
+            # with the cubic grazing test on its rate row (the last step's rows in yp).
+            # It stops at a step where a guard fires or the cubic test suspects a
+            # crossing, and hands that step's product to the event handling below.
             i_stop = min(i_end, i_anchor)
             i_stop = i + ((i_stop - i) // s) * s
             i_was = i
             ft_base = (level * capacity + m) * ft_block
             blocked = False
+            n_rows_cruise = n_rows_ft if record else guards
+            n_guards = 0
+            for jj in range(n):
+                g = d + 3 * state_index[jj]
+                if stuck[m, jj]:
+                    yp[g] = acc0[jj]
+                    yp[g + 1] = f_0[jj]
+                    yp[g + 2] = dl0[jj]
+                    n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, g + 1, g + 2,
+                                          1.0, band[jj, 1])
+                    n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, g + 1, g + 2,
+                                          -1.0, band[jj, 0])
+                    continue
+                if nbp[jj] > 0:
+                    pc = pieces[jj]
+                    if pc < nbp[jj]:
+                        n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, jj, n + jj,
+                                              1.0, bp[jj, pc])
+                    if pc > 0:
+                        n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, jj, n + jj,
+                                              -1.0, bp[jj, pc - 1])
+                if has_state[jj]:
+                    yp[g] = acc0[jj]
+                    n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, n + jj, g,
+                                          -1.0 if states[jj] == SLIP_POS else 1.0, 0.0)
+            copy(x, 0, yp, 0, d)
             while i + s <= i_stop:
-                check = matvec_inline(ftv, ft_base, rp, zv, 0, n_cols, y, 0, n_rows_ft)
+                check = matvec_inline(ftv, ft_base, rp, zv, 0, n_cols, y, 0, n_rows_cruise)
                 if not math.isfinite(check):
                     blocked = True
                     break
-                for jj in range(n):
-                    g = d + 3 * state_index[jj]
-                    if stuck[m, jj]:
-                        lo = band[jj, 0]
-                        hi = band[jj, 1]
-                        lam = y[g + 1]
-                        rate = y[g + 2]
-                        # (the cubic test can fire only where the guard rises, then falls:
-                        # tested here first, the call is rare)
-                        r0 = dl0[jj]
-                        if lam > hi or lam < lo or (r0 > 0.0 and rate < 0.0 and graze_suspected(
-                                f_0[jj] - hi, r0, lam - hi, rate, span)) or (
-                                r0 < 0.0 and rate > 0.0 and graze_suspected(
-                                    lo - f_0[jj], -r0, lo - lam, -rate, span)):
-                            blocked = True
-                            break
-                        continue
-                    if nbp[jj] > 0:
-                        pc = pieces[jj]
-                        if pc < nbp[jj]:
-                            hi = bp[jj, pc]
-                            r0 = x[n + jj]
-                            r1 = y[n + jj]
-                            if y[jj] > hi or (r0 > 0.0 and r1 < 0.0 and graze_suspected(
-                                    x[jj] - hi, r0, y[jj] - hi, r1, span)):
-                                blocked = True
-                                break
-                        if pc > 0:
-                            lo = bp[jj, pc - 1]
-                            r0 = x[n + jj]
-                            r1 = y[n + jj]
-                            if y[jj] < lo or (r0 < 0.0 and r1 > 0.0 and graze_suspected(
-                                    lo - x[jj], -r0, lo - y[jj], -r1, span)):
-                                blocked = True
-                                break
-                    if has_state[jj]:
-                        sg = -1.0 if states[jj] == SLIP_POS else 1.0
-                        if sg * y[n + jj] > 0.0 or (sg * acc0[jj] > 0.0 and sg * y[g] < 0.0 and
-                                                    graze_suspected(sg * x[n + jj], sg * acc0[jj],
-                                                                    sg * y[n + jj], sg * y[g],
-                                                                    span)):
-                            blocked = True
-                            break
+                for k in range(n_guards):
+                    sign = g_signs[k]
+                    edge = g_edges[k]
+                    value = g_rows[2 * k]
+                    rate = g_rows[2 * k + 1]
+                    g1 = sign * (y[value] - edge)
+                    r0 = sign * yp[rate]
+                    r1 = sign * y[rate]
+                    # (the cubic test can fire only where the guard rises, then falls:
+                    # tested here first, the call is rare)
+                    if g1 > 0.0 or (r0 > 0.0 and r1 < 0.0 and graze_suspected(
+                            sign * (yp[value] - edge), r0, g1, r1, span)):
+                        blocked = True
+                        break
                 if blocked:
                     break
                 # accept
@@ -732,18 +747,10 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                     a_i = qi[kk]
                     qr[kk] = a_r * rotr[level, kk] - a_i * roti[level, kk]
                     qi[kk] = a_r * roti[level, kk] + a_i * rotr[level, kk]
-                for kk in range(d):
-                    x[kk] = y[kk]
-                for jj in range(n):
-                    if state_index[jj] >= 0:
-                        g = d + 3 * state_index[jj]
-                        acc0[jj] = y[g]
-                        f_0[jj] = y[g + 1]
-                        dl0[jj] = y[g + 2]
+                copy(y, 0, x, 0, d)
+                copy(y, 0, yp, 0, n_rows_cruise)
                 i += s
                 if record:
-                    copy(y, guards, acc0, 0, n)
-                    copy(y, guards + n, f_0, 0, n)
                     # (no integer division where every step is a sample, the common case)
                     sample = i if nsub == 1 else (i // nsub if i % nsub == 0 else -1)
                     if sample >= k_next and n_rows < rows.shape[0] and sample * dt <= t_end:
@@ -754,6 +761,17 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                         copy(y, guards, flat_rows, base + 1 + d, 2 * n)
                         n_rows += 1
                         k_next += 1
+            if i > i_was:
+                # the rows of the last step taken: the state's accelerations and forces
+                for jj in range(n):
+                    if state_index[jj] >= 0:
+                        g = d + 3 * state_index[jj]
+                        acc0[jj] = yp[g]
+                        f_0[jj] = yp[g + 1]
+                        dl0[jj] = yp[g + 2]
+                if record:
+                    copy(yp, guards, acc0, 0, n)
+                    copy(yp, guards + n, f_0, 0, n)
             taken = (i - i_was) // s
             counters[C_PRODUCTS] += taken + (1 if blocked else 0)
             counters[C_STEPS if level == 0 else C_COARSE] += taken
@@ -770,8 +788,8 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                     continue
                 # no whole step fits before the anchor or t_end: the general step below
             else:
-                # the step from i to i + s: its product is in y
-                have_y = True
+                # the step from i to i + s: its product is in y (all rows where recorded)
+                have_y = record
                 t_target = (i + s) * h
         tau = t_target - t
         fast = t == i * h and not partial
@@ -1269,7 +1287,7 @@ class ExactStepper:
         size = scratch_size(n, int(np.count_nonzero(self.data.has_state)), nq)
         if self.__dict__.get('_fscratch') is None or self._fscratch.shape[0] < size:
             self._fscratch = np.zeros(size)
-            self._iscratch = np.zeros(11 * n + 3, dtype=np.int64)
+            self._iscratch = np.zeros(17 * n + 3, dtype=np.int64)
             self._work = np.zeros((n, n))
         return (self._fscratch, self._iscratch, self._work)
 
