@@ -38,6 +38,8 @@ Chattering policy (it never hangs):
 
 import math
 
+import numpy as np
+
 from rattle_sim.jit import jitable
 
 __all__ = ['constraint_forces', 'EVENT_KINDS', 'first_crossing', 'guard_polynomial',
@@ -87,6 +89,13 @@ SEARCH_SEGMENTS = 4
 #: A located crossing time is final when a Newton step moves it by less than this fraction
 #: of the step (the error left is of the order of its square, far below rounding).
 ROOT_TOLERANCE = 1e-12
+
+#: The highest degree of a guard polynomial (the Taylor terms of a step are far fewer).
+MAX_DEGREE = 64
+
+#: 1 / k and 1 / k! for k = 0 .. MAX_DEGREE (1 / 0 read as 1), constants of the kernels.
+_INVERSE = 1.0 / np.maximum(np.arange(MAX_DEGREE + 1), 1)
+_INVERSE_FACTORIAL = np.cumprod(_INVERSE)
 
 #: The most iterations of a crossing's refinement (bisection halves the bracket in each
 #: that Newton does not serve, so 60 reach the rounding of the step).
@@ -258,20 +267,22 @@ def guard_polynomial(coef, degree, rows, m, row, sign, d1, g0, qr, qi, harmonics
     :param nh: number of harmonics
     """
     coef[0] = g0
-    factorial = 1.0
     d = d1.shape[0]
     for k in range(1, degree + 1):
-        factorial *= k
-        acc = 0.0
-        for i in range(d):
-            acc += rows[m, k - 1, row, i] * d1[i]
-        coef[k] = sign * acc / factorial
+        coef[k] = 0.0
+    for i in range(d):  # one independent sum per coefficient, not one chain per sum
+        di = d1[i]
+        for k in range(1, degree + 1):
+            coef[k] += rows[m, k - 1, row, i] * di
+    for k in range(1, degree + 1):
+        coef[k] *= sign * _INVERSE_FACTORIAL[k]
     for j in range(nh):  # sum_j Re(q_j h_j (i j Omega)^k) / k!
         wr = harmonics_r[j] * qr[j] - harmonics_i[j] * qi[j]
         wi = harmonics_r[j] * qi[j] + harmonics_i[j] * qr[j]
         w = (j + 1) * omega
         for k in range(1, degree + 1):
-            wr, wi = -wi * w / k, wr * w / k
+            f = w * _INVERSE[k]
+            wr, wi = -wi * f, wr * f
             coef[k] += sign * wr
 
 
