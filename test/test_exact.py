@@ -419,3 +419,14 @@ def test_chattering_stops_with_an_error_naming_the_guard(monkeypatch: pytest.Mon
     with pytest.raises(SimulationError, match=r'chattering at t = 0\.00[0-9]+ s: .* guard of '
                                               r'clutch_damper in mode clutch_damper'):
         stepper.advance(0.01)
+
+
+def test_guard_polynomial_tables_cover_every_taylor_degree() -> None:
+    """The 1/k and 1/k! tables reach past the longest Taylor series a step may use."""
+    from rattle_sim.solve import events
+    from rattle_sim.solve.modes import MAX_TAYLOR
+    assert events.MAX_DEGREE >= MAX_TAYLOR + 1
+    k = np.arange(1, events.MAX_DEGREE + 1)
+    np.testing.assert_allclose(events._INVERSE[1:] * k, 1.0, rtol=1e-15)
+    factorials = np.array([float(math.factorial(int(i))) for i in k])
+    np.testing.assert_allclose(events._INVERSE_FACTORIAL[1:] * factorials, 1.0, rtol=1e-13)

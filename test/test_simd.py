@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from rattle_sim.jit import HAVE_NUMBA, njit
-from rattle_sim.solve.simd import LANES, matvec, matvec_inline, padded_rows
+from rattle_sim.jit import borrowed, HAVE_NUMBA, njit
+from rattle_sim.solve.simd import column_groups, copy, LANES, matvec, matvec_inline
+from rattle_sim.solve.simd import MAX_GROUPS, padded_rows
 
 
 @njit
@@ -27,10 +28,14 @@ def _case(nrows: int, ncols: int, seed: int) -> tuple:
     return f, fbase, stride, z, m
 
 
+@pytest.mark.parametrize('ncols', [1, 2, 3, 4, 5, 7, 8, 9, 23])
 @pytest.mark.parametrize('nrows', [1, 3, 4, 5, 12, 24, 27, 32, 33, 41, 64, 70])
-def test_matvec_is_numpys_product_with_its_padding_rows(nrows: int) -> None:
-    """Every padded row is M z, nothing outside them is written; the sum is theirs."""
-    ncols = 23
+def test_matvec_is_numpys_product_with_its_padding_rows(nrows: int, ncols: int) -> None:
+    """Every padded row is M z, nothing outside them is written; the sum is theirs.
+
+    Column counts below, at and above the column groups' width exercise the grouped
+    loop, its tail and both together.
+    """
     f, fbase, stride, z, m = _case(nrows, ncols, nrows)
     rows = padded_rows(nrows)
     zbase, ybase = 2, 3
@@ -71,3 +76,48 @@ def test_matvec_of_no_column_is_zero() -> None:
     result = _compiled(f, fbase, stride, z, 0, 0, y, 0, 6)[0] if HAVE_NUMBA else \
         matvec(f, fbase, stride, z, 0, 0, y, 0, 6)
     assert result == 0.0 and np.all(y == 0.0)
+
+
+def test_column_groups_fit_the_accumulator_registers() -> None:
+    """A pass keeps at most MAX_GROUPS groups and at least one, and shrinks them as rows grow."""
+    groups = [column_groups(r) for r in range(1, 9)]
+    assert groups[0] == MAX_GROUPS and min(groups) >= 1
+    assert all(a >= b for a, b in zip(groups, groups[1:]))
+
+
+@njit
+def _copied(src, sbase, dst, dbase, count):
+    """Run the compiled copy."""
+    copy(src, sbase, dst, dbase, count)
+
+
+@pytest.mark.parametrize('count', [0, 1, 3, 4, 7, 8, 9, 17, 24])
+def test_copy_moves_exactly_its_entries(count: int) -> None:
+    """The entries land at the offset, in order; nothing around them changes."""
+    rng = np.random.default_rng(count)
+    src = rng.standard_normal(40)
+    for run in (_copied, copy):
+        dst = np.full(50, -3.0)
+        run(src, 5, dst, 11, count)
+        np.testing.assert_array_equal(dst[11:11 + count], src[5:5 + count])
+        assert np.all(dst[:11] == -3.0) and np.all(dst[11 + count:] == -3.0)
+
+
+@njit
+def _through_borrowed(arrays, value):
+    """Write through borrowed views of a tuple's arrays; return their sums."""
+    a, scale, b = borrowed(arrays)
+    view = a[1:3]
+    view[0] = value
+    b[0] = scale
+    return a.sum() + b.sum()
+
+
+def test_borrowed_arrays_are_the_callers_memory() -> None:
+    """Borrowed arrays (and slices of them) read and write the caller's arrays."""
+    a = np.arange(5.0)
+    b = np.zeros(2)
+    expected = 0.0 + 7.5 + 2.0 + 3.0 + 4.0 + 2.5
+    assert _through_borrowed((a, 2.5, b), 7.5) == pytest.approx(expected)
+    assert a[1] == 7.5 and b[0] == 2.5
+    assert borrowed(a) is a

@@ -215,7 +215,7 @@ def _outputs(m, x, h, dh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe,
 
 @jitable
 def _add_guard(rows, signs, edges, count, value, rate, sign, edge):
-    """Append a cruise guard ``sign (y[value] - edge)`` with rate row ``rate``; return the count."""
+    """Append the cruise guard ``sign (y[value] - edge)``, rate row ``rate``; return the count."""
     rows[2 * count] = value
     rows[2 * count + 1] = rate
     signs[count] = sign
