@@ -330,7 +330,7 @@ class _Follower:
         periods = window_periods(pmap.period_s, pmap.stepper.sample_dt, self.cycles)
         _, rows, _ = pmap.run(value.start, periods)
         scenario = pmap.scenario
-        margins = contact_margins(rows, pmap.stepper, scenario)
+        margins = contact_margins(rows, pmap)
         pp, impact = None, None
         roles = scenario.driveline.roles
         if all(r in roles for r in ('engaged_mesh', 'unloaded_mesh', 'clutch')):
@@ -343,7 +343,7 @@ class _Follower:
         """Return the contact margin of ``mesh`` on a corrected orbit (one period recorded)."""
         pmap = self.pmap(solved.p)
         _, rows, _ = pmap.run(solved.value.start, 1)
-        for m in contact_margins(rows, pmap.stepper, pmap.scenario):
+        for m in contact_margins(rows, pmap):
             if m.name == mesh:
                 return m.margin_m
         return math.nan

@@ -40,11 +40,10 @@ import math
 from typing import Sequence
 
 import numpy as np
-import scipy.linalg
 
 from rattle_sim.errors import SimulationError
 from rattle_sim.solve import events as ev
-from rattle_sim.solve.modes import decode, ModeMatrices, STICK
+from rattle_sim.solve.modes import balance, balanced_expm, ModeMatrices
 
 __all__ = ['balanced_expm', 'engine_torque_and_rate', 'jump_matrix', 'Monodromy']
 
@@ -58,13 +57,6 @@ RATE_EVENTS = (ev.EV_STICK, ev.EV_REVERSAL, ev.EV_GRAZE)
 BAND_EVENTS = (ev.EV_BREAKAWAY,)
 
 
-def balanced_expm(a: np.ndarray) -> np.ndarray:
-    """Return expm(a) computed on its diagonally balanced form (mixed rad and m units)."""
-    balanced, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
-    e = scipy.linalg.expm(balanced)
-    return (scale[:, None] * e) / scale[None, :]
-
-
 def engine_torque_and_rate(t: float, excitation: np.ndarray) -> tuple:
     """Return the engine torque T_E(t) [N·m] and its rate T_E'(t) [N·m/s].
 
@@ -72,11 +64,11 @@ def engine_torque_and_rate(t: float, excitation: np.ndarray) -> tuple:
     ``[T_M, Omega, n_h, C_1..C_nh, S_1..S_nh]``.
     """
     mean, omega, nh = float(excitation[0]), float(excitation[1]), int(excitation[2])
-    k = np.arange(1, nh + 1)
-    phasors = excitation[3:3 + nh] + 1j * excitation[3 + nh:3 + 2 * nh]
-    rotation = np.exp(1j * k * omega * t)
-    torque = mean + float(np.sum((phasors * rotation).real))
-    rate = float(np.sum((1j * k * omega * phasors * rotation).real))
+    w = omega * np.arange(1, nh + 1)
+    c, s = excitation[3:3 + nh], excitation[3 + nh:3 + 2 * nh]
+    cos, sin = np.cos(w * t), np.sin(w * t)
+    torque = mean + float(c @ cos - s @ sin)
+    rate = -float((w * c) @ sin + (w * s) @ cos)
     return torque, rate
 
 
@@ -86,7 +78,7 @@ MAX_BASIS_CONDITION = 1e8
 
 def _eigenbasis(a: np.ndarray):
     """Return (eigenvalues, eigenvectors, inverse) of ``a``, or False if ill-conditioned."""
-    balanced, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
+    balanced, scale = balance(a)
     values, vectors = np.linalg.eig(balanced)
     try:
         inverse = np.linalg.inv(vectors)
@@ -96,12 +88,6 @@ def _eigenbasis(a: np.ndarray):
             np.linalg.norm(vectors, 1) * np.linalg.norm(inverse, 1) > MAX_BASIS_CONDITION:
         return False
     return values, scale[:, None] * vectors, inverse / scale[None, :]
-
-
-def _stuck(data, code: int) -> np.ndarray:
-    """Return which couplings stick in mode ``code``, shape (n,), bool."""
-    _, states = decode(data, code)
-    return np.array([bool(data.has_state[j]) and states[j] == STICK for j in range(data.n)])
 
 
 def jump_matrix(kind: int, j: int, before: ModeMatrices, after: ModeMatrices,
@@ -122,7 +108,7 @@ def jump_matrix(kind: int, j: int, before: ModeMatrices, after: ModeMatrices,
     n = before.fx.shape[0]
     d = 2 * n
     keep = np.ones(d)
-    keep[n + np.flatnonzero(before.stuck | after.stuck)] = 0.0
+    keep[n:][before.stuck | after.stuck] = 0.0
     normal = np.zeros(d)
     time_rate = 0.0
     if kind in POSITION_EVENTS:
@@ -137,9 +123,9 @@ def jump_matrix(kind: int, j: int, before: ModeMatrices, after: ModeMatrices,
         raise SimulationError(msg)
     crossing = float(normal @ field_before) + time_rate
     jump = field_after - keep * field_before
-    if not np.any(jump):
+    if not jump.any():
         return np.diag(keep)
-    scale = float(np.max(np.abs(normal * field_before))) + abs(time_rate)
+    scale = float(np.abs(normal * field_before).max()) + abs(time_rate)
     if not abs(crossing) > 1e-300 or abs(crossing) <= 1e-14 * scale:
         msg = (f'the flow is tangent to the {ev.EVENT_KINDS[kind]} guard of coupling {j}: '
                'the period map is not differentiable there (a grazing orbit)')
@@ -150,8 +136,9 @@ def jump_matrix(kind: int, j: int, before: ModeMatrices, after: ModeMatrices,
 class Monodromy:
     """The state-transition matrices of an :class:`~rattle_sim.solve.exact.ExactStepper`.
 
-    Built from the stepper's event log over a span; the modes' systems are cached by code,
-    and the load (engine excitation, drags) is read from the stepper at each call.
+    Built from the stepper's event log over a span from the mode table's systems, with
+    each mode's eigenbasis kept by code; the load (engine excitation, drags) is read from
+    the stepper at each call.
 
     :param stepper: the exact engine's stepper (made with ``record_events=True``)
     """
@@ -159,24 +146,15 @@ class Monodromy:
     def __init__(self, stepper) -> None:
         self.stepper = stepper
         self.data = stepper.data
-        self._systems = {}
-        self._stuck = {}
         self._eigen = {}
 
     def system(self, code: int) -> ModeMatrices:
-        """Return the linear system of mode ``code`` (cached)."""
-        code = int(code)
-        system = self._systems.get(code)
-        if system is None:
-            system = self.stepper.table.matrices(code)
-            self._systems[code] = system
-            self._stuck[code] = _stuck(self.data, code)
-        return system
+        """Return the linear system of mode ``code`` (the mode table's, built once)."""
+        return self.stepper.table.matrices(code)
 
     def stuck(self, code: int) -> np.ndarray:
         """Return which couplings stick in mode ``code``, shape (n,), bool."""
-        self.system(code)
-        return self._stuck[int(code)]
+        return self.system(code).stuck
 
     def field(self, code: int, x: np.ndarray, torque: float) -> np.ndarray:
         """Return x' = A x + b0 + B g_D + e T_E of mode ``code`` at state ``x``.
@@ -194,7 +172,7 @@ class Monodromy:
         block) from a balanced scaling-and-squaring exponential.
         """
         a = self.system(code).a
-        if tau <= 0.0 or not np.any(a):
+        if tau <= 0.0:
             return np.eye(a.shape[0])
         basis = self._eigen.get(int(code))
         if basis is None:
@@ -259,7 +237,7 @@ class Monodromy:
         """
         n = self.data.n
         keep = np.ones(2 * n)
-        keep[n + np.flatnonzero(self.stuck(start_code))] = 0.0
+        keep[n:][self.stuck(start_code)] = 0.0
         total = np.diag(keep)
         t, code, x = float(t0), int(start_code), np.asarray(x0, dtype=float)
         for row in events:

@@ -154,6 +154,7 @@ class PeriodMap:
     :param scenario: the resolved scenario
     :param options: engine settings (the sample rate of recorded windows)
     :param phase: the section's phase as a fraction of the period, in [0, 1)
+    :ivar static: the scenario's static point [delta_s, 0], shape (2n,)
     """
 
     def __init__(self, scenario, options: EngineOptions = EngineOptions(), *,
@@ -161,6 +162,7 @@ class PeriodMap:
         self.scenario = scenario
         self.options = options
         self.stepper = ExactStepper(scenario, options, record_events=True)
+        self.static = static_point(scenario)
         self.monodromy = Monodromy(self.stepper)
         self.period_s = 2.0 * math.pi / abs(float(scenario.omega))
         self.phase = float(phase) % 1.0
@@ -196,6 +198,7 @@ class PeriodMap:
             raise ValueError('the scenario changes the driveline model: build a new PeriodMap')
         t = self.stepper.t
         self.scenario = scenario
+        self.static = static_point(scenario)
         self.period_s = 2.0 * math.pi / abs(float(scenario.omega))
         self.stepper.set_load(scenario.excitation, scenario.drag_accel)
         self.section = int(math.ceil(t / self.period_s - self.phase - 1e-9))
@@ -325,16 +328,16 @@ def _quintic_minimum(t0, t1, g0, d0, a0, g1, d1, a1) -> tuple:
     return t0 + candidates[k] * h, float(values[k])
 
 
-def contact_margins(rows: np.ndarray, stepper, scenario) -> list:
+def contact_margins(rows: np.ndarray, pmap: PeriodMap) -> list:
     """Return the :class:`MeshMargin` of every gear mesh over recorded rows.
 
     :param rows: sample rows of the orbit (``SampleLayout``), at least two
-    :param stepper: the exact engine's stepper (its piecewise structure names the meshes)
-    :param scenario: the scenario (its static point gives each mesh's margin at rest)
+    :param pmap: the period map (its stepper's piecewise structure names the meshes, its
+        static point gives each mesh's margin at rest)
     """
-    data = stepper.data
+    data = pmap.stepper.data
     n = data.n
-    resting = static_point(scenario)
+    resting = pmap.static
     margins = []
     for j, kind in enumerate(data.kinds):
         if kind != 'mesh':
@@ -540,7 +543,7 @@ def find_orbit(pmap: PeriodMap, start: Union[np.ndarray, None] = None, *,
     simulated0, evaluations0 = pmap.simulated_s, pmap.evaluations
     n, omega = pmap.n, float(pmap.scenario.omega)
     if start is None:
-        x = static_point(pmap.scenario)
+        x = pmap.static
         if options.run_in_periods > 1:
             x, _, _ = pmap.run(x, options.run_in_periods - 1, record=False)
         value = pmap(x, record=True)

@@ -162,7 +162,7 @@ def solve_orbit(scenario: Scenario, *, options: EngineOptions = EngineOptions(),
                 metrics.engaged, pp_band_limited_m_s2=banded.engaged.pp_band_limited_m_s2),
                 unloaded=replace(metrics.unloaded,
                                  pp_band_limited_m_s2=banded.unloaded.pp_band_limited_m_s2))
-    margins = contact_margins(rows, pmap.stepper, scenario)
+    margins = contact_margins(rows, pmap)
     reason = _verdict(orbit, metrics, margins, shooting.tolerance)
     simulated = pmap.simulated_s - simulated0
     return OrbitSolution(orbit, rows, periods, metrics, margins, reason is None, reason, pmap,

@@ -47,14 +47,15 @@ import time
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg.lapack import dgebal
 
 from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.jit import njit
 from rattle_sim.solve.simd import padded_rows
 
-__all__ = ['decode', 'describe_mode', 'encode', 'GRID', 'ModeMatrices', 'ModeTable',
-           'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK',
-           'taylor_terms']
+__all__ = ['balance', 'balanced_expm', 'decode', 'describe_mode', 'encode', 'GRID',
+           'ModeMatrices', 'ModeTable', 'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS',
+           'STATE_NAMES', 'STICK', 'taylor_terms']
 
 #: Friction states of a coupling with Coulomb friction (and a coupling's code digit).
 SLIP_POS = 0
@@ -335,16 +336,31 @@ def mode_matrices(data: PiecewiseData, pieces, states) -> ModeMatrices:
     return ModeMatrices(a, b0, bd, be, fx, fb0, fbd, fe, stuck)
 
 
-def _balanced_expm(m: np.ndarray) -> np.ndarray:
+def balance(a: np.ndarray) -> tuple:
+    """Return ``(D^-1 a D, d)``: the diagonal balancing of a square matrix, ``D = diag(d)``.
+
+    LAPACK's ``dgebal`` without permutation (what ``scipy.linalg.matrix_balance(a,
+    permute=False, separate=True)`` computes, without its Python overhead): the rows mix
+    rad and m units, and powers of 2 in ``d`` even their norms out exactly.
+
+    :raises ValueError: if ``a`` has entries that are not finite
+    """
+    a = np.asarray(a, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise ValueError('array must not contain infs or NaNs')
+    balanced, _, _, scale, _ = dgebal(a, scale=1, permute=0)
+    return balanced, scale
+
+
+def balanced_expm(m: np.ndarray) -> np.ndarray:
     """Return expm(m) computed on its diagonally balanced form (mixed rad/m units)."""
-    balanced, (scale, _) = scipy.linalg.matrix_balance(m, permute=False, separate=True)
+    balanced, scale = balance(m)
     e = scipy.linalg.expm(balanced)
     return (scale[:, None] * e) / scale[None, :]
 
 
 def _balanced_norm(a: np.ndarray) -> float:
-    balanced, _ = scipy.linalg.matrix_balance(a, permute=False, separate=True)
-    return float(np.linalg.norm(balanced, 1))
+    return float(np.linalg.norm(balance(a)[0], 1))
 
 
 class ModeTable:
@@ -365,6 +381,7 @@ class ModeTable:
         self.steps = np.asarray(steps, dtype=float)
         self.lookup = np.full(data.n_codes, -1, dtype=np.int64)
         self.codes = []
+        self._systems = {}
         self.build_s = 0.0
         self.n_harmonics_capacity = max(1, int(max_harmonics))
         self._allocate(16)
@@ -464,8 +481,7 @@ class ModeTable:
         slot = len(self.codes)
         if slot == self.capacity:
             self._allocate(2 * self.capacity)
-        pieces, states = decode(self.data, code)
-        m = mode_matrices(self.data, pieces, states)
+        m = self.matrices(code)
         n = self.data.n
         d = 2 * n
         self.a[slot] = m.a
@@ -481,7 +497,7 @@ class ModeTable:
         for level, h in enumerate(self.steps):
             with np.errstate(all='ignore'):
                 try:
-                    step = _balanced_expm(block * (h / GRID))
+                    step = balanced_expm(block * (h / GRID))
                 except (ValueError, np.linalg.LinAlgError) as exc:
                     step = np.full_like(block, np.nan)
                     reason = str(exc)
@@ -491,16 +507,18 @@ class ModeTable:
                 msg = (f'the exponential of mode {describe_mode(self.data, code)} failed '
                        f'({reason})')
                 raise SimulationError(msg)
-            power = np.eye(2 * d)
-            for j in range(GRID + 1):
-                phi = power[:d, :d].copy()
-                psi = power[:d, d:].copy()
-                phi[frozen] = 0.0
-                phi[frozen, frozen] = 1.0
-                psi[frozen] = 0.0
-                self.flow[level, slot, j, :d, :d] = phi.T
-                self.psi[level, slot, j] = psi
-                power = power @ step
+            # powers[j] = expm(block j h / GRID) = [[Phi, Psi], [0, I]] at fraction j / GRID
+            powers = np.empty((GRID + 1, 2 * d, 2 * d))
+            powers[0] = np.eye(2 * d)
+            for j in range(GRID):
+                np.matmul(powers[j], step, out=powers[j + 1])
+            phi = powers[:, :d, :d]
+            psi = powers[:, :d, d:]
+            phi[:, frozen] = 0.0
+            phi[:, frozen, frozen] = 1.0
+            psi[:, frozen] = 0.0
+            self.flow[level, slot, :, :d, :d] = phi.transpose(0, 2, 1)
+            self.psi[level, slot] = psi
             self.kloc[level, slot] = taylor_terms(norm * h)
             self.krem[level, slot] = taylor_terms(norm * h / (2 * GRID))
             if self.krem[level, slot] > MAX_REMAINDER:
@@ -508,11 +526,11 @@ class ModeTable:
                        f'{self.krem[level, slot]} Taylor terms between cached fractions of '
                        f'its step (at most {MAX_REMAINDER}); raise the sample rate')
                 raise SimulationError(msg)
-        power = np.eye(d)
-        for k in range(MAX_TAYLOR + 1):
-            self.pw[slot, k] = power
-            self.lpw[slot, k] = m.fx @ power
-            power = power @ m.a
+        pw = self.pw[slot]  # A^k, k = 0..MAX_TAYLOR
+        pw[0] = np.eye(d)
+        for k in range(MAX_TAYLOR):
+            np.matmul(pw[k], m.a, out=pw[k + 1])
+        np.matmul(m.fx, pw, out=self.lpw[slot])
         self.lookup[code] = slot
         self.codes.append(int(code))
         refresh_load(slot, slot + 1, np.ascontiguousarray(excitation, dtype=float),
@@ -546,9 +564,12 @@ class ModeTable:
                 self.fxi, self.resp, self.stuck, self.ft)
 
     def matrices(self, code: int) -> ModeMatrices:
-        """Return the linear system of mode ``code`` (built or not)."""
-        pieces, states = decode(self.data, code)
-        return mode_matrices(self.data, pieces, states)
+        """Return the linear system of mode ``code`` (built or not; each computed once)."""
+        system = self._systems.get(int(code))
+        if system is None:
+            system = mode_matrices(self.data, *decode(self.data, code))
+            self._systems[int(code)] = system
+        return system
 
     def exponential(self, code: int, tau: float) -> tuple:
         """Return ``(Phi(tau), Psi(tau))`` of mode ``code`` for any ``tau`` [s] (for Python)."""
@@ -557,7 +578,7 @@ class ModeTable:
         block = np.zeros((2 * d, 2 * d))
         block[:d, :d] = m.a
         block[:d, d:] = np.eye(d)
-        e = _balanced_expm(block * float(tau))
+        e = balanced_expm(block * float(tau))
         return e[:d, :d], e[:d, d:]
 
     def names(self) -> list:
