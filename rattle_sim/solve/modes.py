@@ -80,6 +80,10 @@ TAYLOR_TOLERANCE = 1e-18
 #: Largest number of mode codes (the product of pieces and friction states per coupling).
 MAX_CODES = 1 << 24
 
+#: Mode slots a new table has room for (it doubles on demand): a quiet cell visits 2 to 5
+#: modes, a rattling one up to 13.
+INITIAL_CAPACITY = 4
+
 
 def taylor_terms(rho: float) -> int:
     """Return the degree K at which the exponential series in ``rho`` may stop.
@@ -384,7 +388,7 @@ class ModeTable:
         self._systems = {}
         self.build_s = 0.0
         self.n_harmonics_capacity = max(1, int(max_harmonics))
-        self._allocate(16)
+        self._allocate(INITIAL_CAPACITY)
 
     # Storage -------------------------------------------------------------------------------
 
@@ -489,21 +493,20 @@ class ModeTable:
         self.b0[slot], self.bd[slot], self.be[slot] = m.b0, m.bd, m.be
         self.fx[slot], self.fb0[slot], self.fbd[slot], self.fe[slot] = m.fx, m.fb0, m.fbd, m.fe
         self.stuck[slot] = m.stuck
-        frozen = np.concatenate((np.flatnonzero(m.stuck), n + np.flatnonzero(m.stuck)))
-        norm = _balanced_norm(m.a) if np.any(m.a) else 0.0
+        frozen = np.flatnonzero(np.tile(m.stuck, 2))  # a stuck coupling's deflection and rate
+        norm = _balanced_norm(m.a) if m.a.any() else 0.0
         block = np.zeros((2 * d, 2 * d))
         block[:d, :d] = m.a
         block[:d, d:] = np.eye(d)
         for level, h in enumerate(self.steps):
-            with np.errstate(all='ignore'):
-                try:
+            try:
+                with np.errstate(all='ignore'):
                     step = balanced_expm(block * (h / GRID))
-                except (ValueError, np.linalg.LinAlgError) as exc:
-                    step = np.full_like(block, np.nan)
-                    reason = str(exc)
-                else:
-                    reason = 'non-finite entries'
-            if not np.all(np.isfinite(step)):
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                step, reason = None, str(exc)
+            else:
+                reason = 'non-finite entries'
+            if step is None or not np.isfinite(step).all():
                 msg = (f'the exponential of mode {describe_mode(self.data, code)} failed '
                        f'({reason})')
                 raise SimulationError(msg)
@@ -536,7 +539,7 @@ class ModeTable:
         refresh_load(slot, slot + 1, np.ascontiguousarray(excitation, dtype=float),
                      np.ascontiguousarray(drag_accel, dtype=float), self.steps,
                      *self._load_arrays())
-        if not (np.all(np.isfinite(self.xr[slot])) and np.all(np.isfinite(self.xi[slot]))):
+        if not (np.isfinite(self.xr[slot]).all() and np.isfinite(self.xi[slot]).all()):
             msg = (f'mode {describe_mode(self.data, code)} resonates with an engine harmonic '
                    '(an undamped mode at a harmonic frequency)')
             raise SimulationError(msg)
