@@ -320,12 +320,12 @@ def _quintic_minimum(t0, t1, g0, d0, a0, g1, d1, a1) -> tuple:
         -10 * y0 - 6 * v0 - 1.5 * w0 + 10 * y1 - 4 * v1 + 0.5 * w1,
         15 * y0 + 8 * v0 + 1.5 * w0 - 15 * y1 + 7 * v1 - w1,
         -6 * y0 - 3 * v0 - 0.5 * w0 + 6 * y1 - 3 * v1 + 0.5 * w1])
-    slope = np.polynomial.polynomial.polyder(c)
-    roots = np.polynomial.polynomial.polyroots(slope)
-    candidates = [0.0, 1.0] + [r.real for r in roots if abs(r.imag) < 1e-9 and 0 < r.real < 1]
-    values = [np.polynomial.polynomial.polyval(s, c) for s in candidates]
+    roots = np.roots((c[1:] * np.arange(1, 6))[::-1])  # of the slope p'(s)
+    candidates = np.concatenate(([0.0, 1.0], roots.real[
+        (np.abs(roots.imag) < 1e-9) & (roots.real > 0.0) & (roots.real < 1.0)]))
+    values = np.polyval(c[::-1], candidates)
     k = int(np.argmin(values))
-    return t0 + candidates[k] * h, float(values[k])
+    return t0 + float(candidates[k]) * h, float(values[k])
 
 
 def contact_margins(rows: np.ndarray, pmap: PeriodMap) -> list:
@@ -455,10 +455,9 @@ def _residual(value: MapValue, scale: np.ndarray) -> float:
 
 def _update_scale(scale: np.ndarray, value: MapValue, n: int, omega: float) -> np.ndarray:
     """Grow the scale with the states an evaluation visited (its ends and its events)."""
-    states = [np.abs(value.start), np.abs(value.end)]
+    size = np.maximum(np.abs(value.start), np.abs(value.end))
     if len(value.events):
-        states.append(np.max(np.abs(value.events[:, 5:]), axis=0))
-    size = np.max(states, axis=0)
+        size = np.maximum(size, np.abs(value.events[:, 5:]).max(axis=0))
     size[:n] = np.maximum(size[:n], DEFLECTION_FLOOR)
     size[n:] = np.maximum(size[n:], RATE_FLOOR * abs(omega) * size[:n])
     return np.maximum(scale, size) if scale is not None else size
@@ -473,14 +472,16 @@ def _newton_step(pmap: PeriodMap, value: MapValue, scale: np.ndarray) -> np.ndar
     """Return the Newton step dx for (I - M) dx = P(x) - x on the free coordinates."""
     m = pmap.jacobian(value)
     d = m.shape[0]
-    fixed = _stuck_rates(pmap, value.end_code)
-    free = np.setdiff1d(np.arange(d), fixed)
+    fixed = np.zeros(d, dtype=bool)
+    fixed[pmap.n:] = pmap.monodromy.stuck(value.end_code)
+    free = ~fixed
     ms = m * (1.0 / scale)[:, None] * scale[None, :]
     rs = (value.end - value.start) / scale
     step = np.zeros(d)
     step[fixed] = -value.start[fixed] / scale[fixed]
-    system = np.eye(free.size) - ms[np.ix_(free, free)]
-    rhs = rs[free] + ms[np.ix_(free, fixed)] @ step[fixed]
+    rows = ms[free]
+    system = np.eye(rows.shape[0]) - rows[:, free]
+    rhs = rs[free] + rows[:, fixed] @ step[fixed]
     try:
         step[free] = np.linalg.solve(system, rhs)
     except np.linalg.LinAlgError:
@@ -506,8 +507,7 @@ def _polish(pmap: PeriodMap, value: MapValue, scale: np.ndarray, residual: float
     if not np.max(np.abs(step) / scale) > tolerance:
         return value, residual
     trial = value.start + step
-    for i in _stuck_rates(pmap, value.end_code):
-        trial[i] = 0.0
+    trial[_stuck_rates(pmap, value.end_code)] = 0.0
     candidate = pmap(trial)
     r = _residual(candidate, scale)
     history.append(r)
@@ -572,8 +572,7 @@ def find_orbit(pmap: PeriodMap, start: Union[np.ndarray, None] = None, *,
         lam = 1.0
         for _ in range(MAX_HALVINGS + 1):
             trial = value.start + lam * step
-            for i in _stuck_rates(pmap, value.end_code):
-                trial[i] = 0.0
+            trial[_stuck_rates(pmap, value.end_code)] = 0.0
             candidate = pmap(trial)
             scale = _update_scale(scale, candidate, n, omega)
             r = _residual(candidate, scale)
