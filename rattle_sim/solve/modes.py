@@ -54,8 +54,8 @@ from rattle_sim.jit import njit
 from rattle_sim.solve.simd import padded_rows
 
 __all__ = ['balance', 'balanced_expm', 'decode', 'describe_mode', 'encode', 'GRID',
-           'ModeMatrices', 'ModeTable', 'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS',
-           'STATE_NAMES', 'STICK', 'taylor_terms']
+           'matrix_powers', 'ModeMatrices', 'ModeTable', 'PiecewiseData', 'refresh_load',
+           'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK', 'taylor_terms']
 
 #: Friction states of a coupling with Coulomb friction (and a coupling's code digit).
 SLIP_POS = 0
@@ -82,7 +82,7 @@ MAX_CODES = 1 << 24
 
 #: Mode slots a new table has room for (it doubles on demand): a quiet cell visits 2 to 5
 #: modes, a rattling one up to 13.
-INITIAL_CAPACITY = 4
+INITIAL_CAPACITY = 8
 
 
 def taylor_terms(rho: float) -> int:
@@ -363,6 +363,18 @@ def balanced_expm(m: np.ndarray) -> np.ndarray:
     return (scale[:, None] * e) / scale[None, :]
 
 
+@njit
+def matrix_powers(a, out):
+    """Set ``out[k] = a^k`` for k = 0 .. len(out) - 1, each the one before times ``a``.
+
+    :param a: a square matrix, shape (d, d)
+    :param out: the powers, shape (K, d, d), C-contiguous
+    """
+    out[0] = np.eye(a.shape[0])
+    for k in range(out.shape[0] - 1):
+        out[k + 1] = np.dot(out[k], a)
+
+
 def _balanced_norm(a: np.ndarray) -> float:
     return float(np.linalg.norm(balance(a)[0], 1))
 
@@ -512,9 +524,7 @@ class ModeTable:
                 raise SimulationError(msg)
             # powers[j] = expm(block j h / GRID) = [[Phi, Psi], [0, I]] at fraction j / GRID
             powers = np.empty((GRID + 1, 2 * d, 2 * d))
-            powers[0] = np.eye(2 * d)
-            for j in range(GRID):
-                np.matmul(powers[j], step, out=powers[j + 1])
+            matrix_powers(step, powers)
             phi = powers[:, :d, :d]
             psi = powers[:, :d, d:]
             phi[:, frozen] = 0.0
@@ -529,11 +539,8 @@ class ModeTable:
                        f'{self.krem[level, slot]} Taylor terms between cached fractions of '
                        f'its step (at most {MAX_REMAINDER}); raise the sample rate')
                 raise SimulationError(msg)
-        pw = self.pw[slot]  # A^k, k = 0..MAX_TAYLOR
-        pw[0] = np.eye(d)
-        for k in range(MAX_TAYLOR):
-            np.matmul(pw[k], m.a, out=pw[k + 1])
-        np.matmul(m.fx, pw, out=self.lpw[slot])
+        matrix_powers(m.a, self.pw[slot])  # A^k, k = 0..MAX_TAYLOR
+        np.matmul(m.fx, self.pw[slot], out=self.lpw[slot])
         self.lookup[code] = slot
         self.codes.append(int(code))
         refresh_load(slot, slot + 1, np.ascontiguousarray(excitation, dtype=float),
