@@ -64,11 +64,13 @@ def engine_torque_and_rate(t: float, excitation: np.ndarray) -> tuple:
     ``[T_M, Omega, n_h, C_1..C_nh, S_1..S_nh]``.
     """
     mean, omega, nh = float(excitation[0]), float(excitation[1]), int(excitation[2])
-    w = omega * np.arange(1, nh + 1)
-    c, s = excitation[3:3 + nh], excitation[3 + nh:3 + 2 * nh]
-    cos, sin = np.cos(w * t), np.sin(w * t)
-    torque = mean + float(c @ cos - s @ sin)
-    rate = -float((w * c) @ sin + (w * s) @ cos)
+    c, s = excitation[3:3 + nh].tolist(), excitation[3 + nh:3 + 2 * nh].tolist()
+    torque, rate = mean, 0.0
+    for k in range(nh):  # a few harmonics: scalar arithmetic beats numpy's overhead
+        w = (k + 1) * omega
+        cos, sin = math.cos(w * t), math.sin(w * t)
+        torque += c[k] * cos - s[k] * sin
+        rate -= w * (c[k] * sin + s[k] * cos)
     return torque, rate
 
 
