@@ -505,7 +505,8 @@ class ModeTable:
         self.b0[slot], self.bd[slot], self.be[slot] = m.b0, m.bd, m.be
         self.fx[slot], self.fb0[slot], self.fbd[slot], self.fe[slot] = m.fx, m.fb0, m.fbd, m.fe
         self.stuck[slot] = m.stuck
-        frozen = np.flatnonzero(np.tile(m.stuck, 2))  # a stuck coupling's deflection and rate
+        # a stuck coupling's deflection and rate stay put
+        frozen = np.flatnonzero(np.concatenate((m.stuck, m.stuck)))
         norm = _balanced_norm(m.a) if m.a.any() else 0.0
         block = np.zeros((2 * d, 2 * d))
         block[:d, :d] = m.a
