@@ -288,6 +288,37 @@ def test_a_stuck_coupling_has_zero_acceleration_and_carries_the_constraint_force
     np.testing.assert_allclose(xdot[data.n + 1:], accel[1:], rtol=1e-9)
 
 
+def test_the_mode_table_caches_each_fraction_of_the_step_and_the_powers_of_a() -> None:
+    """Each cached fraction j/GRID of a step is expm(A tau) there, pw holds A^k, lpw F_x A^k.
+
+    Against scipy's exponential at each fraction and numpy's matrix_power, on the modes of a
+    run with stick phases, whose stuck coupling keeps its deflection and its zero rate.
+    """
+    stepper = ExactStepper(build_scenario('clutch_c', 'wot', 1800.0), EngineOptions())
+    stepper.advance(0.05, record=False)
+    table = stepper.table
+    d = 2 * table.data.n
+    assert any(table.matrices(code).stuck.any() for code in table.codes)
+
+    def close(actual: np.ndarray, expected: np.ndarray) -> None:
+        np.testing.assert_allclose(actual, expected, rtol=1e-11,
+                                   atol=1e-12 * np.max(np.abs(expected)))
+
+    for slot, code in enumerate(table.codes):
+        m = table.matrices(code)
+        frozen = np.concatenate((m.stuck, m.stuck))
+        for level, h in enumerate(table.steps):
+            for j in (0, 1, 7, modes.GRID):
+                phi, psi = table.exponential(code, j * h / modes.GRID)
+                phi[frozen], psi[frozen] = np.eye(d)[frozen], 0.0
+                close(table.flow[level, slot, j, :d, :d].T, phi)
+                close(table.psi[level, slot, j], psi)
+        for k in (0, 1, 7, modes.MAX_TAYLOR):
+            power = np.linalg.matrix_power(m.a, k)
+            close(table.pw[slot, k], power)
+            close(table.lpw[slot, k], m.fx @ power)
+
+
 # --- live loads, chunks, coarse steps ------------------------------------------------------
 
 def test_output_does_not_depend_on_how_the_run_is_chunked() -> None:
