@@ -9,6 +9,7 @@ the median run; cluster start-up is reported apart.  The scaling is the 2-worker
 over the 1-worker rate (2.0 is ideal).
 """
 
+import math
 import os
 from pathlib import Path
 import statistics
@@ -131,18 +132,19 @@ def warm_orbits() -> None:
                  seed=first.solution)
 
 
-def _best(call, repeat: int) -> float:
-    """Return the shortest wall time of ``repeat`` calls [s]."""
-    walls = []
-    for _ in range(max(repeat, 1)):
-        begin = time.perf_counter()
-        call()
-        walls.append(time.perf_counter() - begin)
-    return min(walls)
+def _wall(call) -> float:
+    """Return the wall time of one call [s]."""
+    begin = time.perf_counter()
+    call()
+    return time.perf_counter() - begin
 
 
 def quiet_cells_bench(cells=QUIET_CELLS, *, repeat: int = 3) -> list:
     """Time each no-impact cell by shooting and by a 10-s exact run, in this process.
+
+    The cells are timed in ``repeat`` rounds, each cell once by either method per round, and
+    each keeps its best round: a burst of load from elsewhere (or the study bench's cluster
+    still shutting down) costs a round of one cell, not all of a cell's tries.
 
     :return: per cell: its label, the shot's and the run's best wall time [s], the speed-up
         and the method ``auto`` chose
@@ -154,11 +156,19 @@ def quiet_cells_bench(cells=QUIET_CELLS, *, repeat: int = 3) -> list:
     rows = []
     for preset, condition, rpm in cells:
         scenario = build_scenario(preset, condition, rpm)
-        method = steady_state(scenario).method
-        shot = _best(lambda: steady_state(scenario, method='shooting'), repeat)
-        run = _best(lambda: simulate(scenario, engine='exact', duration_s=10.0), repeat)
-        rows.append({'cell': f'{preset} {condition} {rpm:g}', 'auto_method': method,
-                     'shooting_s': shot, 'simulate_10s_s': run, 'speedup': run / shot})
+        rows.append({'cell': f'{preset} {condition} {rpm:g}', 'scenario': scenario,
+                     'auto_method': steady_state(scenario).method,
+                     'shooting_s': math.inf, 'simulate_10s_s': math.inf})
+    for _ in range(max(repeat, 1)):
+        for row in rows:
+            scenario = row['scenario']
+            row['shooting_s'] = min(row['shooting_s'], _wall(
+                lambda: steady_state(scenario, method='shooting')))
+            row['simulate_10s_s'] = min(row['simulate_10s_s'], _wall(
+                lambda: simulate(scenario, engine='exact', duration_s=10.0)))
+    for row in rows:
+        del row['scenario']
+        row['speedup'] = row['simulate_10s_s'] / row['shooting_s']
     return rows
 
 
