@@ -53,9 +53,9 @@ from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.jit import njit
 from rattle_sim.solve.simd import padded_rows
 
-__all__ = ['balance', 'balanced_expm', 'decode', 'describe_mode', 'encode', 'GRID',
-           'matrix_powers', 'ModeMatrices', 'ModeTable', 'PiecewiseData', 'refresh_load',
-           'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK', 'taylor_terms']
+__all__ = ['balance', 'balanced_expm', 'cache_fractions', 'decode', 'describe_mode',
+           'encode', 'GRID', 'matrix_powers', 'ModeMatrices', 'ModeTable', 'PiecewiseData',
+           'refresh_load', 'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK', 'taylor_terms']
 
 #: Friction states of a coupling with Coulomb friction (and a coupling's code digit).
 SLIP_POS = 0
@@ -375,6 +375,34 @@ def matrix_powers(a, out):
         out[k + 1] = np.dot(out[k], a)
 
 
+@njit
+def cache_fractions(step, frozen, flow, psi):
+    """Store Phi and Psi of a mode at the fractions j / GRID of a step, j = 0 .. GRID.
+
+    The powers ``step^j = expm(block j h / GRID) = [[Phi, Psi], [0, I]]`` of ``block = [[A,
+    I], [0, 0]]``; the rows of the frozen coordinates are those of the identity (Phi) and zero
+    (Psi).
+
+    :param step: ``expm(block h / GRID)``, shape (2d, 2d)
+    :param frozen: the coordinates that stay put, shape (d,), bool
+    :param flow: the mode's ``ModeTable.flow`` of the level, shape (GRID + 1, d + 1, dp):
+        Phi transposed goes to its first d rows and columns
+    :param psi: the mode's ``ModeTable.psi`` of the level, shape (GRID + 1, d, d)
+    """
+    d = psi.shape[1]
+    powers = np.empty((psi.shape[0], 2 * d, 2 * d))
+    matrix_powers(step, powers)
+    for j in range(psi.shape[0]):
+        for r in range(d):
+            for c in range(d):
+                if frozen[r]:
+                    flow[j, c, r] = 1.0 if c == r else 0.0
+                    psi[j, r, c] = 0.0
+                else:
+                    flow[j, c, r] = powers[j, r, c]
+                    psi[j, r, c] = powers[j, r, d + c]
+
+
 def _balanced_norm(a: np.ndarray) -> float:
     return float(np.linalg.norm(balance(a)[0], 1))
 
@@ -505,8 +533,7 @@ class ModeTable:
         self.b0[slot], self.bd[slot], self.be[slot] = m.b0, m.bd, m.be
         self.fx[slot], self.fb0[slot], self.fbd[slot], self.fe[slot] = m.fx, m.fb0, m.fbd, m.fe
         self.stuck[slot] = m.stuck
-        # a stuck coupling's deflection and rate stay put
-        frozen = np.flatnonzero(np.concatenate((m.stuck, m.stuck)))
+        frozen = np.concatenate((m.stuck, m.stuck))  # a stuck coupling's deflection and rate
         norm = _balanced_norm(m.a) if m.a.any() else 0.0
         block = np.zeros((2 * d, 2 * d))
         block[:d, :d] = m.a
@@ -523,16 +550,7 @@ class ModeTable:
                 msg = (f'the exponential of mode {describe_mode(self.data, code)} failed '
                        f'({reason})')
                 raise SimulationError(msg)
-            # powers[j] = expm(block j h / GRID) = [[Phi, Psi], [0, I]] at fraction j / GRID
-            powers = np.empty((GRID + 1, 2 * d, 2 * d))
-            matrix_powers(step, powers)
-            phi = powers[:, :d, :d]
-            psi = powers[:, :d, d:]
-            phi[:, frozen] = 0.0
-            phi[:, frozen, frozen] = 1.0
-            psi[:, frozen] = 0.0
-            self.flow[level, slot, :, :d, :d] = phi.transpose(0, 2, 1)
-            self.psi[level, slot] = psi
+            cache_fractions(step, frozen, self.flow[level, slot], self.psi[level, slot])
             self.kloc[level, slot] = taylor_terms(norm * h)
             self.krem[level, slot] = taylor_terms(norm * h / (2 * GRID))
             if self.krem[level, slot] > MAX_REMAINDER:
