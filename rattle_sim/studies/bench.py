@@ -139,12 +139,13 @@ def _wall(call) -> float:
     return time.perf_counter() - begin
 
 
-def quiet_cells_bench(cells=QUIET_CELLS, *, repeat: int = 3) -> list:
+def quiet_cells_bench(cells=QUIET_CELLS, *, repeat: int = 5) -> list:
     """Time each no-impact cell by shooting and by a 10-s exact run, in this process.
 
-    The cells are timed in ``repeat`` rounds, each cell once by either method per round, and
-    each keeps its best round: a burst of load from elsewhere (or the study bench's cluster
-    still shutting down) costs a round of one cell, not all of a cell's tries.
+    The cells are timed in ``repeat`` rounds: each round shoots every cell once, then runs
+    every cell once, and each cell keeps its best round.  The rounds spread a cell's tries
+    over the whole bench, so that a spell of load from elsewhere (this machine's speed
+    varies by up to 2x over seconds) costs a round, not all of a cell's tries.
 
     :return: per cell: its label, the shot's and the run's best wall time [s], the speed-up
         and the method ``auto`` chose
@@ -153,23 +154,19 @@ def quiet_cells_bench(cells=QUIET_CELLS, *, repeat: int = 3) -> list:
     from rattle_sim.orbits.steady import steady_state
     from rattle_sim.solve.simulate import simulate
     warm_orbits()
-    rows = []
-    for preset, condition, rpm in cells:
-        scenario = build_scenario(preset, condition, rpm)
-        rows.append({'cell': f'{preset} {condition} {rpm:g}', 'scenario': scenario,
-                     'auto_method': steady_state(scenario).method,
-                     'shooting_s': math.inf, 'simulate_10s_s': math.inf})
+    scenarios = [build_scenario(preset, condition, rpm) for preset, condition, rpm in cells]
+    methods = [steady_state(scenario).method for scenario in scenarios]
+    shots = [math.inf] * len(cells)
+    runs = [math.inf] * len(cells)
     for _ in range(max(repeat, 1)):
-        for row in rows:
-            scenario = row['scenario']
-            row['shooting_s'] = min(row['shooting_s'], _wall(
-                lambda: steady_state(scenario, method='shooting')))
-            row['simulate_10s_s'] = min(row['simulate_10s_s'], _wall(
+        for i, scenario in enumerate(scenarios):
+            shots[i] = min(shots[i], _wall(lambda: steady_state(scenario, method='shooting')))
+        for i, scenario in enumerate(scenarios):
+            runs[i] = min(runs[i], _wall(
                 lambda: simulate(scenario, engine='exact', duration_s=10.0)))
-    for row in rows:
-        del row['scenario']
-        row['speedup'] = row['simulate_10s_s'] / row['shooting_s']
-    return rows
+    return [{'cell': f'{preset} {condition} {rpm:g}', 'auto_method': method,
+             'shooting_s': shot, 'simulate_10s_s': run, 'speedup': run / shot}
+            for (preset, condition, rpm), method, shot, run in zip(cells, methods, shots, runs)]
 
 
 def run_map_bench(*, study: str = MAP_STUDY, workers: int = 2, methods=MAP_METHODS,
