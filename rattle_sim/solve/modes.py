@@ -47,14 +47,15 @@ import time
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg.lapack import dgebal
 
 from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.jit import njit
 from rattle_sim.solve.simd import padded_rows
 
-__all__ = ['decode', 'describe_mode', 'encode', 'GRID', 'ModeMatrices', 'ModeTable',
-           'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK',
-           'taylor_terms']
+__all__ = ['balance', 'balanced_expm', 'cache_fractions', 'decode', 'describe_mode',
+           'encode', 'GRID', 'matrix_powers', 'ModeMatrices', 'ModeTable', 'PiecewiseData',
+           'refresh_load', 'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK', 'taylor_terms']
 
 #: Friction states of a coupling with Coulomb friction (and a coupling's code digit).
 SLIP_POS = 0
@@ -78,6 +79,10 @@ TAYLOR_TOLERANCE = 1e-18
 
 #: Largest number of mode codes (the product of pieces and friction states per coupling).
 MAX_CODES = 1 << 24
+
+#: Mode slots a new table has room for (it doubles on demand): a quiet cell visits 2 to 5
+#: modes, a rattling one up to 13.
+INITIAL_CAPACITY = 8
 
 
 def taylor_terms(rho: float) -> int:
@@ -335,16 +340,71 @@ def mode_matrices(data: PiecewiseData, pieces, states) -> ModeMatrices:
     return ModeMatrices(a, b0, bd, be, fx, fb0, fbd, fe, stuck)
 
 
-def _balanced_expm(m: np.ndarray) -> np.ndarray:
+def balance(a: np.ndarray) -> tuple:
+    """Return ``(D^-1 a D, d)``: the diagonal balancing of a square matrix, ``D = diag(d)``.
+
+    LAPACK's ``dgebal`` without permutation (what ``scipy.linalg.matrix_balance(a,
+    permute=False, separate=True)`` computes, without its Python overhead): the rows mix
+    rad and m units, and powers of 2 in ``d`` even their norms out exactly.
+
+    :raises ValueError: if ``a`` has entries that are not finite
+    """
+    a = np.asarray(a, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise ValueError('array must not contain infs or NaNs')
+    balanced, _, _, scale, _ = dgebal(a, scale=1, permute=0)
+    return balanced, scale
+
+
+def balanced_expm(m: np.ndarray) -> np.ndarray:
     """Return expm(m) computed on its diagonally balanced form (mixed rad/m units)."""
-    balanced, (scale, _) = scipy.linalg.matrix_balance(m, permute=False, separate=True)
+    balanced, scale = balance(m)
     e = scipy.linalg.expm(balanced)
     return (scale[:, None] * e) / scale[None, :]
 
 
+@njit
+def matrix_powers(a, out):
+    """Set ``out[k] = a^k`` for k = 0 .. len(out) - 1, each the one before times ``a``.
+
+    :param a: a square matrix, shape (d, d)
+    :param out: the powers, shape (K, d, d), C-contiguous
+    """
+    out[0] = np.eye(a.shape[0])
+    for k in range(out.shape[0] - 1):
+        out[k + 1] = np.dot(out[k], a)
+
+
+@njit
+def cache_fractions(step, frozen, flow, psi):
+    """Store Phi and Psi of a mode at the fractions j / GRID of a step, j = 0 .. GRID.
+
+    The powers ``step^j = expm(block j h / GRID) = [[Phi, Psi], [0, I]]`` of ``block = [[A,
+    I], [0, 0]]``; the rows of the frozen coordinates are those of the identity (Phi) and zero
+    (Psi).
+
+    :param step: ``expm(block h / GRID)``, shape (2d, 2d)
+    :param frozen: the coordinates that stay put, shape (d,), bool
+    :param flow: the mode's ``ModeTable.flow`` of the level, shape (GRID + 1, d + 1, dp):
+        Phi transposed goes to its first d rows and columns
+    :param psi: the mode's ``ModeTable.psi`` of the level, shape (GRID + 1, d, d)
+    """
+    d = psi.shape[1]
+    powers = np.empty((psi.shape[0], 2 * d, 2 * d))
+    matrix_powers(step, powers)
+    for j in range(psi.shape[0]):
+        for r in range(d):
+            for c in range(d):
+                if frozen[r]:
+                    flow[j, c, r] = 1.0 if c == r else 0.0
+                    psi[j, r, c] = 0.0
+                else:
+                    flow[j, c, r] = powers[j, r, c]
+                    psi[j, r, c] = powers[j, r, d + c]
+
+
 def _balanced_norm(a: np.ndarray) -> float:
-    balanced, _ = scipy.linalg.matrix_balance(a, permute=False, separate=True)
-    return float(np.linalg.norm(balanced, 1))
+    return float(np.linalg.norm(balance(a)[0], 1))
 
 
 class ModeTable:
@@ -365,9 +425,10 @@ class ModeTable:
         self.steps = np.asarray(steps, dtype=float)
         self.lookup = np.full(data.n_codes, -1, dtype=np.int64)
         self.codes = []
+        self._systems = {}
         self.build_s = 0.0
         self.n_harmonics_capacity = max(1, int(max_harmonics))
-        self._allocate(16)
+        self._allocate(INITIAL_CAPACITY)
 
     # Storage -------------------------------------------------------------------------------
 
@@ -464,8 +525,7 @@ class ModeTable:
         slot = len(self.codes)
         if slot == self.capacity:
             self._allocate(2 * self.capacity)
-        pieces, states = decode(self.data, code)
-        m = mode_matrices(self.data, pieces, states)
+        m = self.matrices(code)
         n = self.data.n
         d = 2 * n
         self.a[slot] = m.a
@@ -473,34 +533,24 @@ class ModeTable:
         self.b0[slot], self.bd[slot], self.be[slot] = m.b0, m.bd, m.be
         self.fx[slot], self.fb0[slot], self.fbd[slot], self.fe[slot] = m.fx, m.fb0, m.fbd, m.fe
         self.stuck[slot] = m.stuck
-        frozen = np.concatenate((np.flatnonzero(m.stuck), n + np.flatnonzero(m.stuck)))
-        norm = _balanced_norm(m.a) if np.any(m.a) else 0.0
+        frozen = np.concatenate((m.stuck, m.stuck))  # a stuck coupling's deflection and rate
+        norm = _balanced_norm(m.a) if m.a.any() else 0.0
         block = np.zeros((2 * d, 2 * d))
         block[:d, :d] = m.a
         block[:d, d:] = np.eye(d)
         for level, h in enumerate(self.steps):
-            with np.errstate(all='ignore'):
-                try:
-                    step = _balanced_expm(block * (h / GRID))
-                except (ValueError, np.linalg.LinAlgError) as exc:
-                    step = np.full_like(block, np.nan)
-                    reason = str(exc)
-                else:
-                    reason = 'non-finite entries'
-            if not np.all(np.isfinite(step)):
+            try:
+                with np.errstate(all='ignore'):
+                    step = balanced_expm(block * (h / GRID))
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                step, reason = None, str(exc)
+            else:
+                reason = 'non-finite entries'
+            if step is None or not np.isfinite(step).all():
                 msg = (f'the exponential of mode {describe_mode(self.data, code)} failed '
                        f'({reason})')
                 raise SimulationError(msg)
-            power = np.eye(2 * d)
-            for j in range(GRID + 1):
-                phi = power[:d, :d].copy()
-                psi = power[:d, d:].copy()
-                phi[frozen] = 0.0
-                phi[frozen, frozen] = 1.0
-                psi[frozen] = 0.0
-                self.flow[level, slot, j, :d, :d] = phi.T
-                self.psi[level, slot, j] = psi
-                power = power @ step
+            cache_fractions(step, frozen, self.flow[level, slot], self.psi[level, slot])
             self.kloc[level, slot] = taylor_terms(norm * h)
             self.krem[level, slot] = taylor_terms(norm * h / (2 * GRID))
             if self.krem[level, slot] > MAX_REMAINDER:
@@ -508,17 +558,14 @@ class ModeTable:
                        f'{self.krem[level, slot]} Taylor terms between cached fractions of '
                        f'its step (at most {MAX_REMAINDER}); raise the sample rate')
                 raise SimulationError(msg)
-        power = np.eye(d)
-        for k in range(MAX_TAYLOR + 1):
-            self.pw[slot, k] = power
-            self.lpw[slot, k] = m.fx @ power
-            power = power @ m.a
+        matrix_powers(m.a, self.pw[slot])  # A^k, k = 0..MAX_TAYLOR
+        np.matmul(m.fx, self.pw[slot], out=self.lpw[slot])
         self.lookup[code] = slot
         self.codes.append(int(code))
         refresh_load(slot, slot + 1, np.ascontiguousarray(excitation, dtype=float),
                      np.ascontiguousarray(drag_accel, dtype=float), self.steps,
                      *self._load_arrays())
-        if not (np.all(np.isfinite(self.xr[slot])) and np.all(np.isfinite(self.xi[slot]))):
+        if not (np.isfinite(self.xr[slot]).all() and np.isfinite(self.xi[slot]).all()):
             msg = (f'mode {describe_mode(self.data, code)} resonates with an engine harmonic '
                    '(an undamped mode at a harmonic frequency)')
             raise SimulationError(msg)
@@ -546,9 +593,12 @@ class ModeTable:
                 self.fxi, self.resp, self.stuck, self.ft)
 
     def matrices(self, code: int) -> ModeMatrices:
-        """Return the linear system of mode ``code`` (built or not)."""
-        pieces, states = decode(self.data, code)
-        return mode_matrices(self.data, pieces, states)
+        """Return the linear system of mode ``code`` (built or not; each computed once)."""
+        system = self._systems.get(int(code))
+        if system is None:
+            system = mode_matrices(self.data, *decode(self.data, code))
+            self._systems[int(code)] = system
+        return system
 
     def exponential(self, code: int, tau: float) -> tuple:
         """Return ``(Phi(tau), Psi(tau))`` of mode ``code`` for any ``tau`` [s] (for Python)."""
@@ -557,7 +607,7 @@ class ModeTable:
         block = np.zeros((2 * d, 2 * d))
         block[:d, :d] = m.a
         block[:d, d:] = np.eye(d)
-        e = _balanced_expm(block * float(tau))
+        e = balanced_expm(block * float(tau))
         return e[:d, :d], e[:d, d:]
 
     def names(self) -> list:

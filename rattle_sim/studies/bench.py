@@ -9,6 +9,7 @@ the median run; cluster start-up is reported apart.  The scaling is the 2-worker
 over the 1-worker rate (2.0 is ideal).
 """
 
+import math
 import os
 from pathlib import Path
 import statistics
@@ -131,18 +132,20 @@ def warm_orbits() -> None:
                  seed=first.solution)
 
 
-def _best(call, repeat: int) -> float:
-    """Return the shortest wall time of ``repeat`` calls [s]."""
-    walls = []
-    for _ in range(max(repeat, 1)):
-        begin = time.perf_counter()
-        call()
-        walls.append(time.perf_counter() - begin)
-    return min(walls)
+def _wall(call) -> float:
+    """Return the wall time of one call [s]."""
+    begin = time.perf_counter()
+    call()
+    return time.perf_counter() - begin
 
 
-def quiet_cells_bench(cells=QUIET_CELLS, *, repeat: int = 3) -> list:
+def quiet_cells_bench(cells=QUIET_CELLS, *, repeat: int = 5) -> list:
     """Time each no-impact cell by shooting and by a 10-s exact run, in this process.
+
+    The cells are timed in ``repeat`` rounds: each round shoots every cell once, then runs
+    every cell once, and each cell keeps its best round.  The rounds spread a cell's tries
+    over the whole bench, so that a spell of load from elsewhere (this machine's speed
+    varies by up to 2x over seconds) costs a round, not all of a cell's tries.
 
     :return: per cell: its label, the shot's and the run's best wall time [s], the speed-up
         and the method ``auto`` chose
@@ -151,15 +154,19 @@ def quiet_cells_bench(cells=QUIET_CELLS, *, repeat: int = 3) -> list:
     from rattle_sim.orbits.steady import steady_state
     from rattle_sim.solve.simulate import simulate
     warm_orbits()
-    rows = []
-    for preset, condition, rpm in cells:
-        scenario = build_scenario(preset, condition, rpm)
-        method = steady_state(scenario).method
-        shot = _best(lambda: steady_state(scenario, method='shooting'), repeat)
-        run = _best(lambda: simulate(scenario, engine='exact', duration_s=10.0), repeat)
-        rows.append({'cell': f'{preset} {condition} {rpm:g}', 'auto_method': method,
-                     'shooting_s': shot, 'simulate_10s_s': run, 'speedup': run / shot})
-    return rows
+    scenarios = [build_scenario(preset, condition, rpm) for preset, condition, rpm in cells]
+    methods = [steady_state(scenario).method for scenario in scenarios]
+    shots = [math.inf] * len(cells)
+    runs = [math.inf] * len(cells)
+    for _ in range(max(repeat, 1)):
+        for i, scenario in enumerate(scenarios):
+            shots[i] = min(shots[i], _wall(lambda: steady_state(scenario, method='shooting')))
+        for i, scenario in enumerate(scenarios):
+            runs[i] = min(runs[i], _wall(
+                lambda: simulate(scenario, engine='exact', duration_s=10.0)))
+    return [{'cell': f'{preset} {condition} {rpm:g}', 'auto_method': method,
+             'shooting_s': shot, 'simulate_10s_s': run, 'speedup': run / shot}
+            for (preset, condition, rpm), method, shot, run in zip(cells, methods, shots, runs)]
 
 
 def run_map_bench(*, study: str = MAP_STUDY, workers: int = 2, methods=MAP_METHODS,
