@@ -90,6 +90,28 @@ def test_bench_runs_both_engines_side_by_side(capsys: pytest.CaptureFixture) -> 
     assert report['rtf_goal'] == 100.0 and report['speedup_goal'] == 8.0
 
 
+def test_bench_repeats_report_the_fastest_run_of_each_kind(
+        capsys: pytest.CaptureFixture) -> None:
+    """`bench --repeat 2`: two runs of each kind, the fastest one reported."""
+    assert main(['bench', '--cells', 'clutch_c:wot:3000', '--duration', '0.2', '--repeat', '2',
+                 '--no-reference', '--json']) == 0
+    (cell,) = json.loads(capsys.readouterr().out)['cells']
+    for kind in ('exact', 'dopri5', 'coarse'):
+        factors = cell[kind]['real_time_factors']
+        assert len(factors) == 2
+        assert cell[kind]['real_time_factor'] == max(factors)
+
+
+def test_bench_shorter_than_one_analysis_window_is_a_usage_error() -> None:
+    """`bench --duration 0.2` at 1800 rpm (a window is 20 cycles, 0.333 s): one line, exit 2."""
+    result = _cli('bench', '--cells', 'clutch_c:wot:1800', '--duration', '0.2',
+                  '--no-reference')
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        'rattle-sim: error: --duration = 0.2: is shorter than one analysis window '
+        '(20 firing cycles, 0.333 s at the slowest cell chosen)']
+
+
 def test_bench_with_an_unknown_cell_is_a_usage_error() -> None:
     """`bench --cells nope` exits with status 2 and a one-line message."""
     result = _cli('bench', '--cells', 'clutch_x:wot:1800', '--duration', '0.1',

@@ -6,7 +6,9 @@ sample recorded at the output rate ("uniform"); the exact engine runs once more
 recording only the last windows ("coarse", as ``simulate(coarse=True)`` does for a
 fixed duration).  The real-time factor is simulated seconds per second of the
 engine's own work (its ``advance`` calls, wall clock and CPU time); the window
-analysis is the same for both engines and not timed.
+analysis is the same for both engines and not timed.  With ``repeat`` the round runs
+that many times and the fastest run of each kind counts (as ``timeit`` does: on a shared
+machine, load only ever slows a run down).
 
 Accuracy is measured against DOPRI5 at rtol 1e-9 over the same duration: the P-P
 of the last 20 firing cycles on every no-impact cell, the impact type on every
@@ -20,6 +22,7 @@ import statistics
 import time
 from typing import Callable, Sequence, Union
 
+from rattle_sim.errors import ParameterError
 from rattle_sim.model.scenario import build_scenario
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ, EngineOptions, make_stepper
 from rattle_sim.solve.simulate import simulate, warm_up
@@ -120,25 +123,25 @@ def bench_cell(scenario, *, duration_s: float = 10.0, repeat: int = 1,
 
     :param scenario: the scenario
     :param duration_s: simulated seconds per run
-    :param repeat: runs per engine (alternating; the median sets the real-time factor)
+    :param repeat: rounds of runs (each engine alternately, then the coarse run); the
+        fastest run of each counts, as with ``timeit``: a shared machine's load only slows
+        a run down
     :param reference: also run the DOPRI5 references (rtol 1e-9; more on rattling cells)
     :param sample_rate_hz: output sample rate [Hz]
     """
-    runs = {'exact': [], 'dopri5': []}
+    runs = {'exact': [], 'dopri5': [], 'coarse': []}
     for r in range(max(1, repeat)):
         order = ('exact', 'dopri5') if r % 2 == 0 else ('dopri5', 'exact')
         for engine in order:
             runs[engine].append(timed_run(engine, scenario, duration_s,
                                           sample_rate_hz=sample_rate_hz))
-    coarse = timed_run('exact', scenario, duration_s, sample_rate_hz=sample_rate_hz,
-                       coarse=True)
+        runs['coarse'].append(timed_run('exact', scenario, duration_s,
+                                        sample_rate_hz=sample_rate_hz, coarse=True))
     entry = {}
-    for engine, items in runs.items():
+    for name, items in runs.items():
         items.sort(key=lambda run: run['wall_s'])
-        median = items[len(items) // 2]
-        entry[engine] = _summary(median)
-        entry[engine]['real_time_factors'] = [run['real_time_factor'] for run in items]
-    entry['coarse'] = _summary(coarse)
+        entry[name] = _summary(items[0])
+        entry[name]['real_time_factors'] = [run['real_time_factor'] for run in items]
     entry['speedup'] = entry['exact']['real_time_factor'] / entry['dopri5']['real_time_factor']
     entry['cpu_speedup'] = (entry['exact']['cpu_real_time_factor']
                             / entry['dopri5']['cpu_real_time_factor'])
@@ -187,28 +190,32 @@ def run_bench(*, duration_s: float = 10.0, repeat: int = 1, reference: bool = Tr
     """Benchmark every paper cell (or those named in ``cells``); return a JSON-ready report.
 
     :param duration_s: simulated duration per run [s]
-    :param repeat: runs per engine and cell, alternating (the median is reported)
+    :param repeat: rounds of runs per cell (the fastest run of each kind is reported)
     :param reference: run the DOPRI5 accuracy references
     :param sample_rate_hz: output sample rate [Hz]
     :param cells: ``preset:condition:rpm`` names to run, or None for all
     :param progress: optional callback(message)
     """
     say = progress or (lambda message: None)
+    chosen = [cell for cell in paper_cells()
+              if not cells or f'{cell.preset}:{cell.condition}:{cell.rpm:.0f}' in cells]
+    if not chosen:
+        raise ValueError(f'no paper cell is called {list(cells)}')
+    scenarios = [build_scenario(cell.preset, cell.condition, cell.rpm) for cell in chosen]
+    longest = max(WINDOW_CYCLES / scenario.firing_hz for scenario in scenarios)
+    if duration_s < longest * (1.0 - 1e-9):
+        msg = (f'is shorter than one analysis window ({WINDOW_CYCLES} firing cycles, '
+               f'{longest:.3g} s at the slowest cell chosen)')
+        raise ParameterError('--duration', duration_s, msg)
     jit = {engine: warm_up(engine) for engine in ('exact', 'dopri5')}
     say('JIT ready in ' + ', '.join(f'{k} {v:.2f} s' for k, v in jit.items()))
     report_cells = []
-    for cell in paper_cells():
-        name = f'{cell.preset}:{cell.condition}:{cell.rpm:.0f}'
-        if cells and name not in cells:
-            continue
-        scenario = build_scenario(cell.preset, cell.condition, cell.rpm)
+    for cell, scenario in zip(chosen, scenarios):
         entry = bench_cell(scenario, duration_s=duration_s, repeat=repeat,
                            reference=reference, sample_rate_hz=sample_rate_hz)
         entry.update({'preset': cell.preset, 'condition': cell.condition, 'rpm': cell.rpm})
         report_cells.append(entry)
         say(_cell_line(entry))
-    if not report_cells:
-        raise ValueError(f'no paper cell is called {list(cells)}')
     worst = min(report_cells, key=lambda c: c['exact']['real_time_factor'])
     slowest = min(report_cells, key=lambda c: c['speedup'])
     report = {

@@ -349,6 +349,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         report = run_bench(duration_s=args.duration, repeat=args.repeat,
                            reference=not args.no_reference, cells=cells,
                            progress=None if args.json else print)
+    except ParameterError:
+        raise
     except ValueError as exc:
         raise ParameterError('cells', args.cells, str(exc)) from None
     if args.sample_rates:
@@ -690,7 +692,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--duration', type=_value(schema.SimulatedDuration), default=10.0,
                    metavar='S', help='simulated seconds per run (default: 10)')
     p.add_argument('--repeat', type=_value(schema.Repeat), default=1, metavar='N',
-                   help='runs per engine and cell, alternating; the median counts (default: 1)')
+                   help='rounds of runs per cell (each engine alternately, then the coarse run); '
+                        'the fastest run of each counts (default: 1)')
     p.add_argument('--cells', metavar='LIST',
                    help='comma-separated preset:condition:rpm, e.g. clutch_a:wot:1800 '
                         '(default: every paper cell)')
