@@ -126,66 +126,64 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             new.append(builder.call(fma, [builder.load(address, align=8), splat, acc]))
         return new
 
+    def _open_loop(builder, name, start):
+        """Branch into a new loop; return (its index phi from ``start``, and its blocks).
+
+        The blocks: the one before the loop, the loop's head (where the builder is left,
+        to add the other phis and the exit test), its body and the block after it.
+        """
+        before = builder.block
+        head = builder.append_basic_block(f'{name}.head')
+        body = builder.append_basic_block(f'{name}.body')
+        done = builder.append_basic_block(f'{name}.done')
+        builder.branch(head)
+        builder.position_at_end(head)
+        index = builder.phi(_I64)
+        index.add_incoming(start, before)
+        return index, before, head, body, done
+
+    def _column_loop(builder, fma, fptr, zptr, ncols, stride, start, groups):
+        """Emit a loop over the columns from ``start``, ``len(groups)`` at a time.
+
+        Each column of an iteration goes into its own group of registers (``groups``:
+        the initial values, a list of registers per group).  It runs while a whole
+        iteration fits; return (the first column left, the groups' final values).
+        """
+        width = len(groups)
+        col, before, head, body, done = _open_loop(builder, 'matvec.columns', start)
+        sums = [[builder.phi(_VEC) for _ in group] for group in groups]
+        for group, initial in zip(sums, groups):
+            for phi, value in zip(group, initial):
+                phi.add_incoming(value, before)
+        last = builder.add(col, ir.Constant(_I64, width))
+        builder.cbranch(builder.icmp_signed('<=', last, ncols), body, done)
+        builder.position_at_end(body)
+        new = [_fma_column(builder, fma, fptr, zptr, builder.add(col, ir.Constant(_I64, g)),
+                           stride, sums[g]) for g in range(width)]
+        col.add_incoming(last, builder.block)
+        for group, values in zip(sums, new):
+            for phi, value in zip(group, values):
+                phi.add_incoming(value, builder.block)
+        builder.branch(head)
+        builder.position_at_end(done)
+        return col, sums
+
     def _pass(builder, fma, fptr, zptr, ncols, stride, count, total):
         """Emit one pass over the columns for ``count`` registers; return (sums, total).
 
         The columns go :func:`column_groups` at a time, each group into its own
         registers, then one at a time into the first group's; the groups are summed.
         """
-        groups = column_groups(count)
         zero = ir.Constant(_VEC, [0.0] * LANES)
+        groups = [[zero] * count for _ in range(column_groups(count))]
         col = ir.Constant(_I64, 0)
-        sums = [[zero] * count for _ in range(groups)]
-        if groups > 1:
-            entry = builder.block
-            head = builder.append_basic_block('matvec.groups')
-            body = builder.append_basic_block('matvec.group')
-            tail = builder.append_basic_block('matvec.tail')
-            builder.branch(head)
-            builder.position_at_end(head)
-            col = builder.phi(_I64)
-            col.add_incoming(ir.Constant(_I64, 0), entry)
-            sums = [[builder.phi(_VEC) for _ in range(count)] for _ in range(groups)]
-            for group in sums:
-                for phi in group:
-                    phi.add_incoming(zero, entry)
-            last = builder.add(col, ir.Constant(_I64, groups))
-            builder.cbranch(builder.icmp_signed('<=', last, ncols), body, tail)
-            builder.position_at_end(body)
-            new = [_fma_column(builder, fma, fptr, zptr,
-                               builder.add(col, ir.Constant(_I64, g)), stride, sums[g])
-                   for g in range(groups)]
-            col.add_incoming(last, builder.block)
-            for g in range(groups):
-                for k in range(count):
-                    sums[g][k].add_incoming(new[g][k], builder.block)
-            builder.branch(head)
-            builder.position_at_end(tail)
-        # the remaining columns, one at a time, into the first group's registers
-        before = builder.block
-        loop = builder.append_basic_block('matvec.columns')
-        step = builder.append_basic_block('matvec.column')
-        done = builder.append_basic_block('matvec.pass_done')
-        builder.branch(loop)
-        builder.position_at_end(loop)
-        at = builder.phi(_I64)
-        at.add_incoming(col, before)
-        first = []
-        for k in range(count):
-            phi = builder.phi(_VEC)
-            phi.add_incoming(sums[0][k], before)
-            first.append(phi)
-        builder.cbranch(builder.icmp_signed('<', at, ncols), step, done)
-        builder.position_at_end(step)
-        new = _fma_column(builder, fma, fptr, zptr, at, stride, first)
-        at.add_incoming(builder.add(at, ir.Constant(_I64, 1)), builder.block)
-        for k in range(count):
-            first[k].add_incoming(new[k], builder.block)
-        builder.branch(loop)
-        builder.position_at_end(done)
+        if len(groups) > 1:
+            col, groups = _column_loop(builder, fma, fptr, zptr, ncols, stride, col, groups)
+        _, (first,) = _column_loop(builder, fma, fptr, zptr, ncols, stride, col, groups[:1])
+
         result = []
         for k in range(count):
-            parts = [first[k]] + [sums[g][k] for g in range(1, groups)]
+            parts = [first[k]] + [group[k] for group in groups[1:]]
             while len(parts) > 1:   # a balanced sum
                 parts = [builder.fadd(parts[i], parts[i + 1]) if i + 1 < len(parts)
                          else parts[i] for i in range(0, len(parts), 2)]
@@ -307,33 +305,24 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             sptr = builder.gep(sa.data, [context.cast(builder, args[1], tys[1], types.int64)])
             dptr = builder.gep(da.data, [context.cast(builder, args[3], tys[3], types.int64)])
             count_v = context.cast(builder, args[4], tys[4], types.int64)
-            entry = builder.block
-            vloop = builder.append_basic_block('copy.vectors')
-            vbody = builder.append_basic_block('copy.vector')
-            sloop = builder.append_basic_block('copy.scalars')
-            sbody = builder.append_basic_block('copy.scalar')
-            done = builder.append_basic_block('copy.done')
-            builder.branch(vloop)
-            builder.position_at_end(vloop)
-            at = builder.phi(_I64)
-            at.add_incoming(ir.Constant(_I64, 0), entry)
+            # whole vectors, then the rest one by one
+            at, _, head, body, done = _open_loop(builder, 'copy.vectors', ir.Constant(_I64, 0))
             nxt = builder.add(at, ir.Constant(_I64, LANES))
-            builder.cbranch(builder.icmp_signed('<=', nxt, count_v), vbody, sloop)
-            builder.position_at_end(vbody)
+            builder.cbranch(builder.icmp_signed('<=', nxt, count_v), body, done)
+            builder.position_at_end(body)
             value = builder.load(builder.bitcast(builder.gep(sptr, [at]), _VEC.as_pointer()),
                                  align=8)
             builder.store(value, builder.bitcast(builder.gep(dptr, [at]), _VEC.as_pointer()),
                           align=8)
-            at.add_incoming(nxt, vbody)
-            builder.branch(vloop)
-            builder.position_at_end(sloop)
-            rest = builder.phi(_I64)
-            rest.add_incoming(at, vloop)
-            builder.cbranch(builder.icmp_signed('<', rest, count_v), sbody, done)
-            builder.position_at_end(sbody)
+            at.add_incoming(nxt, body)
+            builder.branch(head)
+            builder.position_at_end(done)
+            rest, _, head, body, done = _open_loop(builder, 'copy.scalars', at)
+            builder.cbranch(builder.icmp_signed('<', rest, count_v), body, done)
+            builder.position_at_end(body)
             builder.store(builder.load(builder.gep(sptr, [rest])), builder.gep(dptr, [rest]))
-            rest.add_incoming(builder.add(rest, ir.Constant(_I64, 1)), sbody)
-            builder.branch(sloop)
+            rest.add_incoming(builder.add(rest, ir.Constant(_I64, 1)), body)
+            builder.branch(head)
             builder.position_at_end(done)
             return context.get_dummy_value()
 
