@@ -162,7 +162,7 @@ class PeriodMap:
         self.scenario = scenario
         self.options = options
         self.stepper = ExactStepper(scenario, options, record_events=True)
-        self.static = static_point(scenario)
+        self.static = self.stepper.static
         self.monodromy = Monodromy(self.stepper)
         self.period_s = 2.0 * math.pi / abs(float(scenario.omega))
         self.phase = float(phase) % 1.0
@@ -473,7 +473,7 @@ def _newton_step(pmap: PeriodMap, value: MapValue, scale: np.ndarray) -> np.ndar
     m = pmap.jacobian(value)
     d = m.shape[0]
     fixed = np.zeros(d, dtype=bool)
-    fixed[pmap.n:] = pmap.monodromy.stuck(value.end_code)
+    fixed[_stuck_rates(pmap, value.end_code)] = True
     free = ~fixed
     ms = m * (1.0 / scale)[:, None] * scale[None, :]
     rs = (value.end - value.start) / scale

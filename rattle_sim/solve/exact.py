@@ -1050,6 +1050,8 @@ class ExactStepper:
         ``compiled`` False runs the kernels as Python, slowly)
     :param record_events: keep a log of every event (time, kind, coupling, modes,
         state), read with :meth:`event_log`
+    :ivar static: the scenario's static point [delta_s, 0] the stepper started from,
+        shape (2n,)
     """
 
     #: Engine name, as ``--engine`` spells it.
@@ -1088,7 +1090,8 @@ class ExactStepper:
         self.record_events = bool(record_events)
         self.log = np.zeros((self.LOG_CAPACITY if record_events else 1, LOG_FIXED + 2 * n))
         self._events = []
-        self.x = static_point(scenario)
+        self.static = static_point(scenario)
+        self.x = self.static.copy()
         self.wall_build_s = 0.0
         self.excitation = None
         self.drag_accel = None
