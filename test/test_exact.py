@@ -289,7 +289,10 @@ def test_a_stuck_coupling_has_zero_acceleration_and_carries_the_constraint_force
 
 
 def test_the_mode_table_caches_each_fraction_of_the_step_and_the_powers_of_a() -> None:
-    """Each cached fraction j/GRID of a step is expm(A tau) there, pw holds A^k, lpw F_x A^k.
+    """Each cached fraction j/GRID of a step is expm(A tau) there; gpw is R A^k / (k + 1)!.
+
+    R stacks the state's rows and the force rows F_x: gpw[slot, r, i, k] is entry (r, i)
+    of R A^k / (k + 1)!, the Taylor coefficient k + 1 of guard row r per entry i of A w + c.
 
     Against scipy's exponential at each fraction and numpy's matrix_power, on the modes of a
     run with stick phases, whose stuck coupling keeps its deflection and its zero rate.
@@ -313,10 +316,11 @@ def test_the_mode_table_caches_each_fraction_of_the_step_and_the_powers_of_a() -
                 phi[frozen], psi[frozen] = np.eye(d)[frozen], 0.0
                 close(table.flow[level, slot, j, :d, :d].T, phi)
                 close(table.psi[level, slot, j], psi)
-        for k in (0, 1, 7, modes.MAX_TAYLOR):
-            power = np.linalg.matrix_power(m.a, k)
-            close(table.pw[slot, k], power)
-            close(table.lpw[slot, k], m.fx @ power)
+        for k in (0, 1, 7, modes.MAX_TAYLOR - 1):
+            power = np.linalg.matrix_power(m.a, k) / math.factorial(k + 1)
+            close(table.gpw[slot, :d, :, k], power)
+            close(table.gpw[slot, d:, :, k], m.fx @ power)
+        assert np.all(table.gpw[slot, :, :, modes.MAX_TAYLOR:] == 0.0)
 
 
 # --- live loads, chunks, coarse steps ------------------------------------------------------
@@ -452,12 +456,17 @@ def test_chattering_stops_with_an_error_naming_the_guard(monkeypatch: pytest.Mon
         stepper.advance(0.01)
 
 
-def test_guard_polynomial_tables_cover_every_taylor_degree() -> None:
-    """The 1/k and 1/k! tables reach past the longest Taylor series a step may use."""
-    from rattle_sim.solve import events
-    from rattle_sim.solve.modes import MAX_TAYLOR
-    assert events.MAX_DEGREE >= MAX_TAYLOR + 1
-    k = np.arange(1, events.MAX_DEGREE + 1)
-    np.testing.assert_allclose(events._INVERSE[1:] * k, 1.0, rtol=1e-15)
-    factorials = np.array([float(math.factorial(int(i))) for i in k])
-    np.testing.assert_allclose(events._INVERSE_FACTORIAL[1:] * factorials, 1.0, rtol=1e-13)
+def test_the_harmonic_taylor_table_is_each_harmonics_series() -> None:
+    """Column j is Re((i w_j)^k / k!), column nh + j its Im, for k = 1 .. rows (closed form)."""
+    from rattle_sim.solve.events import harmonic_taylor_table
+    omega, nh, rows = -2 * math.pi * 100.0, 3, 40
+    table = harmonic_taylor_table(omega, nh, rows)
+    assert table.shape == (2 * nh, rows)
+    for j in range(nh):
+        w = (j + 1) * omega
+        expected = np.array([(1j * w) ** k / math.factorial(k) for k in range(1, rows + 1)])
+        np.testing.assert_allclose(table[j], expected.real, rtol=1e-12,
+                                   atol=1e-15 * np.max(np.abs(expected)))
+        np.testing.assert_allclose(table[nh + j], expected.imag, rtol=1e-12,
+                                   atol=1e-15 * np.max(np.abs(expected)))
+    assert np.all(harmonic_taylor_table(omega, 0, rows) == 0.0)

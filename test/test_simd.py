@@ -5,7 +5,7 @@ import pytest
 
 from rattle_sim.jit import borrowed, HAVE_NUMBA, njit
 from rattle_sim.solve.simd import column_groups, copy, LANES, matvec, matvec_inline
-from rattle_sim.solve.simd import MAX_GROUPS, padded_rows
+from rattle_sim.solve.simd import matvec_split, MAX_GROUPS, outside, padded_rows, sign_flips
 
 
 @njit
@@ -121,3 +121,79 @@ def test_borrowed_arrays_are_the_callers_memory() -> None:
     assert _through_borrowed((a, 2.5, b), 7.5) == pytest.approx(expected)
     assert a[1] == 7.5 and b[0] == 2.5
     assert borrowed(a) is a
+
+
+@njit
+def _split(f, fbase, stride, za, zabase, na, zb, zbbase, nb, y, ybase, nrows):
+    """Run the compiled split product."""
+    return matvec_split(f, fbase, stride, za, zabase, na, zb, zbbase, nb, y, ybase, nrows)
+
+
+@pytest.mark.parametrize('na,nb', [(10, 13), (0, 5), (3, 0), (7, 9), (1, 1)])
+@pytest.mark.parametrize('nrows', [3, 13, 24, 70])
+def test_split_product_is_the_product_of_the_joined_vector(nrows: int, na: int,
+                                                           nb: int) -> None:
+    """[za, zb] times M: za's columns first in M, zb's after them; padding rows too."""
+    f, fbase, stride, z, m = _case(nrows, na + nb, 7 * nrows + na)
+    rng = np.random.default_rng(na + 3 * nb)
+    za, zb = rng.standard_normal(na + 4), rng.standard_normal(nb + 3)
+    rows = padded_rows(nrows)
+    expected = m[:rows] @ np.concatenate((za[1:1 + na], zb[2:2 + nb]))
+    for run in (_split, matvec_split):
+        y = np.full(rows + 6, 7.5)
+        total = run(f, fbase, stride, za, 1, na, zb, 2, nb, y, 3, nrows)
+        np.testing.assert_allclose(y[3:3 + rows], expected, rtol=1e-13, atol=1e-13)
+        assert np.all(y[:3] == 7.5) and np.all(y[3 + rows:] == 7.5)
+        assert total == pytest.approx(float(np.sum(expected)), rel=1e-12, abs=1e-12)
+
+
+@njit
+def _outside(y, ybase, lo, hi, count):
+    """Run the compiled bounds test."""
+    return outside(y, ybase, lo, hi, count)
+
+
+@njit
+def _flips(y, ybase, yp, ypbase, mask, count):
+    """Run the compiled sign test."""
+    return sign_flips(y, ybase, yp, ypbase, mask, count)
+
+
+@pytest.mark.parametrize('count', [1, 5, 8, 13, 17])
+def test_outside_fires_on_each_row_strictly_beyond_its_bounds(count: int) -> None:
+    """One row above hi or below lo fires, on each row; at a bound, or NaN, does not."""
+    rows = padded_rows(count)
+    lo, hi = np.full(rows, -1.0), np.full(rows, 2.0)
+    for run in (_outside, outside):
+        y = np.zeros(rows + 5)
+        assert not run(y, 2, lo, hi, count)
+        for r in range(rows):
+            for value, fires in ((2.0, False), (-1.0, False), (2.5, True), (-1.5, True),
+                                 (np.nan, False)):
+                y[:] = 0.0
+                y[2 + r] = value
+                assert run(y, 2, lo, hi, count) is fires, (r, value)
+        y[:] = 1e300      # beyond its bounds, but outside the rows tested
+        y[2:2 + rows] = 0.0
+        assert not run(y, 2, lo, hi, count)
+
+
+@pytest.mark.parametrize('count', [1, 5, 8, 13, 17])
+def test_sign_flips_finds_a_strict_change_of_sign_on_a_masked_row(count: int) -> None:
+    """A change of sign fires only on a row of the mask; a zero on either side does not."""
+    rows = padded_rows(count)
+    for run in (_flips, sign_flips):
+        yp = np.ones(rows + 3)
+        y = np.ones(rows + 4)
+        mask = np.zeros(rows)
+        assert not run(y, 1, yp, 0, mask, count)
+        for r in range(rows):
+            y[:] = 1.0
+            y[1 + r] = -2.0
+            mask[:] = 1.0
+            mask[r] = 0.0
+            assert not run(y, 1, yp, 0, mask, count)
+            mask[r] = 1.0
+            assert run(y, 1, yp, 0, mask, count)
+            y[1 + r] = 0.0
+            assert not run(y, 1, yp, 0, mask, count)

@@ -41,9 +41,10 @@ import math
 import numpy as np
 
 from rattle_sim.jit import jitable
+from rattle_sim.solve.simd import matvec
 
 __all__ = ['constraint_forces', 'EVENT_KINDS', 'first_crossing', 'guard_polynomial',
-           'hermite_peak', 'HOLD_FRACTION', 'MAX_EVENTS_PER_STEP']
+           'harmonic_taylor_table', 'hermite_peak', 'HOLD_FRACTION', 'MAX_EVENTS_PER_STEP']
 
 #: Guard types.
 GUARD_LO = 0
@@ -89,13 +90,6 @@ SEARCH_SEGMENTS = 4
 #: A located crossing time is final when a Newton step moves it by less than this fraction
 #: of the step (the error left is of the order of its square, far below rounding).
 ROOT_TOLERANCE = 1e-12
-
-#: The highest degree of a guard polynomial (the Taylor terms of a step are far fewer).
-MAX_DEGREE = 64
-
-#: 1 / k and 1 / k! for k = 0 .. MAX_DEGREE (1 / 0 read as 1), constants of the kernels.
-_INVERSE = 1.0 / np.maximum(np.arange(MAX_DEGREE + 1), 1)
-_INVERSE_FACTORIAL = np.cumprod(_INVERSE)
 
 #: The most iterations of a crossing's refinement (bisection halves the bracket in each
 #: that Newton does not serve, so 60 reach the rounding of the step).
@@ -243,47 +237,69 @@ def first_crossing(coef, degree, span):
     return -1.0
 
 
+def harmonic_taylor_table(omega: float, n_harmonics: int, rows: int) -> np.ndarray:
+    """Return the Taylor coefficients of the harmonics, one column per real part.
+
+    Column ``j`` holds ``Re((i (j + 1) Omega)^k / k!)`` and column ``nh + j`` its
+    imaginary part, for k = 1 .. ``rows`` (row ``k - 1``): ``Re(W e^(i w tau))`` has the
+    coefficients ``Re W`` times the first and ``-Im W`` times the second.
+
+    :param omega: the firing frequency Omega [rad/s]
+    :param n_harmonics: nh (a table of one zero column pair for none)
+    :param rows: rows of each column (the table of :func:`guard_polynomial`)
+    :return: shape (2 max(nh, 1), rows), C-contiguous
+    """
+    nh = max(int(n_harmonics), 1)
+    k = np.arange(1, rows + 1)
+    # i^k = 1, i, -1, -i for k = 0, 1, 2, 3 (mod 4): its real and imaginary parts, exactly
+    real = np.array([1.0, 0.0, -1.0, 0.0])[k % 4]
+    imag = np.array([0.0, 1.0, 0.0, -1.0])[k % 4]
+    table = np.zeros((2 * nh, rows))
+    for j in range(int(n_harmonics)):
+        power = np.cumprod((j + 1) * omega / k)   # w^k / k!, term by term (no overflow)
+        table[j] = real * power
+        table[nh + j] = imag * power
+    return table
+
+
 @jitable
-def guard_polynomial(coef, degree, rows, m, row, sign, d1, g0, qr, qi, harmonics_r,
-                     harmonics_i, omega, nh):
+def guard_polynomial(coef, degree, rows, base, stride, d1, d, g0, sign, qr, qi, harmonics_r,
+                     harmonics_i, nh, harmonic_rows, zh, scratch):
     """Fill ``coef[0..degree]`` with the Taylor coefficients of a guard over a step.
 
     The guard is ``g(tau) = sign * row . x(t0 + tau) + const + sign * ge H(t0 + tau)``
     with ``x(t0 + tau) = v(tau) + p(t0 + tau)``: ``v`` the mode's flow from ``w0``
     without the harmonics (Taylor coefficients ``A^(k-1) d1 / k!``, ``d1 = A w0 + c``)
-    and ``p`` its harmonic response, ``H`` the harmonic engine torque.
+    and ``p`` its harmonic response, ``H`` the harmonic engine torque.  Two SIMD
+    products: the row's table (:func:`rattle_sim.solve.modes.guard_taylor_rows`) times
+    ``d1``, the harmonics' (:func:`harmonic_taylor_table`) times ``h_j q_j``.
 
-    :param rows: cached rows ``row . A^k`` of every mode, shape (modes, K + 1, rows, 2n)
-    :param m: the mode's slot
-    :param row: which row of ``rows[m]``
-    :param sign: +1 or -1
-    :param d1: A w0 + c, shape (2n,)
+    :param rows: the modes' guard tables, flat; this row's from ``base``, one column of
+        ``stride`` entries per entry of ``d1``
+    :param d1: A w0 + c, its first ``d`` = 2n entries
+    :param d: the state's entries 2n
     :param g0: the guard's exact value at tau = 0
+    :param sign: +1 or -1
     :param qr: real parts of the phasors q_j = P_j exp(i j Omega t0), shape (nh,)
     :param qi: their imaginary parts
     :param harmonics_r: real part of ``row . X_j + ge`` per harmonic j, shape (nh,)
     :param harmonics_i: its imaginary part
-    :param omega: the firing frequency Omega [rad/s]
     :param nh: number of harmonics
+    :param harmonic_rows: the harmonics' table, flat, columns of ``stride`` entries
+    :param zh: scratch, 2 nh entries; ``scratch``: ``stride`` entries
     """
+    matvec(rows, base, stride, d1, 0, d, coef, 1, degree)
+    if nh > 0:
+        for j in range(nh):
+            zh[j] = harmonics_r[j] * qr[j] - harmonics_i[j] * qi[j]
+            zh[nh + j] = -(harmonics_r[j] * qi[j] + harmonics_i[j] * qr[j])
+        matvec(harmonic_rows, 0, stride, zh, 0, 2 * nh, scratch, 0, degree)
+        for k in range(1, degree + 1):
+            coef[k] = sign * (coef[k] + scratch[k - 1])
+    else:
+        for k in range(1, degree + 1):
+            coef[k] *= sign
     coef[0] = g0
-    d = d1.shape[0]
-    for k in range(1, degree + 1):
-        coef[k] = 0.0
-    for i in range(d):  # one independent sum per coefficient, not one chain per sum
-        di = d1[i]
-        for k in range(1, degree + 1):
-            coef[k] += rows[m, k - 1, row, i] * di
-    for k in range(1, degree + 1):
-        coef[k] *= sign * _INVERSE_FACTORIAL[k]
-    for j in range(nh):  # sum_j Re(q_j h_j (i j Omega)^k) / k!
-        wr = harmonics_r[j] * qr[j] - harmonics_i[j] * qi[j]
-        wi = harmonics_r[j] * qi[j] + harmonics_i[j] * qr[j]
-        w = (j + 1) * omega
-        for k in range(1, degree + 1):
-            f = w * _INVERSE[k]
-            wr, wi = -wi * f, wr * f
-            coef[k] += sign * wr
 
 
 @jitable

@@ -42,11 +42,12 @@ from rattle_sim.jit import borrowed, jitable, njit
 from rattle_sim.solve import events as ev
 from rattle_sim.solve.events import constraint_forces, first_crossing, graze_suspected
 from rattle_sim.solve.events import guard_polynomial
-from rattle_sim.solve.modes import count_states, describe_mode, GRID, MAX_TAYLOR, ModeTable
+from rattle_sim.solve.modes import count_states, describe_mode, GRID, ModeTable
 from rattle_sim.solve.modes import PiecewiseData
 from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, state_stride, STICK
-from rattle_sim.solve.modes import taylor_terms
-from rattle_sim.solve.simd import copy, matvec, matvec_inline, padded_rows
+from rattle_sim.solve.modes import TAYLOR_ROWS, taylor_terms
+from rattle_sim.solve.simd import aligned_zeros, copy, matvec, matvec_split, outside
+from rattle_sim.solve.simd import padded_rows, sign_flips
 from rattle_sim.solve.trace import SampleLayout
 
 __all__ = ['ExactStepper', 'static_point']
@@ -95,6 +96,12 @@ LOG_FIXED = 5
 #: accumulate rounding: t + 1e-3 + 1e-3 ... drifts by 1e-14 s after a second).
 GRID_SNAP = 1e-9
 
+#: Float64 entries of a cache line: each scratch slice starts one (see :func:`_take`).
+SCRATCH_ALIGN = 8
+
+#: Scratch slices the kernel takes (each rounded up to :data:`SCRATCH_ALIGN`).
+SCRATCH_SLICES = 48
+
 #: Grid steps between re-anchorings of the harmonic phasors on exact trigonometry.
 ANCHOR_STEPS = 4096
 
@@ -109,7 +116,8 @@ def scratch_size(n: int, n_states: int, n_harmonics: int) -> int:
     aug = max(state_stride(n), d + 1)
     rows = padded_rows(step_rows_of(n, n_states))
     nq = max(n_harmonics, 1)
-    return 7 * aug + 2 * rows + (d + 2 * nq + 1) + d + 15 * n + 8 * nq + MAX_TAYLOR + 2
+    return (7 * aug + 7 * rows + (d + 2 * nq + 1) + d + 15 * n + 10 * nq + 2 * TAYLOR_ROWS + 1
+            + SCRATCH_SLICES * SCRATCH_ALIGN)
 
 
 def step_rows_of(n: int, n_states: int) -> int:
@@ -118,6 +126,13 @@ def step_rows_of(n: int, n_states: int) -> int:
 
 
 # --- small kernels -------------------------------------------------------------------------
+
+@jitable
+def _take(scratch, cut, size):
+    """Return the slice of ``size`` entries at ``cut`` and the next cache line's offset."""
+    lines = (size + SCRATCH_ALIGN - 1) // SCRATCH_ALIGN
+    return scratch[cut:cut + size], cut + lines * SCRATCH_ALIGN
+
 
 @jitable
 def _phasors(excitation, t, qr, qi):
@@ -214,12 +229,21 @@ def _outputs(m, x, h, dh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe,
 
 
 @jitable
-def _add_guard(rows, signs, edges, count, value, rate, sign, edge):
-    """Append the cruise guard ``sign (y[value] - edge)``, rate row ``rate``; return the count."""
+def _add_guard(rows, signs, edges, lo, hi, mask, count, value, rate, sign, edge):
+    """Append the cruise guard ``sign (y[value] - edge)``, rate row ``rate``; return the count.
+
+    The guard also bounds its row (``hi`` above for sign +1, ``lo`` below for -1) and marks
+    its rate row in ``mask``.
+    """
     rows[2 * count] = value
     rows[2 * count + 1] = rate
     signs[count] = sign
     edges[count] = edge
+    if sign > 0.0:
+        hi[value] = edge
+    else:
+        lo[value] = edge
+    mask[rate] = 1.0
     return count + 1
 
 
@@ -479,9 +503,9 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     scratch = borrowed(scratch)
     (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
      stride, drag_accel, state_index) = model
-    (lookup, a, b0, bd, be, fx, fb0, fbd, fe, pw, lpw, c, f0, xr, xi, fxr, fxi, kloc, krem,
-     stuck, visits, ft, flow, ac, resp, ftv, flowv, acv, respv) = table
-    (excitation, rotr, roti, kh, steps, icfg) = load
+    (lookup, a, b0, bd, be, fx, fb0, fbd, fe, c, f0, xr, xi, fxr, fxi, kloc, krem, stuck,
+     visits, ft, flow, ac, resp, ftv, flowv, acv, respv, gpwv) = table
+    (excitation, rotr, roti, kh, steps, icfg, hpwv) = load
     (x_io, fs, ist, pieces, states, at_bp, band) = state
     (rows, counters, log) = out
     width = rows.shape[1]
@@ -512,65 +536,46 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     n_rows_ft = guards + 2 * n
     nq = max(nh, 1)
     aug = max(dp, d + 1)
+    # (each slice starts a cache line, as the scratch does: a vector load or store split
+    # across two lines costs two, and a split store is not forwarded to the loads after it)
     cut = 0
-    zv = fscratch[cut:cut + d + 2 * nq + 1]
-    cut += d + 2 * nq + 1
-    w = fscratch[cut:cut + aug]
-    cut += aug
-    v = fscratch[cut:cut + aug]
-    cut += aug
-    u = fscratch[cut:cut + aug]
-    cut += aug
-    s2 = fscratch[cut:cut + aug]
-    cut += aug
-    p = fscratch[cut:cut + aug]
-    cut += aug
-    d1 = fscratch[cut:cut + aug]
-    cut += aug
-    x1 = fscratch[cut:cut + aug]
-    cut += aug
-    y = fscratch[cut:cut + rp]
-    cut += rp
-    yp = fscratch[cut:cut + rp]        # the cruise's last step (its guard rows)
-    cut += rp
-    g_signs = fscratch[cut:cut + 3 * n]
-    cut += 3 * n
-    g_edges = fscratch[cut:cut + 3 * n]
-    cut += 3 * n
-    xdot = fscratch[cut:cut + d]
-    cut += d
-    acc1 = fscratch[cut:cut + n]
-    cut += n
-    f_1 = fscratch[cut:cut + n]
-    cut += n
-    dl1 = fscratch[cut:cut + n]
-    cut += n
-    acc0 = fscratch[cut:cut + n]
-    cut += n
-    f_0 = fscratch[cut:cut + n]
-    cut += n
-    dl0 = fscratch[cut:cut + n]
-    cut += n
-    forces = fscratch[cut:cut + n]
-    cut += n
-    accel = fscratch[cut:cut + n]
-    cut += n
-    work_b = fscratch[cut:cut + n]
-    cut += n
-    qir = fscratch[cut:cut + nq]
-    cut += nq
-    qii = fscratch[cut:cut + nq]
-    cut += nq
-    q1 = fscratch[cut:cut + 2 * nq]       # the phasors at the step's target time
-    cut += 2 * nq
-    qe = fscratch[cut:cut + 2 * nq]       # the phasors at an event
-    cut += 2 * nq
-    hr = fscratch[cut:cut + nq]
-    cut += nq
-    hi_ = fscratch[cut:cut + nq]
-    cut += nq
-    coef = fscratch[cut:cut + MAX_TAYLOR + 2]
-    cut += MAX_TAYLOR + 2
+    y, cut = _take(fscratch, cut, rp)
+    yp, cut = _take(fscratch, cut, rp)           # the cruise's last step (its rows)
+    slots, cut = _take(fscratch, cut, 2 * rp)    # the cruise's last step and its next, in turn
+    zv, cut = _take(fscratch, cut, d + 2 * nq + 1)
+    w, cut = _take(fscratch, cut, aug)
+    v, cut = _take(fscratch, cut, aug)
+    u, cut = _take(fscratch, cut, aug)
+    s2, cut = _take(fscratch, cut, aug)
+    p, cut = _take(fscratch, cut, aug)
+    d1, cut = _take(fscratch, cut, aug)
+    x1, cut = _take(fscratch, cut, aug)
+    g_lo, cut = _take(fscratch, cut, rp)         # the cruise's bounds of each guard row
+    g_hi, cut = _take(fscratch, cut, rp)
+    g_mask, cut = _take(fscratch, cut, rp)       # 1 on the rate rows of the cruise's guards
+    g_signs, cut = _take(fscratch, cut, 3 * n)
+    g_edges, cut = _take(fscratch, cut, 3 * n)
+    xdot, cut = _take(fscratch, cut, d)
+    acc1, cut = _take(fscratch, cut, n)
+    f_1, cut = _take(fscratch, cut, n)
+    dl1, cut = _take(fscratch, cut, n)
+    acc0, cut = _take(fscratch, cut, n)
+    f_0, cut = _take(fscratch, cut, n)
+    dl0, cut = _take(fscratch, cut, n)
+    forces, cut = _take(fscratch, cut, n)
+    accel, cut = _take(fscratch, cut, n)
+    work_b, cut = _take(fscratch, cut, n)
+    qir, cut = _take(fscratch, cut, nq)
+    qii, cut = _take(fscratch, cut, nq)
+    q1, cut = _take(fscratch, cut, 2 * nq)       # the phasors at the step's target time
+    qe, cut = _take(fscratch, cut, 2 * nq)       # the phasors at an event
+    hr, cut = _take(fscratch, cut, nq)
+    hi_, cut = _take(fscratch, cut, nq)
+    kp = TAYLOR_ROWS
+    coef, cut = _take(fscratch, cut, kp + 1)     # a guard's polynomial, and scratch for it
+    hcoef, cut = _take(fscratch, cut, kp)
+    zh, cut = _take(fscratch, cut, 2 * nq)
+    g_block = d * kp                      # a guard row's Taylor table in gpwv
     if cut > fscratch.shape[0] or iscratch.shape[0] < 17 * n + 3 or ft.shape[3] < n_rows_ft \
             or dp < d or ft.shape[2] < n_cols:
         return STATUS_SCRATCH, 0
@@ -684,11 +689,13 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
         if t == i * h and not partial:
             # Cruise: whole steps while no guard fires, the common case, written out here.
             # One SIMD product with the mode's whole-step matrix per step (the state, the
-            # guard rows, and where recorded the accelerations and forces), then every
-            # active guard of the mode, each a row of that product against a threshold,
-            # with the cubic grazing test on its rate row (the last step's rows in yp).
-            # It stops at a step where a guard fires or the cubic test suspects a
-            # crossing, and hands that step's product to the event handling below.
+            # guard rows, and where recorded the accelerations and forces), the forcing
+            # columns first and the last step's state last.  The two steps' rows take
+            # turns in ``slots`` (no copies).  Every active guard bounds a row of the
+            # product: one vector test of the rows against their bounds; where a guard's
+            # rate row changes sign, the cubic grazing test on that guard.  It stops at a
+            # step where a guard fires or the cubic test suspects a crossing, and hands
+            # that step's product (y) and the last one's rows (yp) to the event handling.
             i_stop = min(i_end, i_anchor)
             i_stop = i + ((i_stop - i) // s) * s
             i_was = i
@@ -696,59 +703,66 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
             blocked = False
             n_rows_cruise = n_rows_ft if record else guards
             n_guards = 0
+            cur = 0
+            nxt = rp
+            for k in range(rp):
+                g_lo[k] = -math.inf
+                g_hi[k] = math.inf
+                g_mask[k] = 0.0
             for jj in range(n):
                 g = d + 3 * state_index[jj]
                 if stuck[m, jj]:
-                    yp[g] = acc0[jj]
-                    yp[g + 1] = f_0[jj]
-                    yp[g + 2] = dl0[jj]
-                    n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, g + 1, g + 2,
-                                          1.0, band[jj, 1])
-                    n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, g + 1, g + 2,
-                                          -1.0, band[jj, 0])
+                    slots[cur + g] = acc0[jj]
+                    slots[cur + g + 1] = f_0[jj]
+                    slots[cur + g + 2] = dl0[jj]
+                    n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask, n_guards,
+                                          g + 1, g + 2, 1.0, band[jj, 1])
+                    n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask, n_guards,
+                                          g + 1, g + 2, -1.0, band[jj, 0])
                     continue
                 if nbp[jj] > 0:
                     pc = pieces[jj]
                     if pc < nbp[jj]:
-                        n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, jj, n + jj,
-                                              1.0, bp[jj, pc])
+                        n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask,
+                                              n_guards, jj, n + jj, 1.0, bp[jj, pc])
                     if pc > 0:
-                        n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, jj, n + jj,
-                                              -1.0, bp[jj, pc - 1])
+                        n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask,
+                                              n_guards, jj, n + jj, -1.0, bp[jj, pc - 1])
                 if has_state[jj]:
-                    yp[g] = acc0[jj]
-                    n_guards = _add_guard(g_rows, g_signs, g_edges, n_guards, n + jj, g,
-                                          -1.0 if states[jj] == SLIP_POS else 1.0, 0.0)
-            copy(x, 0, yp, 0, d)
+                    slots[cur + g] = acc0[jj]
+                    n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask, n_guards,
+                                          n + jj, g, -1.0 if states[jj] == SLIP_POS else 1.0,
+                                          0.0)
+            copy(x, 0, slots, cur, d)
             while i + s <= i_stop:
-                check = matvec_inline(ftv, ft_base, rp, zv, 0, n_cols, y, 0, n_rows_cruise)
-                if not math.isfinite(check):
+                check = matvec_split(ftv, ft_base, rp, slots, cur, d, zv, d, n_cols - d, slots,
+                                     nxt, n_rows_cruise)
+                if not math.isfinite(check) or outside(slots, nxt, g_lo, g_hi, guards):
                     blocked = True
                     break
-                for k in range(n_guards):
-                    sign = g_signs[k]
-                    edge = g_edges[k]
-                    value = g_rows[2 * k]
-                    rate = g_rows[2 * k + 1]
-                    g1 = sign * (y[value] - edge)
-                    r0 = sign * yp[rate]
-                    r1 = sign * y[rate]
-                    # (the cubic test can fire only where the guard rises, then falls:
-                    # tested here first, the call is rare)
-                    if g1 > 0.0 or (r0 > 0.0 and r1 < 0.0 and graze_suspected(
-                            sign * (yp[value] - edge), r0, g1, r1, span)):
-                        blocked = True
+                if sign_flips(slots, nxt, slots, cur, g_mask, guards):
+                    # a rate row changed sign: the cubic test on the guards that rose, then fell
+                    for k in range(n_guards):
+                        sign = g_signs[k]
+                        edge = g_edges[k]
+                        value = g_rows[2 * k]
+                        rate = g_rows[2 * k + 1]
+                        r0 = sign * slots[cur + rate]
+                        r1 = sign * slots[nxt + rate]
+                        if r0 > 0.0 and r1 < 0.0 and graze_suspected(
+                                sign * (slots[cur + value] - edge), r0,
+                                sign * (slots[nxt + value] - edge), r1, span):
+                            blocked = True
+                            break
+                    if blocked:
                         break
-                if blocked:
-                    break
                 # accept
                 for kk in range(nh):
                     a_r = qr[kk]
                     a_i = qi[kk]
                     qr[kk] = a_r * rotr[level, kk] - a_i * roti[level, kk]
                     qi[kk] = a_r * roti[level, kk] + a_i * rotr[level, kk]
-                copy(y, 0, x, 0, d)
-                copy(y, 0, yp, 0, n_rows_cruise)
+                cur, nxt = nxt, cur
                 i += s
                 if record:
                     # (no integer division where every step is a sample, the common case)
@@ -757,10 +771,14 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                         k_next = sample
                         base = n_rows * width
                         flat_rows[base] = k_next * dt
-                        copy(y, 0, flat_rows, base + 1, d)
-                        copy(y, guards, flat_rows, base + 1 + d, 2 * n)
+                        copy(slots, cur, flat_rows, base + 1, d)
+                        copy(slots, cur + guards, flat_rows, base + 1 + d, 2 * n)
                         n_rows += 1
                         k_next += 1
+            copy(slots, cur, yp, 0, rp)
+            copy(yp, 0, x, 0, d)
+            if blocked:
+                copy(slots, nxt, y, 0, rp)
             if i > i_was:
                 # the rows of the last step taken: the state's accelerations and forces
                 for jj in range(n):
@@ -900,28 +918,27 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                     sign = 1.0 if gtype == ev.GUARD_HI else -1.0
                     edge = bp[j, pieces[j]] if gtype == ev.GUARD_HI else bp[j, pieces[j] - 1]
                     g0 = sign * (x[j] - edge)
+                    row = j
                     for k in range(nh):
                         hr[k] = xr[m, k, j]
                         hi_[k] = xi[m, k, j]
-                    guard_polynomial(coef, degree, pw, m, j, sign, d1, g0, qr, qi, hr, hi_, omega,
-                                     nh)
                 elif gtype == ev.GUARD_RATE:
                     sign = -1.0 if states[j] == SLIP_POS else 1.0
                     g0 = sign * x[n + j]
+                    row = n + j
                     for k in range(nh):
                         hr[k] = xr[m, k, n + j]
                         hi_[k] = xi[m, k, n + j]
-                    guard_polynomial(coef, degree, pw, m, n + j, sign, d1, g0, qr, qi, hr, hi_,
-                                     omega, nh)
                 else:
                     sign = 1.0 if gtype == ev.GUARD_BAND_HI else -1.0
                     g0 = f_0[j] - band[j, 1] if gtype == ev.GUARD_BAND_HI else \
                         band[j, 0] - f_0[j]
+                    row = d + j
                     for k in range(nh):
                         hr[k] = fxr[m, k, j]
                         hi_[k] = fxi[m, k, j]
-                    guard_polynomial(coef, degree, lpw, m, j, sign, d1, g0, qr, qi, hr, hi_, omega,
-                                     nh)
+                guard_polynomial(coef, degree, gpwv, (m * (d + n) + row) * g_block, kp, d1, d, g0,
+                                 sign, qr, qi, hr, hi_, nh, hpwv, zh, hcoef)
                 counters[C_POLYNOMIALS] += 1
                 root = first_crossing(coef, degree, tau)
                 if root >= 0.0 and (which < 0 or root < tau_event):
@@ -1170,6 +1187,9 @@ class ExactStepper:
         except SimulationError:  # too many harmonics for the coarse step: fine steps only
             coarse, self.coarse_enabled = fine, False
         self.kh = np.array([fine, coarse], dtype=np.int64)
+        table = ev.harmonic_taylor_table(omega, nh, TAYLOR_ROWS)
+        self.harmonic_rows = aligned_zeros(table.size).reshape(table.shape)
+        self.harmonic_rows[:] = table
         self.table.refresh(excitation, drag_accel)
         if _initial:
             self.ist[I_CODE] = initialize(self.x, self._torque(), self._model(), self.pieces,
@@ -1277,7 +1297,8 @@ class ExactStepper:
                             dtype=np.int64)
             self._argument_cache = (
                 self._model(), self.table.arrays(),
-                (self.excitation, self.rotr, self.roti, self.kh, self.steps, icfg),
+                (self.excitation, self.rotr, self.roti, self.kh, self.steps, icfg,
+                 self.harmonic_rows.reshape(-1)),
                 (self.x, self.fs, self.ist, self.pieces, self.states, self.at_bp, self.band),
                 self._scratch())
             self._argument_key = key
@@ -1289,7 +1310,7 @@ class ExactStepper:
         nq = max(int(self.excitation[2]), 1)
         size = scratch_size(n, int(np.count_nonzero(self.data.has_state)), nq)
         if self.__dict__.get('_fscratch') is None or self._fscratch.shape[0] < size:
-            self._fscratch = np.zeros(size)
+            self._fscratch = aligned_zeros(size)
             self._iscratch = np.zeros(17 * n + 3, dtype=np.int64)
             self._work = np.zeros((n, n))
         return (self._fscratch, self._iscratch, self._work)

@@ -27,14 +27,16 @@ response to the harmonics ``P_k = C_k + i S_k`` with ``X_k = (i k Omega - A_m)^-
 ``Phi`` and ``Psi`` are cached per mode on first visit at ``G + 1`` points of
 each step length (the step and its fractions ``j/G``, used to land events and
 finish a step); the load-dependent ``c_m``, ``Psi c_m`` and ``X_k`` are refreshed by
-:func:`refresh_load` whenever the load changes.  The powers ``A_m^k`` are kept
-for the Taylor polynomials of the guards (:mod:`rattle_sim.solve.events`).
+:func:`refresh_load` whenever the load changes.  The Taylor coefficients of the guard
+rows, ``R A_m^k / (k + 1)!`` with ``R`` the state's rows and then ``F_x``'s (the forces),
+are kept for the guards' polynomials (``gpw``, :mod:`rattle_sim.solve.events`).
 
 The matrices the kernels multiply per step or per event are stored column-major
 with each column padded to a multiple of 4 rows, for the explicit SIMD products of
 :mod:`rattle_sim.solve.simd`: the whole-step matrix ``ft``, each cached fraction's
 ``[Phi | Psi c]`` (``flow``), ``[A | c]`` (``ac``) and the harmonic responses
-``[Re X_1 .. Re X_nh, -Im X_1 .. -Im X_nh]`` (``resp``), so that ``p_m = resp [Re q, Im q]``.
+``[Re X_1 .. Re X_nh, -Im X_1 .. -Im X_nh]`` (``resp``), so that ``p_m = resp [Re q, Im q]``,
+and each guard row's Taylor coefficients (``gpw``, one column per state entry).
 
 For a state-transition matrix over a period (shooting, Floquet), :class:`ModeTable`
 keeps each mode's ``A_m``, its input and output rows and its exponentials
@@ -51,11 +53,12 @@ from scipy.linalg.lapack import dgebal
 
 from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.jit import njit
-from rattle_sim.solve.simd import padded_rows
+from rattle_sim.solve.simd import aligned_zeros, padded_rows
 
 __all__ = ['balance', 'balanced_expm', 'cache_fractions', 'decode', 'describe_mode',
-           'encode', 'GRID', 'matrix_powers', 'ModeMatrices', 'ModeTable', 'PiecewiseData',
-           'refresh_load', 'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK', 'taylor_terms']
+           'encode', 'GRID', 'guard_taylor_rows', 'matrix_powers', 'ModeMatrices', 'ModeTable',
+           'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK',
+           'TAYLOR_ROWS', 'taylor_terms']
 
 #: Friction states of a coupling with Coulomb friction (and a coupling's code digit).
 SLIP_POS = 0
@@ -71,6 +74,9 @@ GRID = 16
 #: Most Taylor terms a guard polynomial or a flow remainder may need.
 MAX_TAYLOR = 40
 
+#: Rows of a guard row's Taylor table (:func:`guard_taylor_rows`): MAX_TAYLOR, padded.
+TAYLOR_ROWS = padded_rows(MAX_TAYLOR)
+
 #: Most Taylor terms between two cached fractions of a step.
 MAX_REMAINDER = 16
 
@@ -83,6 +89,15 @@ MAX_CODES = 1 << 24
 #: Mode slots a new table has room for (it doubles on demand): a quiet cell visits 2 to 5
 #: modes, a rattling one up to 13.
 INITIAL_CAPACITY = 8
+
+
+def _zeros(shape) -> np.ndarray:
+    """Return float64 zeros of ``shape`` starting on a cache line.
+
+    The SIMD products load whole vectors of a column (columns padded to whole vectors): a
+    load split across two cache lines costs two, and numpy aligns only to 16 bytes.
+    """
+    return aligned_zeros(int(np.prod(shape))).reshape(shape)
 
 
 def taylor_terms(rho: float) -> int:
@@ -376,6 +391,33 @@ def matrix_powers(a, out):
 
 
 @njit
+def guard_taylor_rows(a, fx, out):
+    """Set ``out[r, i, k] = (R a^k)[r, i] / (k + 1)!`` for k < MAX_TAYLOR, ``R = [I; fx]``.
+
+    Column ``i`` of row ``r`` holds the Taylor coefficients 1 .. MAX_TAYLOR of that guard
+    row's response to the state's rate entry ``i`` (see :func:`rattle_sim.solve.events.
+    guard_polynomial`); the padding stays zero.
+
+    :param a: the mode's A, shape (d, d)
+    :param fx: its force rows, shape (n, d)
+    :param out: the table, shape (d + n, d, K) with K >= MAX_TAYLOR
+    """
+    d = a.shape[0]
+    power = np.eye(d)
+    inverse_factorial = 1.0
+    out[:] = 0.0
+    for k in range(MAX_TAYLOR):
+        inverse_factorial /= k + 1
+        forces = np.dot(fx, power)
+        for i in range(d):
+            for r in range(d):
+                out[r, i, k] = power[r, i] * inverse_factorial
+            for r in range(fx.shape[0]):
+                out[d + r, i, k] = forces[r, i] * inverse_factorial
+        power = np.dot(power, a)
+
+
+@njit
 def cache_fractions(step, frozen, flow, psi):
     """Store Phi and Psi of a mode at the fractions j / GRID of a step, j = 0 .. GRID.
 
@@ -443,7 +485,7 @@ class ModeTable:
             'bd': (capacity, d, n), 'be': (capacity, d), 'fx': (capacity, n, d),
             'fb0': (capacity, n), 'fbd': (capacity, n, n), 'fe': (capacity, n),
             'psi': (levels, capacity, GRID + 1, d, d),
-            'pw': (capacity, MAX_TAYLOR + 1, d, d), 'lpw': (capacity, MAX_TAYLOR + 1, n, d),
+            'gpw': (capacity, d + n, d, TAYLOR_ROWS),
             'c': (capacity, d), 'f0': (capacity, n),
             'xr': (capacity, nh, d), 'xi': (capacity, nh, d), 'fxr': (capacity, nh, n),
             'fxi': (capacity, nh, n),
@@ -455,7 +497,7 @@ class ModeTable:
     def _allocate(self, capacity: int) -> None:
         old = {name: getattr(self, name) for name in self._shapes(1)} if self.codes else {}
         for name, shape in self._shapes(capacity).items():
-            array = np.zeros(shape)
+            array = _zeros(shape)
             if name in old:
                 if name in ('psi', 'ft', 'flow'):
                     array[:, :old[name].shape[1]] = old[name]
@@ -489,7 +531,7 @@ class ModeTable:
                 shape[1] = 2 * self.n_harmonics_capacity
             else:
                 shape[1] = self.n_harmonics_capacity
-            setattr(self, name, np.zeros(shape))
+            setattr(self, name, _zeros(shape))
         return True
 
     def arrays(self) -> tuple:
@@ -499,10 +541,10 @@ class ModeTable:
         :func:`rattle_sim.solve.simd.matvec`).
         """
         return (self.lookup, self.a, self.b0, self.bd, self.be, self.fx, self.fb0, self.fbd,
-                self.fe, self.pw, self.lpw, self.c, self.f0, self.xr, self.xi, self.fxr,
-                self.fxi, self.kloc, self.krem, self.stuck, self.visits, self.ft, self.flow,
-                self.ac, self.resp, self.ft.reshape(-1), self.flow.reshape(-1),
-                self.ac.reshape(-1), self.resp.reshape(-1))
+                self.fe, self.c, self.f0, self.xr, self.xi, self.fxr, self.fxi, self.kloc,
+                self.krem, self.stuck, self.visits, self.ft, self.flow, self.ac, self.resp,
+                self.ft.reshape(-1), self.flow.reshape(-1), self.ac.reshape(-1),
+                self.resp.reshape(-1), self.gpw.reshape(-1))
 
     # Modes ---------------------------------------------------------------------------------
 
@@ -558,8 +600,7 @@ class ModeTable:
                        f'{self.krem[level, slot]} Taylor terms between cached fractions of '
                        f'its step (at most {MAX_REMAINDER}); raise the sample rate')
                 raise SimulationError(msg)
-        matrix_powers(m.a, self.pw[slot])  # A^k, k = 0..MAX_TAYLOR
-        np.matmul(m.fx, self.pw[slot], out=self.lpw[slot])
+        guard_taylor_rows(m.a, m.fx, self.gpw[slot])
         self.lookup[code] = slot
         self.codes.append(int(code))
         refresh_load(slot, slot + 1, np.ascontiguousarray(excitation, dtype=float),

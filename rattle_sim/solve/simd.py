@@ -15,7 +15,12 @@ take the adder's latency (4 cycles) per column.  So the columns are split into u
 end; the registers kept (:data:`ACCUMULATORS`) fit the host's register file.  A host
 with AVX-512 gets 8-wide vectors (32 registers), others 4-wide (AVX2, 16).
 
-Called from Python (or with numba absent) it runs the same product in numpy, so the
+:func:`matvec_split` is the cruise's product: its vector comes in two parts, the columns
+that need the last step's result last, so that the rest of the product (the forcing)
+runs while that result is still in flight.  :func:`outside` and :func:`sign_flips` test
+a block of rows against bounds, and two blocks for a change of sign, a vector at a time.
+
+Called from Python (or with numba absent) each runs the same operation in numpy, so the
 kernels stay runnable as plain Python.
 """
 
@@ -23,7 +28,8 @@ import numpy as np
 
 from rattle_sim.jit import HAVE_NUMBA
 
-__all__ = ['copy', 'LANES', 'matvec', 'matvec_inline', 'padded_rows']
+__all__ = ['aligned_zeros', 'copy', 'LANES', 'matvec', 'matvec_inline', 'matvec_split', 'outside',
+           'padded_rows', 'sign_flips']
 
 
 def _host_lanes() -> int:
@@ -53,6 +59,13 @@ MAX_GROUPS = 4
 def column_groups(registers: int) -> int:
     """Return the column groups of a pass whose output rows fill ``registers`` registers."""
     return max(1, min(MAX_GROUPS, ACCUMULATORS // max(int(registers), 1)))
+
+
+def aligned_zeros(size: int) -> np.ndarray:
+    """Return ``size`` float64 zeros whose first entry starts a 64-byte cache line."""
+    block = np.zeros(size + 8)
+    start = (-block.ctypes.data % 64) // 8
+    return block[start:start + size]
 
 
 def padded_rows(rows: int) -> int:
@@ -98,6 +111,43 @@ def matvec_inline(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
     call site of this one compiles the whole product again.
     """
     return matvec(f, fbase, stride, z, zbase, ncols, y, ybase, nrows)
+
+
+def matvec_split(f, fbase, stride, za, zabase, na, zb, zbbase, nb, y, ybase, nrows):
+    """Do what :func:`matvec` does for the vector ``[za[zabase:][:na], zb[zbbase:][:nb]]``.
+
+    The columns of ``zb`` are summed first, those of ``za`` last: where ``za`` is the
+    result of the product before (a step's state) and ``zb`` is known early (the
+    forcing), only the ``za`` columns wait for it.  Emitted at the call site, as
+    :func:`matvec_inline`.
+    """
+    rows = padded_rows(nrows)
+    block = f[fbase:fbase + (na + nb) * stride].reshape(na + nb, stride)[:, :rows]
+    z = np.concatenate((za[zabase:zabase + na], zb[zbbase:zbbase + nb]))
+    out = z @ block if na + nb > 0 else np.zeros(rows)
+    y[ybase:ybase + rows] = out
+    return float(np.sum(out))
+
+
+def outside(y, ybase, lo, hi, count):
+    """Return True if some ``y[ybase + r]`` lies above ``hi[r]`` or below ``lo[r]``.
+
+    ``r`` runs over ``count`` rounded up to a multiple of :data:`LANES` (``lo`` and ``hi``
+    hold the padding: -inf and inf never fire); a NaN is never outside.
+    """
+    rows = padded_rows(count)
+    values = y[ybase:ybase + rows]
+    return bool(np.any((values > hi[:rows]) | (values < lo[:rows])))
+
+
+def sign_flips(y, ybase, yp, ypbase, mask, count):
+    """Return True if some ``y[ybase + r] * yp[ypbase + r] * mask[r]`` is negative.
+
+    With ``mask`` 1 on the rows tested and 0 elsewhere: a strict change of sign between
+    two blocks of rows (``r`` as in :func:`outside`).
+    """
+    rows = padded_rows(count)
+    return bool(np.any(y[ybase:ybase + rows] * yp[ypbase:ypbase + rows] * mask[:rows] < 0.0))
 
 
 if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
@@ -168,22 +218,27 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
         builder.position_at_end(done)
         return col, sums
 
-    def _pass(builder, fma, fptr, zptr, ncols, stride, count, total):
+    def _pass(builder, fma, segments, count, total):
         """Emit one pass over the columns for ``count`` registers; return (sums, total).
 
-        The columns go :func:`column_groups` at a time, each group into its own
-        registers, then one at a time into the first group's; the groups are summed.
+        ``segments``: (matrix pointer, vector pointer, columns) in the order summed.  The
+        columns of each go :func:`column_groups` at a time, each group into its own
+        registers, then one at a time into the first group's; the groups are summed at
+        the end.
         """
         zero = ir.Constant(_VEC, [0.0] * LANES)
         groups = [[zero] * count for _ in range(column_groups(count))]
-        col = ir.Constant(_I64, 0)
-        if len(groups) > 1:
-            col, groups = _column_loop(builder, fma, fptr, zptr, ncols, stride, col, groups)
-        _, (first,) = _column_loop(builder, fma, fptr, zptr, ncols, stride, col, groups[:1])
+        for fptr, zptr, ncols, stride in segments:
+            col = ir.Constant(_I64, 0)
+            if len(groups) > 1:
+                col, groups = _column_loop(builder, fma, fptr, zptr, ncols, stride, col, groups)
+            _, (first,) = _column_loop(builder, fma, fptr, zptr, ncols, stride, col,
+                                       groups[:1])
+            groups = [first] + groups[1:]
 
         result = []
         for k in range(count):
-            parts = [first[k]] + [group[k] for group in groups[1:]]
+            parts = [group[k] for group in groups]
             while len(parts) > 1:   # a balanced sum
                 parts = [builder.fadd(parts[i], parts[i + 1]) if i + 1 < len(parts)
                          else parts[i] for i in range(0, len(parts), 2)]
@@ -191,91 +246,131 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             total = builder.fadd(total, parts[0])
         return result, total
 
+    def _emit_product(builder, yptr, nrows_v, fptr, segments):
+        """Emit ``y = sum over segments``, padded rows, in passes; return the rows' sum.
+
+        ``segments``: (column offset, vector pointer, columns, stride) per part of the
+        vector, in the order summed; the matrix columns of a part start at ``fptr`` plus
+        its column offset times its stride.
+        """
+        fma = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(_VEC, [_VEC] * 3), f'llvm.fma.v{LANES}f64')
+        vectors = builder.sdiv(builder.add(nrows_v, ir.Constant(_I64, LANES - 1)),
+                               ir.Constant(_I64, LANES))
+        entry = builder.block
+        outer = builder.append_basic_block('matvec.outer')
+        dispatch = builder.append_basic_block('matvec.dispatch')
+        latch = builder.append_basic_block('matvec.latch')
+        finish = builder.append_basic_block('matvec.finish')
+        zero = ir.Constant(_VEC, [0.0] * LANES)
+        builder.branch(outer)
+        builder.position_at_end(outer)
+        done_v = builder.phi(_I64)         # registers (LANES rows each) done
+        total = builder.phi(_VEC)
+        done_v.add_incoming(ir.Constant(_I64, 0), entry)
+        total.add_incoming(zero, entry)
+        left = builder.sub(vectors, done_v)
+        builder.cbranch(builder.icmp_signed('>', left, ir.Constant(_I64, 0)), dispatch,
+                        finish)
+        builder.position_at_end(dispatch)
+        count_v = builder.select(
+            builder.icmp_signed('<', left, ir.Constant(_I64, PASS_VECTORS)), left,
+            ir.Constant(_I64, PASS_VECTORS))
+        offset = builder.mul(done_v, ir.Constant(_I64, LANES))
+        pass_y = builder.gep(yptr, [offset])
+        pass_segments = [(builder.gep(fptr, [builder.add(builder.mul(first, stride), offset)]),
+                          zptr, ncols, stride) for first, zptr, ncols, stride in segments]
+        switch = builder.switch(count_v, latch)
+        latch_in = []
+        for count in range(1, PASS_VECTORS + 1):
+            block = builder.append_basic_block(f'matvec.pass{count}')
+            switch.add_case(ir.Constant(_I64, count), block)
+            builder.position_at_end(block)
+            sums, subtotal = _pass(builder, fma, pass_segments, count, total)
+            for k in range(count):
+                address = builder.bitcast(builder.gep(pass_y, [ir.Constant(_I64, LANES * k)]),
+                                          _VEC.as_pointer())
+                builder.store(sums[k], address, align=8)
+            latch_in.append((subtotal, builder.block))
+            builder.branch(latch)
+        builder.position_at_end(latch)
+        merged = builder.phi(_VEC)
+        merged.add_incoming(total, dispatch)   # unreachable default: count is 1..8
+        for value, block in latch_in:
+            merged.add_incoming(value, block)
+        done_v.add_incoming(builder.add(done_v, count_v), latch)
+        total.add_incoming(merged, latch)
+        builder.branch(outer)
+        builder.position_at_end(finish)
+        # the lanes' sum by halves (a tree, not a chain of LANES - 1 additions)
+        width = LANES
+        while width > 1:
+            width //= 2
+            upper = builder.shuffle_vector(
+                total, ir.Constant(_VEC, ir.Undefined),
+                ir.Constant(ir.VectorType(_I32, LANES),
+                            [width + (i % width) for i in range(LANES)]))
+            total = builder.fadd(total, upper)
+        return builder.extract_element(total, ir.Constant(_I32, 0))
+
+    def _float_arrays(*arrays):
+        """Return True if every argument is a contiguous 1-d float64 array."""
+        return all(isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float64
+                   and a.layout == 'C' for a in arrays)
+
+    def _integers(*values):
+        """Return True if every argument is an integer."""
+        return all(isinstance(i, types.Integer) for i in values)
+
+    def _pointer(context, builder, array_type, array, base_type, base):
+        """Return the data pointer of a 1-d array advanced by ``base`` entries."""
+        data = context.make_array(array_type)(context, builder, array).data
+        return builder.gep(data, [context.cast(builder, base, base_type, types.int64)])
+
     @intrinsic
     def _matvec_simd(typingctx, f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
         """Type and emit the compiled body of :func:`matvec` (same arguments)."""
-        arrays = (f, z, y)
-        if not all(isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float64
-                   and a.layout == 'C' for a in arrays):
-            return None
-        ints = (fbase, stride, zbase, ncols, ybase, nrows)
-        if not all(isinstance(i, types.Integer) for i in ints):
+        if not (_float_arrays(f, z, y) and _integers(fbase, stride, zbase, ncols, ybase, nrows)):
             return None
         sig = types.float64(f, fbase, stride, z, zbase, ncols, y, ybase, nrows)
 
         def codegen(context, builder, signature, args):
             tys = signature.args
-            fa = context.make_array(tys[0])(context, builder, args[0])
-            za = context.make_array(tys[3])(context, builder, args[3])
-            ya = context.make_array(tys[6])(context, builder, args[6])
 
             def as_i64(index):
                 return context.cast(builder, args[index], tys[index], types.int64)
 
-            fbase_v, stride_v, zbase_v = as_i64(1), as_i64(2), as_i64(4)
-            ncols_v, ybase_v, nrows_v = as_i64(5), as_i64(7), as_i64(8)
-            fma = cgutils.get_or_insert_function(
-                builder.module, ir.FunctionType(_VEC, [_VEC] * 3), f'llvm.fma.v{LANES}f64')
-            fptr = builder.gep(fa.data, [fbase_v])
-            zptr = builder.gep(za.data, [zbase_v])
-            yptr = builder.gep(ya.data, [ybase_v])
-            vectors = builder.sdiv(builder.add(nrows_v, ir.Constant(_I64, LANES - 1)),
-                                   ir.Constant(_I64, LANES))
-            entry = builder.block
-            outer = builder.append_basic_block('matvec.outer')
-            dispatch = builder.append_basic_block('matvec.dispatch')
-            latch = builder.append_basic_block('matvec.latch')
-            finish = builder.append_basic_block('matvec.finish')
-            zero = ir.Constant(_VEC, [0.0] * LANES)
-            builder.branch(outer)
-            builder.position_at_end(outer)
-            done_v = builder.phi(_I64)         # registers (LANES rows each) done
-            total = builder.phi(_VEC)
-            done_v.add_incoming(ir.Constant(_I64, 0), entry)
-            total.add_incoming(zero, entry)
-            left = builder.sub(vectors, done_v)
-            builder.cbranch(builder.icmp_signed('>', left, ir.Constant(_I64, 0)), dispatch,
-                            finish)
-            builder.position_at_end(dispatch)
-            count_v = builder.select(
-                builder.icmp_signed('<', left, ir.Constant(_I64, PASS_VECTORS)), left,
-                ir.Constant(_I64, PASS_VECTORS))
-            offset = builder.mul(done_v, ir.Constant(_I64, LANES))
-            pass_f = builder.gep(fptr, [offset])
-            pass_y = builder.gep(yptr, [offset])
-            switch = builder.switch(count_v, latch)
-            latch_in = []
-            for count in range(1, PASS_VECTORS + 1):
-                block = builder.append_basic_block(f'matvec.pass{count}')
-                switch.add_case(ir.Constant(_I64, count), block)
-                builder.position_at_end(block)
-                sums, subtotal = _pass(builder, fma, pass_f, zptr, ncols_v, stride_v, count,
-                                       total)
-                for k in range(count):
-                    address = builder.bitcast(builder.gep(pass_y, [ir.Constant(_I64, LANES * k)]),
-                                              _VEC.as_pointer())
-                    builder.store(sums[k], address, align=8)
-                latch_in.append((subtotal, builder.block))
-                builder.branch(latch)
-            builder.position_at_end(latch)
-            merged = builder.phi(_VEC)
-            merged.add_incoming(total, dispatch)   # unreachable default: count is 1..8
-            for value, block in latch_in:
-                merged.add_incoming(value, block)
-            done_v.add_incoming(builder.add(done_v, count_v), latch)
-            total.add_incoming(merged, latch)
-            builder.branch(outer)
-            builder.position_at_end(finish)
-            # the lanes' sum by halves (a tree, not a chain of LANES - 1 additions)
-            width = LANES
-            while width > 1:
-                width //= 2
-                upper = builder.shuffle_vector(
-                    total, ir.Constant(_VEC, ir.Undefined),
-                    ir.Constant(ir.VectorType(_I32, LANES),
-                                [width + (i % width) for i in range(LANES)]))
-                total = builder.fadd(total, upper)
-            return builder.extract_element(total, ir.Constant(_I32, 0))
+            fptr = _pointer(context, builder, tys[0], args[0], tys[1], args[1])
+            zptr = _pointer(context, builder, tys[3], args[3], tys[4], args[4])
+            yptr = _pointer(context, builder, tys[6], args[6], tys[7], args[7])
+            segments = [(ir.Constant(_I64, 0), zptr, as_i64(5), as_i64(2))]
+            return _emit_product(builder, yptr, as_i64(8), fptr, segments)
+
+        return sig, codegen
+
+    @intrinsic
+    def _matvec_split_simd(typingctx, f, fbase, stride, za, zabase, na, zb, zbbase, nb, y,
+                           ybase, nrows):
+        """Type and emit the compiled body of :func:`matvec_split` (same arguments)."""
+        if not (_float_arrays(f, za, zb, y)
+                and _integers(fbase, stride, zabase, na, zbbase, nb, ybase, nrows)):
+            return None
+        sig = types.float64(f, fbase, stride, za, zabase, na, zb, zbbase, nb, y, ybase, nrows)
+
+        def codegen(context, builder, signature, args):
+            tys = signature.args
+
+            def as_i64(index):
+                return context.cast(builder, args[index], tys[index], types.int64)
+
+            fptr = _pointer(context, builder, tys[0], args[0], tys[1], args[1])
+            zaptr = _pointer(context, builder, tys[3], args[3], tys[4], args[4])
+            zbptr = _pointer(context, builder, tys[6], args[6], tys[7], args[7])
+            yptr = _pointer(context, builder, tys[9], args[9], tys[10], args[10])
+            stride_v, na_v = as_i64(2), as_i64(5)
+            segments = [(na_v, zbptr, as_i64(8), stride_v),
+                        (ir.Constant(_I64, 0), zaptr, na_v, stride_v)]
+            return _emit_product(builder, yptr, as_i64(11), fptr, segments)
 
         return sig, codegen
 
@@ -288,22 +383,121 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
     overload(matvec)(_matvec_impl)
     overload(matvec_inline, inline='always')(_matvec_impl)
 
+    @overload(matvec_split, inline='always')
+    def _matvec_split_impl(f, fbase, stride, za, zabase, na, zb, zbbase, nb, y, ybase, nrows):
+        """Return the compiled body of :func:`matvec_split`."""
+        def impl(f, fbase, stride, za, zabase, na, zb, zbbase, nb, y, ybase, nrows):
+            return _matvec_split_simd(f, fbase, stride, za, zabase, na, zb, zbbase, nb, y,
+                                      ybase, nrows)
+        return impl
+
+    def _any_lane(builder, flags):
+        """Return an i1: some lane of the <LANES x i1> ``flags`` is set."""
+        bits = builder.bitcast(flags, ir.IntType(LANES))
+        return builder.icmp_unsigned('!=', bits, ir.Constant(ir.IntType(LANES), 0))
+
+    def _vector_at(builder, pointer, at):
+        """Return the vector load of LANES entries from ``pointer + at``."""
+        return builder.load(builder.bitcast(builder.gep(pointer, [at]), _VEC.as_pointer()),
+                            align=8)
+
+    def _emit_any(builder, count_v, lane_test):
+        """Emit a loop over whole vectors of ``count`` rows rounded up; return an i1 result.
+
+        ``lane_test(at)`` returns the <LANES x i1> flags of the rows from ``at``.
+        """
+        vectors = builder.sdiv(builder.add(count_v, ir.Constant(_I64, LANES - 1)),
+                               ir.Constant(_I64, LANES))
+        end = builder.mul(vectors, ir.Constant(_I64, LANES))
+        mask_type = ir.VectorType(ir.IntType(1), LANES)
+        at, before, head, body, done = _open_loop(builder, 'any.vectors', ir.Constant(_I64, 0))
+        flags = builder.phi(mask_type)
+        flags.add_incoming(ir.Constant(mask_type, [0] * LANES), before)
+        builder.cbranch(builder.icmp_signed('<', at, end), body, done)
+        builder.position_at_end(body)
+        new = builder.or_(flags, lane_test(at))
+        at.add_incoming(builder.add(at, ir.Constant(_I64, LANES)), body)
+        flags.add_incoming(new, body)
+        builder.branch(head)
+        builder.position_at_end(done)
+        return _any_lane(builder, flags)
+
+    @intrinsic
+    def _outside_simd(typingctx, y, ybase, lo, hi, count):
+        """Type and emit the compiled body of :func:`outside` (same arguments)."""
+        if not (_float_arrays(y, lo, hi) and _integers(ybase, count)):
+            return None
+        sig = types.boolean(y, ybase, lo, hi, count)
+
+        def codegen(context, builder, signature, args):
+            tys = signature.args
+            yptr = _pointer(context, builder, tys[0], args[0], tys[1], args[1])
+            zero = ir.Constant(_I64, 0)
+            loptr = _pointer(context, builder, tys[2], args[2], types.int64, zero)
+            hiptr = _pointer(context, builder, tys[3], args[3], types.int64, zero)
+
+            def lane_test(at):
+                value = _vector_at(builder, yptr, at)
+                above = builder.fcmp_ordered('>', value, _vector_at(builder, hiptr, at))
+                below = builder.fcmp_ordered('<', value, _vector_at(builder, loptr, at))
+                return builder.or_(above, below)
+
+            count_v = context.cast(builder, args[4], tys[4], types.int64)
+            return _emit_any(builder, count_v, lane_test)
+
+        return sig, codegen
+
+    @overload(outside, inline='always')
+    def _outside_impl(y, ybase, lo, hi, count):
+        """Return the compiled body of :func:`outside`."""
+        def impl(y, ybase, lo, hi, count):
+            return _outside_simd(y, ybase, lo, hi, count)
+        return impl
+
+    @intrinsic
+    def _sign_flips_simd(typingctx, y, ybase, yp, ypbase, mask, count):
+        """Type and emit the compiled body of :func:`sign_flips` (same arguments)."""
+        if not (_float_arrays(y, yp, mask) and _integers(ybase, ypbase, count)):
+            return None
+        sig = types.boolean(y, ybase, yp, ypbase, mask, count)
+
+        def codegen(context, builder, signature, args):
+            tys = signature.args
+            yptr = _pointer(context, builder, tys[0], args[0], tys[1], args[1])
+            ypptr = _pointer(context, builder, tys[2], args[2], tys[3], args[3])
+            mptr = _pointer(context, builder, tys[4], args[4], types.int64,
+                            ir.Constant(_I64, 0))
+            zero = ir.Constant(_VEC, [0.0] * LANES)
+
+            def lane_test(at):
+                product = builder.fmul(builder.fmul(_vector_at(builder, yptr, at),
+                                                    _vector_at(builder, ypptr, at)),
+                                       _vector_at(builder, mptr, at))
+                return builder.fcmp_ordered('<', product, zero)
+
+            count_v = context.cast(builder, args[5], tys[5], types.int64)
+            return _emit_any(builder, count_v, lane_test)
+
+        return sig, codegen
+
+    @overload(sign_flips, inline='always')
+    def _sign_flips_impl(y, ybase, yp, ypbase, mask, count):
+        """Return the compiled body of :func:`sign_flips`."""
+        def impl(y, ybase, yp, ypbase, mask, count):
+            return _sign_flips_simd(y, ybase, yp, ypbase, mask, count)
+        return impl
+
     @intrinsic
     def _copy_simd(typingctx, src, sbase, dst, dbase, count):
         """Type and emit the compiled body of :func:`copy` (same arguments)."""
-        if not all(isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float64
-                   and a.layout == 'C' for a in (src, dst)):
-            return None
-        if not all(isinstance(i, types.Integer) for i in (sbase, dbase, count)):
+        if not (_float_arrays(src, dst) and _integers(sbase, dbase, count)):
             return None
         sig = types.void(src, sbase, dst, dbase, count)
 
         def codegen(context, builder, signature, args):
             tys = signature.args
-            sa = context.make_array(tys[0])(context, builder, args[0])
-            da = context.make_array(tys[2])(context, builder, args[2])
-            sptr = builder.gep(sa.data, [context.cast(builder, args[1], tys[1], types.int64)])
-            dptr = builder.gep(da.data, [context.cast(builder, args[3], tys[3], types.int64)])
+            sptr = _pointer(context, builder, tys[0], args[0], tys[1], args[1])
+            dptr = _pointer(context, builder, tys[2], args[2], tys[3], args[3])
             count_v = context.cast(builder, args[4], tys[4], types.int64)
             # whole vectors, then the rest one by one
             at, _, head, body, done = _open_loop(builder, 'copy.vectors', ir.Constant(_I64, 0))
