@@ -445,6 +445,27 @@ def test_a_failed_exponential_names_its_mode(monkeypatch: pytest.MonkeyPatch) ->
         ExactStepper(scenario, EngineOptions()).advance(0.01)
 
 
+@pytest.mark.parametrize('value', [np.nan, np.inf])
+@pytest.mark.parametrize('record', [True, False])
+def test_a_state_turning_non_finite_stops_the_run_naming_the_mode(value: float,
+                                                                  record: bool) -> None:
+    """A non-finite entry in the whole-step matrix (an overflow) stops the run at once.
+
+    It poisons an input-shaft row, which no guard bounds, of the mode a quiet cell cruises
+    in: the run stops within the advance, with its time and mode, instead of recording NaN.
+    """
+    stepper = ExactStepper(build_scenario('clutch_c', 'wot', 1800.0), EngineOptions())
+    stepper.advance(0.02)
+    slot = int(stepper.table.lookup[stepper.mode_code])
+    n = stepper.data.n
+    for level in range(stepper.table.ft.shape[0]):
+        stepper.table.ft[level, slot, 1, 1] = value       # delta_1 from delta_1
+        stepper.table.ft[level, slot, n + 1, n + 1] = value
+    with pytest.raises(SimulationError,
+                       match=r'non-finite at t = 0\.02[0-9]* s in mode clutch_damper'):
+        stepper.advance(0.04, record=record)
+
+
 def test_chattering_stops_with_an_error_naming_the_guard(monkeypatch: pytest.MonkeyPatch
                                                          ) -> None:
     """Past the per-step event budget the run stops instead of hanging."""

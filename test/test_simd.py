@@ -161,7 +161,7 @@ def _flips(y, ybase, yp, ypbase, mask, count):
 
 @pytest.mark.parametrize('count', [1, 5, 8, 13, 17])
 def test_outside_fires_on_each_row_strictly_beyond_its_bounds(count: int) -> None:
-    """One row above hi or below lo fires, on each row; at a bound, or NaN, does not."""
+    """One row above hi or below lo fires, on each row, and a NaN or infinity; a bound does not."""
     rows = padded_rows(count)
     lo, hi = np.full(rows, -1.0), np.full(rows, 2.0)
     for run in (_outside, outside):
@@ -169,13 +169,16 @@ def test_outside_fires_on_each_row_strictly_beyond_its_bounds(count: int) -> Non
         assert not run(y, 2, lo, hi, count)
         for r in range(rows):
             for value, fires in ((2.0, False), (-1.0, False), (2.5, True), (-1.5, True),
-                                 (np.nan, False)):
+                                 (np.nan, True), (np.inf, True), (-np.inf, True)):
                 y[:] = 0.0
                 y[2 + r] = value
                 assert run(y, 2, lo, hi, count) is fires, (r, value)
-        y[:] = 1e300      # beyond its bounds, but outside the rows tested
+        y[:] = np.nan     # beyond its bounds, but outside the rows tested
         y[2:2 + rows] = 0.0
         assert not run(y, 2, lo, hi, count)
+        unbounded = np.full(rows, np.inf)
+        y[2:2 + rows] = 1e300
+        assert not run(y, 2, -unbounded, unbounded, count)
 
 
 @pytest.mark.parametrize('count', [1, 5, 8, 13, 17])

@@ -692,10 +692,11 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
             # guard rows, and where recorded the accelerations and forces), the forcing
             # columns first and the last step's state last.  The two steps' rows take
             # turns in ``slots`` (no copies).  Every active guard bounds a row of the
-            # product: one vector test of the rows against their bounds; where a guard's
-            # rate row changes sign, the cubic grazing test on that guard.  It stops at a
-            # step where a guard fires or the cubic test suspects a crossing, and hands
-            # that step's product (y) and the last one's rows (yp) to the event handling.
+            # product: one vector test of the rows against their bounds (and finiteness);
+            # where a guard's rate row changes sign, the cubic grazing test on that guard.
+            # It stops at a step where a guard fires or the cubic test suspects a crossing,
+            # and hands that step's product (y) and the last one's rows (yp) to the event
+            # handling.
             i_stop = min(i_end, i_anchor)
             i_stop = i + ((i_stop - i) // s) * s
             i_was = i
@@ -735,9 +736,10 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                                           0.0)
             copy(x, 0, slots, cur, d)
             while i + s <= i_stop:
-                check = matvec_split(ftv, ft_base, rp, slots, cur, d, zv, d, n_cols - d, slots,
-                                     nxt, n_rows_cruise)
-                if not math.isfinite(check) or outside(slots, nxt, g_lo, g_hi, guards):
+                matvec_split(ftv, ft_base, rp, slots, cur, d, zv, d, n_cols - d, slots, nxt,
+                             n_rows_cruise)
+                # (a non-finite state is outside too: the general step below stops the run)
+                if outside(slots, nxt, g_lo, g_hi, guards):
                     blocked = True
                     break
                 if sign_flips(slots, nxt, slots, cur, g_mask, guards):

@@ -130,14 +130,15 @@ def matvec_split(f, fbase, stride, za, zabase, na, zb, zbbase, nb, y, ybase, nro
 
 
 def outside(y, ybase, lo, hi, count):
-    """Return True if some ``y[ybase + r]`` lies above ``hi[r]`` or below ``lo[r]``.
+    """Return True if some ``y[ybase + r]`` is above ``hi[r]``, below ``lo[r]`` or not finite.
 
     ``r`` runs over ``count`` rounded up to a multiple of :data:`LANES` (``lo`` and ``hi``
-    hold the padding: -inf and inf never fire); a NaN is never outside.
+    hold the padding: -inf and inf).  A NaN or an infinity is outside on every row, so
+    that the test also guards the rows' finiteness.
     """
     rows = padded_rows(count)
     values = y[ybase:ybase + rows]
-    return bool(np.any((values > hi[:rows]) | (values < lo[:rows])))
+    return bool(np.any((values > hi[:rows]) | (values < lo[:rows]) | ~np.isfinite(values)))
 
 
 def sign_flips(y, ybase, yp, ypbase, mask, count):
@@ -436,11 +437,17 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             loptr = _pointer(context, builder, tys[2], args[2], types.int64, zero)
             hiptr = _pointer(context, builder, tys[3], args[3], types.int64, zero)
 
+            fabs = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(_VEC, [_VEC]), f'llvm.fabs.v{LANES}f64')
+            infinity = ir.Constant(_VEC, [float('inf')] * LANES)
+
             def lane_test(at):
                 value = _vector_at(builder, yptr, at)
                 above = builder.fcmp_ordered('>', value, _vector_at(builder, hiptr, at))
                 below = builder.fcmp_ordered('<', value, _vector_at(builder, loptr, at))
-                return builder.or_(above, below)
+                # not (|value| < inf): NaN or an infinity
+                infinite = builder.fcmp_unordered('>=', builder.call(fabs, [value]), infinity)
+                return builder.or_(builder.or_(above, below), infinite)
 
             count_v = context.cast(builder, args[4], tys[4], types.int64)
             return _emit_any(builder, count_v, lane_test)
