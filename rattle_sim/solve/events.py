@@ -41,7 +41,7 @@ import math
 import numpy as np
 
 from rattle_sim.jit import jitable
-from rattle_sim.solve.simd import matvec
+from rattle_sim.solve.simd import matvec_inline
 
 __all__ = ['constraint_forces', 'EVENT_KINDS', 'first_crossing', 'guard_polynomial',
            'harmonic_taylor_table', 'hermite_peak', 'HOLD_FRACTION', 'MAX_EVENTS_PER_STEP']
@@ -288,12 +288,12 @@ def guard_polynomial(coef, degree, rows, base, stride, d1, d, g0, sign, qr, qi, 
     :param harmonic_rows: the harmonics' table, flat, columns of ``stride`` entries
     :param zh: scratch, 2 nh entries; ``scratch``: ``stride`` entries
     """
-    matvec(rows, base, stride, d1, 0, d, coef, 1, degree)
+    matvec_inline(rows, base, stride, d1, 0, d, coef, 1, degree)
     if nh > 0:
         for j in range(nh):
             zh[j] = harmonics_r[j] * qr[j] - harmonics_i[j] * qi[j]
             zh[nh + j] = -(harmonics_r[j] * qi[j] + harmonics_i[j] * qr[j])
-        matvec(harmonic_rows, 0, stride, zh, 0, 2 * nh, scratch, 0, degree)
+        matvec_inline(harmonic_rows, 0, stride, zh, 0, 2 * nh, scratch, 0, degree)
         for k in range(1, degree + 1):
             coef[k] = sign * (coef[k] + scratch[k - 1])
     else:

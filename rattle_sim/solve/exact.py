@@ -46,8 +46,8 @@ from rattle_sim.solve.modes import count_states, describe_mode, GRID, ModeTable
 from rattle_sim.solve.modes import PiecewiseData
 from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, state_stride, STICK
 from rattle_sim.solve.modes import TAYLOR_ROWS, taylor_terms
-from rattle_sim.solve.simd import aligned_zeros, copy, matvec, matvec_split, outside
-from rattle_sim.solve.simd import padded_rows, sign_flips
+from rattle_sim.solve.simd import aligned_zeros, copy, matvec_inline, matvec_split
+from rattle_sim.solve.simd import outside, padded_rows, sign_flips
 from rattle_sim.solve.trace import SampleLayout
 
 __all__ = ['ExactStepper', 'static_point']
@@ -460,15 +460,15 @@ def _flow(flowv, acv, fbase, abase, stride, d, w, tau, span, nrem, v, u, s):
     if g > GRID:
         g = GRID
     rest = tau - g * spacing
-    matvec(flowv, fbase + g * (d + 1) * stride, stride, w, 0, d + 1, v, 0, d)
+    matvec_inline(flowv, fbase + g * (d + 1) * stride, stride, w, 0, d + 1, v, 0, d)
     if rest == 0.0:
         return 1
     v[d] = 1.0
-    matvec(acv, abase, stride, v, 0, d + 1, u, 0, d)      # u = A v + c
+    matvec_inline(acv, abase, stride, v, 0, d + 1, u, 0, d)      # u = A v + c
     for i in range(d):
         u[i] *= rest
     for k in range(2, nrem + 1):
-        matvec(acv, abase, stride, u, 0, d, s, 0, d)      # s = A u
+        matvec_inline(acv, abase, stride, u, 0, d, s, 0, d)      # s = A u
         coefficient = rest / k
         for i in range(d):
             v[i] += u[i]
@@ -613,7 +613,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     _phasors(excitation, i * h, qir, qii)
     _rotate(qir, qii, omega, t - i * h, nh, qr, qi)
     hh, dhh = _harmonic(qr, qi, omega, nh)
-    matvec(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
+    matvec_inline(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
     for k in range(d):
         w[k] = x[k] - p[k]
     w_valid = True
@@ -816,8 +816,8 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
         if fast:
             # one product with the whole-step matrix: end state, accelerations, forces
             if not have_y:
-                matvec(ftv, (level * capacity + m) * ft_block, rp, zv, 0, n_cols, y, 0,
-                       n_rows_ft)
+                matvec_inline(ftv, (level * capacity + m) * ft_block, rp, zv, 0, n_cols, y, 0,
+                              n_rows_ft)
                 counters[C_PRODUCTS] += 1
             have_y = False
             for k in range(d):
@@ -830,7 +830,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
             target_ready = True
         else:
             if not w_valid:
-                matvec(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
+                matvec_inline(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
                 counters[C_PRODUCTS] += 1
                 for k in range(d):
                     w[k] = x[k] - p[k]
@@ -842,7 +842,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                 _rotate(qr, qi, omega, tau, nh, q1r, q1i)
                 target_ready = True
             h1, dh1 = _harmonic(q1r, q1i, omega, nh)
-            matvec(respv, m * resp_block, dp, q1, 0, 2 * nh, p, 0, d)
+            matvec_inline(respv, m * resp_block, dp, q1, 0, 2 * nh, p, 0, d)
             counters[C_PRODUCTS] += 1
             for k in range(d):
                 x1[k] = v[k] + p[k]
@@ -904,13 +904,13 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
         which = -1
         if ng > 0:
             if not w_valid:
-                matvec(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
+                matvec_inline(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
                 counters[C_PRODUCTS] += 1
                 for k in range(d):
                     w[k] = x[k] - p[k]
                 w_valid = True
             # d1 = A w + c at the step's start
-            matvec(acv, m * ac_block, dp, w, 0, d + 1, d1, 0, d)
+            matvec_inline(acv, m * ac_block, dp, w, 0, d + 1, d1, 0, d)
             counters[C_PRODUCTS] += 1
             degree = max(kloc[level, m], kh[level])
             for gidx in range(ng):
@@ -981,7 +981,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                                           m * ac_block, dp, d, w, tau_event, span,
                                           krem[level, m], v, u, s2)
             _rotate(qr, qi, omega, tau_event, nh, qer, qei)
-            matvec(respv, m * resp_block, dp, qe, 0, 2 * nh, p, 0, d)
+            matvec_inline(respv, m * resp_block, dp, qe, 0, 2 * nh, p, 0, d)
             counters[C_PRODUCTS] += 1
             for k in range(d):
                 x[k] = v[k] + p[k]
@@ -1026,7 +1026,7 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
             status = STATUS_NEED_MODE if m < 0 else STATUS_LOG_FULL
             break
         visits[m] += 1
-        matvec(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
+        matvec_inline(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
         counters[C_PRODUCTS] += 1
         for k in range(d):
             w[k] = x[k] - p[k]
