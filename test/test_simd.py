@@ -5,7 +5,8 @@ import pytest
 
 from rattle_sim.jit import borrowed, HAVE_NUMBA, njit
 from rattle_sim.solve.simd import column_groups, copy, LANES, matvec, matvec_inline
-from rattle_sim.solve.simd import matvec_split, MAX_GROUPS, outside, padded_rows, sign_flips
+from rattle_sim.solve.simd import matvec_split, MAX_GROUPS, outside, padded_rows, rotate
+from rattle_sim.solve.simd import sign_flips
 
 
 @njit
@@ -200,3 +201,27 @@ def test_sign_flips_finds_a_strict_change_of_sign_on_a_masked_row(count: int) ->
             assert run(y, 1, yp, 0, mask, count)
             y[1 + r] = 0.0
             assert not run(y, 1, yp, 0, mask, count)
+
+
+@njit
+def _rotated(q, qbase, count, cr, ci, rbase):
+    """Run the compiled rotation."""
+    rotate(q, qbase, count, cr, ci, rbase)
+
+
+@pytest.mark.parametrize('count', [0, 1, 3, 6, 8, 9, 17])
+def test_rotate_multiplies_each_complex_entry_and_nothing_else(count: int) -> None:
+    """q_k (c_k + i s_k) for each k < count, as complex numbers; the entries around stay."""
+    rng = np.random.default_rng(count)
+    q = rng.standard_normal(2 * count + 12)
+    cr, ci = rng.standard_normal(count + 5), rng.standard_normal(count + 5)
+    expected = (q[3:3 + count] + 1j * q[3 + count:3 + 2 * count]) * (cr[2:2 + count]
+                                                                     + 1j * ci[2:2 + count])
+    for run in (_rotated, rotate):
+        out = q.copy()
+        run(out, 3, count, cr, ci, 2)
+        np.testing.assert_allclose(out[3:3 + count], expected.real, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(out[3 + count:3 + 2 * count], expected.imag, rtol=1e-14,
+                                   atol=1e-15)
+        np.testing.assert_array_equal(out[:3], q[:3])
+        np.testing.assert_array_equal(out[3 + 2 * count:], q[3 + 2 * count:])

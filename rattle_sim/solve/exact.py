@@ -47,7 +47,7 @@ from rattle_sim.solve.modes import PiecewiseData
 from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, state_stride, STICK
 from rattle_sim.solve.modes import TAYLOR_ROWS, taylor_terms
 from rattle_sim.solve.simd import aligned_zeros, copy, matvec_inline, matvec_split
-from rattle_sim.solve.simd import outside, padded_rows, sign_flips
+from rattle_sim.solve.simd import outside, padded_rows, rotate, sign_flips
 from rattle_sim.solve.trace import SampleLayout
 
 __all__ = ['ExactStepper', 'static_point']
@@ -510,6 +510,9 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
     (rows, counters, log) = out
     width = rows.shape[1]
     flat_rows = rows.reshape(rows.shape[0] * width)
+    rot_stride = rotr.shape[1]
+    rotr_flat = rotr.reshape(rotr.shape[0] * rot_stride)
+    roti_flat = roti.reshape(roti.shape[0] * rot_stride)
     n = pieces.shape[0]
     d = 2 * n
     t_mean = excitation[0]
@@ -758,12 +761,8 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                             break
                     if blocked:
                         break
-                # accept
-                for kk in range(nh):
-                    a_r = qr[kk]
-                    a_i = qi[kk]
-                    qr[kk] = a_r * rotr[level, kk] - a_i * roti[level, kk]
-                    qi[kk] = a_r * roti[level, kk] + a_i * rotr[level, kk]
+                # accept: the phasors one step on, then the slots change roles
+                rotate(zv, d, nh, rotr_flat, roti_flat, level * rot_stride)
                 cur, nxt = nxt, cur
                 i += s
                 if record:

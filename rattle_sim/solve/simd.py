@@ -29,7 +29,7 @@ import numpy as np
 from rattle_sim.jit import HAVE_NUMBA
 
 __all__ = ['aligned_zeros', 'copy', 'LANES', 'matvec', 'matvec_inline', 'matvec_split', 'outside',
-           'padded_rows', 'sign_flips']
+           'padded_rows', 'rotate', 'sign_flips']
 
 
 def _host_lanes() -> int:
@@ -97,9 +97,9 @@ def matvec(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
 def copy(src, sbase, dst, dbase, count):
     """Set ``dst[dbase:dbase + count] = src[sbase:sbase + count]`` (float64, contiguous).
 
-    Compiled, it is vector moves with the offsets taken as they are: an indexed loop
-    whose offsets numba cannot prove non-negative gets a wrap-around test per entry,
-    which LLVM vectorizes into gathers and scatters.
+    Compiled, it is vector moves with the offsets taken as they are, the last one masked
+    to the entries left: an indexed loop whose offsets numba cannot prove non-negative
+    gets a wrap-around test per entry, which LLVM vectorizes into gathers and scatters.
     """
     dst[dbase:dbase + count] = src[sbase:sbase + count]
 
@@ -140,6 +140,22 @@ def outside(y, ybase, lo, hi, count):
     rows = padded_rows(count)
     values = y[ybase:ybase + rows]
     return bool(np.any((values > hi[:rows]) | (values < lo[:rows]) | ~np.isfinite(values)))
+
+
+def rotate(q, qbase, count, cr, ci, rbase):
+    """Multiply ``count`` complex numbers by others, in place, a vector at a time.
+
+    ``q`` holds the real parts from ``qbase`` and the imaginary parts right after them
+    (``count`` each); ``cr`` and ``ci`` the multipliers' real and imaginary parts from
+    ``rbase``.  Compiled, the last vector's lanes past ``count`` are masked off: nothing
+    beyond the entries is read or written.
+    """
+    a = q[qbase:qbase + count].copy()
+    b = q[qbase + count:qbase + 2 * count].copy()
+    c = cr[rbase:rbase + count]
+    s = ci[rbase:rbase + count]
+    q[qbase:qbase + count] = a * c - b * s
+    q[qbase + count:qbase + 2 * count] = a * s + b * c
 
 
 def sign_flips(y, ybase, yp, ypbase, mask, count):
@@ -488,6 +504,75 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
 
         return sig, codegen
 
+    def _lanes_below(builder, count):
+        """Return the <LANES x i1> mask of the lanes below ``count`` (an i64)."""
+        lanes = ir.Constant(ir.VectorType(_I64, LANES), list(range(LANES)))
+        splat = builder.shuffle_vector(
+            builder.insert_element(ir.Constant(ir.VectorType(_I64, LANES), ir.Undefined),
+                                   count, ir.Constant(_I32, 0)),
+            ir.Constant(ir.VectorType(_I64, LANES), ir.Undefined),
+            ir.Constant(ir.VectorType(_I32, LANES), [0] * LANES))
+        return builder.icmp_signed('<', lanes, splat)
+
+    def _masked(builder, name, signature):
+        """Return the LLVM masked load or store of a vector (``name``: 'load' or 'store')."""
+        return cgutils.get_or_insert_function(
+            builder.module, signature, f'llvm.masked.{name}.v{LANES}f64.p0')
+
+    @intrinsic
+    def _rotate_simd(typingctx, q, qbase, count, cr, ci, rbase):
+        """Type and emit the compiled body of :func:`rotate` (same arguments)."""
+        if not (_float_arrays(q, cr, ci) and _integers(qbase, count, rbase)):
+            return None
+        sig = types.void(q, qbase, count, cr, ci, rbase)
+
+        def codegen(context, builder, signature, args):
+            tys = signature.args
+            count_v = context.cast(builder, args[2], tys[2], types.int64)
+            re_ptr = _pointer(context, builder, tys[0], args[0], tys[1], args[1])
+            im_ptr = builder.gep(re_ptr, [count_v])
+            cr_ptr = _pointer(context, builder, tys[3], args[3], tys[5], args[5])
+            ci_ptr = _pointer(context, builder, tys[4], args[4], tys[5], args[5])
+            mask_type = ir.VectorType(ir.IntType(1), LANES)
+            vec_ptr = _VEC.as_pointer()
+            load = _masked(builder, 'load', ir.FunctionType(
+                _VEC, [vec_ptr, _I32, mask_type, _VEC]))
+            store = _masked(builder, 'store', ir.FunctionType(
+                ir.VoidType(), [_VEC, vec_ptr, _I32, mask_type]))
+            fma = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(_VEC, [_VEC] * 3), f'llvm.fma.v{LANES}f64')
+            align = ir.Constant(_I32, 8)
+            zero = ir.Constant(_VEC, [0.0] * LANES)
+            at, _, head, body, done = _open_loop(builder, 'rotate.vectors', ir.Constant(_I64, 0))
+            builder.cbranch(builder.icmp_signed('<', at, count_v), body, done)
+            builder.position_at_end(body)
+            mask = _lanes_below(builder, builder.sub(count_v, at))
+
+            def at_ptr(pointer):
+                return builder.bitcast(builder.gep(pointer, [at]), vec_ptr)
+
+            a = builder.call(load, [at_ptr(re_ptr), align, mask, zero])
+            b = builder.call(load, [at_ptr(im_ptr), align, mask, zero])
+            c = builder.call(load, [at_ptr(cr_ptr), align, mask, zero])
+            s = builder.call(load, [at_ptr(ci_ptr), align, mask, zero])
+            real = builder.call(fma, [a, c, builder.fneg(builder.fmul(b, s))])
+            imag = builder.call(fma, [a, s, builder.fmul(b, c)])
+            builder.call(store, [real, at_ptr(re_ptr), align, mask])
+            builder.call(store, [imag, at_ptr(im_ptr), align, mask])
+            at.add_incoming(builder.add(at, ir.Constant(_I64, LANES)), body)
+            builder.branch(head)
+            builder.position_at_end(done)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    @overload(rotate, inline='always')
+    def _rotate_impl(q, qbase, count, cr, ci, rbase):
+        """Return the compiled body of :func:`rotate`."""
+        def impl(q, qbase, count, cr, ci, rbase):
+            _rotate_simd(q, qbase, count, cr, ci, rbase)
+        return impl
+
     @overload(sign_flips, inline='always')
     def _sign_flips_impl(y, ybase, yp, ypbase, mask, count):
         """Return the compiled body of :func:`sign_flips`."""
@@ -507,7 +592,7 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             sptr = _pointer(context, builder, tys[0], args[0], tys[1], args[1])
             dptr = _pointer(context, builder, tys[2], args[2], tys[3], args[3])
             count_v = context.cast(builder, args[4], tys[4], types.int64)
-            # whole vectors, then the rest one by one
+            # whole vectors, then the rest as one masked vector
             at, _, head, body, done = _open_loop(builder, 'copy.vectors', ir.Constant(_I64, 0))
             nxt = builder.add(at, ir.Constant(_I64, LANES))
             builder.cbranch(builder.icmp_signed('<=', nxt, count_v), body, done)
@@ -519,13 +604,24 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             at.add_incoming(nxt, body)
             builder.branch(head)
             builder.position_at_end(done)
-            rest, _, head, body, done = _open_loop(builder, 'copy.scalars', at)
-            builder.cbranch(builder.icmp_signed('<', rest, count_v), body, done)
-            builder.position_at_end(body)
-            builder.store(builder.load(builder.gep(sptr, [rest])), builder.gep(dptr, [rest]))
-            rest.add_incoming(builder.add(rest, ir.Constant(_I64, 1)), body)
-            builder.branch(head)
-            builder.position_at_end(done)
+            tail = builder.append_basic_block('copy.tail')
+            finish = builder.append_basic_block('copy.done')
+            builder.cbranch(builder.icmp_signed('<', at, count_v), tail, finish)
+            builder.position_at_end(tail)
+            mask = _lanes_below(builder, builder.sub(count_v, at))
+            vec_ptr = _VEC.as_pointer()
+            mask_type = ir.VectorType(ir.IntType(1), LANES)
+            load = _masked(builder, 'load', ir.FunctionType(
+                _VEC, [vec_ptr, _I32, mask_type, _VEC]))
+            store = _masked(builder, 'store', ir.FunctionType(
+                ir.VoidType(), [_VEC, vec_ptr, _I32, mask_type]))
+            align = ir.Constant(_I32, 8)
+            value = builder.call(load, [builder.bitcast(builder.gep(sptr, [at]), vec_ptr), align,
+                                        mask, ir.Constant(_VEC, [0.0] * LANES)])
+            builder.call(store, [value, builder.bitcast(builder.gep(dptr, [at]), vec_ptr), align,
+                                 mask])
+            builder.branch(finish)
+            builder.position_at_end(finish)
             return context.get_dummy_value()
 
         return sig, codegen
