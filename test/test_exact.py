@@ -491,3 +491,41 @@ def test_the_harmonic_taylor_table_is_each_harmonics_series() -> None:
         np.testing.assert_allclose(table[nh + j], expected.imag, rtol=1e-12,
                                    atol=1e-15 * np.max(np.abs(expected)))
     assert np.all(harmonic_taylor_table(omega, 0, rows) == 0.0)
+
+
+def test_a_crossing_is_refined_in_a_few_newton_steps_to_the_closed_form_root(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Rising sine crossings at known times: each root to 1e-12 of the step, in <= 8 evaluations.
+
+    The guard is the degree-14 Taylor polynomial of A sin(w t + phi) - A sin(w r + phi) over
+    a 10 us step at the unloaded mesh's 4.5 kHz, rising through zero at r.  Newton's last
+    step below rounding lands on an end of the bracket: it must end the refinement there,
+    not fall back to bisection for the rest of the digits (which took up to 43).
+    """
+    span, degree, w, amplitude = 1e-5, 14, 2 * math.pi * 4500.0, 1e-4
+    evaluations = [0]
+    slope = events.polynomial_slope
+
+    def counted(*args):
+        evaluations[0] += 1
+        return slope(*args)
+
+    monkeypatch.setattr(events, 'polynomial_slope', counted)
+    rng = np.random.default_rng(3)
+    checked = 0
+    while checked < 60:
+        phi, root = rng.uniform(0, 2 * math.pi), rng.uniform(0.05, 0.95) * span
+        if math.cos(w * root + phi) <= 0.0 or math.sin(phi) >= math.sin(w * root + phi):
+            continue   # falling there, or already outside at the step's start
+        if any(math.sin(w * t + phi) > math.sin(w * root + phi)
+               for t in np.linspace(0.0, root, 50, endpoint=False)):
+            continue   # an earlier crossing
+        coef = np.zeros(degree + 2)
+        for k in range(degree + 1):
+            coef[k] = amplitude * w ** k * math.sin(phi + k * math.pi / 2) / math.factorial(k)
+        coef[0] -= amplitude * math.sin(w * root + phi)
+        evaluations[0] = 0
+        found = events.first_crossing(coef, degree, span)
+        assert found == pytest.approx(root, abs=1e-12 * span)
+        assert evaluations[0] <= 8
+        checked += 1

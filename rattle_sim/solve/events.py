@@ -188,11 +188,18 @@ def _refine(coef, degree, lo, hi, f_lo, f_hi, span, derivative):
             hi = tau
         else:
             lo = tau
-        new = 0.5 * (lo + hi)
         if df != 0.0 and abs(2.0 * f) <= abs(step_old * df):
+            # Newton, kept where it stays in the bracket (its ends included: near the root
+            # a step below rounding lands on the end that tau just became)
             candidate = tau - f / df
-            if lo < candidate < hi:
-                new = candidate
+            if lo <= candidate <= hi:
+                step_old = step
+                step = abs(candidate - tau)
+                tau = candidate
+                if step <= tolerance:
+                    break
+                continue
+        new = 0.5 * (lo + hi)
         step_old = step
         step = abs(new - tau)
         tau = new
