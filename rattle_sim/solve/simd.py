@@ -346,27 +346,6 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
         return builder.gep(data, [context.cast(builder, base, base_type, types.int64)])
 
     @intrinsic
-    def _matvec_simd(typingctx, f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
-        """Type and emit the compiled body of :func:`matvec` (same arguments)."""
-        if not (_float_arrays(f, z, y) and _integers(fbase, stride, zbase, ncols, ybase, nrows)):
-            return None
-        sig = types.float64(f, fbase, stride, z, zbase, ncols, y, ybase, nrows)
-
-        def codegen(context, builder, signature, args):
-            tys = signature.args
-
-            def as_i64(index):
-                return context.cast(builder, args[index], tys[index], types.int64)
-
-            fptr = _pointer(context, builder, tys[0], args[0], tys[1], args[1])
-            zptr = _pointer(context, builder, tys[3], args[3], tys[4], args[4])
-            yptr = _pointer(context, builder, tys[6], args[6], tys[7], args[7])
-            segments = [(ir.Constant(_I64, 0), zptr, as_i64(5), as_i64(2))]
-            return _emit_product(builder, yptr, as_i64(8), fptr, segments)
-
-        return sig, codegen
-
-    @intrinsic
     def _matvec_split_simd(typingctx, f, fbase, stride, za, zabase, na, zb, zbbase, nb, y,
                            ybase, nrows):
         """Type and emit the compiled body of :func:`matvec_split` (same arguments)."""
@@ -393,9 +372,10 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
         return sig, codegen
 
     def _matvec_impl(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
-        """Return the compiled body of :func:`matvec` (for its overloads)."""
+        """Return the compiled body of :func:`matvec` (a split product, its second part empty)."""
         def impl(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
-            return _matvec_simd(f, fbase, stride, z, zbase, ncols, y, ybase, nrows)
+            return _matvec_split_simd(f, fbase, stride, z, zbase, ncols, z, zbase, 0, y, ybase,
+                                      nrows)
         return impl
 
     overload(matvec)(_matvec_impl)
@@ -514,10 +494,29 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             ir.Constant(ir.VectorType(_I32, LANES), [0] * LANES))
         return builder.icmp_signed('<', lanes, splat)
 
-    def _masked(builder, name, signature):
-        """Return the LLVM masked load or store of a vector (``name``: 'load' or 'store')."""
-        return cgutils.get_or_insert_function(
-            builder.module, signature, f'llvm.masked.{name}.v{LANES}f64.p0')
+    def _masked_moves(builder):
+        """Return LLVM's masked vector load and store, as functions of (pointer, mask).
+
+        The load's masked-off lanes read as zero and touch no memory; so does the store's.
+        """
+        vec_ptr = _VEC.as_pointer()
+        mask_type = ir.VectorType(ir.IntType(1), LANES)
+        load = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(_VEC, [vec_ptr, _I32, mask_type, _VEC]),
+            f'llvm.masked.load.v{LANES}f64.p0')
+        store = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [_VEC, vec_ptr, _I32, mask_type]),
+            f'llvm.masked.store.v{LANES}f64.p0')
+        align = ir.Constant(_I32, 8)
+        zero = ir.Constant(_VEC, [0.0] * LANES)
+
+        def masked_load(pointer, mask):
+            return builder.call(load, [builder.bitcast(pointer, vec_ptr), align, mask, zero])
+
+        def masked_store(value, pointer, mask):
+            builder.call(store, [value, builder.bitcast(pointer, vec_ptr), align, mask])
+
+        return masked_load, masked_store
 
     @intrinsic
     def _rotate_simd(typingctx, q, qbase, count, cr, ci, rbase):
@@ -533,32 +532,21 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             im_ptr = builder.gep(re_ptr, [count_v])
             cr_ptr = _pointer(context, builder, tys[3], args[3], tys[5], args[5])
             ci_ptr = _pointer(context, builder, tys[4], args[4], tys[5], args[5])
-            mask_type = ir.VectorType(ir.IntType(1), LANES)
-            vec_ptr = _VEC.as_pointer()
-            load = _masked(builder, 'load', ir.FunctionType(
-                _VEC, [vec_ptr, _I32, mask_type, _VEC]))
-            store = _masked(builder, 'store', ir.FunctionType(
-                ir.VoidType(), [_VEC, vec_ptr, _I32, mask_type]))
+            masked_load, masked_store = _masked_moves(builder)
             fma = cgutils.get_or_insert_function(
                 builder.module, ir.FunctionType(_VEC, [_VEC] * 3), f'llvm.fma.v{LANES}f64')
-            align = ir.Constant(_I32, 8)
-            zero = ir.Constant(_VEC, [0.0] * LANES)
             at, _, head, body, done = _open_loop(builder, 'rotate.vectors', ir.Constant(_I64, 0))
             builder.cbranch(builder.icmp_signed('<', at, count_v), body, done)
             builder.position_at_end(body)
             mask = _lanes_below(builder, builder.sub(count_v, at))
-
-            def at_ptr(pointer):
-                return builder.bitcast(builder.gep(pointer, [at]), vec_ptr)
-
-            a = builder.call(load, [at_ptr(re_ptr), align, mask, zero])
-            b = builder.call(load, [at_ptr(im_ptr), align, mask, zero])
-            c = builder.call(load, [at_ptr(cr_ptr), align, mask, zero])
-            s = builder.call(load, [at_ptr(ci_ptr), align, mask, zero])
+            a = masked_load(builder.gep(re_ptr, [at]), mask)
+            b = masked_load(builder.gep(im_ptr, [at]), mask)
+            c = masked_load(builder.gep(cr_ptr, [at]), mask)
+            s = masked_load(builder.gep(ci_ptr, [at]), mask)
             real = builder.call(fma, [a, c, builder.fneg(builder.fmul(b, s))])
             imag = builder.call(fma, [a, s, builder.fmul(b, c)])
-            builder.call(store, [real, at_ptr(re_ptr), align, mask])
-            builder.call(store, [imag, at_ptr(im_ptr), align, mask])
+            masked_store(real, builder.gep(re_ptr, [at]), mask)
+            masked_store(imag, builder.gep(im_ptr, [at]), mask)
             at.add_incoming(builder.add(at, ir.Constant(_I64, LANES)), body)
             builder.branch(head)
             builder.position_at_end(done)
@@ -609,17 +597,8 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             builder.cbranch(builder.icmp_signed('<', at, count_v), tail, finish)
             builder.position_at_end(tail)
             mask = _lanes_below(builder, builder.sub(count_v, at))
-            vec_ptr = _VEC.as_pointer()
-            mask_type = ir.VectorType(ir.IntType(1), LANES)
-            load = _masked(builder, 'load', ir.FunctionType(
-                _VEC, [vec_ptr, _I32, mask_type, _VEC]))
-            store = _masked(builder, 'store', ir.FunctionType(
-                ir.VoidType(), [_VEC, vec_ptr, _I32, mask_type]))
-            align = ir.Constant(_I32, 8)
-            value = builder.call(load, [builder.bitcast(builder.gep(sptr, [at]), vec_ptr), align,
-                                        mask, ir.Constant(_VEC, [0.0] * LANES)])
-            builder.call(store, [value, builder.bitcast(builder.gep(dptr, [at]), vec_ptr), align,
-                                 mask])
+            masked_load, masked_store = _masked_moves(builder)
+            masked_store(masked_load(builder.gep(sptr, [at]), mask), builder.gep(dptr, [at]), mask)
             builder.branch(finish)
             builder.position_at_end(finish)
             return context.get_dummy_value()
