@@ -41,7 +41,7 @@ import math
 import numpy as np
 
 from rattle_sim.jit import jitable
-from rattle_sim.solve.simd import matvec_inline
+from rattle_sim.solve.simd import aligned_zeros, matvec_inline
 
 __all__ = ['constraint_forces', 'EVENT_KINDS', 'first_crossing', 'guard_polynomial',
            'harmonic_taylor_table', 'hermite_peak', 'HOLD_FRACTION', 'MAX_EVENTS_PER_STEP']
@@ -254,14 +254,15 @@ def harmonic_taylor_table(omega: float, n_harmonics: int, rows: int) -> np.ndarr
     :param omega: the firing frequency Omega [rad/s]
     :param n_harmonics: nh (a table of one zero column pair for none)
     :param rows: rows of each column (the table of :func:`guard_polynomial`)
-    :return: shape (2 max(nh, 1), rows), C-contiguous
+    :return: shape (2 max(nh, 1), rows), C-contiguous, on a cache line (a SIMD product's
+        matrix)
     """
     nh = max(int(n_harmonics), 1)
     k = np.arange(1, rows + 1)
     # i^k = 1, i, -1, -i for k = 0, 1, 2, 3 (mod 4): its real and imaginary parts, exactly
     real = np.array([1.0, 0.0, -1.0, 0.0])[k % 4]
     imag = np.array([0.0, 1.0, 0.0, -1.0])[k % 4]
-    table = np.zeros((2 * nh, rows))
+    table = aligned_zeros((2 * nh, rows))
     for j in range(int(n_harmonics)):
         power = np.cumprod((j + 1) * omega / k)   # w^k / k!, term by term (no overflow)
         table[j] = real * power

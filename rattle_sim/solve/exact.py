@@ -1188,9 +1188,7 @@ class ExactStepper:
         except SimulationError:  # too many harmonics for the coarse step: fine steps only
             coarse, self.coarse_enabled = fine, False
         self.kh = np.array([fine, coarse], dtype=np.int64)
-        table = ev.harmonic_taylor_table(omega, nh, TAYLOR_ROWS)
-        self.harmonic_rows = aligned_zeros(table.size).reshape(table.shape)
-        self.harmonic_rows[:] = table
+        self.harmonic_rows = ev.harmonic_taylor_table(omega, nh, TAYLOR_ROWS)
         self.table.refresh(excitation, drag_accel)
         if _initial:
             self.ist[I_CODE] = initialize(self.x, self._torque(), self._model(), self.pieces,

@@ -91,15 +91,6 @@ MAX_CODES = 1 << 24
 INITIAL_CAPACITY = 8
 
 
-def _zeros(shape) -> np.ndarray:
-    """Return float64 zeros of ``shape`` starting on a cache line.
-
-    The SIMD products load whole vectors of a column (columns padded to whole vectors): a
-    load split across two cache lines costs two, and numpy aligns only to 16 bytes.
-    """
-    return aligned_zeros(int(np.prod(shape))).reshape(shape)
-
-
 def taylor_terms(rho: float) -> int:
     """Return the degree K at which the exponential series in ``rho`` may stop.
 
@@ -497,7 +488,7 @@ class ModeTable:
     def _allocate(self, capacity: int) -> None:
         old = {name: getattr(self, name) for name in self._shapes(1)} if self.codes else {}
         for name, shape in self._shapes(capacity).items():
-            array = _zeros(shape)
+            array = aligned_zeros(shape)
             if name in old:
                 if name in ('psi', 'ft', 'flow'):
                     array[:, :old[name].shape[1]] = old[name]
@@ -531,7 +522,7 @@ class ModeTable:
                 shape[1] = 2 * self.n_harmonics_capacity
             else:
                 shape[1] = self.n_harmonics_capacity
-            setattr(self, name, _zeros(shape))
+            setattr(self, name, aligned_zeros(shape))
         return True
 
     def arrays(self) -> tuple:

@@ -61,11 +61,16 @@ def column_groups(registers: int) -> int:
     return max(1, min(MAX_GROUPS, ACCUMULATORS // max(int(registers), 1)))
 
 
-def aligned_zeros(size: int) -> np.ndarray:
-    """Return ``size`` float64 zeros whose first entry starts a 64-byte cache line."""
+def aligned_zeros(shape) -> np.ndarray:
+    """Return float64 zeros of ``shape`` (an int or a tuple) starting a 64-byte cache line.
+
+    The SIMD products load whole vectors of a column (columns padded to whole vectors): a
+    load split across two cache lines costs two, and numpy aligns only to 16 bytes.
+    """
+    size = int(np.prod(shape))
     block = np.zeros(size + 8)
     start = (-block.ctypes.data % 64) // 8
-    return block[start:start + size]
+    return block[start:start + size].reshape(shape)
 
 
 def padded_rows(rows: int) -> int:
@@ -87,11 +92,7 @@ def matvec(f, fbase, stride, z, zbase, ncols, y, ybase, nrows):
     :param y: the output, float64, contiguous, from ``ybase``, room for the padded rows
     :return: the sum of the rows written
     """
-    rows = padded_rows(nrows)
-    block = f[fbase:fbase + ncols * stride].reshape(ncols, stride)[:, :rows]
-    out = z[zbase:zbase + ncols] @ block if ncols > 0 else np.zeros(rows)
-    y[ybase:ybase + rows] = out
-    return float(np.sum(out))
+    return matvec_split(f, fbase, stride, z, zbase, ncols, z, zbase, 0, y, ybase, nrows)
 
 
 def copy(src, sbase, dst, dbase, count):
