@@ -87,8 +87,8 @@ TAYLOR_TOLERANCE = 1e-18
 MAX_CODES = 1 << 24
 
 #: Mode slots a new table has room for (it doubles on demand): a quiet cell visits 2 to 5
-#: modes, a rattling one up to 13.
-INITIAL_CAPACITY = 8
+#: modes, a rattling one up to 13 (a table that grows copies every array).
+INITIAL_CAPACITY = 16
 
 
 def taylor_terms(rho: float) -> int:
@@ -100,16 +100,24 @@ def taylor_terms(rho: float) -> int:
     :param rho: norm (or spectral radius) of the matrix times the time span
     :raises SimulationError: if more than :data:`MAX_TAYLOR` terms would be needed
     """
-    rho = float(rho)
+    degree = _taylor_degree(float(rho))
+    if degree < 0:
+        msg = (f'a time span of {rho:.3g} natural periods/(2 pi) needs more than '
+               f'{MAX_TAYLOR} Taylor terms; raise the sample rate')
+        raise SimulationError(msg)
+    return degree
+
+
+@njit
+def _taylor_degree(rho):
+    """Return :func:`taylor_terms` of ``rho``, or -1 beyond :data:`MAX_TAYLOR`."""
     term, largest = 1.0, 1.0
     for k in range(1, MAX_TAYLOR + 2):
         term *= rho / k
         largest = max(largest, term)
         if term <= TAYLOR_TOLERANCE * largest and k > 2:
             return k - 1
-    msg = (f'a time span of {rho:.3g} natural periods/(2 pi) needs more than {MAX_TAYLOR} '
-           'Taylor terms; raise the sample rate')
-    raise SimulationError(msg)
+    return -1
 
 
 @dataclass(frozen=True)
@@ -307,43 +315,89 @@ class ModeMatrices:
 def mode_matrices(data: PiecewiseData, pieces, states) -> ModeMatrices:
     """Return the exact linear system of the mode with ``pieces`` and ``states``."""
     n = data.n
-    a_mob = data.mobility
-    stuck = np.array([bool(data.has_state[j]) and states[j] == STICK for j in range(n)])
-    free = ~stuck
-    fx = np.zeros((n, 2 * n))
-    fb0 = np.zeros(n)
-    fbd = np.zeros((n, n))
-    fe = np.zeros(n)
-    for j in np.flatnonzero(free):
-        p = int(pieces[j])
-        fx[j, j] = data.stiffness[j, p]
-        fx[j, n + j] = data.damping[j] * data.gated[j, p]
+    d = 2 * n
+    m = ModeMatrices(np.zeros((d, d)), np.zeros(d), np.zeros((d, n)), np.zeros(d),
+                     np.zeros((n, d)), np.zeros(n), np.zeros((n, n)), np.zeros(n),
+                     np.zeros(n, dtype=np.bool_))
+    mode_system(data.mobility, data.engine_gain, data.damping, data.stiffness, data.offset,
+                data.friction, data.gated, data.has_state,
+                np.ascontiguousarray(pieces, dtype=np.int64),
+                np.ascontiguousarray(states, dtype=np.int64), m.a, m.b0, m.bd, m.be, m.fx,
+                m.fb0, m.fbd, m.fe, m.stuck)
+    return m
+
+
+@njit
+def mode_system(mobility, engine_gain, damping, stiffness, offset, friction, gated, has_state,
+                pieces, states, a, b0, bd, be, fx, fb0, fbd, fe, stuck):
+    """Set a mode's system (the fields of :class:`ModeMatrices`, zeroed on entry).
+
+    A free coupling's force is its piece's elastic line, its gated damping and, slipping,
+    the friction ``+-½H`` of its piece.  The stuck couplings' forces are the constraint
+    forces ``lambda_S = A_SS^-1 (g_E,S T_E + g_D,S - A_SF f_F)`` that keep their
+    accelerations zero.  The accelerations are ``g_E T_E + g_D - A f`` (zero for the stuck).
+    """
+    n = mobility.shape[0]
+    for j in range(n):
+        stuck[j] = has_state[j] != 0 and states[j] == STICK
+    n_stuck = 0
+    for j in range(n):
+        if stuck[j]:
+            n_stuck += 1
+            continue
+        p = pieces[j]
+        fx[j, j] = stiffness[j, p]
+        fx[j, n + j] = damping[j] * gated[j, p]
         sign = 0.0
-        if data.has_state[j]:
+        if has_state[j]:
             sign = 1.0 if states[j] == SLIP_POS else -1.0
-        fb0[j] = data.offset[j, p] + sign * data.friction[j, p]
-    s = np.flatnonzero(stuck)
-    f = np.flatnonzero(free)
-    if s.size:
-        # lambda_S = A_SS^-1 (g_E,S T_E + g_D,S - A_SF f_F): zero acceleration of the stuck.
-        inverse = np.linalg.inv(a_mob[np.ix_(s, s)])
-        coupling = inverse @ a_mob[np.ix_(s, f)]
-        fx[s] = -coupling @ fx[f]
-        fb0[s] = -coupling @ fb0[f]
-        fbd[np.ix_(s, s)] = inverse
-        fe[s] = inverse @ data.engine_gain[s]
-    accel_x = -a_mob @ fx
-    accel_b0 = -a_mob @ fb0
-    accel_bd = np.eye(n) - a_mob @ fbd
-    accel_be = data.engine_gain - a_mob @ fe
-    accel_x[s], accel_b0[s], accel_bd[s], accel_be[s] = 0.0, 0.0, 0.0, 0.0
-    a = np.zeros((2 * n, 2 * n))
-    a[f, n + f] = 1.0
-    a[n:] = accel_x
-    b0 = np.concatenate((np.zeros(n), accel_b0))
-    bd = np.vstack((np.zeros((n, n)), accel_bd))
-    be = np.concatenate((np.zeros(n), accel_be))
-    return ModeMatrices(a, b0, bd, be, fx, fb0, fbd, fe, stuck)
+        fb0[j] = offset[j, p] + sign * friction[j, p]
+    if n_stuck:
+        held = np.zeros(n_stuck, dtype=np.int64)
+        k = 0
+        for j in range(n):
+            if stuck[j]:
+                held[k] = j
+                k += 1
+        block = np.empty((n_stuck, n_stuck))
+        for r in range(n_stuck):
+            for c in range(n_stuck):
+                block[r, c] = mobility[held[r], held[c]]
+        inverse = np.linalg.inv(block)
+        for r in range(n_stuck):
+            i = held[r]
+            for c in range(n_stuck):
+                fbd[i, held[c]] = inverse[r, c]
+                fe[i] += inverse[r, c] * engine_gain[held[c]]
+            # lambda_i = -sum over free f of (A_SS^-1 A_SF)[i, f] (fx[f] x + fb0[f])
+            for f in range(n):
+                if stuck[f]:
+                    continue
+                coupling = 0.0
+                for c in range(n_stuck):
+                    coupling += inverse[r, c] * mobility[held[c], f]
+                fb0[i] -= coupling * fb0[f]
+                for col in range(2 * n):
+                    fx[i, col] -= coupling * fx[f, col]
+    for i in range(n):
+        if not stuck[i]:
+            a[i, n + i] = 1.0
+            continue
+    for i in range(n):
+        if stuck[i]:
+            continue
+        b0[n + i] = -np.dot(mobility[i], fb0)
+        be[n + i] = engine_gain[i] - np.dot(mobility[i], fe)
+        for col in range(2 * n):
+            acc = 0.0
+            for j in range(n):
+                acc -= mobility[i, j] * fx[j, col]
+            a[n + i, col] = acc
+        for col in range(n):
+            acc = 1.0 if col == i else 0.0
+            for j in range(n):
+                acc -= mobility[i, j] * fbd[j, col]
+            bd[n + i, col] = acc
 
 
 def balance(a: np.ndarray) -> tuple:
@@ -387,25 +441,26 @@ def guard_taylor_rows(a, fx, out):
 
     Column ``i`` of row ``r`` holds the Taylor coefficients 1 .. MAX_TAYLOR of that guard
     row's response to the state's rate entry ``i`` (see :func:`rattle_sim.solve.events.
-    guard_polynomial`); the padding stays zero.
+    guard_polynomial`); the padding stays zero.  The rows go on together, ``R a^(k+1) =
+    (R a^k) a``: one product per term.
 
     :param a: the mode's A, shape (d, d)
     :param fx: its force rows, shape (n, d)
     :param out: the table, shape (d + n, d, K) with K >= MAX_TAYLOR
     """
     d = a.shape[0]
-    power = np.eye(d)
-    inverse_factorial = 1.0
+    rows = np.zeros((d + fx.shape[0], d))
+    for r in range(d):
+        rows[r, r] = 1.0
+    rows[d:] = fx
     out[:] = 0.0
+    inverse_factorial = 1.0
     for k in range(MAX_TAYLOR):
         inverse_factorial /= k + 1
-        forces = np.dot(fx, power)
-        for i in range(d):
-            for r in range(d):
-                out[r, i, k] = power[r, i] * inverse_factorial
-            for r in range(fx.shape[0]):
-                out[d + r, i, k] = forces[r, i] * inverse_factorial
-        power = np.dot(power, a)
+        for r in range(rows.shape[0]):
+            for i in range(d):
+                out[r, i, k] = rows[r, i] * inverse_factorial
+        rows = np.dot(rows, a)
 
 
 @njit
@@ -571,14 +626,23 @@ class ModeTable:
         block = np.zeros((2 * d, 2 * d))
         block[:d, :d] = m.a
         block[:d, d:] = np.eye(d)
+        fine = None
         for level, h in enumerate(self.steps):
+            multiple = round(h / self.steps[0])
             try:
                 with np.errstate(all='ignore'):
-                    step = balanced_expm(block * (h / GRID))
+                    if fine is not None and multiple >= 1 and \
+                            abs(h - multiple * self.steps[0]) <= 1e-12 * h:
+                        # a whole number of fine steps: the fine fraction's power
+                        step = np.linalg.matrix_power(fine, multiple)
+                    else:
+                        step = balanced_expm(block * (h / GRID))
             except (ValueError, np.linalg.LinAlgError) as exc:
                 step, reason = None, str(exc)
             else:
                 reason = 'non-finite entries'
+            if level == 0:
+                fine = step
             if step is None or not np.isfinite(step).all():
                 msg = (f'the exponential of mode {describe_mode(self.data, code)} failed '
                        f'({reason})')
