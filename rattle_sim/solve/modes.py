@@ -80,8 +80,9 @@ TAYLOR_ROWS = padded_rows(MAX_TAYLOR)
 #: Most Taylor terms between two cached fractions of a step.
 MAX_REMAINDER = 16
 
-#: Truncation of a Taylor series, relative to its largest term.
-TAYLOR_TOLERANCE = 1e-18
+#: Truncation of a Taylor series, relative to its largest term: the unit roundoff of
+#: float64, below which a term no longer changes the sum.
+TAYLOR_TOLERANCE = 2.0 ** -53
 
 #: Largest number of mode codes (the product of pieces and friction states per coupling).
 MAX_CODES = 1 << 24
