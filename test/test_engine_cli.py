@@ -6,6 +6,7 @@ from pathlib import Path
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from rattle_sim.tools.cli import main
@@ -135,12 +136,32 @@ def test_bench_line_says_how_far_a_rattling_mean_lies_outside_the_spread() -> No
     from rattle_sim.tools.bench import _cell_line
     run = {'real_time_factor': 40.0, 'cpu_real_time_factor': 40.0, 'impact': 'double-sided'}
     spread = {'exact_mean': 5202.0, 'low': 5199.0, 'high': 5200.0, 'within': False}
+    check = {'clutch_smoothing': 1e4, 'unloaded': {'dopri5_mean': 5201.7, 'gap': 2e-5,
+                                                   'gap_at_preset_smoothing': 5e-4}}
     entry = {'preset': 'clutch_a', 'condition': 'wot', 'rpm': 1800.0, 'speedup': 10.0,
              'exact': run, 'dopri5': run, 'coarse': run,
              'accuracy': {'no_impact': False, 'exact': {'impact_agrees': True},
-                          'rattling_spread': {'unloaded': spread}}}
+                          'rattling_spread': {'unloaded': spread}, 'smoothing_check': check}}
     assert 'NO (0.04 % outside)' in _cell_line(entry)  # 2 / 5200
     spread.update(exact_mean=5190.0)
     assert 'NO (0.17 % outside)' in _cell_line(entry)  # 9 / 5199
     spread.update(exact_mean=5199.5, within=True)
-    assert _cell_line(entry).endswith('in [5199, 5200]: yes  impact double-sided (same)')
+    assert _cell_line(entry).endswith(
+        'in [5199, 5200]: yes; dopri5 at sigma_c 10000 5202 (gap 0.002 %, 0.050 % at the '
+        "preset's)  impact double-sided (same)")
+
+
+def test_sharper_clutch_multiplies_only_the_clutch_smoothing() -> None:
+    """The smoothing check's scenario: sigma_c times 10 in the clutch law, the rest kept."""
+    from rattle_sim.model.scenario import build_scenario
+    from rattle_sim.tools.bench import sharper_clutch
+    scenario = build_scenario('clutch_b', 'coast', 3000.0)
+    sharper = sharper_clutch(scenario, 10.0)
+    law, near = (s.driveline.coupling('clutch_damper').law for s in (scenario, sharper))
+    assert scenario.preset.data['clutch_smoothing'] == 1e3
+    assert (law.sigma, near.sigma) == (1e3, 1e4)
+    assert (sharper.condition, sharper.rpm, sharper.throttle, sharper.damping_ratio) == (
+        'coast', 3000.0, 0.0, scenario.damping_ratio)
+    np.testing.assert_array_equal(sharper.static_deflections.shape,
+                                  scenario.static_deflections.shape)
+    np.testing.assert_allclose(sharper.model.mobility, scenario.model.mobility)

@@ -2,7 +2,8 @@
 
 The references are DOPRI5 runs of the paper's smoothed laws (sigma_c = 1e3, sigma_g =
 1e10): at rtol 1e-9 for the P-P of each no-impact cell and the impact type of every
-cell, and at rtol 1e-6 .. 1e-9 for the spread of a rattling cell's mean P-P.  The suite
+cell, and at rtol 1e-6 .. 1e-9 for the spread of a rattling cell's mean P-P (and once
+with sigma_c ten times the paper's, for the share of the smoothing in the gap).  The suite
 runs 2 s per quiet cell and 5 s per rattling one (the smoothed and the exact static points
 differ by less than a smoothing width, and both runs start at rest); ``rattle-sim bench``
 makes the same comparison over 10 s.
@@ -93,3 +94,33 @@ def test_rattling_mean_pp_lies_within_dopri5s_own_spread_over_tolerances(runs: d
             lo, hi = min(lo, mean - 2.0 * error), max(hi, mean + 2.0 * error)
         mean = float(np.mean([getattr(w, gear).pp_acceleration_m_s2 for w in exact]))
         assert lo <= mean <= hi, f'{gear}: {mean:.0f} not in [{lo:.0f}, {hi:.0f}]'
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('cell', RATTLING, ids=lambda c: f'{c[0]}-{c[1]}-{c[2]:.0f}')
+def test_the_rattling_gap_to_dopri5_is_the_clutch_smoothing(runs: dict, cell: tuple) -> None:
+    """With sigma_c ten times the paper's, DOPRI5's mean P-P closes on the exact engine's.
+
+    The exact engine integrates the limit sigma -> infinity; the smoothed model tends to it
+    as sigma_c grows (the tanh friction's viscous band 1/sigma_c narrows).  Over the same
+    windows, each gear pair's gap to DOPRI5 at 10 sigma_c (rtol 1e-8) is at most a quarter
+    of the gap at the paper's sigma_c (or 1e-4 of the mean).  A defect of the exact engine's
+    own would keep a gap as sigma_c grows.
+    """
+    from rattle_sim.tools.bench import sharper_clutch
+    scenario = sharper_clutch(build_scenario(*cell), 10.0)
+    stepper = make_stepper('dopri5', scenario, EngineOptions(rtol=1e-8))
+    spec = TraceSpec.from_driveline(scenario.driveline)
+    window = CYCLES / scenario.firing_hz
+    count = int(math.floor(RATTLING_DURATION_S / window + 1e-9))
+    near = [window_metrics(stepper.advance(k * window), spec, scenario.firing_hz)
+            for k in range(1, count + 1)][-LAST_WINDOWS:]
+    exact = _run(runs, cell, 'exact')[-LAST_WINDOWS:]
+    paper = _run(runs, cell, 'dopri5', 1e-8)[-LAST_WINDOWS:]
+    for gear in ('engaged', 'unloaded'):
+        mean_exact, mean_near, mean_paper = (
+            float(np.mean([getattr(w, gear).pp_acceleration_m_s2 for w in windows]))
+            for windows in (exact, near, paper))
+        gap, gap_paper = abs(mean_near - mean_exact), abs(mean_paper - mean_exact)
+        assert gap <= max(0.25 * gap_paper, 1e-4 * mean_exact), (
+            f'{gear}: gap {gap:.3g} at 10 sigma_c, {gap_paper:.3g} at the paper sigma_c')

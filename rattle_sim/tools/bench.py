@@ -14,8 +14,13 @@ Accuracy is measured against DOPRI5 at rtol 1e-9 over the same duration: the P-P
 of the last 20 firing cycles on every no-impact cell, the impact type on every
 cell, and on a rattling cell (chaotic, no single P-P) the mean P-P of the last
 windows against the spread DOPRI5 itself shows across tolerances 1e-6 to 1e-9
-(each tolerance's mean +- two standard errors).
+(each tolerance's mean +- two standard errors).  On a rattling cell DOPRI5 runs once
+more with the clutch smoothing sigma_c ten times the preset's (rtol 1e-8): the smoothed
+model nearer its limit, which the exact engine integrates, shows how much of the gap
+between the engines is the smoothing's.
 """
+
+import dataclasses
 
 import math
 import statistics
@@ -23,14 +28,14 @@ import time
 from typing import Callable, Sequence, Union
 
 from rattle_sim.errors import ParameterError
-from rattle_sim.model.scenario import build_scenario
+from rattle_sim.model.scenario import build_scenario, Scenario
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ, EngineOptions, make_stepper
 from rattle_sim.solve.simulate import simulate, warm_up
 from rattle_sim.solve.trace import Impact, relative_change, TraceSpec, window_metrics
 from rattle_sim.tools.reproduce import paper_cells
 
 __all__ = ['ACCURACY_GOAL', 'bench_cell', 'events_line', 'REFERENCE_RTOL', 'run_bench',
-           'RTF_GOAL', 'sample_rate_study', 'SPEEDUP_GOAL', 'timed_run']
+           'RTF_GOAL', 'sample_rate_study', 'sharper_clutch', 'SPEEDUP_GOAL', 'timed_run']
 
 #: Tolerance of the DOPRI5 accuracy reference.
 REFERENCE_RTOL = 1e-9
@@ -46,6 +51,12 @@ RTF_GOAL = 100.0
 
 #: Goal for the exact engine's speedup over DOPRI5 in the same run (worst cell).
 SPEEDUP_GOAL = 8.0
+
+#: Factor on the preset's clutch smoothing sigma_c of the smoothing check on rattling cells.
+SHARPER_SMOOTHING = 10.0
+
+#: DOPRI5 tolerance of the smoothing check.
+SHARPER_RTOL = 1e-8
 
 #: Firing cycles per analysis window.
 WINDOW_CYCLES = 20
@@ -87,6 +98,19 @@ def timed_run(engine: str, scenario, duration_s: float, *, rtol: float = 1e-6,
             'real_time_factor': simulated / wall if wall > 0 else math.inf,
             'cpu_real_time_factor': simulated / cpu if cpu > 0 else math.inf,
             'windows': windows, 'solver': dict(stepper.describe(), **stepper.counters())}
+
+
+def sharper_clutch(scenario: Scenario, factor: float) -> Scenario:
+    """Return the scenario with its clutch smoothing sigma_c times ``factor``.
+
+    The rest of the scenario is kept: its preset's data otherwise, condition, speed,
+    throttle and damping ratio.
+    """
+    data = dict(scenario.preset.data)
+    data['clutch_smoothing'] = factor * float(data['clutch_smoothing'])
+    preset = dataclasses.replace(scenario.preset, data=data)
+    return build_scenario(preset, scenario.condition, scenario.rpm, throttle=scenario.throttle,
+                          damping_ratio=scenario.damping_ratio)
 
 
 def _pp(run: dict) -> tuple:
@@ -179,6 +203,21 @@ def bench_cell(scenario, *, duration_s: float = 10.0, repeat: int = 1,
                             'low': lo, 'high': hi, 'exact_mean': value,
                             'within': lo <= value <= hi}
         accuracy['rattling_spread'] = spread
+        sharper_scenario = sharper_clutch(scenario, SHARPER_SMOOTHING)
+        sharper = _mean_pp(timed_run('dopri5', sharper_scenario, duration_s, rtol=SHARPER_RTOL,
+                                     sample_rate_hz=sample_rate_hz))
+        check = {'clutch_smoothing': float(sharper_scenario.preset.data['clutch_smoothing']),
+                 'rtol': SHARPER_RTOL}
+        for gear in ('engaged', 'unloaded'):
+            value = spread[gear]['exact_mean']
+            near = sharper[gear]
+            check[gear] = {
+                'dopri5_mean': near['mean'], 'standard_error': near['standard_error'],
+                'gap': relative_change(value, near['mean']),
+                'gap_at_preset_smoothing': relative_change(value, means[REFERENCE_RTOL][gear][
+                    'mean']),
+                'within': abs(value - near['mean']) <= 2.0 * near['standard_error']}
+        accuracy['smoothing_check'] = check
     entry['accuracy'] = accuracy
     return entry
 
@@ -246,6 +285,15 @@ def run_bench(*, duration_s: float = 10.0, repeat: int = 1, reference: bool = Tr
             'rattling_means_within_spread': all(
                 s['within'] for c in report_cells
                 for s in c['accuracy'].get('rattling_spread', {}).values())})
+        checks = [c['accuracy']['smoothing_check'][gear] for c in report_cells
+                  if 'smoothing_check' in c['accuracy'] for gear in ('engaged', 'unloaded')]
+        if checks:
+            report['smoothing_check'] = {
+                'factor': SHARPER_SMOOTHING, 'rtol': SHARPER_RTOL,
+                'worst_gap': max(c['gap'] for c in checks),
+                'worst_gap_at_preset_smoothing': max(c['gap_at_preset_smoothing']
+                                                     for c in checks),
+                'within_two_standard_errors': all(c['within'] for c in checks)}
     return report
 
 
@@ -267,6 +315,11 @@ def _cell_line(entry: dict) -> str:
                      f"{spread['high']:.0f}]: {'yes' if spread['within'] else 'NO'}")
             if not spread['within']:
                 line += f' ({100 * _outside(spread):.2f} % outside)'
+            check = accuracy['smoothing_check']
+            near = check['unloaded']
+            line += (f"; dopri5 at sigma_c {check['clutch_smoothing']:g} "
+                     f"{near['dopri5_mean']:.0f} (gap {100 * near['gap']:.3f} %, "
+                     f"{100 * near['gap_at_preset_smoothing']:.3f} % at the preset's)")
         same = 'same' if accuracy['exact']['impact_agrees'] else 'DIFFERS'
         line += f"  impact {e['impact']} ({same})"
     return line

@@ -376,6 +376,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
               f"{'identical' if report['impact_types_agree'] else 'DIFFER'}; rattling means "
               f"{'within' if report['rattling_means_within_spread'] else 'NOT within'} "
               "dopri5's spread over rtol 1e-6..1e-9")
+    check = report.get('smoothing_check')
+    if check:
+        print(f"smoothing check on rattling cells: dopri5 with sigma_c x {check['factor']:g} "
+              f"(rtol {check['rtol']:g}) lies within {100 * check['worst_gap']:.3f} % of the "
+              f"exact means ({100 * check['worst_gap_at_preset_smoothing']:.3f} % at the "
+              "preset's sigma_c), "
+              f"{'all' if check['within_two_standard_errors'] else 'NOT all'} within 2 "
+              'standard errors: the gap is the smoothing')
     for cell in report['cells']:
         print(events_line(cell))
     for row in report.get('sample_rate_study', []):
