@@ -151,6 +151,26 @@ def test_bench_line_says_how_far_a_rattling_mean_lies_outside_the_spread() -> No
         "preset's)  impact double-sided (same)")
 
 
+def test_bench_on_a_rattling_cell_runs_the_smoothing_check(capsys: pytest.CaptureFixture
+                                                           ) -> None:
+    """One window of clutch_a WOT 1800: dopri5 at 10 sigma_c lies nearer the exact mean."""
+    assert main(['bench', '--cells', 'clutch_a:wot:1800', '--duration', '0.4', '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    (cell,) = report['cells']
+    check = cell['accuracy']['smoothing_check']
+    assert (check['clutch_smoothing'], check['rtol']) == (1e4, 1e-8)
+    unloaded = check['unloaded']
+    assert unloaded['gap'] < unloaded['gap_at_preset_smoothing']
+    exact = cell['accuracy']['rattling_spread']['unloaded']['exact_mean']
+    assert unloaded['gap'] == pytest.approx(abs(exact - unloaded['dopri5_mean']) / exact,
+                                            rel=1e-3)
+    assert report['smoothing_check']['worst_gap'] == max(check['engaged']['gap'],
+                                                         unloaded['gap'])
+    assert main(['bench', '--cells', 'clutch_a:wot:1800', '--duration', '0.4']) == 0
+    assert 'smoothing check on rattling cells: dopri5 with sigma_c x 10' in \
+        capsys.readouterr().out
+
+
 def test_sharper_clutch_multiplies_only_the_clutch_smoothing() -> None:
     """The smoothing check's scenario: sigma_c times 10 in the clutch law, the rest kept."""
     from rattle_sim.model.scenario import build_scenario

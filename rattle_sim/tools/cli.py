@@ -382,8 +382,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
               f"(rtol {check['rtol']:g}) lies within {100 * check['worst_gap']:.3f} % of the "
               f"exact means ({100 * check['worst_gap_at_preset_smoothing']:.3f} % at the "
               "preset's sigma_c), "
-              f"{'all' if check['within_two_standard_errors'] else 'NOT all'} within 2 "
-              'standard errors: the gap is the smoothing')
+              + ('all within 2 standard errors: the gap is the smoothing'
+                 if check['within_two_standard_errors'] else 'NOT all within 2 standard errors'))
     for cell in report['cells']:
         print(events_line(cell))
     for row in report.get('sample_rate_study', []):
