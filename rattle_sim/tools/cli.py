@@ -707,7 +707,8 @@ def build_parser() -> argparse.ArgumentParser:
                         '(default: every paper cell)')
     p.add_argument('--no-reference', action='store_true',
                    help='skip the dopri5 accuracy references (rtol 1e-9; rtol 1e-7 and 1e-8 '
-                        'too on rattling cells)')
+                        'too on rattling cells, and the smoothing check there: sigma_c x 10 '
+                        'at rtol 1e-8)')
     p.add_argument('--sample-rates', action='store_true',
                    help='also show P-P convergence with rising sample rate')
     p.add_argument('--node', action='store_true',
