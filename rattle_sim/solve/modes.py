@@ -21,7 +21,8 @@ profile) never rebuilds a mode's exponentials:
     x(t0 + tau) = Phi(tau) w0 + Psi(tau) c_m + p_m(t0 + tau),    w0 = x(t0) - p_m(t0)
 
 where ``Phi = expm(A_m tau)``, ``Psi = int_0^tau expm(A_m s) ds`` (one balanced
-``scipy.linalg.expm`` of ``[[A, I], [0, 0]]``), ``c_m = b_m + B_m g_D + e_m T_M``
+``scipy.linalg.expm`` of ``[[A, I], [0, 0]]`` at the fine step's fraction; a coarse
+step's is its power), ``c_m = b_m + B_m g_D + e_m T_M``
 and ``p_m(t) = sum_k Re(P_k exp(i k Omega t) X_k)`` is the mode's periodic
 response to the harmonics ``P_k = C_k + i S_k`` with ``X_k = (i k Omega - A_m)^-1 e_m``.
 ``Phi`` and ``Psi`` are cached per mode on first visit at ``G + 1`` points of
@@ -381,12 +382,9 @@ def mode_system(mobility, engine_gain, damping, stiffness, offset, friction, gat
                 for col in range(2 * n):
                     fx[i, col] -= coupling * fx[f, col]
     for i in range(n):
-        if not stuck[i]:
-            a[i, n + i] = 1.0
-            continue
-    for i in range(n):
         if stuck[i]:
             continue
+        a[i, n + i] = 1.0
         b0[n + i] = -np.dot(mobility[i], fb0)
         be[n + i] = engine_gain[i] - np.dot(mobility[i], fe)
         for col in range(2 * n):
