@@ -21,7 +21,6 @@ between the engines is the smoothing's.
 """
 
 import dataclasses
-
 import math
 import statistics
 import time
