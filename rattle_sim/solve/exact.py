@@ -99,7 +99,8 @@ GRID_SNAP = 1e-9
 #: Float64 entries of a cache line: each scratch slice starts one (see :func:`_take`).
 SCRATCH_ALIGN = 8
 
-#: Scratch slices the kernel takes (each rounded up to :data:`SCRATCH_ALIGN`).
+#: Room for the alignment padding of this many scratch slices (each rounded up to
+#: :data:`SCRATCH_ALIGN`): more than the kernel takes.
 SCRATCH_SLICES = 48
 
 #: Grid steps between re-anchorings of the harmonic phasors on exact trigonometry.
