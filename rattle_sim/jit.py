@@ -10,6 +10,8 @@ unchanged, which is the reference (numpy/scipy) path.
 import hashlib
 import os
 from pathlib import Path
+import re
+import warnings
 
 __all__ = ['borrowed', 'default_cache_dir', 'HAVE_NUMBA', 'jitable', 'njit', 'source_fingerprint']
 
@@ -66,13 +68,29 @@ def jitable(func=None, *, inline: bool = False):
 
     :param inline: inline it at numba IR level into its callers.  Used for
         hot functions that take arrays, where a call would cost reference
-        counting of every array argument.
+        counting of every array argument, or passing every array's fields (a
+        call to a kernel with a dozen arrays copies some hundred words)
     """
     def mark(f):
         if _register_jitable is None:
             return f
+        if inline:
+            _quiet_inlined_scope_check(f.__name__)
         return _register_jitable(inline='always' if inline else 'never')(f)
     return mark if func is None else mark(func)
+
+
+def _quiet_inlined_scope_check(name: str) -> None:
+    """Silence numba's pedantic scope check on the loop variables of an inlined kernel.
+
+    A function inlined at IR level at more than one call site gets its loop variables
+    renamed per copy, and numba's SSA pass then warns that ``<name>_v<N>_<variable>``
+    is "not in scope" (numba/numba#7802, #8130), at every compile, for code that is
+    right: the exact engine's rows are the same bits with and without inlining.  Only
+    that warning, for this function's variables, is silenced.
+    """
+    warnings.filterwarnings('ignore', message=rf"variable '{re.escape(name)}_v\d+_",
+                            category=numba.errors.NumbaIRAssumptionWarning)
 
 
 def njit(func=None, *, fastmath=False):

@@ -367,6 +367,37 @@ def test_coarse_steps_without_output_reach_the_same_state() -> None:
     assert rows[0, 0] == pytest.approx(0.40001, abs=1e-12) and len(rows) == 100
 
 
+@pytest.mark.parametrize('engine', [ExactStepper, DopriStepper])
+def test_an_out_buffer_holds_the_same_rows_as_fresh_arrays(engine) -> None:
+    """advance(out=) writes the rows a fresh array would get, into the caller's buffer.
+
+    Windows of uneven length reuse one buffer; the rows are a view of it.  A buffer too
+    small, or not float64 C-contiguous rows of the layout's width, is refused with one
+    line, before any work.
+    """
+    scenario = build_scenario('clutch_a', 'wot', 1800.0)
+    fresh = engine(scenario, EngineOptions())
+    reused = engine(scenario, EngineOptions())
+    buffer = reused.layout.rows(reused.row_capacity(0.0123) + 4)
+    for t_end in (0.0123, 0.02, 0.0317):
+        expected = fresh.advance(t_end)
+        assert len(expected) <= reused.row_capacity(t_end)
+        rows = reused.advance(t_end, out=buffer)
+        assert np.shares_memory(rows, buffer)
+        np.testing.assert_array_equal(rows, expected)
+    assert reused.advance(0.04, record=False, out=buffer).shape == (0, reused.layout.width)
+    fresh.advance(0.04, record=False)
+    small = reused.layout.rows(reused.row_capacity(0.05) - 1)
+    bad = [small, buffer.astype(np.float32), np.empty((buffer.shape[0], 3)),
+           np.asfortranarray(buffer), [[0.0] * buffer.shape[1]]]
+    for out in bad:
+        with pytest.raises(ValueError, match=r'^out must be a writeable C-contiguous') as info:
+            reused.advance(0.05, out=out)
+        assert '\n' not in str(info.value)
+    assert reused.t == pytest.approx(0.04)
+    np.testing.assert_array_equal(reused.advance(0.05, out=buffer), fresh.advance(0.05))
+
+
 def test_zero_padded_harmonics_give_the_same_trajectory() -> None:
     """A 60-harmonic profile whose extra harmonics are zero is the same load."""
     scenario = build_scenario('clutch_b', 'wot', 1800.0)

@@ -24,6 +24,7 @@ path for tests is :mod:`rattle_sim.solve.reference` (scipy ``solve_ivp``).
 """
 
 import math
+from typing import Union
 
 import numpy as np
 
@@ -332,16 +333,25 @@ class DopriStepper:
         """Change the engine excitation and drags from the next step on."""
         self.packed = equations.pack_model(self.model, excitation, drag_accel)
 
-    def advance(self, t_end: float, *, record: bool = True) -> np.ndarray:
+    def row_capacity(self, t_end: float) -> int:
+        """Return the most rows ``advance(t_end)`` can return (the size of an ``out``)."""
+        return max(int(np.floor(t_end / self.sample_dt)) - self.k_next + 2, 1)
+
+    def advance(self, t_end: float, *, record: bool = True,
+                out: Union[np.ndarray, None] = None) -> np.ndarray:
         """Integrate to ``t_end`` [s] and return the new sample rows, shape (m, width).
 
         :param record: False returns no rows (the integration is the same)
+        :param out: a buffer for the rows, reused by a caller that reads them before the
+            next advance (see :meth:`rattle_sim.solve.trace.SampleLayout.rows`); the rows
+            returned are then a view of it
         :raises SimulationError: on a step-size underflow or an exhausted step budget
+        :raises ValueError: if ``out`` cannot hold :meth:`row_capacity` rows
         """
         if t_end <= self.t:
             return np.empty((0, self.layout.width))
-        capacity = int(np.floor(t_end / self.sample_dt)) - self.k_next + 2
-        rows = np.empty((max(capacity, 1), self.layout.width))
+        # (the kernel samples every row either way: record only decides what is returned)
+        rows = self.layout.rows(self.row_capacity(t_end), out)
         budget = int(MAX_STEPS_PER_SECOND * (t_end - self.t)) + 10_000
         h, count, status = self._integrate(
             self.t, self.y, t_end, self.h, self.rtol, self.atol, self.max_step, self.sample_dt,

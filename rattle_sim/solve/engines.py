@@ -4,8 +4,9 @@ A *stepper* holds the relative state of one scenario and advances it:
 
 * ``t`` [s] and ``y`` (the state ``[delta, rate]``);
 * ``layout``, the :class:`~rattle_sim.solve.trace.SampleLayout` of its rows;
-* ``advance(t_end, record=True)`` integrates to ``t_end`` and returns the new
-  uniformly sampled rows (none with ``record=False``); it raises
+* ``advance(t_end, record=True, out=None)`` integrates to ``t_end`` and returns the
+  new uniformly sampled rows (none with ``record=False``), in ``out`` where a caller
+  reuses a buffer of ``row_capacity(t_end)`` rows; it raises
   :class:`~rattle_sim.errors.SimulationError` on failure;
 * ``set_load(excitation, drag_accel)`` changes the engine torque and drags from
   the current time on, the mechanical state carried over;

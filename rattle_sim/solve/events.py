@@ -96,7 +96,7 @@ ROOT_TOLERANCE = 1e-12
 MAX_ROOT_ITERATIONS = 200
 
 
-@jitable
+@jitable(inline=True)
 def hermite_peak(g0, d0, g1, d1, span):
     """Return the peak of the cubic Hermite interpolant of a guard inside a step.
 
@@ -125,7 +125,7 @@ def hermite_peak(g0, d0, g1, d1, span):
     return g0 + s * (b + s * (c + s * d))
 
 
-@jitable
+@jitable(inline=True)
 def graze_suspected(g0, d0, g1, d1, span):
     """Return True if the cubic test suspects a crossing inside a step (both ends inside)."""
     peak = hermite_peak(g0, d0, g1, d1, span)
@@ -270,7 +270,7 @@ def harmonic_taylor_table(omega: float, n_harmonics: int, rows: int) -> np.ndarr
     return table
 
 
-@jitable
+@jitable(inline=True)
 def guard_polynomial(coef, degree, rows, base, stride, d1, d, g0, sign, qr, qi, harmonics_r,
                      harmonics_i, nh, harmonic_rows, zh, scratch):
     """Fill ``coef[0..degree]`` with the Taylor coefficients of a guard over a step.

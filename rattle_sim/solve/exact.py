@@ -34,6 +34,7 @@ Where no output is recorded (``advance(t_end, record=False)``) the engine steps
 
 import math
 import time
+from typing import Union
 
 import numpy as np
 
@@ -150,7 +151,7 @@ def _phasors(excitation, t, qr, qi):
         qi[k] = ck * s + sk * c
 
 
-@jitable
+@jitable(inline=True)
 def _rotate(qr, qi, omega, tau, nh, outr, outi):
     """Set out_k = q_k exp(i k Omega tau)."""
     c = math.cos(omega * tau)
@@ -163,7 +164,7 @@ def _rotate(qr, qi, omega, tau, nh, outr, outi):
         outi[k] = qr[k] * sk + qi[k] * ck
 
 
-@jitable
+@jitable(inline=True)
 def _rotate_by(qr, qi, rr, ri, level, nh, outr, outi):
     """Set out_k = q_k (rr_k + i ri_k), the cached rotation over a step of ``level``."""
     for k in range(nh):
@@ -173,7 +174,7 @@ def _rotate_by(qr, qi, rr, ri, level, nh, outr, outi):
         outi[k] = a * ri[level, k] + b * rr[level, k]
 
 
-@jitable
+@jitable(inline=True)
 def _harmonic(qr, qi, omega, nh):
     """Return (H, H') of the harmonic engine torque H = sum Re q_k [N·m, N·m/s]."""
     h = 0.0
@@ -184,7 +185,7 @@ def _harmonic(qr, qi, omega, nh):
     return h, dh
 
 
-@jitable
+@jitable(inline=True)
 def _outputs(m, x, h, dh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe, stuck, xdot,
              accel, forces, dlam):
     """Evaluate a state's forces, accelerations and stuck force rates in mode ``m``.
@@ -229,7 +230,7 @@ def _outputs(m, x, h, dh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe,
                 dlam[i] = 0.0
 
 
-@jitable
+@jitable(inline=True)
 def _add_guard(rows, signs, edges, lo, hi, mask, count, value, rate, sign, edge):
     """Append the cruise guard ``sign (y[value] - edge)``, rate row ``rate``; return the count.
 
@@ -248,7 +249,7 @@ def _add_guard(rows, signs, edges, lo, hi, mask, count, value, rate, sign, edge)
     return count + 1
 
 
-@jitable
+@jitable(inline=True)
 def _encode(pieces, states, has_state, stride):
     code = 0
     for j in range(pieces.shape[0]):
@@ -370,7 +371,7 @@ def settle_config(x, torque, model, pieces, states, at_bp, band, counters):
     return _encode(pieces, states, model[9], model[10])
 
 
-@jitable
+@jitable(inline=True)
 def _switch(gtype, j, x, torque, span, model, pieces, states, at_bp, band, stuckv, forces,
             accel, work_a, work_b, index):
     """Apply the event of guard ``gtype`` on coupling ``j`` at state ``x``; return its kind."""
@@ -441,7 +442,7 @@ def _switch(gtype, j, x, torque, span, model, pieces, states, at_bp, band, stuck
     return ev.EV_BREAKAWAY
 
 
-@jitable
+@jitable(inline=True)
 def _flow(flowv, acv, fbase, abase, stride, d, w, tau, span, nrem, v, u, s):
     """Set ``v = Phi(tau) w + Psi(tau) c_m`` of a mode for 0 <= tau <= span; return the products.
 
@@ -1200,19 +1201,28 @@ class ExactStepper:
                                              self.pieces, self.states, self.at_bp, self.band,
                                              self.counts)
 
-    def advance(self, t_end: float, *, record: bool = True) -> np.ndarray:
+    def row_capacity(self, t_end: float) -> int:
+        """Return the most rows ``advance(t_end)`` can return (the size of an ``out``)."""
+        k_next = int(self.ist[I_KNEXT])
+        return max(int(math.floor(float(t_end) / self.sample_dt + 1e-9)) - k_next + 2, 1)
+
+    def advance(self, t_end: float, *, record: bool = True,
+                out: Union[np.ndarray, None] = None) -> np.ndarray:
         """Propagate to ``t_end`` [s] and return the new sample rows, shape (m, width).
 
         :param t_end: end time [s]
         :param record: False skips the output (and steps coarsely): the rows are empty
+        :param out: a buffer for the rows, reused by a caller that reads them before the
+            next advance (see :meth:`rattle_sim.solve.trace.SampleLayout.rows`); the rows
+            returned are then a view of it
         :raises SimulationError: on chattering, a non-finite state or a failed exponential
+        :raises ValueError: if ``out`` cannot hold :meth:`row_capacity` rows
         """
         t_end = float(t_end)
         if not t_end > self.t:
             return np.empty((0, self.layout.width))
         k_next = int(self.ist[I_KNEXT])
-        capacity = max(int(math.floor(t_end / self.sample_dt + 1e-9)) - k_next + 2, 1)
-        rows = np.empty((capacity if record else 1, self.layout.width))
+        rows = self.layout.rows(self.row_capacity(t_end) if record else 1, out)
         written = 0
         while True:
             model, table, load, state, scratch = self._arguments()

@@ -142,6 +142,30 @@ class SampleLayout:
         """Return a label per column, e.g. ``engaged_mesh.accel``."""
         return ['t'] + [f'{name}.{q}' for q in FIELDS for name in self.names]
 
+    def rows(self, count: int, out: Union[np.ndarray, None] = None) -> np.ndarray:
+        """Return room for ``count`` sample rows: the caller's ``out``, or a new array.
+
+        A caller that reads each advance's rows before the next (a window analysis)
+        can pass the same ``out`` every time: fresh arrays of megabytes each cost
+        their pages' first touch (about 0.7 ms per 5.6-MB window measured, 20 % of a
+        10-s run of the exact engine at 100 kHz).
+
+        :param count: rows needed
+        :param out: the buffer to reuse: float64, C-contiguous, writeable, ``width``
+            columns and at least ``count`` rows
+        :raises ValueError: if ``out`` cannot hold them
+        """
+        if out is None:
+            return np.empty((max(count, 1), self.width))
+        if not (isinstance(out, np.ndarray) and out.dtype == np.float64 and out.ndim == 2
+                and out.flags.c_contiguous and out.flags.writeable
+                and out.shape[1] == self.width and out.shape[0] >= count):
+            shape = getattr(out, 'shape', None)
+            msg = (f'out must be a writeable C-contiguous float64 array of at least '
+                   f'({count}, {self.width}), got {shape}')
+            raise ValueError(msg)
+        return out
+
 
 @dataclass(frozen=True)
 class TraceSpec:

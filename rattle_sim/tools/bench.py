@@ -6,9 +6,10 @@ sample recorded at the output rate ("uniform"); the exact engine runs once more
 recording only the last windows ("coarse", as ``simulate(coarse=True)`` does for a
 fixed duration).  The real-time factor is simulated seconds per second of the
 engine's own work (its ``advance`` calls, wall clock and CPU time); the window
-analysis is the same for both engines and not timed.  With ``repeat`` the round runs
-that many times and the fastest run of each kind counts (as ``timeit`` does: on a shared
-machine, load only ever slows a run down).
+analysis is the same for both engines and not timed, and each run writes its windows'
+rows into one buffer that it reuses (fresh arrays of megabytes would add their page
+faults).  With ``repeat`` the round runs that many times and the fastest run of each
+kind counts (as ``timeit`` does: on a shared machine, load only ever slows a run down).
 
 Accuracy is measured against DOPRI5 at rtol 1e-9 over the same duration: the P-P
 of the last 20 firing cycles on every no-impact cell, the impact type on every
@@ -68,6 +69,9 @@ def timed_run(engine: str, scenario, duration_s: float, *, rtol: float = 1e-6,
               sample_rate_hz: float = DEFAULT_SAMPLE_RATE_HZ, coarse: bool = False) -> dict:
     """Run one engine for ``duration_s`` in windows of 20 firing cycles and time its work.
 
+    Each window's rows are analysed before the next, so every window reuses one buffer
+    (``advance(..., out=)``), as a streaming analysis does.
+
     :param engine: engine name
     :param scenario: the scenario
     :param duration_s: simulated time [s]
@@ -84,10 +88,13 @@ def timed_run(engine: str, scenario, duration_s: float, *, rtol: float = 1e-6,
     n_windows = int(math.floor(duration_s / window + 1e-9))
     wall = cpu = 0.0
     windows = []
+    buffer = None   # each window's rows, read before the next (fresh ones cost page faults)
     for k in range(1, n_windows + 1):
         record = not coarse or k > n_windows - STATISTICS_WINDOWS
+        if record and (buffer is None or len(buffer) < stepper.row_capacity(k * window)):
+            buffer = stepper.layout.rows(stepper.row_capacity(k * window) + 16)
         start, start_cpu = time.perf_counter(), time.process_time()
-        rows = stepper.advance(k * window, record=record)
+        rows = stepper.advance(k * window, record=record, out=buffer if record else None)
         wall += time.perf_counter() - start
         cpu += time.process_time() - start_cpu
         if record and k > n_windows - STATISTICS_WINDOWS:
