@@ -388,7 +388,7 @@ def test_an_out_buffer_holds_the_same_rows_as_fresh_arrays(engine) -> None:
     assert reused.advance(0.04, record=False, out=buffer).shape == (0, reused.layout.width)
     fresh.advance(0.04, record=False)
     small = reused.layout.rows(reused.row_capacity(0.05) - 1)
-    bad = [small, buffer.astype(np.float32), np.empty((buffer.shape[0], 3)),
+    bad = [small, np.zeros(buffer.shape, dtype=np.float32), np.empty((buffer.shape[0], 3)),
            np.asfortranarray(buffer), [[0.0] * buffer.shape[1]]]
     for out in bad:
         with pytest.raises(ValueError, match=r'^out must be a writeable C-contiguous') as info:
