@@ -91,8 +91,9 @@ def timed_run(engine: str, scenario, duration_s: float, *, rtol: float = 1e-6,
     buffer = None   # each window's rows, read before the next (fresh ones cost page faults)
     for k in range(1, n_windows + 1):
         record = not coarse or k > n_windows - STATISTICS_WINDOWS
-        if record and (buffer is None or len(buffer) < stepper.row_capacity(k * window)):
-            buffer = stepper.layout.rows(stepper.row_capacity(k * window) + 16)
+        need = stepper.row_capacity(k * window)
+        if record and (buffer is None or len(buffer) < need):
+            buffer = stepper.layout.rows(need + 16)
         start, start_cpu = time.perf_counter(), time.process_time()
         rows = stepper.advance(k * window, record=record, out=buffer if record else None)
         wall += time.perf_counter() - start
