@@ -11,9 +11,11 @@ import hashlib
 import os
 from pathlib import Path
 import re
+from typing import Union
 import warnings
 
-__all__ = ['borrowed', 'default_cache_dir', 'HAVE_NUMBA', 'jitable', 'njit', 'source_fingerprint']
+__all__ = ['borrowed', 'COMPILED_MODULES', 'default_cache_dir', 'HAVE_NUMBA', 'jitable', 'njit',
+           'source_fingerprint']
 
 try:  # pragma: no cover - exercised implicitly
     import numba
@@ -25,23 +27,41 @@ except ImportError:  # pragma: no cover - numba is a pinned dependency
 #: True when numba is importable and not disabled with RATTLE_SIM_NO_JIT=1.
 HAVE_NUMBA = numba is not None and os.environ.get('RATTLE_SIM_NO_JIT', '') != '1'
 
-#: Package folders whose sources hold compiled code (kernels, laws, engines).
-_COMPILED_FOLDERS = ('solve', 'model')
+#: The package's modules that hold compiled code, relative to the package: those that
+#: define kernels (``njit``, ``jitable``, numba overloads and intrinsics) and those whose
+#: names the kernels read.  A test finds this set in the sources and compares.
+COMPILED_MODULES = (
+    'jit.py',
+    'model/engine.py',
+    'model/laws/__init__.py',
+    'model/laws/clutch.py',
+    'model/laws/mesh.py',
+    'model/laws/shaft.py',
+    'model/laws/smoothing.py',
+    'solve/dopri.py',
+    'solve/events.py',
+    'solve/exact.py',
+    'solve/modes.py',
+    'solve/reference.py',
+    'solve/rhs.py',
+    'solve/simd.py',
+    'solve/trace.py',
+)
 
-#: Package modules outside those folders whose sources hold compiled code.
-_COMPILED_MODULES = ('jit.py',)
 
+def source_fingerprint(package: Union[Path, None] = None) -> str:
+    """Return a short hash of the compiled modules' sources and the numba version.
 
-def source_fingerprint() -> str:
-    """Return a short hash of the compiled modules' sources and the numba version."""
+    It names the JIT cache's folder: editing a module that holds compiled code (see
+    :data:`COMPILED_MODULES`) compiles afresh, editing any other module does not.
+
+    :param package: the package's folder (default: this one)
+    """
     digest = hashlib.sha1(str(getattr(numba, '__version__', '')).encode())
-    package = Path(__file__).resolve().parent
-    paths = [package / name for name in _COMPILED_MODULES]
-    for folder in _COMPILED_FOLDERS:
-        paths += sorted((package / folder).rglob('*.py'))
-    for path in paths:
-        digest.update(path.relative_to(package).as_posix().encode())
-        digest.update(path.read_bytes())
+    package = Path(__file__).resolve().parent if package is None else Path(package)
+    for name in COMPILED_MODULES:
+        digest.update(name.encode())
+        digest.update((package / name).read_bytes())
     return digest.hexdigest()[:16]
 
 

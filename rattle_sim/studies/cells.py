@@ -24,7 +24,7 @@ import os
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-from rattle_sim import __version__
+from rattle_sim import __version__, jit
 from rattle_sim.errors import EXIT_FAILURE
 from rattle_sim.model.presets import Preset
 from rattle_sim.model.scenario import build_scenario, describe, Scenario
@@ -166,19 +166,24 @@ def _digest(value: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:HASH_DIGITS]
 
 
+#: The package's folders (and modules) whose sources decide a cell's numbers.
+NUMERICAL_SOURCES = ('jit.py', 'model', 'solve', 'orbits')
+
+
 @lru_cache(maxsize=1)
 def code_fingerprint() -> str:
     """Return the fingerprint of the numerical code (its sources and numba's version).
 
-    The compiled code's fingerprint (the JIT cache's) and the periodic-orbit code
-    (``rattle_sim/orbits``, which compiles nothing but decides every shot cell).
+    Every source of :data:`NUMERICAL_SOURCES`, compiled or not: the model, the engines
+    and the periodic-orbit code (which compiles nothing but decides every shot cell).
     """
-    from rattle_sim.jit import source_fingerprint
-    digest = hashlib.sha256(source_fingerprint().encode())
-    folder = Path(__file__).resolve().parents[1] / 'orbits'
-    for path in sorted(folder.rglob('*.py')):
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
+    package = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256(str(getattr(jit.numba, '__version__', '')).encode())
+    for name in NUMERICAL_SOURCES:
+        path = package / name
+        for source in sorted(path.rglob('*.py')) if path.is_dir() else [path]:
+            digest.update(source.relative_to(package).as_posix().encode())
+            digest.update(source.read_bytes())
     return digest.hexdigest()[:HASH_DIGITS]
 
 
