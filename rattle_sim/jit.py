@@ -7,6 +7,7 @@ called from a numba-compiled function.  Without numba the same functions run
 unchanged, which is the reference (numpy/scipy) path.
 """
 
+import functools
 import hashlib
 import os
 from pathlib import Path
@@ -14,8 +15,8 @@ import re
 from typing import Union
 import warnings
 
-__all__ = ['borrowed', 'COMPILED_MODULES', 'default_cache_dir', 'HAVE_NUMBA', 'jitable', 'njit',
-           'source_fingerprint']
+__all__ = ['borrowed', 'COMPILED_MODULES', 'default_cache_dir', 'HAVE_NUMBA', 'Inlined',
+           'jitable', 'njit', 'source_fingerprint']
 
 try:  # pragma: no cover - exercised implicitly
     import numba
@@ -38,6 +39,7 @@ COMPILED_MODULES = (
     'model/laws/mesh.py',
     'model/laws/shaft.py',
     'model/laws/smoothing.py',
+    'model/motion.py',
     'solve/dopri.py',
     'solve/events.py',
     'solve/exact.py',
@@ -86,18 +88,45 @@ if HAVE_NUMBA:
 def jitable(func=None, *, inline: bool = False):
     """Mark ``func`` as callable from compiled code; return it unchanged otherwise.
 
-    :param inline: inline it at numba IR level into its callers.  Used for
-        hot functions that take arrays, where a call would cost reference
-        counting of every array argument, or passing every array's fields (a
-        call to a kernel with a dozen arrays copies some hundred words)
+    :param inline: inline it at numba IR level into its compiled callers (see
+        :class:`Inlined`).  Used for hot functions that take arrays, where a call would
+        cost reference counting of every array argument, or passing every array's fields
+        (a call to a kernel with a dozen arrays copies some hundred words), and for the
+        pieces of a kernel
     """
     def mark(f):
         if _register_jitable is None:
             return f
         if inline:
             _quiet_inlined_scope_check(f.__name__)
-        return _register_jitable(inline='always' if inline else 'never')(f)
+            return Inlined(f)
+        return _register_jitable(inline='never')(f)
     return mark if func is None else mark(func)
+
+
+class Inlined:
+    """A function inlined into its compiled callers at numba IR level, before typing.
+
+    numba's untyped inlining pass takes any callable with ``targetoptions['inline']``
+    and a ``py_func``, as its own dispatchers have, and the caller then types the
+    inlined code with its own, once.  (Typed inlining, of an overload with
+    ``inline='always'``, types the callee again at every call site and in every round
+    of the caller's type inference: nested pieces of a kernel would compile for
+    minutes.)  Called from Python it is the function itself.
+
+    :param func: the function
+    """
+
+    #: What numba's inlining pass reads.
+    targetoptions = {'inline': 'always'}
+
+    def __init__(self, func) -> None:
+        self.py_func = func
+        functools.update_wrapper(self, func)
+
+    def __call__(self, *args, **kwargs):
+        """Call the function (from Python)."""
+        return self.py_func(*args, **kwargs)
 
 
 def _quiet_inlined_scope_check(name: str) -> None:
@@ -173,3 +202,55 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
     def _borrowed_impl(arrays):
         """Compile :func:`borrowed`."""
         return lambda arrays: _unmanaged(arrays)
+
+    from numba.core import datamodel as _datamodel
+    from numba.core.imputils import lower_constant as _lower_constant
+    from numba.core.typing.typeof import typeof_impl as _typeof_impl
+
+    class _InlinedType(_types.Opaque):
+        """The type of an :class:`Inlined` global that its inlining left behind, unused."""
+
+    _INLINED = _InlinedType('inlined function')
+    _datamodel.register_default(_InlinedType)(_datamodel.models.OpaqueModel)
+
+    @_typeof_impl.register(Inlined)
+    def _typeof_inlined(value, context):
+        """Type an inlined function's global (the call itself is inlined before typing)."""
+        return _INLINED
+
+    @_lower_constant(_InlinedType)
+    def _lower_inlined(context, builder, typ, value):
+        """Emit an inlined function's unused global as nothing."""
+        return context.get_dummy_value()
+
+    from numba.core import ir as _ir
+    from numba.core import ir_utils as _ir_utils
+
+    def _keep_array_stores(instr, args, typemap, func_ir, alias_map, arg_aliases):
+        """Count every array (or tuple) variable as the caller's memory, as an argument is.
+
+        numba's dead-code elimination drops a store to an array that it cannot trace
+        to an argument or to a variable read later.  It traces an array taken from a
+        tuple by index, but not by name (``bundle.x[k] = v``), nor through tuple
+        unpacking, nor an array that a tuple built in the function or returned by a
+        call holds (numba/numba#7135): the kernels' bundles of arrays, and the pieces
+        inlined into a kernel, would lose their stores.  With every array variable an
+        argument alias no store into an array is dead to numba (LLVM still removes
+        those that are).
+        """
+        if not isinstance(instr, _ir.Assign):
+            return
+        lhs = instr.target.name
+        kind = None if typemap is None else typemap.get(lhs)
+        if kind is None or isinstance(kind, (_types.Array, _types.BaseTuple)):
+            arg_aliases.add(lhs)
+
+    _previous = _ir_utils.alias_analysis_extensions.get(_ir.Assign)
+
+    def _alias_assign(instr, *args):
+        """Chain :func:`_keep_array_stores` after any extension registered before."""
+        if _previous is not None:
+            _previous(instr, *args)
+        _keep_array_stores(instr, *args)
+
+    _ir_utils.alias_analysis_extensions[_ir.Assign] = _alias_assign

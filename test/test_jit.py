@@ -1,12 +1,15 @@
-"""The JIT cache key: it covers exactly the modules that hold compiled code."""
+"""The JIT helpers: the cache key over the compiled modules, inlined pieces, bundles."""
 
 import ast
 from functools import lru_cache
 from pathlib import Path
 import shutil
+from typing import NamedTuple
+
+import numpy as np
 
 from rattle_sim import jit
-from rattle_sim.jit import COMPILED_MODULES, source_fingerprint
+from rattle_sim.jit import borrowed, COMPILED_MODULES, jitable, njit, source_fingerprint
 
 #: The package's folder.
 PACKAGE = Path(jit.__file__).resolve().parent
@@ -141,3 +144,42 @@ def test_editing_a_module_without_compiled_code_keeps_the_key(tmp_path: Path) ->
         changed = source_fingerprint(copy) != key
         source.write_text(text, 'utf-8')
         assert changed == (path in COMPILED_MODULES), path
+
+
+class _Bundle(NamedTuple):
+    first: np.ndarray
+    second: np.ndarray
+
+
+@jitable(inline=True)
+def _fill(bundle, values):
+    """Write ``values`` into the bundle's second array through its name, in a loop."""
+    for k in range(values.shape[0]):
+        bundle.second[k] = values[k]
+
+
+@njit
+def _piece_writes(arrays, scratch, values):
+    bundle = _Bundle(*borrowed(arrays))
+    _fill(bundle, values)
+    local = _Bundle(scratch[0:2], scratch[2:5])   # a bundle of slices built here
+    _fill(local, values)
+    return 0
+
+
+def test_stores_through_a_bundles_arrays_land_in_an_inlined_piece() -> None:
+    """A bundle's arrays are the caller's memory: no store into them is dead code."""
+    values = np.array([1.0, 2.0, 3.0])
+    arrays = (np.zeros(2), np.zeros(3))
+    scratch = np.zeros(6)
+    _piece_writes(arrays, scratch, values)
+    assert arrays[1].tolist() == values.tolist()
+    assert scratch.tolist() == [0.0, 0.0, 1.0, 2.0, 3.0, 0.0]
+
+
+def test_an_inlined_function_is_the_function_from_python() -> None:
+    """Called from Python, an inlined kernel runs as plain Python, with its name and doc."""
+    assert _fill.__name__ == '_fill' and 'second array' in _fill.__doc__
+    bundle = _Bundle(np.zeros(1), np.zeros(2))
+    _fill(bundle, np.array([4.0, 5.0]))
+    assert bundle.second.tolist() == [4.0, 5.0]

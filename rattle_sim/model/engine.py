@@ -7,7 +7,8 @@ that differences (coast, Eq. 31) and blends (throttle) are exact.
 Eq. 29 itself is evaluated in one place, :func:`torque_at_phase`, on the
 packed *excitation* ``[T_M, Omega_p, n, C_1..C_n, S_1..S_n]`` with
 ``C_i = T_pi cos(phi_pi)`` and ``S_i = T_pi sin(phi_pi)``, so that
-``T_E = T_M + sum_i C_i cos(i Omega t) - S_i sin(i Omega t)``.  The harmonics
+``T_E = T_M + sum_i C_i cos(i Omega t) - S_i sin(i Omega t)``; every reader of
+that layout takes it apart with :func:`unpack_excitation`.  The harmonics
 come from rotating ``(cos Omega t, sin Omega t)``, which is exact to rounding
 for any number of harmonics.
 """
@@ -22,10 +23,31 @@ from rattle_sim.errors import ParameterError
 from rattle_sim.jit import jitable
 
 __all__ = ['blend', 'difference', 'DragTable', 'engine_torque', 'EngineMap',
-           'EXCITATION_HEADER', 'firing_frequency', 'torque_at_phase', 'TorqueProfile']
+           'EXCITATION_COUNT', 'EXCITATION_HEADER', 'EXCITATION_MEAN', 'EXCITATION_OMEGA',
+           'firing_frequency', 'torque_at_phase', 'TorqueProfile', 'unpack_excitation']
+
+#: Slots of a packed excitation: T_M [N·m], Omega_p [rad/s] and the number of harmonics n.
+EXCITATION_MEAN = 0
+EXCITATION_OMEGA = 1
+EXCITATION_COUNT = 2
 
 #: Entries of a packed excitation before its harmonics: T_M, Omega_p, n.
 EXCITATION_HEADER = 3
+
+
+@jitable(inline=True)
+def unpack_excitation(excitation, i):
+    """Return ``(T_M, Omega_p, n, C, S)`` of a packed excitation (see the module docstring).
+
+    :param excitation: array holding a packed excitation
+    :param i: index of the excitation's first entry (T_M) in ``excitation``
+    :return: the mean torque [N·m], the firing frequency [rad/s], the number of
+        harmonics, and views of their cosine and sine amplitudes C, S, shape (n,) [N·m]
+    """
+    n = int(excitation[i + EXCITATION_COUNT])
+    first = i + EXCITATION_HEADER
+    return (excitation[i + EXCITATION_MEAN], excitation[i + EXCITATION_OMEGA], n,
+            excitation[first:first + n], excitation[first + n:first + 2 * n])
 
 
 @jitable(inline=True)
@@ -41,12 +63,11 @@ def torque_at_phase(cos_phase, sin_phase, excitation, i):
     :param excitation: array holding a packed excitation (see the module docstring)
     :param i: index of the excitation's first entry (T_M) in ``excitation``
     """
-    n = int(excitation[i + 2])
-    torque = excitation[i]
+    torque, _, n, c, s = unpack_excitation(excitation, i)
     ck = cos_phase
     sk = sin_phase
     for k in range(n):
-        torque += excitation[i + 3 + k] * ck - excitation[i + 3 + n + k] * sk
+        torque += c[k] * ck - s[k] * sk
         ck, sk = ck * cos_phase - sk * sin_phase, sk * cos_phase + ck * sin_phase
     return torque
 
@@ -58,7 +79,7 @@ def engine_torque(t, excitation: np.ndarray):
     :param excitation: packed excitation ``[T_M, Omega_p, n, C.., S..]``
     """
     excitation = np.ascontiguousarray(excitation, dtype=float)
-    phase = excitation[1] * np.asarray(t, dtype=float)
+    phase = excitation[EXCITATION_OMEGA] * np.asarray(t, dtype=float)
     values = [torque_at_phase(c, s, excitation, 0)
               for c, s in zip(np.cos(phase).ravel(), np.sin(phase).ravel())]
     return np.reshape(values, np.shape(phase)) if np.ndim(phase) else float(values[0])

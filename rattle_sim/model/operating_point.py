@@ -15,6 +15,7 @@ from scipy.optimize import brentq
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.model.driveline import Driveline, RelativeModel
+from rattle_sim.model.motion import acceleration
 
 __all__ = ['effective_masses', 'linear_stiffness', 'resolve_damping', 'static_deflections',
            'static_forces']
@@ -28,11 +29,17 @@ def static_forces(model: RelativeModel, mean_torque: float,
                   drag_accel: np.ndarray) -> np.ndarray:
     """Return the static coupling forces f_s [N·m or N], shape (n,).
 
+    At rest the equation of motion (:func:`rattle_sim.model.motion.acceleration`) reads
+    ``0 = g_E T_M + g_D - A f_s``: its value at zero forces is ``A f_s``.
+
     :param model: assembled relative model
     :param mean_torque: mean engine torque T_M [N·m]
     :param drag_accel: g_D = P M^-1 T_D, shape (n,)
     """
-    return np.linalg.solve(model.mobility, model.engine_gain * mean_torque + drag_accel)
+    unloaded = np.zeros(model.n)
+    loads = [acceleration(model.mobility, model.engine_gain, i, mean_torque, drag_accel[i],
+                          unloaded) for i in range(model.n)]
+    return np.linalg.solve(model.mobility, np.array(loads, dtype=float))
 
 
 def static_deflections(driveline: Driveline, forces: np.ndarray) -> np.ndarray:

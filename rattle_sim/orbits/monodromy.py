@@ -42,6 +42,7 @@ from typing import Sequence
 import numpy as np
 
 from rattle_sim.errors import SimulationError
+from rattle_sim.model.engine import unpack_excitation
 from rattle_sim.solve import events as ev
 from rattle_sim.solve.modes import balance, balanced_expm, ModeMatrices
 
@@ -63,9 +64,8 @@ def engine_torque_and_rate(t: float, excitation: np.ndarray) -> tuple:
     ``T_E = T_M + sum_k Re((C_k + i S_k) exp(i k Omega t))`` of a packed excitation
     ``[T_M, Omega, n_h, C_1..C_nh, S_1..S_nh]``.
     """
-    mean, omega, nh = float(excitation[0]), float(excitation[1]), int(excitation[2])
-    c, s = excitation[3:3 + nh].tolist(), excitation[3 + nh:3 + 2 * nh].tolist()
-    torque, rate = mean, 0.0
+    mean, omega, nh, c, s = unpack_excitation(excitation, 0)
+    torque, rate, omega, c, s = float(mean), 0.0, float(omega), c.tolist(), s.tolist()
     for k in range(nh):  # a few harmonics: scalar arithmetic beats numpy's overhead
         w = (k + 1) * omega
         cos, sin = math.cos(w * t), math.sin(w * t)
@@ -191,8 +191,7 @@ class Monodromy:
         ``z = [x, 1, cos k Omega t, sin k Omega t]``, one exponential.
         """
         m = self.system(code)
-        excitation = self.stepper.excitation
-        mean, omega, nh = float(excitation[0]), float(excitation[1]), int(excitation[2])
+        mean, omega, nh, cosines, sines = unpack_excitation(self.stepper.excitation, 0)
         d = m.a.shape[0]
         size = d + 1 + 2 * nh
         big = np.zeros((size, size))
@@ -204,8 +203,8 @@ class Monodromy:
         for k in range(nh):
             w = (k + 1) * omega
             u, v = d + 1 + k, d + 1 + nh + k
-            big[:d, u] = m.be * excitation[3 + k]
-            big[:d, v] = -m.be * excitation[3 + nh + k]
+            big[:d, u] = m.be * cosines[k]
+            big[:d, v] = -m.be * sines[k]
             big[u, v] = -w
             big[v, u] = w
             z0[u], z0[v] = math.cos(w * t0), math.sin(w * t0)

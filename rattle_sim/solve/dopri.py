@@ -122,10 +122,14 @@ def rotate_phase(cos_a, sin_a, angle):
 
 
 @njit
-def _write_sample(row, t, cos_phase, sin_phase, y, model, deriv, forces):
-    """Write the sample row at time t [s] (engine phase given as its cos and sin)."""
-    equations.rhs_at_phase(cos_phase, sin_phase, y, deriv, forces, model)
-    fill_row(row, t, y, deriv, forces)
+def _write_sample(row, t, cos_phase, sin_phase, y, model, outputs):
+    """Write the sample row at time t [s] (engine phase given as its cos and sin).
+
+    :param outputs: scratch for the derivative [rate, accel] and the forces, shape (3n,)
+    """
+    n2 = y.shape[0]
+    equations.rhs_at_phase(cos_phase, sin_phase, y, outputs[:n2], outputs[n2:], model)
+    fill_row(row, 0, t, y, 0, outputs, n2 // 2, n2 // 2)
 
 
 @njit
@@ -164,7 +168,7 @@ def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samp
     ytmp = np.empty(n2)
     ynew = np.empty(n2)
     ysample = np.empty(n2)
-    deriv = np.empty(n2)
+    outputs = np.empty(n2 + n)
     forces = np.empty(n)
     omega = equations.excitation_omega(model)
     equations.rhs(t, y, k1, forces, model)
@@ -174,8 +178,7 @@ def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samp
     t_next = k_next * sample_dt
     # A sample due exactly at the start time is written from the initial state.
     if t_next <= t and n_samples < samples.shape[0]:
-        _write_sample(samples[0], t, np.cos(omega * t), np.sin(omega * t), y, model, deriv,
-                      forces)
+        _write_sample(samples[0], t, np.cos(omega * t), np.sin(omega * t), y, model, outputs)
         n_samples = 1
         k_next += 1
         t_next = k_next * sample_dt
@@ -259,7 +262,7 @@ def integrate_packed(t, y, t_end, h, rtol, atol, h_max, sample_dt, k_first, samp
                     ysample[i] = y[i] + theta * (dy + theta1 * (bspl + theta * (r4 + theta1 * r5)))
                 cos_s, sin_s = rotate_phase(cos0, sin0, omega * (t_next - t))
                 _write_sample(samples[n_samples], t_next, cos_s, sin_s, ysample, model,
-                              deriv, forces)
+                              outputs)
                 stats[STAT_NFEV] += 1
                 n_samples += 1
                 k_next += 1

@@ -37,13 +37,15 @@ Chattering policy (it never hangs):
 """
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from rattle_sim.jit import jitable
+from rattle_sim.model.motion import acceleration
 from rattle_sim.solve.simd import aligned_zeros, matvec_inline
 
-__all__ = ['constraint_forces', 'EVENT_KINDS', 'first_crossing', 'guard_polynomial',
+__all__ = ['Constraint', 'constraint_forces', 'EVENT_KINDS', 'first_crossing', 'guard_polynomial',
            'harmonic_taylor_table', 'hermite_peak', 'HOLD_FRACTION', 'MAX_EVENTS_PER_STEP']
 
 #: Guard types.
@@ -336,10 +338,25 @@ def solve_in_place(a, b, m):
         b[col] = acc / a[col, col]
 
 
+class Constraint(NamedTuple):
+    """The scratch of :func:`constraint_forces`: which couplings stick, and what it finds."""
+
+    #: 1 for a stuck coupling, shape (n,), int
+    stuck: np.ndarray
+    #: out: coupling forces (lambda for the stuck), shape (n,) [N·m or N]
+    forces: np.ndarray
+    #: out: accelerations (0 for the stuck), shape (n,) [rad/s² or m/s²]
+    accel: np.ndarray
+    #: scratch, shape (n, n)
+    work_a: np.ndarray
+    #: scratch, shape (n,)
+    work_b: np.ndarray
+    #: scratch, shape (n,), int
+    index: np.ndarray
+
+
 @jitable
-def constraint_forces(x, torque, drag_accel, pieces, states, stuck, mobility, engine_gain,
-                      damping, stiffness, offset, friction, gated, has_state, forces, accel,
-                      work_a, work_b, index):
+def constraint_forces(x, torque, drag_accel, pieces, states, couplings, scratch):
     """Compute every coupling's force and every acceleration of a configuration at ``x``.
 
     Free couplings follow their piece (elastic line, gated damping, Coulomb friction
@@ -349,13 +366,16 @@ def constraint_forces(x, torque, drag_accel, pieces, states, stuck, mobility, en
     :param x: state [delta, rate], shape (2n,)
     :param torque: engine torque T_E [N·m]
     :param drag_accel: g_D, shape (n,)
-    :param stuck: 1 for a stuck coupling, shape (n,)
-    :param forces: out: coupling forces (lambda for the stuck), shape (n,)
-    :param accel: out: accelerations (0 for the stuck), shape (n,)
-    :param work_a: scratch, shape (n, n)
-    :param work_b: scratch, shape (n,)
-    :param index: scratch, shape (n,), int
+    :param pieces: each coupling's piece, shape (n,), int
+    :param states: each coupling's friction state, shape (n,), int
+    :param couplings: the couplings' arrays (:class:`rattle_sim.solve.modes.Couplings`)
+    :param scratch: which couplings stick, and room for the result (:class:`Constraint`)
     """
+    stuck, forces, accel = scratch.stuck, scratch.forces, scratch.accel
+    work_a, work_b, index = scratch.work_a, scratch.work_b, scratch.index
+    mobility, engine_gain, damping = couplings.mobility, couplings.engine_gain, couplings.damping
+    stiffness, offset, friction = couplings.stiffness, couplings.offset, couplings.friction
+    gated, has_state = couplings.gated, couplings.has_state
     n = forces.shape[0]
     m = 0
     for j in range(n):
@@ -370,26 +390,18 @@ def constraint_forces(x, torque, drag_accel, pieces, states, stuck, mobility, en
             f += friction[j, p] if states[j] == 0 else -friction[j, p]
         forces[j] = f
     if m > 0:
+        # A_SS lambda = the stuck couplings' accelerations with their forces still zero
         for a in range(m):
             ja = index[a]
-            rhs = engine_gain[ja] * torque + drag_accel[ja]
-            for j in range(n):
-                if not stuck[j]:
-                    rhs -= mobility[ja, j] * forces[j]
-            work_b[a] = rhs
+            work_b[a] = acceleration(mobility, engine_gain, ja, torque, drag_accel[ja], forces)
             for b in range(m):
                 work_a[a, b] = mobility[ja, index[b]]
         solve_in_place(work_a, work_b, m)
         for a in range(m):
             forces[index[a]] = work_b[a]
     for i in range(n):
-        if stuck[i]:
-            accel[i] = 0.0
-            continue
-        acc = engine_gain[i] * torque + drag_accel[i]
-        for j in range(n):
-            acc -= mobility[i, j] * forces[j]
-        accel[i] = acc
+        accel[i] = 0.0 if stuck[i] else acceleration(mobility, engine_gain, i, torque,
+                                                     drag_accel[i], forces)
 
 
 @jitable

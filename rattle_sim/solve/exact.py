@@ -34,22 +34,24 @@ Where no output is recorded (``advance(t_end, record=False)``) the engine steps
 
 import math
 import time
-from typing import Union
+from typing import NamedTuple, Union
 
 import numpy as np
 
 from rattle_sim.errors import SimulationError
 from rattle_sim.jit import borrowed, jitable, njit
+from rattle_sim.model.engine import EXCITATION_COUNT, EXCITATION_OMEGA, unpack_excitation
+from rattle_sim.model.motion import acceleration
 from rattle_sim.solve import events as ev
 from rattle_sim.solve.events import constraint_forces, first_crossing, graze_suspected
 from rattle_sim.solve.events import guard_polynomial
-from rattle_sim.solve.modes import count_states, describe_mode, GRID, ModeTable
-from rattle_sim.solve.modes import PiecewiseData
-from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, state_stride, STICK
+from rattle_sim.solve.modes import count_states, Couplings, describe_mode, GRID, ModeArrays
+from rattle_sim.solve.modes import ModeTable, PiecewiseData
+from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, STICK
 from rattle_sim.solve.modes import TAYLOR_ROWS, taylor_terms
 from rattle_sim.solve.simd import aligned_zeros, copy, matvec_inline, matvec_split
-from rattle_sim.solve.simd import outside, padded_rows, rotate, sign_flips
-from rattle_sim.solve.trace import SampleLayout
+from rattle_sim.solve.simd import outside, rotate, sign_flips
+from rattle_sim.solve.trace import fill_row, SampleLayout
 
 __all__ = ['ExactStepper', 'static_point']
 
@@ -100,31 +102,207 @@ GRID_SNAP = 1e-9
 #: Float64 entries of a cache line: each scratch slice starts one (see :func:`_take`).
 SCRATCH_ALIGN = 8
 
-#: Room for the alignment padding of this many scratch slices (each rounded up to
-#: :data:`SCRATCH_ALIGN`): more than the kernel takes.
-SCRATCH_SLICES = 48
-
 #: Grid steps between re-anchorings of the harmonic phasors on exact trigonometry.
 ANCHOR_STEPS = 4096
 
+#: The most guards of one coupling in a step: a free coupling's two piece edges and its
+#: slip rate (a stuck one has the two edges of its friction band).
+GUARDS_PER_COUPLING = 3
 
-def scratch_size(n: int, n_states: int, n_harmonics: int) -> int:
-    """Return the float scratch the kernel slices (see :func:`advance_kernel`).
 
-    Vectors that a SIMD product writes have room for its padded rows, and the state
-    vectors one more entry (the 1 of an augmented product).
+# --- the kernel's bundles ------------------------------------------------------------------
+#
+# The kernel takes its arrays in bundles, NamedTuples read by field name.  Across the
+# Python boundary each goes as the plain tuple of its fields (``tuple(bundle)``), which
+# the kernel wraps again: numba types a plain tuple of arrays per call in C, a NamedTuple
+# in Python (2.3 times as long, some 25 us per call for the kernel's 50 arrays).
+
+class Forcing(NamedTuple):
+    """The load as the kernel reads it (see :meth:`ExactStepper.set_load`)."""
+
+    #: packed excitation [T_M, Omega_p, n, C.., S..] (:mod:`rattle_sim.model.engine`)
+    excitation: np.ndarray
+    #: g_D, the drags' accelerations, shape (n,) [rad/s² or m/s²]
+    drag_accel: np.ndarray
+    #: exp(i k Omega h_l) of harmonic k over a step of level l, real and imaginary parts,
+    #: flat, ``max(nh, 1)`` entries per level
+    rotation_r: np.ndarray
+    rotation_i: np.ndarray
+    #: Taylor terms of the harmonics over a step of each level, shape (levels,), int
+    harmonic_terms: np.ndarray
+    #: the harmonics' Taylor table, flat (:func:`rattle_sim.solve.events.harmonic_taylor_table`)
+    harmonic_rows: np.ndarray
+
+
+class Grid(NamedTuple):
+    """The steps: their lengths and how they nest."""
+
+    #: [fine step h, coarse step, output sample interval] [s]
+    steps: np.ndarray
+    #: fine steps per output sample
+    nsub: int
+    #: fine steps per coarse step (1: no coarse steps)
+    ncoarse: int
+    #: keep a log of every event
+    log_events: bool
+    #: the most events in one step before the run stops as chattering
+    max_events: int
+
+
+class EngineState(NamedTuple):
+    """The engine's state, read and written in place by the kernel."""
+
+    #: [delta, rate], shape (2n,) [rad or m, rad/s or m/s]
+    x: np.ndarray
+    #: [the state's time, the time reported (the t_end it rounds to)] [s]
+    times: np.ndarray
+    #: the integer state: I_STEP, I_KNEXT, I_CODE, I_INFO, I_INFO2, I_LOG
+    ints: np.ndarray
+    #: each coupling's piece, shape (n,), int
+    pieces: np.ndarray
+    #: each coupling's friction state (SLIP_POS, SLIP_NEG or STICK), shape (n,), int
+    states: np.ndarray
+    #: the breakpoint a held coupling sits on, or -1, shape (n,), int
+    at_bp: np.ndarray
+    #: each stuck coupling's friction band [lo, hi], shape (n, 2) [N·m or N]
+    band: np.ndarray
+
+
+class Output(NamedTuple):
+    """What the kernel writes out."""
+
+    #: the sample rows (:class:`rattle_sim.solve.trace.SampleLayout`)
+    rows: np.ndarray
+    #: the events by kind, then the C_* counters, int
+    counters: np.ndarray
+    #: the event log (LOG_FIXED columns, then the state), I_LOG rows in use
+    log: np.ndarray
+
+
+class Scratch(NamedTuple):
+    """The kernel's scratch, allocated by the caller (see :func:`workspace_size`)."""
+
+    #: float entries, starting a cache line
+    floats: np.ndarray
+    #: int entries
+    ints: np.ndarray
+    #: shape (n, n)
+    work: np.ndarray
+
+
+class Sizes(NamedTuple):
+    """The kernel's sizes: the state, the harmonics and the padded matrices' blocks."""
+
+    n: int
+    d: int
+    nh: int
+    #: mode slots of the table
+    capacity: int
+    #: padded rows of a whole-step matrix's column (its stride)
+    rp: int
+    #: padded rows of a state column
+    dp: int
+    #: entries of one mode's whole-step matrix, cached fractions, [A | c] and responses
+    ft_block: int
+    flow_block: int
+    ac_block: int
+    resp_block: int
+    #: columns of a whole-step matrix: z = [x, Re q, Im q, 1]
+    n_cols: int
+    #: rows of the state and the guard rows (where the outputs' rows start)
+    guards: int
+    #: rows of a whole-step matrix: the guards' rows, then every acceleration and force
+    n_rows_ft: int
+    #: entries of a level's harmonic rotations
+    rot_stride: int
+    #: entries of a guard row's Taylor table
+    g_block: int
+
+
+class Work(NamedTuple):
+    """The kernel's vectors, slices of its scratch (see :func:`_workspace`)."""
+
+    #: a whole-step product's rows: the step that stopped a cruise
+    y: np.ndarray
+    #: the rows of the cruise's last step
+    yp: np.ndarray
+    #: the cruise's last step and its next, in turn
+    slots: np.ndarray
+    #: z = [x, Re q, Im q, 1], what the whole-step matrices multiply; views of it:
+    #: the state x, the phasors q = [qr, qi]
+    zv: np.ndarray
+    x: np.ndarray
+    qr: np.ndarray
+    qi: np.ndarray
+    q: np.ndarray
+    #: [w, 1], the state without its harmonic response
+    w: np.ndarray
+    #: the flow's state, and its scratch
+    v: np.ndarray
+    u: np.ndarray
+    s2: np.ndarray
+    #: a harmonic response p(q)
+    p: np.ndarray
+    #: A w + c at a step's start
+    d1: np.ndarray
+    #: the state at the step's end
+    x1: np.ndarray
+    #: the cruise's bounds of each guard row, and 1 on the rate rows of its guards
+    g_lo: np.ndarray
+    g_hi: np.ndarray
+    g_mask: np.ndarray
+    #: the cruise's guards: sign and edge, and (int) their value and rate rows
+    g_signs: np.ndarray
+    g_edges: np.ndarray
+    g_rows: np.ndarray
+    #: the state's rate of change
+    xdot: np.ndarray
+    #: [accelerations, forces] at the step's start (out0) and end (out1), their views,
+    #: and the stuck couplings' force rates
+    out0: np.ndarray
+    acc0: np.ndarray
+    f_0: np.ndarray
+    dl0: np.ndarray
+    out1: np.ndarray
+    acc1: np.ndarray
+    f_1: np.ndarray
+    dl1: np.ndarray
+    #: the phasors at the grid step below the start
+    qir: np.ndarray
+    qii: np.ndarray
+    #: the phasors at the step's target time (q1) and at an event (qe), and their views
+    q1: np.ndarray
+    q1r: np.ndarray
+    q1i: np.ndarray
+    qe: np.ndarray
+    qer: np.ndarray
+    qei: np.ndarray
+    #: a guard row's harmonic responses
+    hr: np.ndarray
+    hi_: np.ndarray
+    #: a guard's polynomial, and scratch for it
+    coef: np.ndarray
+    hcoef: np.ndarray
+    zh: np.ndarray
+    #: the guards that fired in a step (int): type, coupling, found by the grazing test
+    gtypes: np.ndarray
+    gcoup: np.ndarray
+    graze: np.ndarray
+    #: the scratch of constraint_forces
+    constraint: ev.Constraint
+
+
+def workspace_size(n: int, n_harmonics: int, dp: int, rp: int) -> tuple:
+    """Return the float and int scratch entries the kernel's vectors take (:func:`_workspace`).
+
+    :param n: couplings
+    :param n_harmonics: harmonics
+    :param dp: padded rows of a state column
+    :param rp: padded rows of a whole-step matrix's column
     """
-    d = 2 * n
-    aug = max(state_stride(n), d + 1)
-    rows = padded_rows(step_rows_of(n, n_states))
-    nq = max(n_harmonics, 1)
-    return (7 * aug + 7 * rows + (d + 2 * nq + 1) + d + 15 * n + 10 * nq + 2 * TAYLOR_ROWS + 1
-            + SCRATCH_SLICES * SCRATCH_ALIGN)
-
-
-def step_rows_of(n: int, n_states: int) -> int:
-    """Return the rows of a whole-step matrix of ``n`` couplings, ``n_states`` with a state."""
-    return 4 * n + 3 * n_states
+    empty = Scratch(np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((n, n)))
+    _, floats, ints = _workspace(empty, n, n_harmonics, dp, rp)
+    return floats, ints
 
 
 # --- small kernels -------------------------------------------------------------------------
@@ -136,19 +314,115 @@ def _take(scratch, cut, size):
     return scratch[cut:cut + size], cut + lines * SCRATCH_ALIGN
 
 
+@jitable(inline=True)
+def _workspace(scratch, n, nh, dp, rp):
+    """Return the kernel's vectors (:class:`Work`) and the float and int entries they take.
+
+    Each float slice starts a cache line, as the scratch does: a vector load or store
+    split across two lines costs two, and a split store is not forwarded to the loads
+    after it.  Vectors that a SIMD product writes have room for its padded rows, and
+    the state vectors one more entry (the 1 of an augmented product).  Slices past the
+    end of a short scratch come out short (:func:`workspace_size` measures with none).
+    """
+    fs = scratch.floats
+    d = 2 * n
+    nq = max(nh, 1)
+    aug = max(dp, d + 1)
+    most = GUARDS_PER_COUPLING * n
+    c = 0
+    y, c = _take(fs, c, rp)
+    yp, c = _take(fs, c, rp)
+    slots, c = _take(fs, c, 2 * rp)
+    zv, c = _take(fs, c, d + 2 * nq + 1)
+    w, c = _take(fs, c, aug)
+    v, c = _take(fs, c, aug)
+    u, c = _take(fs, c, aug)
+    s2, c = _take(fs, c, aug)
+    p, c = _take(fs, c, aug)
+    d1, c = _take(fs, c, aug)
+    x1, c = _take(fs, c, aug)
+    g_lo, c = _take(fs, c, rp)
+    g_hi, c = _take(fs, c, rp)
+    g_mask, c = _take(fs, c, rp)
+    g_signs, c = _take(fs, c, most)
+    g_edges, c = _take(fs, c, most)
+    xdot, c = _take(fs, c, d)
+    out1, c = _take(fs, c, 2 * n)
+    dl1, c = _take(fs, c, n)
+    out0, c = _take(fs, c, 2 * n)
+    dl0, c = _take(fs, c, n)
+    forces, c = _take(fs, c, n)
+    accel, c = _take(fs, c, n)
+    work_b, c = _take(fs, c, n)
+    qir, c = _take(fs, c, nq)
+    qii, c = _take(fs, c, nq)
+    q1, c = _take(fs, c, 2 * nq)
+    qe, c = _take(fs, c, 2 * nq)
+    hr, c = _take(fs, c, nq)
+    hi_, c = _take(fs, c, nq)
+    coef, c = _take(fs, c, TAYLOR_ROWS + 1)
+    hcoef, c = _take(fs, c, TAYLOR_ROWS)
+    zh, c = _take(fs, c, 2 * nq)
+    ints = scratch.ints
+    k = 0
+    gtypes = ints[k:k + most + 1]
+    k += most + 1
+    gcoup = ints[k:k + most + 1]
+    k += most + 1
+    graze = ints[k:k + most + 1]
+    k += most + 1
+    stuckv = ints[k:k + n]
+    k += n
+    index = ints[k:k + n]
+    k += n
+    g_rows = ints[k:k + 2 * most]
+    k += 2 * most
+    constraint = ev.Constraint(stuck=stuckv, forces=forces, accel=accel, work_a=scratch.work,
+                               work_b=work_b, index=index)
+    work = Work(y=y, yp=yp, slots=slots, zv=zv, x=zv[0:d], qr=zv[d:d + nh],
+                qi=zv[d + nh:d + 2 * nh], q=zv[d:d + 2 * nh], w=w, v=v, u=u, s2=s2, p=p, d1=d1,
+                x1=x1, g_lo=g_lo, g_hi=g_hi, g_mask=g_mask, g_signs=g_signs, g_edges=g_edges,
+                g_rows=g_rows, xdot=xdot, out0=out0, acc0=out0[0:n], f_0=out0[n:2 * n],
+                dl0=dl0, out1=out1, acc1=out1[0:n], f_1=out1[n:2 * n], dl1=dl1, qir=qir,
+                qii=qii, q1=q1, q1r=q1[0:nh], q1i=q1[nh:2 * nh], qe=qe, qer=qe[0:nh],
+                qei=qe[nh:2 * nh], hr=hr, hi_=hi_, coef=coef, hcoef=hcoef, zh=zh,
+                gtypes=gtypes, gcoup=gcoup, graze=graze, constraint=constraint)
+    return work, c, k
+
+
+@jitable(inline=True)
+def _sizes(couplings, table, n, nh, rot_stride):
+    """Return the kernel's :class:`Sizes` for the couplings' and the table's arrays."""
+    d = 2 * n
+    rp = table.ft.shape[3]
+    dp = table.flow.shape[4]
+    guards = d + 3 * count_states(couplings.state_index)
+    return Sizes(n=n, d=d, nh=nh, capacity=table.ft.shape[1], rp=rp, dp=dp,
+                 ft_block=table.ft.shape[2] * rp, flow_block=(GRID + 1) * (d + 1) * dp,
+                 ac_block=(d + 1) * dp, resp_block=table.resp.shape[1] * dp,
+                 n_cols=d + 2 * nh + 1, guards=guards, n_rows_ft=guards + 2 * n,
+                 rot_stride=rot_stride, g_block=d * TAYLOR_ROWS)
+
+
 @jitable
 def _phasors(excitation, t, qr, qi):
     """Set q_k = (C_k + i S_k) exp(i k Omega t) for every harmonic (exact trigonometry)."""
-    omega = excitation[1]
-    nh = int(excitation[2])
+    _, omega, nh, cosines, sines = unpack_excitation(excitation, 0)
     for k in range(nh):
         phase = (k + 1) * omega * t
         c = math.cos(phase)
         s = math.sin(phase)
-        ck = excitation[3 + k]
-        sk = excitation[3 + nh + k]
+        ck = cosines[k]
+        sk = sines[k]
         qr[k] = ck * c - sk * s
         qi[k] = ck * s + sk * c
+
+
+@jitable(inline=True)
+def _reanchor(excitation, i, h, qr, qi):
+    """Set the phasors at grid step ``i`` on exact trigonometry; return the next anchor."""
+    _phasors(excitation, i * h, qr, qi)
+    return (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
 
 
 @jitable(inline=True)
@@ -165,13 +439,13 @@ def _rotate(qr, qi, omega, tau, nh, outr, outi):
 
 
 @jitable(inline=True)
-def _rotate_by(qr, qi, rr, ri, level, nh, outr, outi):
-    """Set out_k = q_k (rr_k + i ri_k), the cached rotation over a step of ``level``."""
+def _rotate_by(qr, qi, rr, ri, base, nh, outr, outi):
+    """Set out_k = q_k (rr_k + i ri_k), the cached rotation over a step (from ``base``)."""
     for k in range(nh):
         a = qr[k]
         b = qi[k]
-        outr[k] = a * rr[level, k] - b * ri[level, k]
-        outi[k] = a * ri[level, k] + b * rr[level, k]
+        outr[k] = a * rr[base + k] - b * ri[base + k]
+        outi[k] = a * ri[base + k] + b * rr[base + k]
 
 
 @jitable(inline=True)
@@ -186,15 +460,17 @@ def _harmonic(qr, qi, omega, nh):
 
 
 @jitable(inline=True)
-def _outputs(m, x, h, dh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe, stuck, xdot,
-             accel, forces, dlam):
+def _outputs(m, x, h, dh, t_mean, couplings, table, drag_accel, xdot, accel, forces, dlam):
     """Evaluate a state's forces, accelerations and stuck force rates in mode ``m``.
 
     A free coupling's force is its piece's elastic line, gated damping and friction
     (two entries of its row ``fx`` plus ``f0``); a stuck coupling's is its constraint
     force (its whole row).  The accelerations are then ``g_E T_E + g_D - A f`` (zero for
-    the stuck): the same rows the mode's system is built from.
+    the stuck, :func:`rattle_sim.model.motion.acceleration`): the same rows the mode's
+    system is built from.
     """
+    fx, f0, fe, stuck = table.fx, table.f0, table.fe, table.stuck
+    mobility, engine_gain = couplings.mobility, couplings.engine_gain
     n = forces.shape[0]
     d = 2 * n
     any_stuck = False
@@ -209,13 +485,8 @@ def _outputs(m, x, h, dh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe,
             forces[i] = fx[m, i, i] * x[i] + fx[m, i, n + i] * x[n + i] + f0[m, i]
     torque = t_mean + h
     for i in range(n):
-        if stuck[m, i]:
-            accel[i] = 0.0
-            continue
-        acc = engine_gain[i] * torque + drag_accel[i]
-        for j in range(n):
-            acc -= mobility[i, j] * forces[j]
-        accel[i] = acc
+        accel[i] = 0.0 if stuck[m, i] else acceleration(mobility, engine_gain, i, torque,
+                                                        drag_accel[i], forces)
     if any_stuck:
         for i in range(n):
             xdot[i] = 0.0 if stuck[m, i] else x[n + i]
@@ -231,22 +502,13 @@ def _outputs(m, x, h, dh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe,
 
 
 @jitable(inline=True)
-def _add_guard(rows, signs, edges, lo, hi, mask, count, value, rate, sign, edge):
-    """Append the cruise guard ``sign (y[value] - edge)``, rate row ``rate``; return the count.
-
-    The guard also bounds its row (``hi`` above for sign +1, ``lo`` below for -1) and marks
-    its rate row in ``mask``.
-    """
-    rows[2 * count] = value
-    rows[2 * count + 1] = rate
-    signs[count] = sign
-    edges[count] = edge
-    if sign > 0.0:
-        hi[value] = edge
-    else:
-        lo[value] = edge
-    mask[rate] = 1.0
-    return count + 1
+def _finite(x, d):
+    """Return True if the first ``d`` entries of ``x`` are finite."""
+    finite = True
+    for k in range(d):
+        if not math.isfinite(x[k]):
+            finite = False
+    return finite
 
 
 @jitable(inline=True)
@@ -262,8 +524,10 @@ def _encode(pieces, states, has_state, stride):
 
 
 @jitable
-def _band(j, delta, piece, at_bp, bp, stiffness, offset, friction, band):
+def _band(j, delta, piece, at_bp, couplings, band):
     """Set the friction band [lo, hi] of stuck coupling ``j`` (the hull across a held step)."""
+    bp, stiffness = couplings.breakpoints, couplings.stiffness
+    offset, friction = couplings.offset, couplings.friction
     if at_bp >= 0:
         b = bp[j, at_bp]
         below = stiffness[j, at_bp] * b + offset[j, at_bp]
@@ -276,19 +540,27 @@ def _band(j, delta, piece, at_bp, bp, stiffness, offset, friction, band):
         band[j, 1] = e + friction[j, piece]
 
 
+@jitable(inline=True)
+def _mark_stuck(state, has_state, stuckv):
+    """Set ``stuckv`` to 1 on the couplings that stick, 0 elsewhere."""
+    states = state.states
+    for i in range(stuckv.shape[0]):
+        stuckv[i] = 1 if (has_state[i] and states[i] == STICK) else 0
+
+
 @jitable
-def _settle(x, torque, model, pieces, states, at_bp, band, stuckv, forces, accel, work_a,
-            work_b, index, counters):
-    """Release stuck couplings whose constraint force lies outside their band (worst first)."""
-    (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
-     stride, drag_accel, state_index) = model
+def _settle(x, torque, couplings, drag_accel, state, scratch, counters):
+    """Release stuck couplings whose constraint force lies outside their band (worst first).
+
+    :param state: the configuration (:class:`EngineState`'s pieces, states, at_bp, band)
+    :param scratch: :func:`rattle_sim.solve.events.constraint_forces`'s
+    """
+    pieces, states, at_bp, band = state.pieces, state.states, state.at_bp, state.band
+    stuckv, forces = scratch.stuck, scratch.forces
     n = pieces.shape[0]
     for _ in range(n + 1):
-        for j in range(n):
-            stuckv[j] = 1 if (has_state[j] and states[j] == STICK) else 0
-        constraint_forces(x, torque, drag_accel, pieces, states, stuckv, mobility, engine_gain,
-                          damping, stiffness, offset, friction, gated, has_state, forces, accel,
-                          work_a, work_b, index)
+        _mark_stuck(state, couplings.has_state, stuckv)
+        constraint_forces(x, torque, drag_accel, pieces, states, couplings, scratch)
         worst = -1
         excess = 0.0
         for j in range(n):
@@ -313,16 +585,19 @@ def _settle(x, torque, model, pieces, states, at_bp, band, stuckv, forces, accel
 
 
 @njit
-def initialize(x, torque, model, pieces, states, at_bp, band, counters):
+def initialize(x, torque, couplings, drag_accel, state, counters):
     """Set the configuration of a state: pieces from deflections, Karnopp stick at rest.
 
     :param x: state [delta, rate], shape (2n,)
     :param torque: engine torque T_E at this time [N·m]
-    :param model: the model tuple (see :meth:`ExactStepper._model`)
+    :param couplings: the couplings' arrays (:class:`rattle_sim.solve.modes.Couplings`)
+    :param drag_accel: g_D, shape (n,)
+    :param state: the configuration, set in place (:class:`EngineState`)
     :return: the mode code
     """
-    (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
-     stride, drag_accel, state_index) = model
+    nbp, bp, has_state = couplings.n_breakpoints, couplings.breakpoints, couplings.has_state
+    stiffness, offset = couplings.stiffness, couplings.offset
+    pieces, states, at_bp = state.pieces, state.states, state.at_bp
     n = pieces.shape[0]
     for j in range(n):
         p = 0
@@ -349,34 +624,31 @@ def initialize(x, torque, model, pieces, states, at_bp, band, counters):
                         at_bp[j] = -1
                 else:
                     at_bp[j] = -1
-                _band(j, x[j], pieces[j], at_bp[j], bp, stiffness, offset, friction, band)
+                _band(j, x[j], pieces[j], at_bp[j], couplings, state.band)
         else:
             states[j] = 0
             at_bp[j] = -1
-    return settle_config(x, torque, model, pieces, states, at_bp, band, counters)
+    return settle_config(x, torque, couplings, drag_accel, state, counters)
 
 
 @njit
-def settle_config(x, torque, model, pieces, states, at_bp, band, counters):
+def settle_config(x, torque, couplings, drag_accel, state, counters):
     """Re-check every stuck coupling against its band (after a change of load); return the code."""
-    n = pieces.shape[0]
-    stuckv = np.zeros(n, dtype=np.int64)
-    forces = np.zeros(n)
-    accel = np.zeros(n)
-    work_a = np.zeros((n, n))
-    work_b = np.zeros(n)
-    index = np.zeros(n, dtype=np.int64)
-    _settle(x, torque, model, pieces, states, at_bp, band, stuckv, forces, accel, work_a,
-            work_b, index, counters)
-    return _encode(pieces, states, model[9], model[10])
+    n = state.pieces.shape[0]
+    scratch = ev.Constraint(stuck=np.zeros(n, dtype=np.int64), forces=np.zeros(n),
+                            accel=np.zeros(n), work_a=np.zeros((n, n)), work_b=np.zeros(n),
+                            index=np.zeros(n, dtype=np.int64))
+    _settle(x, torque, couplings, drag_accel, state, scratch, counters)
+    return _encode(state.pieces, state.states, couplings.has_state, couplings.stride)
 
 
 @jitable(inline=True)
-def _switch(gtype, j, x, torque, span, model, pieces, states, at_bp, band, stuckv, forces,
-            accel, work_a, work_b, index):
+def _switch(gtype, j, x, torque, span, couplings, drag_accel, state, scratch):
     """Apply the event of guard ``gtype`` on coupling ``j`` at state ``x``; return its kind."""
-    (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
-     stride, drag_accel, state_index) = model
+    bp, stiffness, offset = couplings.breakpoints, couplings.stiffness, couplings.offset
+    gated, has_state = couplings.gated, couplings.has_state
+    pieces, states, at_bp, band = state.pieces, state.states, state.at_bp, state.band
+    stuckv, forces, accel = scratch.stuck, scratch.forces, scratch.accel
     n = pieces.shape[0]
     if gtype == ev.GUARD_HI or gtype == ev.GUARD_LO:
         p = pieces[j]
@@ -391,19 +663,14 @@ def _switch(gtype, j, x, torque, span, model, pieces, states, at_bp, band, stuck
                 # A force step pointing back from both sides: hold if it would come straight back.
                 rate = x[n + j]
                 pieces[j] = new
-                for i in range(n):
-                    stuckv[i] = 1 if (has_state[i] and states[i] == STICK) else 0
-                constraint_forces(x, torque, drag_accel, pieces, states, stuckv, mobility,
-                                  engine_gain, damping, stiffness, offset, friction, gated,
-                                  has_state, forces, accel, work_a, work_b, index)
+                _mark_stuck(state, has_state, stuckv)
+                constraint_forces(x, torque, drag_accel, pieces, states, couplings, scratch)
                 back = accel[j]
                 if back * rate < 0.0 and 2.0 * abs(rate) < ev.HOLD_FRACTION * span * abs(back):
                     x[n + j] = 0.0
                     stuckv[j] = 1
-                    constraint_forces(x, torque, drag_accel, pieces, states, stuckv, mobility,
-                                      engine_gain, damping, stiffness, offset, friction, gated,
-                                      has_state, forces, accel, work_a, work_b, index)
-                    _band(j, x[j], new, b, bp, stiffness, offset, friction, band)
+                    constraint_forces(x, torque, drag_accel, pieces, states, couplings, scratch)
+                    _band(j, x[j], new, b, couplings, band)
                     if band[j, 0] <= forces[j] <= band[j, 1]:
                         states[j] = STICK
                         at_bp[j] = b
@@ -419,13 +686,10 @@ def _switch(gtype, j, x, torque, span, model, pieces, states, at_bp, band, stuck
     if gtype == ev.GUARD_RATE:
         x[n + j] = 0.0
         old = states[j]
-        for i in range(n):
-            stuckv[i] = 1 if (has_state[i] and states[i] == STICK) else 0
+        _mark_stuck(state, has_state, stuckv)
         stuckv[j] = 1
-        constraint_forces(x, torque, drag_accel, pieces, states, stuckv, mobility, engine_gain,
-                          damping, stiffness, offset, friction, gated, has_state, forces, accel,
-                          work_a, work_b, index)
-        _band(j, x[j], pieces[j], -1, bp, stiffness, offset, friction, band)
+        constraint_forces(x, torque, drag_accel, pieces, states, couplings, scratch)
+        _band(j, x[j], pieces[j], -1, couplings, band)
         if band[j, 0] <= forces[j] <= band[j, 1]:
             states[j] = STICK
             at_bp[j] = -1
@@ -443,34 +707,38 @@ def _switch(gtype, j, x, torque, span, model, pieces, states, at_bp, band, stuck
 
 
 @jitable(inline=True)
-def _flow(flowv, acv, fbase, abase, stride, d, w, tau, span, nrem, v, u, s):
+def _flow(table, flat, sz, m, level, w, tau, span, v, u, s):
     """Set ``v = Phi(tau) w + Psi(tau) c_m`` of a mode for 0 <= tau <= span; return the products.
 
     From the nearest cached fraction ``g span / GRID`` (one product with its
     ``[Phi | Psi c]``, ``w[d]`` being 1), the rest ``r`` by the Taylor series of the
-    mode's flow, ``v += sum_k r^k / k! A^(k-1) (A v + c)`` with ``nrem`` terms
+    mode's flow, ``v += sum_k r^k / k! A^(k-1) (A v + c)`` with the mode's ``krem`` terms
     (truncated below rounding), one product with ``A`` per term.
 
-    :param fbase: offset of fraction 0 of this level and mode in ``flowv``
-    :param abase: offset of the mode's ``[A | c]`` in ``acv``
-    :param stride: padded rows of a state column
+    :param flat: the table's matrices as flat views (:class:`Flat`)
     :param w: ``[w, 1]``, the state without its harmonic response
-    :param v: out, room for ``max(stride, d + 1)`` entries; ``u``, ``s``: scratch as large
+    :param v: out, room for ``max(dp, d + 1)`` entries; ``u``, ``s``: scratch as large
     """
+    d = sz.d
+    stride = sz.dp
+    flow, ac = flat.flow, flat.ac
+    nrem = table.krem[level, m]
+    fbase = (level * sz.capacity + m) * sz.flow_block
+    abase = m * sz.ac_block
     spacing = span / GRID
     g = int(tau / spacing + 0.5)
     if g > GRID:
         g = GRID
     rest = tau - g * spacing
-    matvec_inline(flowv, fbase + g * (d + 1) * stride, stride, w, 0, d + 1, v, 0, d)
+    matvec_inline(flow, fbase + g * (d + 1) * stride, stride, w, 0, d + 1, v, 0, d)
     if rest == 0.0:
         return 1
     v[d] = 1.0
-    matvec_inline(acv, abase, stride, v, 0, d + 1, u, 0, d)      # u = A v + c
+    matvec_inline(ac, abase, stride, v, 0, d + 1, u, 0, d)      # u = A v + c
     for i in range(d):
         u[i] *= rest
     for k in range(2, nrem + 1):
-        matvec_inline(acv, abase, stride, u, 0, d, s, 0, d)      # s = A u
+        matvec_inline(ac, abase, stride, u, 0, d, s, 0, d)      # s = A u
         coefficient = rest / k
         for i in range(d):
             v[i] += u[i]
@@ -480,176 +748,647 @@ def _flow(flowv, acv, fbase, abase, stride, d, w, tau, span, nrem, v, u, s):
     return nrem + 1
 
 
+# --- the record piece ----------------------------------------------------------------------
+
+@jitable(inline=True)
+def _sample_at(i, nsub):
+    """Return the output sample at fine grid step ``i``, or -1 between samples."""
+    # (no integer division where every step is a sample, the common case)
+    return i if nsub == 1 else (i // nsub if i % nsub == 0 else -1)
+
+
+@jitable(inline=True)
+def _record(rows, n_rows, sample, dt, state, s0, outputs, o0, n):
+    """Write the row of output sample ``sample`` (at ``sample * dt``); return the rows written.
+
+    :param rows: the rows, flat (``1 + 4n`` entries each); ``n_rows`` of them written so far
+    :param state: holds the state [delta, rate] from ``s0``
+    :param outputs: holds its [accelerations, forces] from ``o0``
+    """
+    fill_row(rows, n_rows * (1 + 4 * n), sample * dt, state, s0, outputs, o0, n)
+    return n_rows + 1
+
+
+@jitable(inline=True)
+def _record_due(i, k_next, n_rows, capacity, t_end, nsub, dt, rows, state, s0, outputs, o0, n):
+    """Write the row of grid step ``i`` if a sample is due there; return ``(k_next, n_rows)``.
+
+    Due: a sample not written yet, with room for it, and not past ``t_end`` (a sample
+    whose time rounds past t_end comes first in the next call, as the dopri5 engine does).
+    """
+    sample = _sample_at(i, nsub)
+    if sample >= k_next and n_rows < capacity and sample * dt <= t_end:
+        return sample + 1, _record(rows, n_rows, sample, dt, state, s0, outputs, o0, n)
+    return k_next, n_rows
+
+
+# --- the cruise pieces ---------------------------------------------------------------------
+
+@jitable(inline=True)
+def _add_guard(ws, count, value, rate, sign, edge):
+    """Append the cruise guard ``sign (y[value] - edge)``, rate row ``rate``; return the count.
+
+    The guard also bounds its row (``hi`` above for sign +1, ``lo`` below for -1) and marks
+    its rate row in ``mask``.
+    """
+    ws.g_rows[2 * count] = value
+    ws.g_rows[2 * count + 1] = rate
+    ws.g_signs[count] = sign
+    ws.g_edges[count] = edge
+    if sign > 0.0:
+        ws.g_hi[value] = edge
+    else:
+        ws.g_lo[value] = edge
+    ws.g_mask[rate] = 1.0
+    return count + 1
+
+
+@jitable(inline=True)
+def _cruise_guards(m, couplings, table, state, ws, sz, cur):
+    """Set the bounds of the guard rows that the cruise checks; return the guards' count.
+
+    A stuck coupling's friction band bounds its force row; a free coupling's piece bounds
+    its deflection row and its slip direction its rate row.  The slot ``cur`` gets the
+    state and the guard rows' values now, as if from a step before.
+    """
+    n, d, slots = sz.n, sz.d, ws.slots
+    nbp, bp, has_state = couplings.n_breakpoints, couplings.breakpoints, couplings.has_state
+    state_index, stuck = couplings.state_index, table.stuck
+    pieces, states, band = state.pieces, state.states, state.band
+    acc0, f_0, dl0 = ws.acc0, ws.f_0, ws.dl0
+    g_lo, g_hi, g_mask = ws.g_lo, ws.g_hi, ws.g_mask
+    for k in range(sz.rp):
+        g_lo[k] = -math.inf
+        g_hi[k] = math.inf
+        g_mask[k] = 0.0
+    n_guards = 0
+    for jj in range(n):
+        g = d + 3 * state_index[jj]
+        if stuck[m, jj]:
+            slots[cur + g] = acc0[jj]
+            slots[cur + g + 1] = f_0[jj]
+            slots[cur + g + 2] = dl0[jj]
+            n_guards = _add_guard(ws, n_guards, g + 1, g + 2, 1.0, band[jj, 1])
+            n_guards = _add_guard(ws, n_guards, g + 1, g + 2, -1.0, band[jj, 0])
+            continue
+        if nbp[jj] > 0:
+            pc = pieces[jj]
+            if pc < nbp[jj]:
+                n_guards = _add_guard(ws, n_guards, jj, n + jj, 1.0, bp[jj, pc])
+            if pc > 0:
+                n_guards = _add_guard(ws, n_guards, jj, n + jj, -1.0, bp[jj, pc - 1])
+        if has_state[jj]:
+            slots[cur + g] = acc0[jj]
+            n_guards = _add_guard(ws, n_guards, n + jj, g,
+                                  -1.0 if states[jj] == SLIP_POS else 1.0, 0.0)
+    copy(ws.x, 0, slots, cur, d)
+    return n_guards
+
+
+@jitable(inline=True)
+def _grazes(ws, cur, nxt, n_guards, span):
+    """Return True if the cubic test suspects a crossing of a guard that rose, then fell."""
+    slots, signs, edges, rows = ws.slots, ws.g_signs, ws.g_edges, ws.g_rows
+    for k in range(n_guards):
+        sign = signs[k]
+        edge = edges[k]
+        value = rows[2 * k]
+        rate = rows[2 * k + 1]
+        r0 = sign * slots[cur + rate]
+        r1 = sign * slots[nxt + rate]
+        if r0 > 0.0 and r1 < 0.0 and graze_suspected(
+                sign * (slots[cur + value] - edge), r0, sign * (slots[nxt + value] - edge), r1,
+                span):
+            return True
+    return False
+
+
+@jitable(inline=True)
+def _cruise(record, t_end, i, i_stop, i_anchor, s, level, span, m, k_next, n_rows, couplings,
+            table, flat, forcing, grid, state, rows, capacity, counters, ws, sz):
+    """Take whole steps in mode ``m`` while no guard fires; return where it stopped.
+
+    One SIMD product with the mode's whole-step matrix per step (the state, the guard
+    rows, and where recorded the accelerations and forces), the forcing columns first
+    and the last step's state last.  The two steps' rows take turns in ``slots`` (no
+    copies).  Every active guard bounds a row of the product: one vector test of the
+    rows against their bounds (and finiteness); where a guard's rate row changes sign,
+    the cubic grazing test on that guard.  It stops at a step where a guard fires or the
+    cubic test suspects a crossing, and hands that step's product (``y``) and the last
+    one's rows (``yp``) to the event handling; the state ``x`` is the last step's.
+
+    :return: ``(i, blocked, k_next, n_rows, i_anchor)``: the grid step reached, whether a
+        guard stopped it, the output's next sample and rows written, the next anchor
+    """
+    i_was = i
+    n, d, rp, guards, nh = sz.n, sz.d, sz.rp, sz.guards, sz.nh
+    n_forcing, rot_base = sz.n_cols - d, level * sz.rot_stride
+    nsub, dt = grid.nsub, grid.steps[2]
+    # (the arrays as locals: each access to a bundle's array costs a reference count)
+    slots, zv, g_lo, g_hi, g_mask = ws.slots, ws.zv, ws.g_lo, ws.g_hi, ws.g_mask
+    ft, rotation_r, rotation_i = flat.ft, flat.rotation_r, flat.rotation_i
+    ft_base = (level * sz.capacity + m) * sz.ft_block
+    n_rows_cruise = sz.n_rows_ft if record else guards
+    cur = 0
+    nxt = rp
+    n_guards = _cruise_guards(m, couplings, table, state, ws, sz, cur)
+    blocked = False
+    while i + s <= i_stop:
+        matvec_split(ft, ft_base, rp, slots, cur, d, zv, d, n_forcing, slots, nxt,
+                     n_rows_cruise)
+        # (a non-finite state is outside too: the general step stops the run)
+        if outside(slots, nxt, g_lo, g_hi, guards) or (
+                sign_flips(slots, nxt, slots, cur, g_mask, guards)
+                and _grazes(ws, cur, nxt, n_guards, span)):
+            blocked = True
+            break
+        # accept: the phasors one step on, then the slots change roles
+        rotate(zv, d, nh, rotation_r, rotation_i, rot_base)
+        cur, nxt = nxt, cur
+        i += s
+        if record:
+            k_next, n_rows = _record_due(i, k_next, n_rows, capacity, t_end, nsub, dt, rows,
+                                         slots, cur, slots, cur + guards, n)
+    copy(slots, cur, ws.yp, 0, rp)
+    copy(ws.yp, 0, ws.x, 0, d)
+    if blocked:
+        copy(slots, nxt, ws.y, 0, rp)
+    taken = (i - i_was) // s
+    counters[C_PRODUCTS] += taken + (1 if blocked else 0)
+    counters[C_STEPS if level == 0 else C_COARSE] += taken
+    if i > i_was:
+        _cruise_outputs(record, couplings, ws, sz)
+        if i >= i_anchor:
+            i_anchor = _reanchor(forcing.excitation, i, grid.steps[0], ws.qr, ws.qi)
+    return i, blocked, k_next, n_rows, i_anchor
+
+
+@jitable(inline=True)
+def _cruise_outputs(record, couplings, ws, sz):
+    """Take the start's outputs from the cruise's last step: its guard rows (and all)."""
+    yp, acc0, f_0, dl0, state_index = ws.yp, ws.acc0, ws.f_0, ws.dl0, couplings.state_index
+    for jj in range(sz.n):
+        if state_index[jj] >= 0:
+            g = sz.d + 3 * state_index[jj]
+            acc0[jj] = yp[g]
+            f_0[jj] = yp[g + 1]
+            dl0[jj] = yp[g + 2]
+    if record:
+        copy(yp, sz.guards, ws.out0, 0, 2 * sz.n)
+
+
+# --- the step pieces -----------------------------------------------------------------------
+
+@jitable(inline=True)
+def _unforced(table, flat, sz, m, q, ws):
+    """Set ``w = x - p_m(q)``, the state without mode ``m``'s harmonic response; return 1.
+
+    (One product, with the mode's responses.)
+    """
+    w, x, p = ws.w, ws.x, ws.p
+    matvec_inline(flat.resp, m * sz.resp_block, sz.dp, q, 0, 2 * sz.nh, p, 0, sz.d)
+    for k in range(sz.d):
+        w[k] = x[k] - p[k]
+    return 1
+
+
+@jitable(inline=True)
+def _whole_step_end(have_y, level, m, couplings, flat, ws, sz):
+    """Set the end of a whole step (x1 and its outputs, q1) from its product; return products.
+
+    The product is in ``y`` already where the cruise stopped at this step (``have_y``).
+    """
+    products = 0
+    if not have_y:
+        matvec_inline(flat.ft, (level * sz.capacity + m) * sz.ft_block, sz.rp, ws.zv, 0,
+                      sz.n_cols, ws.y, 0, sz.n_rows_ft)
+        products = 1
+    y, x1, acc1, f_1, dl1 = ws.y, ws.x1, ws.acc1, ws.f_1, ws.dl1
+    state_index = couplings.state_index
+    for k in range(sz.d):
+        x1[k] = y[k]
+    for k in range(sz.n):
+        acc1[k] = y[sz.guards + k]
+        f_1[k] = y[sz.guards + sz.n + k]
+        si = state_index[k]
+        dl1[k] = y[sz.d + 3 * si + 2] if si >= 0 else 0.0
+    _rotate_by(ws.qr, ws.qi, flat.rotation_r, flat.rotation_i, level * sz.rot_stride, sz.nh,
+               ws.q1r, ws.q1i)
+    return products
+
+
+@jitable(inline=True)
+def _step_end(fast, have_y, w_valid, target_ready, tau, span, level, m, t_mean, omega,
+              couplings, table, flat, drag_accel, ws, sz):
+    """Set the end of the step (x1, its outputs, q1); return the products.
+
+    A whole step from the grid (``fast``) takes the mode's whole-step matrix, any other
+    the flow from ``w`` (made valid first) and the phasors rotated to its end (unless
+    ``target_ready``).
+    """
+    if fast:
+        return _whole_step_end(have_y, level, m, couplings, flat, ws, sz)
+    products = 0
+    if not w_valid:
+        products += _unforced(table, flat, sz, m, ws.q, ws)
+    products += _flow(table, flat, sz, m, level, ws.w, tau, span, ws.v, ws.u, ws.s2)
+    if not target_ready:
+        _rotate(ws.qr, ws.qi, omega, tau, sz.nh, ws.q1r, ws.q1i)
+    return products + _partial_step_end(m, t_mean, omega, couplings, table, flat, drag_accel,
+                                        ws, sz)
+
+
+@jitable(inline=True)
+def _partial_step_end(m, t_mean, omega, couplings, table, flat, drag_accel, ws, sz):
+    """Set the end of a step from the flow ``v`` and the phasors ``q1``; return the products.
+
+    ``x1 = v + p_m(q1)``, and its outputs.
+    """
+    x1, v, p = ws.x1, ws.v, ws.p
+    h1, dh1 = _harmonic(ws.q1r, ws.q1i, omega, sz.nh)
+    matvec_inline(flat.resp, m * sz.resp_block, sz.dp, ws.q1, 0, 2 * sz.nh, p, 0, sz.d)
+    for k in range(sz.d):
+        x1[k] = v[k] + p[k]
+    _outputs(m, x1, h1, dh1, t_mean, couplings, table, drag_accel, ws.xdot, ws.acc1, ws.f_1,
+             ws.dl1)
+    return 1
+
+
+# --- the event pieces ----------------------------------------------------------------------
+
+@jitable(inline=True)
+def _fired_guards(m, tau, couplings, table, state, ws):
+    """Find the guards that fire by the step's end or that the grazing test suspects inside.
+
+    Each is noted in ``gtypes``, ``gcoup`` and ``graze`` (1 where only the grazing test
+    fired); returns their count.
+    """
+    nbp, bp, has_state = couplings.n_breakpoints, couplings.breakpoints, couplings.has_state
+    pieces, states, band = state.pieces, state.states, state.band
+    x, x1, acc0, acc1, f_0, f_1 = ws.x, ws.x1, ws.acc0, ws.acc1, ws.f_0, ws.f_1
+    dl0, dl1, gtypes, gcoup, graze = ws.dl0, ws.dl1, ws.gtypes, ws.gcoup, ws.graze
+    stuck = table.stuck
+    n = pieces.shape[0]
+    ng = 0
+    for j in range(n):
+        if stuck[m, j]:
+            lo = band[j, 0]
+            hi = band[j, 1]
+            if f_1[j] > hi:
+                gtypes[ng] = ev.GUARD_BAND_HI
+                graze[ng] = 0
+            elif f_1[j] < lo:
+                gtypes[ng] = ev.GUARD_BAND_LO
+                graze[ng] = 0
+            elif graze_suspected(f_0[j] - hi, dl0[j], f_1[j] - hi, dl1[j], tau):
+                gtypes[ng] = ev.GUARD_BAND_HI
+                graze[ng] = 1
+            elif graze_suspected(lo - f_0[j], -dl0[j], lo - f_1[j], -dl1[j], tau):
+                gtypes[ng] = ev.GUARD_BAND_LO
+                graze[ng] = 1
+            else:
+                continue
+            gcoup[ng] = j
+            ng += 1
+            continue
+        if nbp[j] > 0:
+            pc = pieces[j]
+            if pc < nbp[j]:
+                hi = bp[j, pc]
+                fired = x1[j] > hi
+                if fired or graze_suspected(x[j] - hi, x[n + j], x1[j] - hi, x1[n + j], tau):
+                    gtypes[ng] = ev.GUARD_HI
+                    gcoup[ng] = j
+                    graze[ng] = 0 if fired else 1
+                    ng += 1
+            if pc > 0:
+                lo = bp[j, pc - 1]
+                fired = x1[j] < lo
+                if fired or graze_suspected(lo - x[j], -x[n + j], lo - x1[j], -x1[n + j], tau):
+                    gtypes[ng] = ev.GUARD_LO
+                    gcoup[ng] = j
+                    graze[ng] = 0 if fired else 1
+                    ng += 1
+        if has_state[j]:
+            sg = -1.0 if states[j] == SLIP_POS else 1.0
+            fired = sg * x1[n + j] > 0.0
+            if fired or graze_suspected(sg * x[n + j], sg * acc0[j], sg * x1[n + j],
+                                        sg * acc1[j], tau):
+                gtypes[ng] = ev.GUARD_RATE
+                gcoup[ng] = j
+                graze[ng] = 0 if fired else 1
+                ng += 1
+    return ng
+
+
+@jitable(inline=True)
+def _guard_row(gtype, j, m, couplings, table, state, ws, n):
+    """Return ``(sign, g0, row)`` of a guard: its sign, its value now and its Taylor row.
+
+    Its harmonic responses go to ``hr``, ``hi_``: a deflection's or a rate's are the
+    state's (``xr``, ``xi``), a friction band's the force's (``fxr``, ``fxi``).
+    """
+    hr, hi_ = ws.hr, ws.hi_
+    nh = hr.shape[0]
+    if gtype == ev.GUARD_HI or gtype == ev.GUARD_LO:
+        up = gtype == ev.GUARD_HI
+        sign = 1.0 if up else -1.0
+        edge = couplings.breakpoints[j, state.pieces[j] if up else state.pieces[j] - 1]
+        g0 = sign * (ws.x[j] - edge)
+        row = j
+        xr, xi = table.xr, table.xi
+        for k in range(nh):
+            hr[k] = xr[m, k, j]
+            hi_[k] = xi[m, k, j]
+    elif gtype == ev.GUARD_RATE:
+        sign = -1.0 if state.states[j] == SLIP_POS else 1.0
+        g0 = sign * ws.x[n + j]
+        row = n + j
+        xr, xi = table.xr, table.xi
+        for k in range(nh):
+            hr[k] = xr[m, k, n + j]
+            hi_[k] = xi[m, k, n + j]
+    else:
+        sign = 1.0 if gtype == ev.GUARD_BAND_HI else -1.0
+        g0 = ws.f_0[j] - state.band[j, 1] if gtype == ev.GUARD_BAND_HI else \
+            state.band[j, 0] - ws.f_0[j]
+        row = 2 * n + j
+        fxr, fxi = table.fxr, table.fxi
+        for k in range(nh):
+            hr[k] = fxr[m, k, j]
+            hi_[k] = fxi[m, k, j]
+    return sign, g0, row
+
+
+@jitable(inline=True)
+def _first_event(ng, w_valid, m, level, tau, couplings, table, flat, forcing, state, ws, sz,
+                 counters):
+    """Return ``(tau_event, which)``: the first crossing in the step of a fired guard, or -1.
+
+    Each guard's exact value over the step is a polynomial in tau
+    (:func:`rattle_sim.solve.events.guard_polynomial`, from ``d1 = A w + c`` at the step's
+    start, ``w`` made valid first); its first crossing is searched in (0, tau].
+    """
+    d = sz.d
+    if not w_valid:
+        counters[C_PRODUCTS] += _unforced(table, flat, sz, m, ws.q, ws)
+    # d1 = A w + c at the step's start
+    matvec_inline(flat.ac, m * sz.ac_block, sz.dp, ws.w, 0, d + 1, ws.d1, 0, d)
+    counters[C_PRODUCTS] += 1
+    degree = max(table.kloc[level, m], forcing.harmonic_terms[level])
+    tau_event = -1.0
+    which = -1
+    gtypes, gcoup, coef, gpw, d1 = ws.gtypes, ws.gcoup, ws.coef, flat.gpw, ws.d1
+    qr, qi, hr, hi_, zh, hcoef = ws.qr, ws.qi, ws.hr, ws.hi_, ws.zh, ws.hcoef
+    harmonic_rows = forcing.harmonic_rows
+    for gidx in range(ng):
+        sign, g0, row = _guard_row(gtypes[gidx], gcoup[gidx], m, couplings, table, state, ws,
+                                   sz.n)
+        guard_polynomial(coef, degree, gpw, (m * (d + sz.n) + row) * sz.g_block, TAYLOR_ROWS,
+                         d1, d, g0, sign, qr, qi, hr, hi_, sz.nh, harmonic_rows, zh, hcoef)
+        counters[C_POLYNOMIALS] += 1
+        root = first_crossing(coef, degree, tau)
+        if root >= 0.0 and (which < 0 or root < tau_event):
+            tau_event = root
+            which = gidx
+    if which < 0:
+        counters[C_FALSE_ALARMS] += 1
+    return tau_event, which
+
+
+@jitable(inline=True)
+def _accept(fast, ws, sz):
+    """Move the state to the step's end (x1, q1 and their outputs; the flow's w if not fast)."""
+    x, x1, w, v, q, q1 = ws.x, ws.x1, ws.w, ws.v, ws.q, ws.q1
+    acc0, acc1, f_0, f_1, dl0, dl1 = ws.acc0, ws.acc1, ws.f_0, ws.f_1, ws.dl0, ws.dl1
+    for k in range(sz.d):
+        x[k] = x1[k]
+    if not fast:
+        for k in range(sz.d):
+            w[k] = v[k]
+    for k in range(2 * sz.nh):
+        q[k] = q1[k]
+    for k in range(sz.n):
+        acc0[k] = acc1[k]
+        f_0[k] = f_1[k]
+        dl0[k] = dl1[k]
+
+
+@jitable(inline=True)
+def _land(tau_event, tau, m, level, span, omega, table, flat, ws, sz):
+    """Move the state to the event at ``tau_event`` into the step; return the products.
+
+    At the step's end the state is its end's (x1, q1), else the mode's flow there.
+    """
+    x, q, v, p, qe = ws.x, ws.q, ws.v, ws.p, ws.qe
+    if tau_event >= tau:
+        x1, q1 = ws.x1, ws.q1
+        for k in range(sz.d):
+            x[k] = x1[k]
+        for k in range(2 * sz.nh):
+            q[k] = q1[k]
+        return 0
+    products = _flow(table, flat, sz, m, level, ws.w, tau_event, span, v, ws.u, ws.s2)
+    _rotate(ws.qr, ws.qi, omega, tau_event, sz.nh, ws.qer, ws.qei)
+    matvec_inline(flat.resp, m * sz.resp_block, sz.dp, qe, 0, 2 * sz.nh, p, 0, sz.d)
+    for k in range(sz.d):
+        x[k] = v[k] + p[k]
+    for k in range(2 * sz.nh):
+        q[k] = qe[k]
+    return products + 1
+
+
+@jitable(inline=True)
+def _switch_at(which, t, torque, h, couplings, forcing, grid, state, out, ws):
+    """Switch the mode at the event of fired guard ``which``; return the new mode code.
+
+    The switching rules of the module docstring, then every stuck coupling re-checked
+    (a switch may move every constraint force), the event counted and logged.
+    """
+    x = ws.x
+    gtype = ws.gtypes[which]
+    j = ws.gcoup[which]
+    counters = out.counters
+    code_before = state.ints[I_CODE]
+    kind = _switch(gtype, j, x, torque, h, couplings, forcing.drag_accel, state, ws.constraint)
+    any_stuck = False
+    has_state, states = couplings.has_state, state.states
+    for k in range(x.shape[0] // 2):
+        if has_state[k] and states[k] == STICK:
+            any_stuck = True
+    if any_stuck:
+        _settle(x, torque, couplings, forcing.drag_accel, state, ws.constraint, counters)
+    counters[kind] += 1
+    if ws.graze[which]:
+        counters[ev.EV_GRAZE] += 1
+    code = _encode(state.pieces, state.states, couplings.has_state, couplings.stride)
+    state.ints[I_CODE] = code
+    if grid.log_events:
+        _log_event(out.log, state.ints, t, kind, j, code_before, code, x)
+    return code
+
+
+@jitable(inline=True)
+def _log_event(log, ints, t, kind, j, code_before, code, x):
+    """Append an event to the log, if it has room (the caller drains a full one)."""
+    r = ints[I_LOG]
+    if r < log.shape[0]:
+        log[r, 0] = t
+        log[r, 1] = kind
+        log[r, 2] = j
+        log[r, 3] = code_before
+        log[r, 4] = code
+        for k in range(x.shape[0]):
+            log[r, LOG_FIXED + k] = x[k]
+        ints[I_LOG] = r + 1
+
+
+@jitable(inline=True)
+def _enter(m, hh, dhh, t_mean, couplings, table, flat, drag_accel, ws, sz):
+    """Enter mode ``m`` at the state: count the visit, set ``w`` and the outputs; return 1.
+
+    (One product, the harmonic response.)
+    """
+    table.visits[m] += 1
+    _unforced(table, flat, sz, m, ws.q, ws)
+    _outputs(m, ws.x, hh, dhh, t_mean, couplings, table, drag_accel, ws.xdot, ws.acc0, ws.f_0,
+             ws.dl0)
+    return 1
+
+
+# --- the kernel ----------------------------------------------------------------------------
+
+class Flat(NamedTuple):
+    """Flat views of the matrices that the SIMD products take (the table's, the rotations)."""
+
+    ft: np.ndarray
+    flow: np.ndarray
+    ac: np.ndarray
+    resp: np.ndarray
+    gpw: np.ndarray
+    rotation_r: np.ndarray
+    rotation_i: np.ndarray
+
+
+@jitable(inline=True)
+def _flat(a):
+    """Return a flat view of a C-contiguous array."""
+    return a.reshape(a.size)
+
+
+@jitable(inline=True)
+def _begin(record, m, t_mean, omega, couplings, table, flat, forcing, grid, state, rows,
+           capacity, ws, sz):
+    """Set up the vectors at the state's time in mode ``m``; return ``(t, i, k_next, n_rows)``.
+
+    The state moves into ``z``; ``i`` is the grid step at or below the state's time ``t``
+    (``t`` is snapped onto it within :data:`GRID_SNAP`); the sample there is written if it
+    is the next one.
+    """
+    h, dt = grid.steps[0], grid.steps[2]
+    x, x_in, dl0, dl1 = ws.x, state.x, ws.dl0, ws.dl1
+    for k in range(sz.d):
+        x[k] = x_in[k]
+    ws.zv[sz.d + 2 * sz.nh] = 1.0
+    ws.w[sz.d] = 1.0
+    for k in range(sz.n):
+        dl0[k] = 0.0
+        dl1[k] = 0.0
+    t = state.times[0]
+    i = int(math.floor(t / h + GRID_SNAP))
+    if abs(t - i * h) <= GRID_SNAP * h:
+        t = i * h
+    _phasors(forcing.excitation, i * h, ws.qir, ws.qii)
+    _rotate(ws.qir, ws.qii, omega, t - i * h, sz.nh, ws.qr, ws.qi)
+    hh, dhh = _harmonic(ws.qr, ws.qi, omega, sz.nh)
+    _unforced(table, flat, sz, m, ws.q, ws)
+    _outputs(m, ws.x, hh, dhh, t_mean, couplings, table, forcing.drag_accel, ws.xdot, ws.acc0,
+             ws.f_0, ws.dl0)
+    k_next = state.ints[I_KNEXT]
+    n_rows = 0
+    if record and t == i * h and _sample_at(i, grid.nsub) == k_next and n_rows < capacity:
+        n_rows = _record(rows, n_rows, k_next, dt, ws.x, 0, ws.out0, 0, sz.n)
+        k_next += 1
+    return t, i, k_next, n_rows
+
+
+@jitable(inline=True)
+def _finish(t, nominal, i, k_next, state, ws, sz):
+    """Copy the state out: x, its time and the time reported, its grid step, the next sample."""
+    x_out, x = state.x, ws.x
+    for k in range(sz.d):
+        x_out[k] = x[k]
+    state.times[0] = t
+    state.times[1] = nominal if nominal >= 0.0 else t
+    state.ints[I_STEP] = i
+    state.ints[I_KNEXT] = k_next
+
+
 @njit(fastmath=FASTMATH)
-def advance_kernel(t_end, record, model, table, load, state, out, scratch):
+def advance_kernel(t_end, record, couplings, table, forcing, grid, state, out, scratch):
     """Propagate the state to ``t_end`` [s]; return ``(status, rows written)``.
 
-    See :class:`ExactStepper` for the tuples.  The kernel returns early (status
-    :data:`STATUS_NEED_MODE` or :data:`STATUS_LOG_FULL`) with a consistent state
-    whenever it needs a mode that is not built yet or a fresh event log; the
-    caller provides it and calls again.  Its scratch arrays come from the caller.
+    The bundles come each as the plain tuple of its fields: ``couplings``
+    (:class:`rattle_sim.solve.modes.Couplings`), ``table``
+    (:class:`rattle_sim.solve.modes.ModeArrays`), :class:`Forcing`, :class:`Grid`,
+    :class:`EngineState`, :class:`Output` and :class:`Scratch`.  The kernel returns
+    early (status :data:`STATUS_NEED_MODE` or :data:`STATUS_LOG_FULL`) with a consistent
+    state whenever it needs a mode that is not built yet or a fresh event log; the
+    caller provides it and calls again.
 
     The working vector ``z = [x, Re q, Im q, 1]`` (the state, the harmonic phasors and
     the constant) is what the whole-step matrices multiply; the state ``x`` lives in
-    it while the kernel runs and is copied out whenever it returns.
+    it while the kernel runs and is copied out whenever it returns.  Each turn of the
+    loop arrives on the grid, or cruises (:func:`_cruise`), or takes one step: its end
+    (:func:`_whole_step_end`, :func:`_partial_step_end`), the guards that fired in it
+    (:func:`_fired_guards`) and their first crossing (:func:`_first_event`); then the
+    step is accepted, or the state lands on the event (:func:`_land`), switches mode
+    (:func:`_switch_at`) and finishes the step in the new mode.
 
     Its arrays are borrowed (:func:`rattle_sim.jit.borrowed`): every helper call and
     array variable would otherwise cost atomic reference counts, a sixth of an
     event-heavy run.
     """
-    model = borrowed(model)
-    table = borrowed(table)
-    load = borrowed(load)
-    state = borrowed(state)
-    out = borrowed(out)
-    scratch = borrowed(scratch)
-    (mobility, engine_gain, damping, nbp, bp, stiffness, offset, friction, gated, has_state,
-     stride, drag_accel, state_index) = model
-    (lookup, a, b0, bd, be, fx, fb0, fbd, fe, c, f0, xr, xi, fxr, fxi, kloc, krem, stuck,
-     visits, ft, flow, ac, resp, ftv, flowv, acv, respv, gpwv) = table
-    (excitation, rotr, roti, kh, steps, icfg, hpwv) = load
-    (x_io, fs, ist, pieces, states, at_bp, band) = state
-    (rows, counters, log) = out
-    width = rows.shape[1]
-    flat_rows = rows.reshape(rows.shape[0] * width)
-    rot_stride = rotr.shape[1]
-    rotr_flat = rotr.reshape(rotr.shape[0] * rot_stride)
-    roti_flat = roti.reshape(roti.shape[0] * rot_stride)
-    n = pieces.shape[0]
-    d = 2 * n
-    t_mean = excitation[0]
-    omega = excitation[1]
-    nh = int(excitation[2])
-    h = steps[0]
-    dt = steps[2]
-    nsub = icfg[0]
-    ncoarse = icfg[1]
-    log_on = icfg[2]
-    max_events = icfg[3]
-    # the padded column-major matrices (see rattle_sim.solve.modes): offsets in the flat views
-    capacity = ft.shape[1]
-    rp = ft.shape[3]
-    ft_block = ft.shape[2] * rp
-    dp = flow.shape[4]
-    flow_block = (GRID + 1) * (d + 1) * dp
-    ac_block = (d + 1) * dp
-    resp_block = resp.shape[1] * dp
-    n_cols = d + 2 * nh + 1
-    # scratch, allocated by the caller
-    (fscratch, iscratch, work_a) = scratch
-    guards = d + 3 * count_states(state_index)
-    n_rows_ft = guards + 2 * n
-    nq = max(nh, 1)
-    aug = max(dp, d + 1)
-    # (each slice starts a cache line, as the scratch does: a vector load or store split
-    # across two lines costs two, and a split store is not forwarded to the loads after it)
-    cut = 0
-    y, cut = _take(fscratch, cut, rp)
-    yp, cut = _take(fscratch, cut, rp)           # the cruise's last step (its rows)
-    slots, cut = _take(fscratch, cut, 2 * rp)    # the cruise's last step and its next, in turn
-    zv, cut = _take(fscratch, cut, d + 2 * nq + 1)
-    w, cut = _take(fscratch, cut, aug)
-    v, cut = _take(fscratch, cut, aug)
-    u, cut = _take(fscratch, cut, aug)
-    s2, cut = _take(fscratch, cut, aug)
-    p, cut = _take(fscratch, cut, aug)
-    d1, cut = _take(fscratch, cut, aug)
-    x1, cut = _take(fscratch, cut, aug)
-    g_lo, cut = _take(fscratch, cut, rp)         # the cruise's bounds of each guard row
-    g_hi, cut = _take(fscratch, cut, rp)
-    g_mask, cut = _take(fscratch, cut, rp)       # 1 on the rate rows of the cruise's guards
-    g_signs, cut = _take(fscratch, cut, 3 * n)
-    g_edges, cut = _take(fscratch, cut, 3 * n)
-    xdot, cut = _take(fscratch, cut, d)
-    acc1, cut = _take(fscratch, cut, n)
-    f_1, cut = _take(fscratch, cut, n)
-    dl1, cut = _take(fscratch, cut, n)
-    acc0, cut = _take(fscratch, cut, n)
-    f_0, cut = _take(fscratch, cut, n)
-    dl0, cut = _take(fscratch, cut, n)
-    forces, cut = _take(fscratch, cut, n)
-    accel, cut = _take(fscratch, cut, n)
-    work_b, cut = _take(fscratch, cut, n)
-    qir, cut = _take(fscratch, cut, nq)
-    qii, cut = _take(fscratch, cut, nq)
-    q1, cut = _take(fscratch, cut, 2 * nq)       # the phasors at the step's target time
-    qe, cut = _take(fscratch, cut, 2 * nq)       # the phasors at an event
-    hr, cut = _take(fscratch, cut, nq)
-    hi_, cut = _take(fscratch, cut, nq)
-    kp = TAYLOR_ROWS
-    coef, cut = _take(fscratch, cut, kp + 1)     # a guard's polynomial, and scratch for it
-    hcoef, cut = _take(fscratch, cut, kp)
-    zh, cut = _take(fscratch, cut, 2 * nq)
-    g_block = d * kp                      # a guard row's Taylor table in gpwv
-    if cut > fscratch.shape[0] or iscratch.shape[0] < 17 * n + 3 or ft.shape[3] < n_rows_ft \
-            or dp < d or ft.shape[2] < n_cols:
+    cp = Couplings(*borrowed(couplings))
+    tb = ModeArrays(*borrowed(table))
+    ld = Forcing(*borrowed(forcing))
+    gd = Grid(*borrowed(grid))
+    st = EngineState(*borrowed(state))
+    ot = Output(*borrowed(out))
+    sc = Scratch(*borrowed(scratch))
+    n = st.pieces.shape[0]
+    t_mean, omega, nh, _, _ = unpack_excitation(ld.excitation, 0)
+    sz = _sizes(cp, tb, n, nh, ld.rotation_r.shape[1])
+    ws, floats, ints = _workspace(sc, n, nh, sz.dp, sz.rp)
+    if floats > sc.floats.shape[0] or ints > sc.ints.shape[0] or sz.rp < sz.n_rows_ft \
+            or sz.dp < sz.d or tb.ft.shape[2] < sz.n_cols:
         return STATUS_SCRATCH, 0
-    x = zv[0:d]
-    qr = zv[d:d + nh]
-    qi = zv[d + nh:d + 2 * nh]
-    q = zv[d:d + 2 * nh]
-    q1r = q1[0:nh]
-    q1i = q1[nh:2 * nh]
-    qer = qe[0:nh]
-    qei = qe[nh:2 * nh]
-    zv[d + 2 * nh] = 1.0
-    w[d] = 1.0
-    for k in range(d):
-        x[k] = x_io[k]
-    for k in range(n):
-        dl0[k] = 0.0
-        dl1[k] = 0.0
-    gtypes = iscratch[0:3 * n + 1]
-    gcoup = iscratch[3 * n + 1:6 * n + 2]
-    graze = iscratch[6 * n + 2:9 * n + 3]
-    stuckv = iscratch[9 * n + 3:10 * n + 3]
-    index = iscratch[10 * n + 3:11 * n + 3]
-    g_rows = iscratch[11 * n + 3:17 * n + 3]   # the cruise guards' value and rate rows
-    n_rows = 0
-    t = fs[0]
-    code = ist[I_CODE]
-    m = lookup[code]
+    m = tb.lookup[st.ints[I_CODE]]
     if m < 0:
         return STATUS_NEED_MODE, 0
-    # grid position
-    i = int(math.floor(t / h + GRID_SNAP))
-    if abs(t - i * h) <= GRID_SNAP * h:
-        t = i * h
-    _phasors(excitation, i * h, qir, qii)
-    _rotate(qir, qii, omega, t - i * h, nh, qr, qi)
-    hh, dhh = _harmonic(qr, qi, omega, nh)
-    matvec_inline(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
-    for k in range(d):
-        w[k] = x[k] - p[k]
-    w_valid = True
-    target_ready = False
-    have_y = False
-    _outputs(m, x, hh, dhh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe, stuck,
-             xdot, acc0, f_0, dl0)
-    k_next = ist[I_KNEXT]
-    if record and t == i * h and i % nsub == 0 and i // nsub == k_next and n_rows < \
-            rows.shape[0]:
-        rows[n_rows, 0] = k_next * dt
-        for k in range(n):
-            rows[n_rows, 1 + k] = x[k]
-            rows[n_rows, 1 + n + k] = x[n + k]
-            rows[n_rows, 1 + 2 * n + k] = acc0[k]
-            rows[n_rows, 1 + 3 * n + k] = f_0[k]
-        n_rows += 1
-        k_next += 1
+    fl = Flat(ft=_flat(tb.ft), flow=_flat(tb.flow), ac=_flat(tb.ac), resp=_flat(tb.resp),
+              gpw=_flat(tb.gpw), rotation_r=_flat(ld.rotation_r),
+              rotation_i=_flat(ld.rotation_i))
+    rows, capacity, counters, x = _flat(ot.rows), ot.rows.shape[0], ot.counters, ws.x
+    h, dt = gd.steps[0], gd.steps[2]
+    t, i, k_next, n_rows = _begin(record, m, t_mean, omega, cp, tb, fl, ld, gd, st, rows,
+                                  capacity, ws, sz)
     i_end = int(math.floor(t_end / h + GRID_SNAP))
     i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
     nominal = -1.0
     status = STATUS_DONE
     events_in_step = 0
+    w_valid = True
+    target_ready = False
+    have_y = False
     while True:
         # the next stop: a grid time (one fine or one coarse step on), or t_end
         level = 0
         s = 1
-        if not record and ncoarse > 1 and i + ncoarse <= i_end:
+        if not record and gd.ncoarse > 1 and i + gd.ncoarse <= i_end:
             level = 1
-            s = ncoarse
-        span = steps[level]
+            s = gd.ncoarse
+        span = gd.steps[level]
         partial = i + s > i_end
         t_target = t_end if partial else (i + s) * h
         if partial and t_end - t <= GRID_SNAP * h:
@@ -665,145 +1404,28 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
             events_in_step = 0
             target_ready = False
             if i >= i_anchor:
-                # re-anchor the phasors on exact trigonometry
-                _phasors(excitation, i * h, qr, qi)
+                i_anchor = _reanchor(ld.excitation, i, h, ws.qr, ws.qi)
                 w_valid = False
-                i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
-            finite = True
-            for k in range(d):
-                if not math.isfinite(x[k]):
-                    finite = False
-            if not finite:
-                ist[I_INFO] = m
+            if not _finite(x, sz.d):
+                st.ints[I_INFO] = m
                 status = STATUS_NONFINITE
                 break
-            if record and i % nsub == 0 and i // nsub >= k_next and n_rows < rows.shape[0] \
-                    and (i // nsub) * dt <= t_end:
-                # (a sample whose time rounds past t_end comes first in the next call, as
-                # the dopri5 engine does)
-                k_next = i // nsub
-                rows[n_rows, 0] = k_next * dt
-                for k in range(n):
-                    rows[n_rows, 1 + k] = x[k]
-                    rows[n_rows, 1 + n + k] = x[n + k]
-                    rows[n_rows, 1 + 2 * n + k] = acc0[k]
-                    rows[n_rows, 1 + 3 * n + k] = f_0[k]
-                n_rows += 1
-                k_next += 1
+            if record:
+                k_next, n_rows = _record_due(i, k_next, n_rows, capacity, t_end, gd.nsub, dt,
+                                             rows, x, 0, ws.out0, 0, n)
             continue
         if t == i * h and not partial:
-            # Cruise: whole steps while no guard fires, the common case, written out here.
-            # One SIMD product with the mode's whole-step matrix per step (the state, the
-            # guard rows, and where recorded the accelerations and forces), the forcing
-            # columns first and the last step's state last.  The two steps' rows take
-            # turns in ``slots`` (no copies).  Every active guard bounds a row of the
-            # product: one vector test of the rows against their bounds (and finiteness);
-            # where a guard's rate row changes sign, the cubic grazing test on that guard.
-            # It stops at a step where a guard fires or the cubic test suspects a crossing,
-            # and hands that step's product (y) and the last one's rows (yp) to the event
-            # handling.
-            i_stop = min(i_end, i_anchor)
-            i_stop = i + ((i_stop - i) // s) * s
+            # cruise: whole steps while no guard fires, the common case
             i_was = i
-            ft_base = (level * capacity + m) * ft_block
-            blocked = False
-            n_rows_cruise = n_rows_ft if record else guards
-            n_guards = 0
-            cur = 0
-            nxt = rp
-            for k in range(rp):
-                g_lo[k] = -math.inf
-                g_hi[k] = math.inf
-                g_mask[k] = 0.0
-            for jj in range(n):
-                g = d + 3 * state_index[jj]
-                if stuck[m, jj]:
-                    slots[cur + g] = acc0[jj]
-                    slots[cur + g + 1] = f_0[jj]
-                    slots[cur + g + 2] = dl0[jj]
-                    n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask, n_guards,
-                                          g + 1, g + 2, 1.0, band[jj, 1])
-                    n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask, n_guards,
-                                          g + 1, g + 2, -1.0, band[jj, 0])
-                    continue
-                if nbp[jj] > 0:
-                    pc = pieces[jj]
-                    if pc < nbp[jj]:
-                        n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask,
-                                              n_guards, jj, n + jj, 1.0, bp[jj, pc])
-                    if pc > 0:
-                        n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask,
-                                              n_guards, jj, n + jj, -1.0, bp[jj, pc - 1])
-                if has_state[jj]:
-                    slots[cur + g] = acc0[jj]
-                    n_guards = _add_guard(g_rows, g_signs, g_edges, g_lo, g_hi, g_mask, n_guards,
-                                          n + jj, g, -1.0 if states[jj] == SLIP_POS else 1.0,
-                                          0.0)
-            copy(x, 0, slots, cur, d)
-            while i + s <= i_stop:
-                matvec_split(ftv, ft_base, rp, slots, cur, d, zv, d, n_cols - d, slots, nxt,
-                             n_rows_cruise)
-                # (a non-finite state is outside too: the general step below stops the run)
-                if outside(slots, nxt, g_lo, g_hi, guards):
-                    blocked = True
-                    break
-                if sign_flips(slots, nxt, slots, cur, g_mask, guards):
-                    # a rate row changed sign: the cubic test on the guards that rose, then fell
-                    for k in range(n_guards):
-                        sign = g_signs[k]
-                        edge = g_edges[k]
-                        value = g_rows[2 * k]
-                        rate = g_rows[2 * k + 1]
-                        r0 = sign * slots[cur + rate]
-                        r1 = sign * slots[nxt + rate]
-                        if r0 > 0.0 and r1 < 0.0 and graze_suspected(
-                                sign * (slots[cur + value] - edge), r0,
-                                sign * (slots[nxt + value] - edge), r1, span):
-                            blocked = True
-                            break
-                    if blocked:
-                        break
-                # accept: the phasors one step on, then the slots change roles
-                rotate(zv, d, nh, rotr_flat, roti_flat, level * rot_stride)
-                cur, nxt = nxt, cur
-                i += s
-                if record:
-                    # (no integer division where every step is a sample, the common case)
-                    sample = i if nsub == 1 else (i // nsub if i % nsub == 0 else -1)
-                    if sample >= k_next and n_rows < rows.shape[0] and sample * dt <= t_end:
-                        k_next = sample
-                        base = n_rows * width
-                        flat_rows[base] = k_next * dt
-                        copy(slots, cur, flat_rows, base + 1, d)
-                        copy(slots, cur + guards, flat_rows, base + 1 + d, 2 * n)
-                        n_rows += 1
-                        k_next += 1
-            copy(slots, cur, yp, 0, rp)
-            copy(yp, 0, x, 0, d)
-            if blocked:
-                copy(slots, nxt, y, 0, rp)
-            if i > i_was:
-                # the rows of the last step taken: the state's accelerations and forces
-                for jj in range(n):
-                    if state_index[jj] >= 0:
-                        g = d + 3 * state_index[jj]
-                        acc0[jj] = yp[g]
-                        f_0[jj] = yp[g + 1]
-                        dl0[jj] = yp[g + 2]
-                if record:
-                    copy(yp, guards, acc0, 0, n)
-                    copy(yp, guards + n, f_0, 0, n)
-            taken = (i - i_was) // s
-            counters[C_PRODUCTS] += taken + (1 if blocked else 0)
-            counters[C_STEPS if level == 0 else C_COARSE] += taken
+            i_stop = min(i_end, i_anchor)
+            i, blocked, k_next, n_rows, i_anchor = _cruise(
+                record, t_end, i, i + ((i_stop - i) // s) * s, i_anchor, s, level, span, m,
+                k_next, n_rows, cp, tb, fl, ld, gd, st, rows, capacity, counters, ws, sz)
             if i > i_was:
                 t = i * h
                 w_valid = False
                 target_ready = False
                 events_in_step = 0
-                if i >= i_anchor:
-                    _phasors(excitation, i * h, qr, qi)
-                    i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
             if not blocked:
                 if i > i_was:
                     continue
@@ -812,238 +1434,51 @@ def advance_kernel(t_end, record, model, table, load, state, out, scratch):
                 # the step from i to i + s: its product is in y (all rows where recorded)
                 have_y = record
                 t_target = (i + s) * h
+        # one step to t_target: its end, then the guards that fired in it
         tau = t_target - t
         fast = t == i * h and not partial
-        if fast:
-            # one product with the whole-step matrix: end state, accelerations, forces
-            if not have_y:
-                matvec_inline(ftv, (level * capacity + m) * ft_block, rp, zv, 0, n_cols, y, 0,
-                              n_rows_ft)
-                counters[C_PRODUCTS] += 1
-            have_y = False
-            for k in range(d):
-                x1[k] = y[k]
-            for k in range(n):
-                acc1[k] = y[guards + k]
-                f_1[k] = y[guards + n + k]
-                dl1[k] = y[d + 3 * state_index[k] + 2] if state_index[k] >= 0 else 0.0
-            _rotate_by(qr, qi, rotr, roti, level, nh, q1r, q1i)
-            target_ready = True
-        else:
-            if not w_valid:
-                matvec_inline(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
-                counters[C_PRODUCTS] += 1
-                for k in range(d):
-                    w[k] = x[k] - p[k]
-                w_valid = True
-            counters[C_PRODUCTS] += _flow(flowv, acv, (level * capacity + m) * flow_block,
-                                          m * ac_block, dp, d, w, tau, span, krem[level, m],
-                                          v, u, s2)
-            if not target_ready:
-                _rotate(qr, qi, omega, tau, nh, q1r, q1i)
-                target_ready = True
-            h1, dh1 = _harmonic(q1r, q1i, omega, nh)
-            matvec_inline(respv, m * resp_block, dp, q1, 0, 2 * nh, p, 0, d)
-            counters[C_PRODUCTS] += 1
-            for k in range(d):
-                x1[k] = v[k] + p[k]
-            _outputs(m, x1, h1, dh1, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe,
-                     stuck, xdot, acc1, f_1, dl1)
-        # guards at the end of the step, and the grazing test inside it
-        ng = 0
-        for j in range(n):
-            if stuck[m, j]:
-                lo = band[j, 0]
-                hi = band[j, 1]
-                if f_1[j] > hi:
-                    gtypes[ng] = ev.GUARD_BAND_HI
-                    graze[ng] = 0
-                elif f_1[j] < lo:
-                    gtypes[ng] = ev.GUARD_BAND_LO
-                    graze[ng] = 0
-                elif graze_suspected(f_0[j] - hi, dl0[j], f_1[j] - hi, dl1[j], tau):
-                    gtypes[ng] = ev.GUARD_BAND_HI
-                    graze[ng] = 1
-                elif graze_suspected(lo - f_0[j], -dl0[j], lo - f_1[j], -dl1[j], tau):
-                    gtypes[ng] = ev.GUARD_BAND_LO
-                    graze[ng] = 1
-                else:
-                    continue
-                gcoup[ng] = j
-                ng += 1
-                continue
-            if nbp[j] > 0:
-                pc = pieces[j]
-                if pc < nbp[j]:
-                    hi = bp[j, pc]
-                    fired = x1[j] > hi
-                    if fired or graze_suspected(x[j] - hi, x[n + j], x1[j] - hi, x1[n + j],
-                                                tau):
-                        gtypes[ng] = ev.GUARD_HI
-                        gcoup[ng] = j
-                        graze[ng] = 0 if fired else 1
-                        ng += 1
-                if pc > 0:
-                    lo = bp[j, pc - 1]
-                    fired = x1[j] < lo
-                    if fired or graze_suspected(lo - x[j], -x[n + j], lo - x1[j], -x1[n + j],
-                                                tau):
-                        gtypes[ng] = ev.GUARD_LO
-                        gcoup[ng] = j
-                        graze[ng] = 0 if fired else 1
-                        ng += 1
-            if has_state[j]:
-                sg = -1.0 if states[j] == SLIP_POS else 1.0
-                fired = sg * x1[n + j] > 0.0
-                if fired or graze_suspected(sg * x[n + j], sg * acc0[j], sg * x1[n + j],
-                                            sg * acc1[j], tau):
-                    gtypes[ng] = ev.GUARD_RATE
-                    gcoup[ng] = j
-                    graze[ng] = 0 if fired else 1
-                    ng += 1
+        counters[C_PRODUCTS] += _step_end(fast, have_y, w_valid, target_ready, tau, span, level,
+                                          m, t_mean, omega, cp, tb, fl, ld.drag_accel, ws, sz)
+        have_y = False
+        w_valid = w_valid or not fast
+        target_ready = True
+        ng = _fired_guards(m, tau, cp, tb, st, ws)
         tau_event = -1.0
         which = -1
         if ng > 0:
-            if not w_valid:
-                matvec_inline(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
-                counters[C_PRODUCTS] += 1
-                for k in range(d):
-                    w[k] = x[k] - p[k]
-                w_valid = True
-            # d1 = A w + c at the step's start
-            matvec_inline(acv, m * ac_block, dp, w, 0, d + 1, d1, 0, d)
-            counters[C_PRODUCTS] += 1
-            degree = max(kloc[level, m], kh[level])
-            for gidx in range(ng):
-                gtype = gtypes[gidx]
-                j = gcoup[gidx]
-                if gtype == ev.GUARD_HI or gtype == ev.GUARD_LO:
-                    sign = 1.0 if gtype == ev.GUARD_HI else -1.0
-                    edge = bp[j, pieces[j]] if gtype == ev.GUARD_HI else bp[j, pieces[j] - 1]
-                    g0 = sign * (x[j] - edge)
-                    row = j
-                    for k in range(nh):
-                        hr[k] = xr[m, k, j]
-                        hi_[k] = xi[m, k, j]
-                elif gtype == ev.GUARD_RATE:
-                    sign = -1.0 if states[j] == SLIP_POS else 1.0
-                    g0 = sign * x[n + j]
-                    row = n + j
-                    for k in range(nh):
-                        hr[k] = xr[m, k, n + j]
-                        hi_[k] = xi[m, k, n + j]
-                else:
-                    sign = 1.0 if gtype == ev.GUARD_BAND_HI else -1.0
-                    g0 = f_0[j] - band[j, 1] if gtype == ev.GUARD_BAND_HI else \
-                        band[j, 0] - f_0[j]
-                    row = d + j
-                    for k in range(nh):
-                        hr[k] = fxr[m, k, j]
-                        hi_[k] = fxi[m, k, j]
-                guard_polynomial(coef, degree, gpwv, (m * (d + n) + row) * g_block, kp, d1, d, g0,
-                                 sign, qr, qi, hr, hi_, nh, hpwv, zh, hcoef)
-                counters[C_POLYNOMIALS] += 1
-                root = first_crossing(coef, degree, tau)
-                if root >= 0.0 and (which < 0 or root < tau_event):
-                    tau_event = root
-                    which = gidx
-            if which < 0:
-                counters[C_FALSE_ALARMS] += 1
+            tau_event, which = _first_event(ng, w_valid, m, level, tau, cp, tb, fl, ld, st, ws,
+                                            sz, counters)
+            w_valid = True
         if which < 0:
             # no event: accept the step (the grid bookkeeping follows at the loop's top)
             t = t_target
-            for k in range(d):
-                x[k] = x1[k]
-            if not fast:
-                for k in range(d):
-                    w[k] = v[k]
+            _accept(fast, ws, sz)
             w_valid = not fast
-            for k in range(2 * nh):
-                q[k] = q1[k]
             target_ready = False
-            for k in range(n):
-                acc0[k] = acc1[k]
-                f_0[k] = f_1[k]
-                dl0[k] = dl1[k]
             if partial:
                 break
             continue
         # an event at t + tau_event: land there, switch, finish the step in the new mode
-        gtype = gtypes[which]
-        j = gcoup[which]
-        if tau_event >= tau:
-            tau_event = tau
-            for k in range(d):
-                x[k] = x1[k]
-            for k in range(2 * nh):
-                q[k] = q1[k]
-        else:
-            counters[C_PRODUCTS] += _flow(flowv, acv, (level * capacity + m) * flow_block,
-                                          m * ac_block, dp, d, w, tau_event, span,
-                                          krem[level, m], v, u, s2)
-            _rotate(qr, qi, omega, tau_event, nh, qer, qei)
-            matvec_inline(respv, m * resp_block, dp, qe, 0, 2 * nh, p, 0, d)
-            counters[C_PRODUCTS] += 1
-            for k in range(d):
-                x[k] = v[k] + p[k]
-            for k in range(2 * nh):
-                q[k] = qe[k]
+        counters[C_PRODUCTS] += _land(tau_event, tau, m, level, span, omega, tb, fl, ws, sz)
         t = t_target if tau_event >= tau else min(t + tau_event, t_target)
-        hh, dhh = _harmonic(qr, qi, omega, nh)
-        code_before = code
-        kind = _switch(gtype, j, x, t_mean + hh, h, model, pieces, states, at_bp, band, stuckv,
-                       forces, accel, work_a, work_b, index)
-        any_stuck = False
-        for k in range(n):
-            if has_state[k] and states[k] == STICK:
-                any_stuck = True
-        if any_stuck:  # a switch may move every constraint force: re-check the bands
-            _settle(x, t_mean + hh, model, pieces, states, at_bp, band, stuckv, forces, accel,
-                    work_a, work_b, index, counters)
-        counters[kind] += 1
-        if graze[which]:
-            counters[ev.EV_GRAZE] += 1
-        code = _encode(pieces, states, has_state, stride)
-        ist[I_CODE] = code
+        hh, dhh = _harmonic(ws.qr, ws.qi, omega, nh)
+        code = _switch_at(which, t, t_mean + hh, h, cp, ld, gd, st, ot, ws)
         events_in_step += 1
-        if log_on:
-            r = ist[I_LOG]
-            if r < log.shape[0]:
-                log[r, 0] = t
-                log[r, 1] = kind
-                log[r, 2] = j
-                log[r, 3] = code_before
-                log[r, 4] = code
-                for k in range(d):
-                    log[r, LOG_FIXED + k] = x[k]
-                ist[I_LOG] = r + 1
-        if events_in_step > max_events:
-            ist[I_INFO] = code
-            ist[I_INFO2] = gtype * 1000 + j
+        if events_in_step > gd.max_events:
+            st.ints[I_INFO] = code
+            st.ints[I_INFO2] = ws.gtypes[which] * 1000 + ws.gcoup[which]
             status = STATUS_CHATTER
             break
-        m = lookup[code]
-        if m < 0 or (log_on and ist[I_LOG] >= log.shape[0]):
+        m = tb.lookup[code]
+        if m < 0 or (gd.log_events and st.ints[I_LOG] >= ot.log.shape[0]):
             status = STATUS_NEED_MODE if m < 0 else STATUS_LOG_FULL
             break
-        visits[m] += 1
-        matvec_inline(respv, m * resp_block, dp, q, 0, 2 * nh, p, 0, d)
-        counters[C_PRODUCTS] += 1
-        for k in range(d):
-            w[k] = x[k] - p[k]
+        counters[C_PRODUCTS] += _enter(m, hh, dhh, t_mean, cp, tb, fl, ld.drag_accel, ws, sz)
         w_valid = True
-        if t >= t_target:
-            target_ready = False
-        _outputs(m, x, hh, dhh, t_mean, mobility, engine_gain, drag_accel, fx, f0, fe, stuck,
-                 xdot, acc0, f_0, dl0)
+        target_ready = target_ready and t < t_target
         if partial and t >= t_end:
             break
-    for k in range(d):
-        x_io[k] = x[k]
-    fs[0] = t
-    fs[1] = nominal if nominal >= 0.0 else t
-    ist[I_STEP] = i
-    ist[I_KNEXT] = k_next
+    _finish(t, nominal, i, k_next, st, ws, sz)
     return status, n_rows
 
 
@@ -1085,10 +1520,12 @@ class ExactStepper:
         self.model = scenario.model
         self.layout = SampleLayout.from_driveline(scenario.driveline)
         self.data = PiecewiseData.from_model(scenario.model)
+        self.couplings = self.data.arrays()
         self.sample_dt = 1.0 / float(options.sample_rate_hz)
         # the fastest motion: the stiffest mode or the highest engine harmonic
         excitation = np.asarray(scenario.excitation, dtype=float)
-        radius = max(spectral_step_bound(self.data), excitation[2] * abs(excitation[1]))
+        radius = max(spectral_step_bound(self.data),
+                     excitation[EXCITATION_COUNT] * abs(excitation[EXCITATION_OMEGA]))
         self.nsub = max(1, int(math.ceil(radius * self.sample_dt / RHO_FINE)))
         self.h = self.sample_dt / self.nsub
         self.ncoarse = max(1, int(RHO_COARSE / max(radius * self.h, 1e-300)))
@@ -1149,8 +1586,8 @@ class ExactStepper:
             msg = f'the state needs {self.x.shape[0]} finite entries'
             raise ValueError(msg)
         self.x[:] = y
-        self.ist[I_CODE] = initialize(self.x, self._torque(), self._model(), self.pieces,
-                                      self.states, self.at_bp, self.band, self.counts)
+        self.ist[I_CODE] = initialize(self.x, self._torque(), self.couplings, self.drag_accel,
+                                      self._state(), self.counts)
 
     def set_load(self, excitation: np.ndarray, drag_accel: np.ndarray, *,
                  _initial: bool = False) -> None:
@@ -1169,11 +1606,10 @@ class ExactStepper:
         if (not _initial and np.array_equal(excitation, self.excitation)
                 and np.array_equal(drag_accel, self.drag_accel)):
             return
-        nh = int(excitation[2])
+        _, omega, nh, _, _ = unpack_excitation(excitation, 0)
         self.table.ensure_harmonics(nh)
         self.excitation = excitation
         self.drag_accel = drag_accel
-        omega = excitation[1]
         k = np.arange(1, max(nh, 1) + 1)
         angles = np.outer(self.steps[:2], k * omega)
         self.rotr = np.ascontiguousarray(np.cos(angles))
@@ -1193,13 +1629,12 @@ class ExactStepper:
         self.harmonic_rows = ev.harmonic_taylor_table(omega, nh, TAYLOR_ROWS)
         self.table.refresh(excitation, drag_accel)
         if _initial:
-            self.ist[I_CODE] = initialize(self.x, self._torque(), self._model(), self.pieces,
-                                          self.states, self.at_bp, self.band, self.counts)
+            self.ist[I_CODE] = initialize(self.x, self._torque(), self.couplings,
+                                          self.drag_accel, self._state(), self.counts)
         else:
             self.counts[ev.EV_LOAD] += 1
-            self.ist[I_CODE] = settle_config(self.x, self._torque(), self._model(),
-                                             self.pieces, self.states, self.at_bp, self.band,
-                                             self.counts)
+            self.ist[I_CODE] = settle_config(self.x, self._torque(), self.couplings,
+                                             self.drag_accel, self._state(), self.counts)
 
     def row_capacity(self, t_end: float) -> int:
         """Return the most rows ``advance(t_end)`` can return (the size of an ``out``)."""
@@ -1225,9 +1660,10 @@ class ExactStepper:
         rows = self.layout.rows(self.row_capacity(t_end) if record else 1, out)
         written = 0
         while True:
-            model, table, load, state, scratch = self._arguments()
-            status, count = self._kernel(t_end, record, model, table, load, state,
-                                         (rows[written:], self.counts, self.log), scratch)
+            couplings, table, forcing, grid, state, scratch = self._arguments()
+            out = Output(rows=rows[written:], counters=self.counts, log=self.log)
+            status, count = self._kernel(t_end, record, couplings, table, forcing, grid, state,
+                                         tuple(out), scratch)
             written += count
             if status == STATUS_DONE:
                 break
@@ -1297,39 +1733,38 @@ class ExactStepper:
     # internals ------------------------------------------------------------------------------
 
     def _arguments(self) -> tuple:
-        """Return the kernel's argument tuples, rebuilt only when an array changed."""
+        """Return the kernel's bundles as plain tuples, rebuilt only when an array changed."""
         key = (self.table.size, self.table.capacity, self.table.n_harmonics_capacity,
                id(self.excitation), id(self.drag_accel), self.coarse_enabled,
                ev.MAX_EVENTS_PER_STEP, self.record_events)
         if self.__dict__.get('_argument_key') != key:
-            icfg = np.array([self.nsub, self.ncoarse if self.coarse_enabled else 1,
-                             1 if self.record_events else 0, ev.MAX_EVENTS_PER_STEP],
-                            dtype=np.int64)
-            self._argument_cache = (
-                self._model(), self.table.arrays(),
-                (self.excitation, self.rotr, self.roti, self.kh, self.steps, icfg,
-                 self.harmonic_rows.reshape(-1)),
-                (self.x, self.fs, self.ist, self.pieces, self.states, self.at_bp, self.band),
-                self._scratch())
+            forcing = Forcing(excitation=self.excitation, drag_accel=self.drag_accel,
+                              rotation_r=self.rotr, rotation_i=self.roti, harmonic_terms=self.kh,
+                              harmonic_rows=self.harmonic_rows.reshape(-1))
+            grid = Grid(steps=self.steps, nsub=int(self.nsub),
+                        ncoarse=int(self.ncoarse) if self.coarse_enabled else 1,
+                        log_events=self.record_events, max_events=int(ev.MAX_EVENTS_PER_STEP))
+            bundles = (self.couplings, self.table.arrays(), forcing, grid, self._state(),
+                       self._scratch())
+            self._argument_cache = tuple(tuple(bundle) for bundle in bundles)
             self._argument_key = key
         return self._argument_cache
 
-    def _scratch(self) -> tuple:
-        """Return the kernel's scratch arrays, sized for the current number of harmonics."""
+    def _scratch(self) -> Scratch:
+        """Return the kernel's scratch, sized for the current number of harmonics."""
         n = self.data.n
-        nq = max(int(self.excitation[2]), 1)
-        size = scratch_size(n, int(np.count_nonzero(self.data.has_state)), nq)
-        if self.__dict__.get('_fscratch') is None or self._fscratch.shape[0] < size:
-            self._fscratch = aligned_zeros(size)
-            self._iscratch = np.zeros(17 * n + 3, dtype=np.int64)
-            self._work = np.zeros((n, n))
-        return (self._fscratch, self._iscratch, self._work)
+        floats, ints = workspace_size(n, int(self.excitation[EXCITATION_COUNT]),
+                                      self.table.flow.shape[4], self.table.ft.shape[3])
+        scratch = self.__dict__.get('_scratch_arrays')
+        if scratch is None or scratch.floats.shape[0] < floats or scratch.ints.shape[0] < ints:
+            scratch = Scratch(floats=aligned_zeros(floats), ints=np.zeros(ints, dtype=np.int64),
+                              work=np.zeros((n, n)))
+            self._scratch_arrays = scratch
+        return scratch
 
-    def _model(self) -> tuple:
-        d = self.data
-        return (d.mobility, d.engine_gain, d.damping, d.n_breakpoints, d.breakpoints,
-                d.stiffness, d.offset, d.friction, d.gated, d.has_state, d.stride,
-                self.drag_accel, d.state_index)
+    def _state(self) -> EngineState:
+        return EngineState(x=self.x, times=self.fs, ints=self.ist, pieces=self.pieces,
+                           states=self.states, at_bp=self.at_bp, band=self.band)
 
     def _torque(self) -> float:
         from rattle_sim.model.engine import engine_torque

@@ -47,6 +47,7 @@ accessible by mode code (:meth:`ModeTable.matrices`).
 from dataclasses import dataclass
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -54,12 +55,14 @@ from scipy.linalg.lapack import dgebal
 
 from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.jit import njit
+from rattle_sim.model.engine import unpack_excitation
+from rattle_sim.model.motion import acceleration
 from rattle_sim.solve.simd import aligned_zeros, padded_rows
 
-__all__ = ['balance', 'balanced_expm', 'cache_fractions', 'decode', 'describe_mode',
-           'encode', 'GRID', 'guard_taylor_rows', 'matrix_powers', 'ModeMatrices', 'ModeTable',
-           'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS', 'STATE_NAMES', 'STICK',
-           'TAYLOR_ROWS', 'taylor_terms']
+__all__ = ['balance', 'balanced_expm', 'cache_fractions', 'Couplings', 'decode',
+           'describe_mode', 'encode', 'GRID', 'guard_taylor_rows', 'matrix_powers', 'ModeArrays',
+           'ModeMatrices', 'ModeTable', 'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS',
+           'STATE_NAMES', 'STICK', 'TAYLOR_ROWS', 'taylor_terms']
 
 #: Friction states of a coupling with Coulomb friction (and a coupling's code digit).
 SLIP_POS = 0
@@ -120,6 +123,27 @@ def _taylor_degree(rho):
         if term <= TAYLOR_TOLERANCE * largest and k > 2:
             return k - 1
     return -1
+
+
+class Couplings(NamedTuple):
+    """The couplings' piecewise-linear structure as the kernels read it.
+
+    The arrays of :class:`PiecewiseData` of the same names (see there for their shapes
+    and units), without the names: :meth:`PiecewiseData.arrays`.
+    """
+
+    mobility: np.ndarray
+    engine_gain: np.ndarray
+    damping: np.ndarray
+    n_breakpoints: np.ndarray
+    breakpoints: np.ndarray
+    stiffness: np.ndarray
+    offset: np.ndarray
+    friction: np.ndarray
+    gated: np.ndarray
+    has_state: np.ndarray
+    stride: np.ndarray
+    state_index: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -204,6 +228,10 @@ class PiecewiseData:
     def n(self) -> int:
         """Return the number of couplings."""
         return len(self.names)
+
+    def arrays(self) -> Couplings:
+        """Return the arrays the kernels read (:class:`Couplings`)."""
+        return Couplings(*(getattr(self, name) for name in Couplings._fields))
 
     @property
     def n_codes(self) -> int:
@@ -337,7 +365,8 @@ def mode_system(mobility, engine_gain, damping, stiffness, offset, friction, gat
     A free coupling's force is its piece's elastic line, its gated damping and, slipping,
     the friction ``+-½H`` of its piece.  The stuck couplings' forces are the constraint
     forces ``lambda_S = A_SS^-1 (g_E,S T_E + g_D,S - A_SF f_F)`` that keep their
-    accelerations zero.  The accelerations are ``g_E T_E + g_D - A f`` (zero for the stuck).
+    accelerations zero.  The accelerations are ``g_E T_E + g_D - A f`` (zero for the stuck),
+    their coefficients :func:`rattle_sim.model.motion.acceleration` at unit inputs.
     """
     n = mobility.shape[0]
     for j in range(n):
@@ -381,22 +410,18 @@ def mode_system(mobility, engine_gain, damping, stiffness, offset, friction, gat
                 fb0[i] -= coupling * fb0[f]
                 for col in range(2 * n):
                     fx[i, col] -= coupling * fx[f, col]
+    # the accelerations' coefficients: the equation of motion at unit inputs
     for i in range(n):
         if stuck[i]:
             continue
         a[i, n + i] = 1.0
-        b0[n + i] = -np.dot(mobility[i], fb0)
-        be[n + i] = engine_gain[i] - np.dot(mobility[i], fe)
+        b0[n + i] = acceleration(mobility, engine_gain, i, 0.0, 0.0, fb0)
+        be[n + i] = acceleration(mobility, engine_gain, i, 1.0, 0.0, fe)
         for col in range(2 * n):
-            acc = 0.0
-            for j in range(n):
-                acc -= mobility[i, j] * fx[j, col]
-            a[n + i, col] = acc
+            a[n + i, col] = acceleration(mobility, engine_gain, i, 0.0, 0.0, fx[:, col])
         for col in range(n):
-            acc = 1.0 if col == i else 0.0
-            for j in range(n):
-                acc -= mobility[i, j] * fbd[j, col]
-            bd[n + i, col] = acc
+            bd[n + i, col] = acceleration(mobility, engine_gain, i, 0.0,
+                                          1.0 if col == i else 0.0, fbd[:, col])
 
 
 def balance(a: np.ndarray) -> tuple:
@@ -494,13 +519,68 @@ def _balanced_norm(a: np.ndarray) -> float:
     return float(np.linalg.norm(balance(a)[0], 1))
 
 
+class ModeArrays(NamedTuple):
+    """A mode table's arrays as the kernels read them, by mode slot (see :class:`ModeTable`).
+
+    With ``d = 2n``, ``L`` step levels, ``C`` slots, ``nh`` the room for harmonics and
+    ``dp`` (``rp``) the padded rows of a state column (of a whole-step matrix column).
+    """
+
+    #: the slot of each mode code, -1 before its first visit, shape (n_codes,), int
+    lookup: np.ndarray
+    #: the mode's system (:class:`ModeMatrices`): A, shape (C, d, d), then b0, bd, be
+    a: np.ndarray
+    b0: np.ndarray
+    bd: np.ndarray
+    be: np.ndarray
+    #: its force rows: fx, shape (C, n, d), then fb0, fbd, fe
+    fx: np.ndarray
+    fb0: np.ndarray
+    fbd: np.ndarray
+    fe: np.ndarray
+    #: the load's constant terms ``c = b0 + bd g_D + be T_M`` (C, d) and of the forces (C, n)
+    c: np.ndarray
+    f0: np.ndarray
+    #: the harmonic responses X_k, real and imaginary parts, shape (C, nh, d)
+    xr: np.ndarray
+    xi: np.ndarray
+    #: their forces ``fx X_k + fe``, shape (C, nh, n)
+    fxr: np.ndarray
+    fxi: np.ndarray
+    #: Taylor terms of a guard polynomial over a step of each level, shape (L, C), int
+    kloc: np.ndarray
+    #: Taylor terms of a flow's remainder between cached fractions, shape (L, C), int
+    krem: np.ndarray
+    #: 1 for a stuck coupling, shape (C, n), int
+    stuck: np.ndarray
+    #: the visits of each mode, shape (C,), int
+    visits: np.ndarray
+    #: Psi at the cached fractions of each level's step, shape (L, C, GRID + 1, d, d)
+    psi: np.ndarray
+    #: each guard row's Taylor table, shape (C, d + n, d, TAYLOR_ROWS)
+    gpw: np.ndarray
+    #: the whole-step matrices, transposed, shape (L, C, d + 2 nh + 1, rp)
+    ft: np.ndarray
+    #: ``[Phi | Psi c]`` transposed at the cached fractions, shape (L, C, GRID + 1, d + 1, dp)
+    flow: np.ndarray
+    #: ``[A | c]`` transposed, shape (C, d + 1, dp)
+    ac: np.ndarray
+    #: the harmonic responses ``[Re X_k, -Im X_k]`` transposed, shape (C, 2 nh, dp)
+    resp: np.ndarray
+
+
+#: The arrays of a mode table sized by its room for harmonics.
+HARMONIC_ARRAYS = ('xr', 'xi', 'fxr', 'fxi', 'ft', 'resp')
+
+
 class ModeTable:
     """The modes visited so far, with their cached matrices, packed for the kernels.
 
-    Arrays are indexed by a mode's slot (in order of first visit); ``lookup[code]``
-    is the slot of a mode code, or -1 before its first visit.  ``levels[l]`` is the
-    step length of level ``l`` (0: the fine step that samples the output, 1: the coarse
-    step used where no output is recorded).
+    Its arrays (:class:`ModeArrays`, each an attribute of the same name) are indexed by a
+    mode's slot (in order of first visit); ``lookup[code]`` is the slot of a mode code,
+    or -1 before its first visit.  ``steps[l]`` is the step length of level ``l`` (0:
+    the fine step that samples the output, 1: the coarse step used where no output is
+    recorded).
 
     :param data: the piecewise structure
     :param steps: the step length of each level [s]
@@ -515,81 +595,61 @@ class ModeTable:
         self._systems = {}
         self.build_s = 0.0
         self.n_harmonics_capacity = max(1, int(max_harmonics))
+        self.capacity = 0
         self._allocate(INITIAL_CAPACITY)
 
     # Storage -------------------------------------------------------------------------------
 
-    def _shapes(self, capacity: int) -> dict:
+    def shapes(self, capacity: int) -> dict:
+        """Return ``{name: (shape, dtype)}`` of the arrays but ``lookup``, ``capacity`` slots."""
         n = self.data.n
         d = 2 * n
         levels = len(self.steps)
         nh = self.n_harmonics_capacity
         dp = state_stride(n)
-        return {
-            'a': (capacity, d, d), 'b0': (capacity, d),
-            'bd': (capacity, d, n), 'be': (capacity, d), 'fx': (capacity, n, d),
-            'fb0': (capacity, n), 'fbd': (capacity, n, n), 'fe': (capacity, n),
+        rp = padded_rows(step_rows(self.data))
+        shapes = {
+            'a': (capacity, d, d), 'b0': (capacity, d), 'bd': (capacity, d, n),
+            'be': (capacity, d), 'fx': (capacity, n, d), 'fb0': (capacity, n),
+            'fbd': (capacity, n, n), 'fe': (capacity, n), 'c': (capacity, d),
+            'f0': (capacity, n), 'xr': (capacity, nh, d), 'xi': (capacity, nh, d),
+            'fxr': (capacity, nh, n), 'fxi': (capacity, nh, n),
             'psi': (levels, capacity, GRID + 1, d, d),
             'gpw': (capacity, d + n, d, TAYLOR_ROWS),
-            'c': (capacity, d), 'f0': (capacity, n),
-            'xr': (capacity, nh, d), 'xi': (capacity, nh, d), 'fxr': (capacity, nh, n),
-            'fxi': (capacity, nh, n),
-            'ft': (levels, capacity, d + 2 * nh + 1, padded_rows(step_rows(self.data))),
+            'ft': (levels, capacity, d + 2 * nh + 1, rp),
             'flow': (levels, capacity, GRID + 1, d + 1, dp), 'ac': (capacity, d + 1, dp),
-            'resp': (capacity, 2 * nh, dp),
-        }
+            'resp': (capacity, 2 * nh, dp)}
+        shapes = {name: (shape, float) for name, shape in shapes.items()}
+        shapes.update({'kloc': ((levels, capacity), int), 'krem': ((levels, capacity), int),
+                       'stuck': ((capacity, n), int), 'visits': ((capacity,), int)})
+        return shapes
 
-    def _allocate(self, capacity: int) -> None:
-        old = {name: getattr(self, name) for name in self._shapes(1)} if self.codes else {}
-        for name, shape in self._shapes(capacity).items():
-            array = aligned_zeros(shape)
-            if name in old:
-                if name in ('psi', 'ft', 'flow'):
-                    array[:, :old[name].shape[1]] = old[name]
-                else:
-                    index = tuple(slice(0, s) for s in old[name].shape)
-                    array[index] = old[name]
-            setattr(self, name, array)
-        ints = {'kloc': (len(self.steps), capacity), 'krem': (len(self.steps), capacity),
-                'stuck': (capacity, self.data.n), 'visits': (capacity,)}
-        old_ints = {name: getattr(self, name) for name in ints} if self.codes else {}
-        for name, shape in ints.items():
-            array = np.zeros(shape, dtype=np.int64)
-            if name in old_ints:
-                index = tuple(slice(0, s) for s in old_ints[name].shape)
-                array[index] = old_ints[name]
+    def _allocate(self, capacity: int, names=None) -> None:
+        """Give the arrays ``names`` (default: all) room for ``capacity`` slots, keeping them."""
+        for name, (shape, dtype) in self.shapes(capacity).items():
+            if names is not None and name not in names:
+                continue
+            array = aligned_zeros(shape) if dtype is float else np.zeros(shape, dtype=np.int64)
+            old = getattr(self, name, None)
+            if old is not None and names is None:
+                array[tuple(slice(0, size) for size in old.shape)] = old
             setattr(self, name, array)
         self.capacity = capacity
 
     def ensure_harmonics(self, n_harmonics: int) -> bool:
-        """Make room for ``n_harmonics`` harmonic responses; return True if arrays moved."""
+        """Make room for ``n_harmonics`` harmonic responses; return True if arrays moved.
+
+        The harmonic arrays start afresh (:meth:`refresh` fills them for the new load).
+        """
         if n_harmonics <= self.n_harmonics_capacity:
             return False
-        names = ('xr', 'xi', 'fxr', 'fxi', 'ft', 'resp')
-        old = {name: getattr(self, name) for name in names}
         self.n_harmonics_capacity = max(n_harmonics, 2 * self.n_harmonics_capacity)
-        for name, array in old.items():
-            shape = list(array.shape)
-            if name == 'ft':
-                shape[2] = 2 * self.data.n + 2 * self.n_harmonics_capacity + 1
-            elif name == 'resp':
-                shape[1] = 2 * self.n_harmonics_capacity
-            else:
-                shape[1] = self.n_harmonics_capacity
-            setattr(self, name, aligned_zeros(shape))
+        self._allocate(self.capacity, HARMONIC_ARRAYS)
         return True
 
-    def arrays(self) -> tuple:
-        """Return the table's arrays in the order the kernels take them.
-
-        The padded column-major matrices come last, also as flat views (for
-        :func:`rattle_sim.solve.simd.matvec`).
-        """
-        return (self.lookup, self.a, self.b0, self.bd, self.be, self.fx, self.fb0, self.fbd,
-                self.fe, self.c, self.f0, self.xr, self.xi, self.fxr, self.fxi, self.kloc,
-                self.krem, self.stuck, self.visits, self.ft, self.flow, self.ac, self.resp,
-                self.ft.reshape(-1), self.flow.reshape(-1), self.ac.reshape(-1),
-                self.resp.reshape(-1), self.gpw.reshape(-1))
+    def arrays(self) -> ModeArrays:
+        """Return the table's arrays as the kernels take them (:class:`ModeArrays`)."""
+        return ModeArrays(*(getattr(self, name) for name in ModeArrays._fields))
 
     # Modes ---------------------------------------------------------------------------------
 
@@ -659,7 +719,7 @@ class ModeTable:
         self.codes.append(int(code))
         refresh_load(slot, slot + 1, np.ascontiguousarray(excitation, dtype=float),
                      np.ascontiguousarray(drag_accel, dtype=float), self.steps,
-                     *self._load_arrays())
+                     self.data.arrays(), self.arrays())
         if not (np.isfinite(self.xr[slot]).all() and np.isfinite(self.xi[slot]).all()):
             msg = (f'mode {describe_mode(self.data, code)} resonates with an engine harmonic '
                    '(an undamped mode at a harmonic frequency)')
@@ -673,19 +733,13 @@ class ModeTable:
             return
         refresh_load(0, len(self.codes), np.ascontiguousarray(excitation, dtype=float),
                      np.ascontiguousarray(drag_accel, dtype=float), self.steps,
-                     *self._load_arrays())
+                     self.data.arrays(), self.arrays())
         size = len(self.codes)
         if not (np.all(np.isfinite(self.xr[:size])) and np.all(np.isfinite(self.xi[:size]))):
             bad = next(i for i in range(size) if not np.all(np.isfinite(self.xr[i])))
             msg = (f'mode {describe_mode(self.data, self.codes[bad])} resonates with an engine '
                    'harmonic (an undamped mode at a harmonic frequency)')
             raise SimulationError(msg)
-
-    def _load_arrays(self) -> tuple:
-        return (self.data.mobility, self.data.engine_gain, self.data.state_index, self.a,
-                self.b0, self.bd, self.be, self.fx, self.fb0, self.fbd, self.fe,
-                self.flow, self.psi, self.c, self.f0, self.ac, self.xr, self.xi, self.fxr,
-                self.fxi, self.resp, self.stuck, self.ft)
 
     def matrices(self, code: int) -> ModeMatrices:
         """Return the linear system of mode ``code`` (built or not; each computed once)."""
@@ -711,9 +765,7 @@ class ModeTable:
 
 
 @njit
-def refresh_load(first, last, excitation, drag_accel, steps, mobility, engine_gain, state_index,
-                 a, b0, bd, be, fx, fb0, fbd, fe, flow, psi, c, f0, ac, xr, xi, fxr, fxi, resp,
-                 stuck, ft):
+def refresh_load(first, last, excitation, drag_accel, steps, couplings, table):
     """Recompute the load-dependent parts of mode slots ``first .. last - 1``.
 
     ``c = b0 + bd g_D + be T_M`` (also the last column of ``ac``), ``f0 = fb0 + fbd g_D
@@ -725,12 +777,16 @@ def refresh_load(first, last, excitation, drag_accel, steps, mobility, engine_ga
     :param excitation: packed excitation ``[T_M, Omega_p, n_h, C_1..C_nh, S_1..S_nh]``
     :param drag_accel: g_D, shape (n,)
     :param steps: the step length of each level [s]
+    :param couplings: the couplings' arrays (:class:`Couplings`)
+    :param table: the table's arrays (:class:`ModeArrays`), written in place
     """
+    a, b0, bd, be, fe, stuck = table.a, table.b0, table.bd, table.be, table.fe, table.stuck
+    fx, fb0, fbd, c, f0 = table.fx, table.fb0, table.fbd, table.c, table.f0
+    xr, xi, fxr, fxi, resp = table.xr, table.xi, table.fxr, table.fxi, table.resp
+    flow, psi, ac = table.flow, table.psi, table.ac
     n = fx.shape[1]
     d = 2 * n
-    t_mean = excitation[0]
-    omega = excitation[1]
-    nh = int(excitation[2])
+    t_mean, omega, nh, _, _ = unpack_excitation(excitation, 0)
     levels = psi.shape[0]
     points = psi.shape[2]
     for m in range(first, last):
@@ -788,13 +844,11 @@ def refresh_load(first, last, excitation, drag_accel, steps, mobility, engine_ga
                 fxr[m, k, i] = accr
                 fxi[m, k, i] = acci
         for level in range(levels):
-            _step_matrix(level, m, steps[level], omega, nh, t_mean, mobility, engine_gain,
-                         drag_accel, fx, f0, fe, stuck, state_index, flow, xr, xi, ft)
+            _step_matrix(level, m, steps[level], excitation, drag_accel, couplings, table)
 
 
 @njit
-def _step_matrix(level, m, step, omega, nh, t_mean, mobility, engine_gain, drag_accel, fx, f0,
-                 fe, stuck, state_index, flow, xr, xi, ft):
+def _step_matrix(level, m, step, excitation, drag_accel, couplings, table):
     """Set the transposed whole-step matrix ``ft[level, m]`` of a mode.
 
     It maps ``z = [x (2n), Re q (nh), Im q (nh), 1]`` at the start of a step (q the
@@ -806,6 +860,11 @@ def _step_matrix(level, m, step, omega, nh, t_mean, mobility, engine_gain, drag_
     stick/slip state its acceleration, force and force rate (what the guards read); then
     every acceleration (n) and every force (n) (what the output reads).
     """
+    t_mean, omega, nh, _, _ = unpack_excitation(excitation, 0)
+    mobility, engine_gain, state_index = (couplings.mobility, couplings.engine_gain,
+                                          couplings.state_index)
+    fx, f0, fe, stuck, flow = table.fx, table.f0, table.fe, table.stuck, table.flow
+    xr, xi, ft = table.xr, table.xi, table.ft
     n = fx.shape[1]
     d = 2 * n
     cols = d + 2 * nh + 1
@@ -848,10 +907,8 @@ def _step_matrix(level, m, step, omega, nh, t_mean, mobility, engine_gain, drag_
         for i in range(n):
             if stuck[m, i]:
                 continue
-            acc = engine_gain[i] * (t_mean * one + hrow[col]) + drag_accel[i] * one
-            for j in range(n):
-                acc -= mobility[i, j] * force[j, col]
-            accel[i, col] = acc
+            accel[i, col] = acceleration(mobility, engine_gain, i, t_mean * one + hrow[col],
+                                         drag_accel[i] * one, force[:, col])
     guards = 3 * count_states(state_index)
     for col in range(cols):
         for i in range(d):

@@ -47,7 +47,7 @@ def sample_rows(model: np.ndarray, times: np.ndarray, states: np.ndarray) -> np.
     for k, t in enumerate(times):
         y = np.ascontiguousarray(states[:, k])
         deriv, forces = equations.evaluate(model, t, y)
-        fill_row(rows[k], t, y, deriv, forces)
+        fill_row(rows[k], 0, t, y, 0, np.concatenate((deriv[n:], forces)), 0, n)
     return rows
 
 

@@ -1,9 +1,10 @@
-"""The equations of motion in relative coordinates (Eqs. 25-28), in one place.
+"""The right-hand side of the smoothed model in relative coordinates (Eqs. 25-28).
 
 ``ddelta = -A f(delta, ddelta) + g_E T_E(t) + g_D`` with ``A = P M^-1 P^T``,
 ``g_E = P M^-1 e_E`` and ``g_D = P M^-1 T_D`` (see
-:mod:`rattle_sim.model.driveline`).  This is exact: the coupling forces depend
-on relative motion only, so the rigid-body mode drops out.
+:mod:`rattle_sim.model.driveline`; the equation itself is
+:func:`rattle_sim.model.motion.acceleration`).  This is exact: the coupling forces
+depend on relative motion only, so the rigid-body mode drops out.
 
 :func:`rhs` is the one right-hand side.  The compiled DOPRI5 engine calls it
 (as :func:`rhs_at_phase`, with the engine phase rotated from the step's
@@ -16,9 +17,9 @@ reads one contiguous *packed model* built by :func:`pack_model`::
      excitation [T_M, Omega_p, n_h, C_1..C_nh, S_1..S_nh],
      (kind, i_params) per coupling, the laws' packed parameters]
 
-with ``i_*`` the start index of each section; each law's parameters (its
-damping first) are those of its ``parameters(damping)`` method, read by its
-force kernel through :func:`rattle_sim.model.laws.coupling_force`.
+with ``i_*`` the start index of each section (:func:`unpack_model` takes it apart);
+each law's parameters (its damping first) are those of its ``parameters(damping)``
+method, read by its force kernel through :func:`rattle_sim.model.laws.coupling_force`.
 """
 
 import math
@@ -27,10 +28,11 @@ import numpy as np
 
 from rattle_sim.jit import jitable
 from rattle_sim.model.driveline import RelativeModel
-from rattle_sim.model.engine import torque_at_phase
+from rattle_sim.model.engine import EXCITATION_OMEGA, torque_at_phase
 from rattle_sim.model.laws import coupling_force
+from rattle_sim.model.motion import acceleration
 
-__all__ = ['evaluate', 'excitation_omega', 'pack_model', 'rhs', 'rhs_at_phase']
+__all__ = ['evaluate', 'excitation_omega', 'pack_model', 'rhs', 'rhs_at_phase', 'unpack_model']
 
 #: Header slots of a packed model: n and the start index of each section.
 PACK_N = 0
@@ -73,10 +75,30 @@ def pack_model(model: RelativeModel, excitation: np.ndarray,
          drag_accel, excitation, records.ravel()] + params), dtype=float)
 
 
+@jitable(inline=True)
+def unpack_model(model):
+    """Return the sections of a packed model (see the module docstring).
+
+    :param model: packed model (see :func:`pack_model`)
+    :return: ``(n, A, g_E, g_D, i_excitation, i_records)``: the number of couplings,
+        views of A (n, n), g_E (n) and g_D (n) [rad/s² or m/s²], the start of the
+        excitation and of the couplings' (kind, i_params) records
+    """
+    n = int(model[PACK_N])
+    i = int(model[PACK_MOBILITY])
+    mobility = model[i:i + n * n].reshape((n, n))
+    i = int(model[PACK_GAIN])
+    engine_gain = model[i:i + n]
+    i = int(model[PACK_DRAG])
+    drag_accel = model[i:i + n]
+    return n, mobility, engine_gain, drag_accel, int(model[PACK_EXCITATION]), \
+        int(model[PACK_RECORDS])
+
+
 @jitable
 def excitation_omega(model):
     """Return the firing angular frequency Omega_p of a packed model [rad/s]."""
-    return model[int(model[PACK_EXCITATION]) + 1]
+    return model[int(model[PACK_EXCITATION]) + EXCITATION_OMEGA]
 
 
 @jitable
@@ -90,22 +112,14 @@ def rhs_at_phase(cos_phase, sin_phase, y, out, forces, model):
     :param forces: the n coupling forces [N·m or N], written in place
     :param model: packed model (see :func:`pack_model`)
     """
-    n = int(model[PACK_N])
-    rec = int(model[PACK_RECORDS])
+    n, mobility, engine_gain, drag_accel, i_excitation, rec = unpack_model(model)
     for j in range(n):
         forces[j] = coupling_force(int(model[rec]), y[j], y[n + j], model, int(model[rec + 1]))
         rec += 2
-    torque = torque_at_phase(cos_phase, sin_phase, model, int(model[PACK_EXCITATION]))
-    row = int(model[PACK_MOBILITY])
-    gain = int(model[PACK_GAIN])
-    drag = int(model[PACK_DRAG])
+    torque = torque_at_phase(cos_phase, sin_phase, model, i_excitation)
     for i in range(n):
-        acc = model[gain + i] * torque + model[drag + i]
-        for j in range(n):
-            acc -= model[row + j] * forces[j]
-        row += n
         out[i] = y[n + i]
-        out[n + i] = acc
+        out[n + i] = acceleration(mobility, engine_gain, i, torque, drag_accel[i], forces)
 
 
 @jitable

@@ -31,6 +31,7 @@ import numpy as np
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.jit import jitable
+from rattle_sim.solve.simd import copy
 
 __all__ = [
     'band_limited', 'classify_impact', 'combine', 'contact_side', 'count_impacts',
@@ -74,23 +75,23 @@ BAND_ORDER = 4
 BAND_EDGE_PERIODS = 3.0
 
 
-@jitable
-def fill_row(row, t, y, deriv, forces):
-    """Write one sample row: t, delta (n), rate (n), accel (n), force (n).
+@jitable(inline=True)
+def fill_row(row, base, t, state, s0, outputs, o0, n):
+    """Write one sample row from ``row[base]``: t, delta (n), rate (n), accel (n), force (n).
 
-    :param row: the row, shape (1 + 4n,), written in place
+    The one writer of the layout (:class:`SampleLayout`), for every engine.
+
+    :param row: the row (or rows, flat), written in place
+    :param base: the index of the row's first entry in ``row``
     :param t: time [s]
-    :param y: state [delta, rate], shape (2n,)
-    :param deriv: its derivative [rate, accel], shape (2n,)
-    :param forces: coupling forces, shape (n,)
+    :param state: holds the state [delta, rate] from index ``s0`` [rad or m, rad/s or m/s]
+    :param outputs: holds the accelerations and then the coupling forces from index ``o0``
+        [rad/s² or m/s², N·m or N]
+    :param n: couplings
     """
-    n = forces.shape[0]
-    row[0] = t
-    for i in range(n):
-        row[1 + i] = y[i]
-        row[1 + n + i] = y[n + i]
-        row[1 + 2 * n + i] = deriv[n + i]
-        row[1 + 3 * n + i] = forces[i]
+    row[base] = t
+    copy(state, s0, row, base + 1, 2 * n)
+    copy(outputs, o0, row, base + 1 + 2 * n, 2 * n)
 
 
 @dataclass(frozen=True)
