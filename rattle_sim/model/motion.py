@@ -22,20 +22,19 @@ __all__ = ['acceleration']
 
 
 @jitable(inline=True)
-def acceleration(mobility, engine_gain, i, torque, drag, forces):
-    """Return the relative acceleration ddelta_i of coupling ``i`` [rad/s² or m/s²].
+def acceleration(mobility_row, engine_gain, torque, drag, forces):
+    """Return the relative acceleration ddelta_i of one coupling ``i`` [rad/s² or m/s²].
 
-    Linear in ``(torque, drag, forces)``: with unit or zero inputs it returns the
-    equation's coefficients (a linear map's column).
+    ``g_E,i T_E + g_D,i - A_i . f``; linear in ``(torque, drag, forces)``: with unit or
+    zero inputs it returns the equation's coefficients (a linear map's column).
 
-    :param mobility: A = P M^-1 P^T, shape (n, n) [1/(kg·m²) or 1/kg]
-    :param engine_gain: g_E = P M^-1 e_E, shape (n,) [1/(kg·m²) or 1/(kg·m)]
-    :param i: the coupling
+    :param mobility_row: row ``i`` of A = P M^-1 P^T, shape (n,) [1/(kg·m²) or 1/kg]
+    :param engine_gain: g_E,i, entry ``i`` of P M^-1 e_E [1/(kg·m²) or 1/(kg·m)]
     :param torque: the engine torque T_E [N·m]
     :param drag: g_D,i, the drags' acceleration of coupling ``i`` [rad/s² or m/s²]
     :param forces: the coupling forces f, shape (n,) [N·m or N]
     """
-    acc = engine_gain[i] * torque + drag
+    acc = engine_gain * torque + drag
     for j in range(forces.shape[0]):
-        acc -= mobility[i, j] * forces[j]
+        acc -= mobility_row[j] * forces[j]
     return acc

@@ -37,7 +37,7 @@ def static_forces(model: RelativeModel, mean_torque: float,
     :param drag_accel: g_D = P M^-1 T_D, shape (n,)
     """
     unloaded = np.zeros(model.n)
-    loads = [acceleration(model.mobility, model.engine_gain, i, mean_torque, drag_accel[i],
+    loads = [acceleration(model.mobility[i], model.engine_gain[i], mean_torque, drag_accel[i],
                           unloaded) for i in range(model.n)]
     return np.linalg.solve(model.mobility, np.array(loads, dtype=float))
 

@@ -393,14 +393,15 @@ def constraint_forces(x, torque, drag_accel, pieces, states, couplings, scratch)
         # A_SS lambda = the stuck couplings' accelerations with their forces still zero
         for a in range(m):
             ja = index[a]
-            work_b[a] = acceleration(mobility, engine_gain, ja, torque, drag_accel[ja], forces)
+            work_b[a] = acceleration(mobility[ja], engine_gain[ja], torque, drag_accel[ja],
+                                     forces)
             for b in range(m):
                 work_a[a, b] = mobility[ja, index[b]]
         solve_in_place(work_a, work_b, m)
         for a in range(m):
             forces[index[a]] = work_b[a]
     for i in range(n):
-        accel[i] = 0.0 if stuck[i] else acceleration(mobility, engine_gain, i, torque,
+        accel[i] = 0.0 if stuck[i] else acceleration(mobility[i], engine_gain[i], torque,
                                                      drag_accel[i], forces)
 
 

@@ -32,6 +32,7 @@ Where no output is recorded (``advance(t_end, record=False)``) the engine steps
 ``coarse`` steps of several output intervals, as exact as the fine ones.
 """
 
+import functools
 import math
 import time
 from typing import NamedTuple, Union
@@ -292,6 +293,7 @@ class Work(NamedTuple):
     constraint: ev.Constraint
 
 
+@functools.lru_cache(maxsize=64)
 def workspace_size(n: int, n_harmonics: int, dp: int, rp: int) -> tuple:
     """Return the float and int scratch entries the kernel's vectors take (:func:`_workspace`).
 
@@ -485,7 +487,7 @@ def _outputs(m, x, h, dh, t_mean, couplings, table, drag_accel, xdot, accel, for
             forces[i] = fx[m, i, i] * x[i] + fx[m, i, n + i] * x[n + i] + f0[m, i]
     torque = t_mean + h
     for i in range(n):
-        accel[i] = 0.0 if stuck[m, i] else acceleration(mobility, engine_gain, i, torque,
+        accel[i] = 0.0 if stuck[m, i] else acceleration(mobility[i], engine_gain[i], torque,
                                                         drag_accel[i], forces)
     if any_stuck:
         for i in range(n):

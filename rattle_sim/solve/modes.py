@@ -415,13 +415,13 @@ def mode_system(mobility, engine_gain, damping, stiffness, offset, friction, gat
         if stuck[i]:
             continue
         a[i, n + i] = 1.0
-        b0[n + i] = acceleration(mobility, engine_gain, i, 0.0, 0.0, fb0)
-        be[n + i] = acceleration(mobility, engine_gain, i, 1.0, 0.0, fe)
+        row, gain = mobility[i], engine_gain[i]
+        b0[n + i] = acceleration(row, gain, 0.0, 0.0, fb0)
+        be[n + i] = acceleration(row, gain, 1.0, 0.0, fe)
         for col in range(2 * n):
-            a[n + i, col] = acceleration(mobility, engine_gain, i, 0.0, 0.0, fx[:, col])
+            a[n + i, col] = acceleration(row, gain, 0.0, 0.0, fx[:, col])
         for col in range(n):
-            bd[n + i, col] = acceleration(mobility, engine_gain, i, 0.0,
-                                          1.0 if col == i else 0.0, fbd[:, col])
+            bd[n + i, col] = acceleration(row, gain, 0.0, 1.0 if col == i else 0.0, fbd[:, col])
 
 
 def balance(a: np.ndarray) -> tuple:
@@ -907,7 +907,7 @@ def _step_matrix(level, m, step, excitation, drag_accel, couplings, table):
         for i in range(n):
             if stuck[m, i]:
                 continue
-            accel[i, col] = acceleration(mobility, engine_gain, i, t_mean * one + hrow[col],
+            accel[i, col] = acceleration(mobility[i], engine_gain[i], t_mean * one + hrow[col],
                                          drag_accel[i] * one, force[:, col])
     guards = 3 * count_states(state_index)
     for col in range(cols):

@@ -80,19 +80,12 @@ def unpack_model(model):
     """Return the sections of a packed model (see the module docstring).
 
     :param model: packed model (see :func:`pack_model`)
-    :return: ``(n, A, g_E, g_D, i_excitation, i_records)``: the number of couplings,
-        views of A (n, n), g_E (n) and g_D (n) [rad/s² or m/s²], the start of the
-        excitation and of the couplings' (kind, i_params) records
+    :return: ``(n, i_mobility, i_gain, i_drag, i_excitation, i_records)``: the number of
+        couplings and the start of each section (A row-major, g_E, g_D, the excitation,
+        the couplings' (kind, i_params) records)
     """
-    n = int(model[PACK_N])
-    i = int(model[PACK_MOBILITY])
-    mobility = model[i:i + n * n].reshape((n, n))
-    i = int(model[PACK_GAIN])
-    engine_gain = model[i:i + n]
-    i = int(model[PACK_DRAG])
-    drag_accel = model[i:i + n]
-    return n, mobility, engine_gain, drag_accel, int(model[PACK_EXCITATION]), \
-        int(model[PACK_RECORDS])
+    return (int(model[PACK_N]), int(model[PACK_MOBILITY]), int(model[PACK_GAIN]),
+            int(model[PACK_DRAG]), int(model[PACK_EXCITATION]), int(model[PACK_RECORDS]))
 
 
 @jitable
@@ -112,14 +105,16 @@ def rhs_at_phase(cos_phase, sin_phase, y, out, forces, model):
     :param forces: the n coupling forces [N·m or N], written in place
     :param model: packed model (see :func:`pack_model`)
     """
-    n, mobility, engine_gain, drag_accel, i_excitation, rec = unpack_model(model)
+    n, row, gain, drag, i_excitation, rec = unpack_model(model)
     for j in range(n):
         forces[j] = coupling_force(int(model[rec]), y[j], y[n + j], model, int(model[rec + 1]))
         rec += 2
     torque = torque_at_phase(cos_phase, sin_phase, model, i_excitation)
     for i in range(n):
         out[i] = y[n + i]
-        out[n + i] = acceleration(mobility, engine_gain, i, torque, drag_accel[i], forces)
+        out[n + i] = acceleration(model[row:row + n], model[gain + i], torque, model[drag + i],
+                                  forces)
+        row += n
 
 
 @jitable
