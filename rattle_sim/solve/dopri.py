@@ -24,14 +24,14 @@ path for tests is :mod:`rattle_sim.solve.reference` (scipy ``solve_ivp``).
 """
 
 import math
-from typing import Union
 
 import numpy as np
 
 from rattle_sim.errors import SimulationError
 from rattle_sim.jit import jitable, njit
 from rattle_sim.solve import rhs as equations
-from rattle_sim.solve.trace import fill_row, SampleLayout
+from rattle_sim.solve.stepper import Stepper
+from rattle_sim.solve.trace import fill_row
 
 __all__ = ['absolute_tolerance', 'DopriStepper', 'integrate_packed', 'rotate_phase']
 
@@ -292,7 +292,7 @@ def absolute_tolerance(driveline, rtol: float) -> np.ndarray:
     return rtol * np.concatenate((disp, rate))
 
 
-class DopriStepper:
+class DopriStepper(Stepper):
     """The smoothed model integrated by compiled DOPRI5: the reference engine's stepper.
 
     It advances the relative state in place and returns uniformly sampled rows
@@ -309,70 +309,45 @@ class DopriStepper:
     #: Engine name, as ``--engine`` spells it.
     name = 'dopri5'
 
+    #: RHS evaluations, accepted steps, rejected steps (``counts``, in that order).
+    COUNTERS = ('nfev', 'nstep', 'nreject')
+
+    #: The kernel samples every row either way: ``record`` only decides what is returned.
+    SAMPLES_UNRECORDED = True
+
     def __init__(self, scenario, options, *, max_step: float = DEFAULT_MAX_STEP) -> None:
-        rtol, sample_rate_hz, compiled = options.rtol, options.sample_rate_hz, options.compiled
-        self.model = scenario.model
-        self.layout = SampleLayout.from_driveline(scenario.driveline)
-        self.rtol = float(rtol)
-        self.atol = absolute_tolerance(scenario.driveline, rtol)
-        self.sample_dt = 1.0 / float(sample_rate_hz)
+        super().__init__(scenario, options)
+        self.rtol = float(options.rtol)
+        self.atol = absolute_tolerance(scenario.driveline, options.rtol)
         self.max_step = float(max_step)
-        self.t = 0.0
         self.y = scenario.initial_state()
         self.h = 1e-6
-        self.k_next = 0
-        self.stats = np.zeros(3, dtype=np.int64)
         self.peak = np.zeros_like(self.y)
         self.set_load(scenario.excitation, scenario.drag_accel)
-        self._integrate = integrate_packed if compiled else getattr(
+        self._integrate = integrate_packed if options.compiled else getattr(
             integrate_packed, 'py_func', integrate_packed)
-
-    @property
-    def sample_rate_hz(self) -> float:
-        """Return the output sample rate [Hz]."""
-        return 1.0 / self.sample_dt
 
     def set_load(self, excitation: np.ndarray, drag_accel: np.ndarray) -> None:
         """Change the engine excitation and drags from the next step on."""
         self.packed = equations.pack_model(self.model, excitation, drag_accel)
 
-    def row_capacity(self, t_end: float) -> int:
-        """Return the most rows ``advance(t_end)`` can return (the size of an ``out``)."""
-        return max(int(np.floor(t_end / self.sample_dt)) - self.k_next + 2, 1)
+    def _step_impl(self, t_end: float, record: bool, rows: np.ndarray) -> int:
+        """Integrate to ``t_end``, sampling every row; return the rows written.
 
-    def advance(self, t_end: float, *, record: bool = True,
-                out: Union[np.ndarray, None] = None) -> np.ndarray:
-        """Integrate to ``t_end`` [s] and return the new sample rows, shape (m, width).
-
-        :param record: False returns no rows (the integration is the same)
-        :param out: a buffer for the rows, reused by a caller that reads them before the
-            next advance (see :meth:`rattle_sim.solve.trace.SampleLayout.rows`); the rows
-            returned are then a view of it
         :raises SimulationError: on a step-size underflow or an exhausted step budget
-        :raises ValueError: if ``out`` cannot hold :meth:`row_capacity` rows
         """
-        if t_end <= self.t:
-            return np.empty((0, self.layout.width))
-        # (the kernel samples every row either way: record only decides what is returned)
-        rows = self.layout.rows(self.row_capacity(t_end), out)
         budget = int(MAX_STEPS_PER_SECOND * (t_end - self.t)) + 10_000
         h, count, status = self._integrate(
             self.t, self.y, t_end, self.h, self.rtol, self.atol, self.max_step, self.sample_dt,
-            self.k_next, rows, self.stats, budget, self.peak, self.packed)
+            self.k_next, rows, self.counts, budget, self.peak, self.packed)
         if status != STATUS_OK or not np.all(np.isfinite(self.y)):
             what = {STATUS_MAX_STEPS: 'step budget exhausted',
                     STATUS_STEP_UNDERFLOW: 'step size underflow'}.get(status, 'non-finite state')
             msg = f'integration failed at t = {self.t:.6f} s: {what}'
             raise SimulationError(msg)
-        self.t = t_end
         self.h = h
         self.k_next += count
-        return rows[:count] if record else rows[:0]
-
-    def counters(self) -> dict:
-        """Return the work done so far: RHS evaluations, accepted and rejected steps."""
-        return {'nfev': int(self.stats[STAT_NFEV]), 'nstep': int(self.stats[STAT_NSTEP]),
-                'nreject': int(self.stats[STAT_NREJECT])}
+        return count
 
     def describe(self) -> dict:
         """Return the engine's settings (JSON-ready)."""
@@ -381,14 +356,14 @@ class DopriStepper:
     @property
     def nfev(self) -> int:
         """Return the number of right-hand-side evaluations so far."""
-        return int(self.stats[STAT_NFEV])
+        return int(self.counts[STAT_NFEV])
 
     @property
     def nstep(self) -> int:
         """Return the number of accepted steps so far."""
-        return int(self.stats[STAT_NSTEP])
+        return int(self.counts[STAT_NSTEP])
 
     @property
     def nreject(self) -> int:
         """Return the number of rejected steps so far."""
-        return int(self.stats[STAT_NREJECT])
+        return int(self.counts[STAT_NREJECT])

@@ -1,16 +1,10 @@
 """The engines that integrate the one model, interchangeable behind one stepper interface.
 
-A *stepper* holds the relative state of one scenario and advances it:
-
-* ``t`` [s] and ``y`` (the state ``[delta, rate]``);
-* ``layout``, the :class:`~rattle_sim.solve.trace.SampleLayout` of its rows;
-* ``advance(t_end, record=True, out=None)`` integrates to ``t_end`` and returns the
-  new uniformly sampled rows (none with ``record=False``), in ``out`` where a caller
-  reuses a buffer of ``row_capacity(t_end)`` rows; it raises
-  :class:`~rattle_sim.errors.SimulationError` on failure;
-* ``set_load(excitation, drag_accel)`` changes the engine torque and drags from
-  the current time on, the mechanical state carried over;
-* ``counters()`` and ``describe()`` report its work and settings.
+A *stepper* (:class:`rattle_sim.solve.stepper.Stepper`, the base of both) holds the
+relative state of one scenario and advances it on the uniform output grid: ``t``,
+``y``, ``layout``, ``advance(t_end, record=True, out=None)``, ``row_capacity(t_end)``,
+``set_load(excitation, drag_accel)``, ``counters()`` and ``describe()``.  The base
+owns the time, the grid, the rows and the counters; each engine implements its step.
 
 Every engine is built from a scenario and one :class:`EngineOptions`:
 

@@ -35,7 +35,7 @@ Where no output is recorded (``advance(t_end, record=False)``) the engine steps
 import functools
 import math
 import time
-from typing import NamedTuple, Union
+from typing import NamedTuple
 
 import numpy as np
 
@@ -52,7 +52,8 @@ from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, STIC
 from rattle_sim.solve.modes import TAYLOR_ROWS, taylor_terms
 from rattle_sim.solve.simd import aligned_zeros, copy, matvec_inline, matvec_split
 from rattle_sim.solve.simd import outside, rotate, sign_flips
-from rattle_sim.solve.trace import fill_row, SampleLayout
+from rattle_sim.solve.stepper import Stepper
+from rattle_sim.solve.trace import fill_row
 
 __all__ = ['ExactStepper', 'static_point']
 
@@ -85,13 +86,17 @@ I_INFO2 = 4
 I_LOG = 5
 I_SIZE = 6
 
+#: The counters: the events by kind, then the kernel's work.
+COUNTER_NAMES = ev.EVENT_KINDS + ('matrix_vector_products', 'steps', 'coarse_steps',
+                                  'guard_polynomials', 'graze_false_alarms')
+
 #: Indices of the counters after the event kinds.
-C_PRODUCTS = len(ev.EVENT_KINDS)
-C_STEPS = C_PRODUCTS + 1
-C_COARSE = C_PRODUCTS + 2
-C_POLYNOMIALS = C_PRODUCTS + 3
-C_FALSE_ALARMS = C_PRODUCTS + 4
-C_SIZE = C_PRODUCTS + 5
+C_PRODUCTS = COUNTER_NAMES.index('matrix_vector_products')
+C_STEPS = COUNTER_NAMES.index('steps')
+C_COARSE = COUNTER_NAMES.index('coarse_steps')
+C_POLYNOMIALS = COUNTER_NAMES.index('guard_polynomials')
+C_FALSE_ALARMS = COUNTER_NAMES.index('graze_false_alarms')
+C_SIZE = len(COUNTER_NAMES)
 
 #: Columns of an event-log row before the state: t, kind, coupling, code before, after.
 LOG_FIXED = 5
@@ -1495,12 +1500,15 @@ def static_point(scenario) -> np.ndarray:
     return np.concatenate((np.array(deflections, dtype=float), np.zeros(scenario.model.n)))
 
 
-class ExactStepper:
+class ExactStepper(Stepper):
     """The exact event-driven engine's stepper (``--engine exact``).
 
     It holds the relative state, the current mode and its configuration (pieces,
     friction states, friction bands), and the table of modes visited.  Rows follow
-    :class:`rattle_sim.solve.trace.SampleLayout` at the uniform output rate.
+    :class:`rattle_sim.solve.trace.SampleLayout` at the uniform output rate.  The
+    state may sit at the grid time that ``t`` rounds to (within 1e-9 of a step), so
+    that the next advance resumes exactly on the output grid; ``advance(t_end,
+    record=False)`` steps coarsely.
 
     :param scenario: the resolved scenario
     :param options: :class:`rattle_sim.solve.engines.EngineOptions` (``sample_rate_hz``;
@@ -1514,16 +1522,16 @@ class ExactStepper:
     #: Engine name, as ``--engine`` spells it.
     name = 'exact'
 
+    #: The events by kind, then the kernel's work (``counts``, the kernel's C_* indices).
+    COUNTERS = COUNTER_NAMES
+
     #: Rows the event log holds between drains.
     LOG_CAPACITY = 4096
 
     def __init__(self, scenario, options, *, record_events: bool = False) -> None:
-        self.scenario = scenario
-        self.model = scenario.model
-        self.layout = SampleLayout.from_driveline(scenario.driveline)
+        super().__init__(scenario, options)
         self.data = PiecewiseData.from_model(scenario.model)
         self.couplings = self.data.arrays()
-        self.sample_dt = 1.0 / float(options.sample_rate_hz)
         # the fastest motion: the stiffest mode or the highest engine harmonic
         excitation = np.asarray(scenario.excitation, dtype=float)
         radius = max(spectral_step_bound(self.data),
@@ -1538,7 +1546,6 @@ class ExactStepper:
         self.compiled = bool(getattr(options, 'compiled', True))
         self._kernel = advance_kernel if self.compiled else getattr(
             advance_kernel, 'py_func', advance_kernel)
-        self.counts = np.zeros(C_SIZE, dtype=np.int64)
         self.ist = np.zeros(I_SIZE, dtype=np.int64)
         self.fs = np.zeros(2)
         n = self.data.n
@@ -1559,23 +1566,9 @@ class ExactStepper:
     # the stepper interface ------------------------------------------------------------------
 
     @property
-    def t(self) -> float:
-        """Return the simulated time [s]: the ``t_end`` of the last advance.
-
-        The state itself may sit at the grid time that ``t_end`` rounds to (within 1e-9
-        of a step), so that the next advance resumes exactly on the output grid.
-        """
-        return float(self.fs[1])
-
-    @property
     def y(self) -> np.ndarray:
         """Return the state [delta, rate] (a copy; change it with :meth:`set_state`)."""
         return self.x.copy()
-
-    @property
-    def sample_rate_hz(self) -> float:
-        """Return the output sample rate [Hz]."""
-        return 1.0 / self.sample_dt
 
     def set_state(self, y: np.ndarray) -> None:
         """Replace the mechanical state [delta, rate] at the current time.
@@ -1638,28 +1631,12 @@ class ExactStepper:
             self.ist[I_CODE] = settle_config(self.x, self._torque(), self.couplings,
                                              self.drag_accel, self._state(), self.counts)
 
-    def row_capacity(self, t_end: float) -> int:
-        """Return the most rows ``advance(t_end)`` can return (the size of an ``out``)."""
-        k_next = int(self.ist[I_KNEXT])
-        return max(int(math.floor(float(t_end) / self.sample_dt + 1e-9)) - k_next + 2, 1)
+    def _step_impl(self, t_end: float, record: bool, rows: np.ndarray) -> int:
+        """Propagate to ``t_end``, building modes on first visit; return the rows written.
 
-    def advance(self, t_end: float, *, record: bool = True,
-                out: Union[np.ndarray, None] = None) -> np.ndarray:
-        """Propagate to ``t_end`` [s] and return the new sample rows, shape (m, width).
-
-        :param t_end: end time [s]
-        :param record: False skips the output (and steps coarsely): the rows are empty
-        :param out: a buffer for the rows, reused by a caller that reads them before the
-            next advance (see :meth:`rattle_sim.solve.trace.SampleLayout.rows`); the rows
-            returned are then a view of it
         :raises SimulationError: on chattering, a non-finite state or a failed exponential
-        :raises ValueError: if ``out`` cannot hold :meth:`row_capacity` rows
         """
-        t_end = float(t_end)
-        if not t_end > self.t:
-            return np.empty((0, self.layout.width))
-        k_next = int(self.ist[I_KNEXT])
-        rows = self.layout.rows(self.row_capacity(t_end) if record else 1, out)
+        self.ist[I_KNEXT] = self.k_next
         written = 0
         while True:
             couplings, table, forcing, grid, state, scratch = self._arguments()
@@ -1680,9 +1657,8 @@ class ExactStepper:
             self._fail(status)
         if self.record_events:
             self._drain_log()
-        if not record:
-            self.ist[I_KNEXT] = max(k_next, int(math.floor(t_end / self.sample_dt + 1e-9)) + 1)
-        return rows[:written]
+        self.k_next = int(self.ist[I_KNEXT])
+        return written
 
     def counters(self) -> dict:
         """Return the work done so far.
@@ -1779,6 +1755,7 @@ class ExactStepper:
             self.ist[I_LOG] = 0
 
     def _fail(self, status: int) -> None:
+        self.t = float(self.fs[1])
         if status == STATUS_CHATTER:
             guard, coupling = divmod(int(self.ist[I_INFO2]), 1000)
             kind = ('lower edge', 'upper edge', 'slip rate', 'friction band (low)',
