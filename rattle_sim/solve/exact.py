@@ -131,13 +131,27 @@ class Forcing(NamedTuple):
     #: g_D, the drags' accelerations, shape (n,) [rad/s² or m/s²]
     drag_accel: np.ndarray
     #: exp(i k Omega h_l) of harmonic k over a step of level l, real and imaginary parts,
-    #: flat, ``max(nh, 1)`` entries per level
+    #: shape (levels, max(nh, 1))
     rotation_r: np.ndarray
     rotation_i: np.ndarray
     #: Taylor terms of the harmonics over a step of each level, shape (levels,), int
     harmonic_terms: np.ndarray
     #: the harmonics' Taylor table, flat (:func:`rattle_sim.solve.events.harmonic_taylor_table`)
     harmonic_rows: np.ndarray
+
+
+class Flat(NamedTuple):
+    """Flat views of the matrices that the SIMD products take (the table's, the rotations)."""
+
+    #: :class:`rattle_sim.solve.modes.ModeArrays`' ``ft``, ``flow``, ``ac``, ``resp``, ``gpw``
+    ft: np.ndarray
+    flow: np.ndarray
+    ac: np.ndarray
+    resp: np.ndarray
+    gpw: np.ndarray
+    #: :class:`Forcing`'s ``rotation_r`` and ``rotation_i``
+    rotation_r: np.ndarray
+    rotation_i: np.ndarray
 
 
 class Grid(NamedTuple):
@@ -904,11 +918,13 @@ def _cruise(record, t_end, i, i_stop, i_anchor, s, level, span, m, k_next, n_row
         matvec_split(ft, ft_base, rp, slots, cur, d, zv, d, n_forcing, slots, nxt,
                      n_rows_cruise)
         # (a non-finite state is outside too: the general step stops the run)
-        if outside(slots, nxt, g_lo, g_hi, guards) or (
-                sign_flips(slots, nxt, slots, cur, g_mask, guards)
-                and _grazes(ws, cur, nxt, n_guards, span)):
+        if outside(slots, nxt, g_lo, g_hi, guards):
             blocked = True
             break
+        if sign_flips(slots, nxt, slots, cur, g_mask, guards):
+            if _grazes(ws, cur, nxt, n_guards, span):
+                blocked = True
+                break
         # accept: the phasors one step on, then the slots change roles
         rotate(zv, d, nh, rotation_r, rotation_i, rot_base)
         cur, nxt = nxt, cur
@@ -1265,18 +1281,6 @@ def _enter(m, hh, dhh, t_mean, couplings, table, flat, drag_accel, ws, sz):
 
 # --- the kernel ----------------------------------------------------------------------------
 
-class Flat(NamedTuple):
-    """Flat views of the matrices that the SIMD products take (the table's, the rotations)."""
-
-    ft: np.ndarray
-    flow: np.ndarray
-    ac: np.ndarray
-    resp: np.ndarray
-    gpw: np.ndarray
-    rotation_r: np.ndarray
-    rotation_i: np.ndarray
-
-
 @jitable(inline=True)
 def _flat(a):
     """Return a flat view of a C-contiguous array."""
@@ -1332,13 +1336,13 @@ def _finish(t, nominal, i, k_next, state, ws, sz):
 
 
 @njit(fastmath=FASTMATH)
-def advance_kernel(t_end, record, couplings, table, forcing, grid, state, out, scratch):
+def advance_kernel(t_end, record, couplings, table, flat, forcing, grid, state, out, scratch):
     """Propagate the state to ``t_end`` [s]; return ``(status, rows written)``.
 
     The bundles come each as the plain tuple of its fields: ``couplings``
     (:class:`rattle_sim.solve.modes.Couplings`), ``table``
-    (:class:`rattle_sim.solve.modes.ModeArrays`), :class:`Forcing`, :class:`Grid`,
-    :class:`EngineState`, :class:`Output` and :class:`Scratch`.  The kernel returns
+    (:class:`rattle_sim.solve.modes.ModeArrays`), :class:`Flat`, :class:`Forcing`,
+    :class:`Grid`, :class:`EngineState`, :class:`Output` and :class:`Scratch`.  The kernel returns
     early (status :data:`STATUS_NEED_MODE` or :data:`STATUS_LOG_FULL`) with a consistent
     state whenever it needs a mode that is not built yet or a fresh event log; the
     caller provides it and calls again.
@@ -1358,6 +1362,7 @@ def advance_kernel(t_end, record, couplings, table, forcing, grid, state, out, s
     """
     cp = Couplings(*borrowed(couplings))
     tb = ModeArrays(*borrowed(table))
+    fl = Flat(*borrowed(flat))
     ld = Forcing(*borrowed(forcing))
     gd = Grid(*borrowed(grid))
     st = EngineState(*borrowed(state))
@@ -1373,9 +1378,6 @@ def advance_kernel(t_end, record, couplings, table, forcing, grid, state, out, s
     m = tb.lookup[st.ints[I_CODE]]
     if m < 0:
         return STATUS_NEED_MODE, 0
-    fl = Flat(ft=_flat(tb.ft), flow=_flat(tb.flow), ac=_flat(tb.ac), resp=_flat(tb.resp),
-              gpw=_flat(tb.gpw), rotation_r=_flat(ld.rotation_r),
-              rotation_i=_flat(ld.rotation_i))
     rows, capacity, counters, x = _flat(ot.rows), ot.rows.shape[0], ot.counters, ws.x
     h, dt = gd.steps[0], gd.steps[2]
     t, i, k_next, n_rows = _begin(record, m, t_mean, omega, cp, tb, fl, ld, gd, st, rows,
@@ -1639,10 +1641,10 @@ class ExactStepper(Stepper):
         self.ist[I_KNEXT] = self.k_next
         written = 0
         while True:
-            couplings, table, forcing, grid, state, scratch = self._arguments()
+            couplings, table, flat, forcing, grid, state, scratch = self._arguments()
             out = Output(rows=rows[written:], counters=self.counts, log=self.log)
-            status, count = self._kernel(t_end, record, couplings, table, forcing, grid, state,
-                                         tuple(out), scratch)
+            status, count = self._kernel(t_end, record, couplings, table, flat, forcing, grid,
+                                         state, tuple(out), scratch)
             written += count
             if status == STATUS_DONE:
                 break
@@ -1722,7 +1724,12 @@ class ExactStepper(Stepper):
             grid = Grid(steps=self.steps, nsub=int(self.nsub),
                         ncoarse=int(self.ncoarse) if self.coarse_enabled else 1,
                         log_events=self.record_events, max_events=int(ev.MAX_EVENTS_PER_STEP))
-            bundles = (self.couplings, self.table.arrays(), forcing, grid, self._state(),
+            table = self.table
+            flat = Flat(ft=table.ft.reshape(-1), flow=table.flow.reshape(-1),
+                        ac=table.ac.reshape(-1), resp=table.resp.reshape(-1),
+                        gpw=table.gpw.reshape(-1), rotation_r=self.rotr.reshape(-1),
+                        rotation_i=self.roti.reshape(-1))
+            bundles = (self.couplings, table.arrays(), flat, forcing, grid, self._state(),
                        self._scratch())
             self._argument_cache = tuple(tuple(bundle) for bundle in bundles)
             self._argument_key = key

@@ -92,12 +92,13 @@ class Stepper:
         t_end = float(t_end)
         if not t_end > self.t:
             return np.empty((0, self.layout.width))
-        room = self.row_capacity(t_end) if record or self.SAMPLES_UNRECORDED else 1
+        last = self.last_sample(t_end)
+        room = max(last - self.k_next + 1, 1) if record or self.SAMPLES_UNRECORDED else 1
         rows = self.layout.rows(room, out)
         count = self._step_impl(t_end, record, rows)
         self.t = t_end
         if not record:
-            self.k_next = max(self.k_next, self.last_sample(t_end) + 1)
+            self.k_next = max(self.k_next, last + 1)
             return rows[:0]
         return rows[:count]
 
