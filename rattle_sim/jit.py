@@ -2,9 +2,16 @@
 
 The numerical kernels are written once, in the subset of Python that numba
 compiles.  :func:`jitable` marks them so that they run as ordinary
-Python/numpy functions when called from Python, and are compiled inline when
-called from a numba-compiled function.  Without numba the same functions run
-unchanged, which is the reference (numpy/scipy) path.
+Python/numpy functions when called from Python, and are compiled when called
+from a numba-compiled function: on their own, or (``inline=True``) inlined into
+the caller before typing, as the pieces of a kernel are.  Without numba the same
+functions run unchanged, which is the reference (numpy/scipy) path.
+
+Kernels pass their arrays in bundles, NamedTuples read by field name.  Two
+additions to numba keep that free: :func:`njit`'s pipeline passes an inlined
+function's arguments on without copying them (``_PassArguments``), and numba's
+dead-code elimination keeps every store into an array (``_keep_array_stores``).
+The JIT cache is keyed by the sources of :data:`COMPILED_MODULES`.
 """
 
 import functools
@@ -104,6 +111,10 @@ def jitable(func=None, *, inline: bool = False):
     return mark if func is None else mark(func)
 
 
+#: The parameters of each :class:`Inlined` function, by its qualified name.
+_INLINED_PARAMETERS = {}
+
+
 class Inlined:
     """A function inlined into its compiled callers at numba IR level, before typing.
 
@@ -123,6 +134,9 @@ class Inlined:
     def __init__(self, func) -> None:
         self.py_func = func
         functools.update_wrapper(self, func)
+        code = func.__code__
+        _INLINED_PARAMETERS.setdefault(func.__qualname__, set()).update(
+            code.co_varnames[:code.co_argcount])
 
     def __call__(self, *args, **kwargs):
         """Call the function (from Python)."""
@@ -145,13 +159,17 @@ def _quiet_inlined_scope_check(name: str) -> None:
 def njit(func=None, *, fastmath=False):
     """Compile ``func`` with numba (cached on disk), or return it unchanged.
 
+    Its pipeline passes the arguments of the functions inlined into it (:class:`Inlined`)
+    on as they are (see :class:`_PassArguments`).
+
     :param fastmath: numba's fastmath flags, e.g. ``{'contract'}`` to fuse multiply-adds
         (no flag that assumes finite values: kernels test for NaN and inf)
     """
     def compile_(f):
         if not HAVE_NUMBA:
             return f
-        return numba.njit(cache=True, fastmath=fastmath, nogil=True)(f)
+        return numba.njit(cache=True, fastmath=fastmath, nogil=True,
+                          pipeline_class=_Pipeline)(f)
     return compile_ if func is None else compile_(func)
 
 
@@ -254,3 +272,72 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
         _keep_array_stores(instr, *args)
 
     _ir_utils.alias_analysis_extensions[_ir.Assign] = _alias_assign
+
+
+if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
+    from numba.core.compiler import Compiler as _Compiler
+    from numba.core.compiler import DefaultPassBuilder as _DefaultPassBuilder
+    from numba.core.compiler_machinery import FunctionPass as _FunctionPass
+    from numba.core.compiler_machinery import register_pass as _register_pass
+    from numba.core.untyped_passes import InlineInlinables as _InlineInlinables
+
+    #: The name numba gives a parameter of an inlined function (see ``_PassArguments``).
+    _BINDING = re.compile(r'^(.+)_v\d+_(\w+)$')
+
+    def _binds_parameter(name: str) -> bool:
+        """Return True if variable ``name`` is a parameter of an inlined function."""
+        match = _BINDING.match(name)
+        return match is not None and match.group(2) in _INLINED_PARAMETERS.get(
+            match.group(1), ())
+
+    @_register_pass(mutates_CFG=False, analysis_only=False)
+    class _PassArguments(_FunctionPass):
+        """Use the caller's variable for each argument of an inlined function.
+
+        Inlining binds each parameter to the caller's argument, ``param = arg``: a copy,
+        and a reference count of every array it holds (a bundle of fifty arrays costs a
+        hundred calls to compile away).  Where the function never assigns the parameter,
+        its uses take the argument itself and the copy goes (the caller cannot change its
+        variable while the inlined body runs: the body is entered through the binding
+        only).
+        """
+
+        _name = 'rattle_sim_pass_arguments'
+
+        def __init__(self) -> None:
+            _FunctionPass.__init__(self)
+
+        def run_pass(self, state):
+            """Replace the bindings of unassigned parameters; return True if any went."""
+            func_ir = state.func_ir
+            definitions = _ir_utils.build_definitions(func_ir.blocks)
+            replace = {}
+            for block in func_ir.blocks.values():
+                for stmt in block.body:
+                    if isinstance(stmt, _ir.Assign) and isinstance(stmt.value, _ir.Var) \
+                            and len(definitions.get(stmt.target.name, ())) == 1 \
+                            and _binds_parameter(stmt.target.name):
+                        replace[stmt.target.name] = stmt.value
+            if not replace:
+                return False
+            for name, var in list(replace.items()):   # a piece passing a parameter on
+                while var.name in replace:
+                    var = replace[var.name]
+                replace[name] = var
+            for block in func_ir.blocks.values():
+                block.body = [stmt for stmt in block.body
+                              if not (isinstance(stmt, _ir.Assign)
+                                      and stmt.target.name in replace)]
+            _ir_utils.replace_vars(func_ir.blocks, replace)
+            func_ir._definitions = _ir_utils.build_definitions(func_ir.blocks)
+            return True
+
+    class _Pipeline(_Compiler):
+        """numba's nopython pipeline, with :class:`_PassArguments` after inlining."""
+
+        def define_pipelines(self):
+            """Return the pipeline."""
+            manager = _DefaultPassBuilder.define_nopython_pipeline(self.state)
+            manager.add_pass_after(_PassArguments, _InlineInlinables)
+            manager.finalize()
+            return [manager]

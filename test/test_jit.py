@@ -183,3 +183,29 @@ def test_an_inlined_function_is_the_function_from_python() -> None:
     bundle = _Bundle(np.zeros(1), np.zeros(2))
     _fill(bundle, np.array([4.0, 5.0]))
     assert bundle.second.tolist() == [4.0, 5.0]
+
+
+@jitable(inline=True)
+def _add(a, b):
+    total = a + b
+    return total
+
+
+@jitable(inline=True)
+def _double_then_add(a, b):
+    a = a * 2.0          # a parameter the function assigns: the caller's variable keeps
+    return _add(a, b)
+
+
+@njit
+def _calls_pieces(x, values):
+    first = _add(x, 1.0) + _double_then_add(x, 2.0)
+    _fill(_Bundle(values[0:1], values[1:3]), values[3:5])
+    return first, x
+
+
+def test_inlined_pieces_take_their_arguments_as_the_caller_passes_them() -> None:
+    """A piece's parameters are the caller's variables, unless the piece assigns them."""
+    values = np.array([0.0, 0.0, 0.0, 7.0, 8.0])
+    assert _calls_pieces(2.0, values) == (3.0 + 6.0, 2.0)
+    assert values.tolist() == [0.0, 7.0, 8.0, 7.0, 8.0]
