@@ -14,6 +14,7 @@ dead-code elimination keeps every store into an array (``_keep_array_stores``).
 The JIT cache is keyed by the sources of :data:`COMPILED_MODULES`.
 """
 
+import collections
 import functools
 import hashlib
 import os
@@ -281,14 +282,77 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
     from numba.core.compiler_machinery import register_pass as _register_pass
     from numba.core.untyped_passes import InlineInlinables as _InlineInlinables
 
-    #: The name numba gives a parameter of an inlined function (see ``_PassArguments``).
-    _BINDING = re.compile(r'^(.+)_v\d+_(\w+)$')
+    #: The name numba gives a variable of an inlined function: ``<function>_v<id>_<name>``,
+    #: the function's own name last where it was inlined in turn (see ``_PassArguments``).
+    _BINDING = re.compile(r'^(.*)_v\d+_(\w+)$')
 
     def _binds_parameter(name: str) -> bool:
         """Return True if variable ``name`` is a parameter of an inlined function."""
         match = _BINDING.match(name)
-        return match is not None and match.group(2) in _INLINED_PARAMETERS.get(
-            match.group(1), ())
+        if match is None:
+            return False
+        prefix, variable = match.groups()
+        return any(variable in parameters and prefix.endswith(function)
+                   for function, parameters in _INLINED_PARAMETERS.items())
+
+    def _copy_scope(scope, memo):
+        """Copy a numba IR scope and its maps, not its variables (see ``_InlineOnce``).
+
+        Inlining copies a function's IR block by block, and each block's copy copied the
+        function's whole scope, every variable of it again (the cost grew with blocks
+        times variables).  The variables of a scope are only read there: the inlined
+        ones are renamed copies.
+        """
+        copied = _ir.Scope.__new__(_ir.Scope)
+        memo[id(scope)] = copied
+        copied.parent = scope.parent
+        copied.loc = scope.loc
+        copied.localvars = _ir.VarMap()
+        copied.localvars._con = dict(scope.localvars._con)
+        copied.redefined = collections.defaultdict(int, scope.redefined)
+        copied.var_redefinitions = collections.defaultdict(
+            set, {name: set(names) for name, names in scope.var_redefinitions.items()})
+        return copied
+
+    @_register_pass(mutates_CFG=False, analysis_only=False)
+    class _InlineOnce(_InlineInlinables):
+        """numba's inlining of :class:`Inlined` functions, each translated once per kernel.
+
+        numba runs a function's untyped passes again at every call site it inlines; here
+        the first result is kept and each call site inlines a copy under a new identity
+        (the names of its variables stay unique).  Its copies of a scope share the
+        variables (:func:`_copy_scope`).
+        """
+
+        _name = 'rattle_sim_inline_once'
+
+        def run_pass(self, state):
+            """Inline, with a fresh store of translated functions, copying scopes cheaply."""
+            self._translated = {}
+            before = getattr(_ir.Scope, '__deepcopy__', None)
+            _ir.Scope.__deepcopy__ = _copy_scope
+            try:
+                return super().run_pass(state)
+            finally:
+                if before is None:
+                    del _ir.Scope.__deepcopy__
+                else:
+                    _ir.Scope.__deepcopy__ = before
+
+        def _do_work(self, state, work_list, block, i, expr, inline_worker):
+            if 'run_untyped_passes' not in vars(inline_worker):
+                translate = inline_worker.run_untyped_passes
+                store = self._translated
+
+                def run_untyped_passes(func, enable_ssa=False):
+                    key = (func, enable_ssa)
+                    if key not in store:
+                        store[key] = translate(func, enable_ssa)
+                    func_ir = store[key].copy()
+                    func_ir.func_id = store[key].func_id.derive()
+                    return func_ir
+                inline_worker.run_untyped_passes = run_untyped_passes
+            return super()._do_work(state, work_list, block, i, expr, inline_worker)
 
     @_register_pass(mutates_CFG=False, analysis_only=False)
     class _PassArguments(_FunctionPass):
@@ -333,11 +397,13 @@ if HAVE_NUMBA:  # pragma: no branch - numba is a pinned dependency
             return True
 
     class _Pipeline(_Compiler):
-        """numba's nopython pipeline, with :class:`_PassArguments` after inlining."""
+        """numba's nopython pipeline, inlining with ``_InlineOnce``, then ``_PassArguments``."""
 
         def define_pipelines(self):
             """Return the pipeline."""
             manager = _DefaultPassBuilder.define_nopython_pipeline(self.state)
-            manager.add_pass_after(_PassArguments, _InlineInlinables)
+            manager.passes = [(_InlineOnce if cls is _InlineInlinables else cls, description)
+                              for cls, description in manager.passes]
+            manager.add_pass_after(_PassArguments, _InlineOnce)
             manager.finalize()
             return [manager]
