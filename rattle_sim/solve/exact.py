@@ -30,6 +30,16 @@ smoothed law's: the two differ by less than a smoothing width.
 time and carries the mechanical state over; any number of harmonics is accepted.
 Where no output is recorded (``advance(t_end, record=False)``) the engine steps
 ``coarse`` steps of several output intervals, as exact as the fine ones.
+
+The compiled kernel, :func:`advance_kernel`, drives named pieces, each inlined into it
+before typing (:class:`rattle_sim.jit.Inlined`): the cruise over whole steps
+(:func:`_cruise`), a single step's end (:func:`_step_end`), the events (:func:`_fired_guards`,
+:func:`_first_event`, :func:`_land`, :func:`_switch_at`) and the record
+(:func:`_record_due`, writing rows with :func:`rattle_sim.solve.trace.fill_row`).  Its
+arrays come in NamedTuple bundles read by field name
+(:class:`~rattle_sim.solve.modes.Couplings`, :class:`~rattle_sim.solve.modes.ModeArrays`,
+:class:`Flat`, :class:`Forcing`, :class:`Grid`, :class:`EngineState`, :class:`Output`,
+:class:`Scratch`); its vectors are slices of the scratch (:class:`Work`).
 """
 
 import functools
@@ -1288,6 +1298,49 @@ def _flat(a):
 
 
 @jitable(inline=True)
+def _bundles(couplings, table, flat, forcing, grid, state, out, scratch):
+    """Return the kernel's arguments as bundles, their arrays borrowed (see advance_kernel)."""
+    return (Couplings(*borrowed(couplings)), ModeArrays(*borrowed(table)), Flat(*borrowed(flat)),
+            Forcing(*borrowed(forcing)), Grid(*borrowed(grid)), EngineState(*borrowed(state)),
+            Output(*borrowed(out)), Scratch(*borrowed(scratch)))
+
+
+@jitable(inline=True)
+def _next_stop(record, t_end, i, i_end, grid):
+    """Return the next stop from grid step ``i``: one fine or one coarse step on, or t_end.
+
+    :return: ``(level, s, span, partial, t_target)``: the step's level, its fine steps
+        and length [s], whether t_end comes first, and the time of the stop [s]
+    """
+    level = 0
+    s = 1
+    if not record and grid.ncoarse > 1 and i + grid.ncoarse <= i_end:
+        level = 1
+        s = grid.ncoarse
+    partial = i + s > i_end
+    return level, s, grid.steps[level], partial, t_end if partial else (i + s) * grid.steps[0]
+
+
+@jitable(inline=True)
+def _arrive(record, t_end, i, level, i_anchor, k_next, n_rows, rows, capacity, counters,
+            forcing, grid, ws, sz):
+    """Count the step to grid step ``i``, re-anchor the phasors, write the sample due there.
+
+    :return: ``(i, i_anchor, anchored, finite, k_next, n_rows)``: whether the phasors were
+        re-anchored and the state is finite (no sample is written from a state that is not)
+    """
+    counters[C_STEPS if level == 0 else C_COARSE] += 1
+    anchored = i >= i_anchor
+    if anchored:
+        i_anchor = _reanchor(forcing.excitation, i, grid.steps[0], ws.qr, ws.qi)
+    finite = _finite(ws.x, sz.d)
+    if record and finite:
+        k_next, n_rows = _record_due(i, k_next, n_rows, capacity, t_end, grid.nsub,
+                                     grid.steps[2], rows, ws.x, 0, ws.out0, 0, sz.n)
+    return i, i_anchor, anchored, finite, k_next, n_rows
+
+
+@jitable(inline=True)
 def _begin(record, m, t_mean, omega, couplings, table, flat, forcing, grid, state, rows,
            capacity, ws, sz):
     """Set up the vectors at the state's time in mode ``m``; return ``(t, i, k_next, n_rows)``.
@@ -1360,14 +1413,8 @@ def advance_kernel(t_end, record, couplings, table, flat, forcing, grid, state, 
     array variable would otherwise cost atomic reference counts, a sixth of an
     event-heavy run.
     """
-    cp = Couplings(*borrowed(couplings))
-    tb = ModeArrays(*borrowed(table))
-    fl = Flat(*borrowed(flat))
-    ld = Forcing(*borrowed(forcing))
-    gd = Grid(*borrowed(grid))
-    st = EngineState(*borrowed(state))
-    ot = Output(*borrowed(out))
-    sc = Scratch(*borrowed(scratch))
+    cp, tb, fl, ld, gd, st, ot, sc = _bundles(couplings, table, flat, forcing, grid, state,
+                                              out, scratch)
     n = st.pieces.shape[0]
     t_mean, omega, nh, _, _ = unpack_excitation(ld.excitation, 0)
     sz = _sizes(cp, tb, n, nh, ld.rotation_r.shape[1])
@@ -1378,28 +1425,15 @@ def advance_kernel(t_end, record, couplings, table, flat, forcing, grid, state, 
     m = tb.lookup[st.ints[I_CODE]]
     if m < 0:
         return STATUS_NEED_MODE, 0
-    rows, capacity, counters, x = _flat(ot.rows), ot.rows.shape[0], ot.counters, ws.x
-    h, dt = gd.steps[0], gd.steps[2]
+    rows, capacity, counters, h = _flat(ot.rows), ot.rows.shape[0], ot.counters, gd.steps[0]
     t, i, k_next, n_rows = _begin(record, m, t_mean, omega, cp, tb, fl, ld, gd, st, rows,
                                   capacity, ws, sz)
     i_end = int(math.floor(t_end / h + GRID_SNAP))
     i_anchor = (i // ANCHOR_STEPS + 1) * ANCHOR_STEPS
-    nominal = -1.0
-    status = STATUS_DONE
-    events_in_step = 0
-    w_valid = True
-    target_ready = False
-    have_y = False
+    nominal, status, events_in_step = -1.0, STATUS_DONE, 0
+    w_valid, target_ready, have_y = True, False, False
     while True:
-        # the next stop: a grid time (one fine or one coarse step on), or t_end
-        level = 0
-        s = 1
-        if not record and gd.ncoarse > 1 and i + gd.ncoarse <= i_end:
-            level = 1
-            s = gd.ncoarse
-        span = gd.steps[level]
-        partial = i + s > i_end
-        t_target = t_end if partial else (i + s) * h
+        level, s, span, partial, t_target = _next_stop(record, t_end, i, i_end, gd)
         if partial and t_end - t <= GRID_SNAP * h:
             # t_end is this grid time but for rounding: the state stays at the grid time
             # (the next call resumes on the grid), the stepper reports t_end
@@ -1407,21 +1441,15 @@ def advance_kernel(t_end, record, couplings, table, flat, forcing, grid, state, 
             break
         if not partial and t >= t_target:
             # arrived on the grid
-            t = t_target
-            i += s
-            counters[C_STEPS if level == 0 else C_COARSE] += 1
-            events_in_step = 0
-            target_ready = False
-            if i >= i_anchor:
-                i_anchor = _reanchor(ld.excitation, i, h, ws.qr, ws.qi)
-                w_valid = False
-            if not _finite(x, sz.d):
+            t, events_in_step, target_ready = t_target, 0, False
+            i, i_anchor, anchored, finite, k_next, n_rows = _arrive(
+                record, t_end, i + s, level, i_anchor, k_next, n_rows, rows, capacity,
+                counters, ld, gd, ws, sz)
+            w_valid = w_valid and not anchored
+            if not finite:
                 st.ints[I_INFO] = m
                 status = STATUS_NONFINITE
                 break
-            if record:
-                k_next, n_rows = _record_due(i, k_next, n_rows, capacity, t_end, gd.nsub, dt,
-                                             rows, x, 0, ws.out0, 0, n)
             continue
         if t == i * h and not partial:
             # cruise: whole steps while no guard fires, the common case
@@ -1431,10 +1459,7 @@ def advance_kernel(t_end, record, couplings, table, flat, forcing, grid, state, 
                 record, t_end, i, i + ((i_stop - i) // s) * s, i_anchor, s, level, span, m,
                 k_next, n_rows, cp, tb, fl, ld, gd, st, rows, capacity, counters, ws, sz)
             if i > i_was:
-                t = i * h
-                w_valid = False
-                target_ready = False
-                events_in_step = 0
+                t, w_valid, target_ready, events_in_step = i * h, False, False, 0
             if not blocked:
                 if i > i_was:
                     continue
@@ -1452,8 +1477,7 @@ def advance_kernel(t_end, record, couplings, table, flat, forcing, grid, state, 
         w_valid = w_valid or not fast
         target_ready = True
         ng = _fired_guards(m, tau, cp, tb, st, ws)
-        tau_event = -1.0
-        which = -1
+        tau_event, which = -1.0, -1
         if ng > 0:
             tau_event, which = _first_event(ng, w_valid, m, level, tau, cp, tb, fl, ld, st, ws,
                                             sz, counters)
