@@ -8,7 +8,7 @@ import pytest
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.live.pacing import injected_delays, Pacer, process_age_s, TEST_DELAYS_ENV
-from rattle_sim.live.runner import LiveRunner
+from rattle_sim.live.runner import LiveRunner, periods_per_chunk
 from rattle_sim.live.simulation import LiveSimulation
 from rattle_sim.live.window import CycleWindow
 from rattle_sim.ros.shutdown import StopRequest
@@ -52,9 +52,10 @@ def live() -> LiveSimulation:
 
 def _paced(period: float = 1e-3, rtf: float = 1.0, limit: float = 0.25):
     clock = FakeClock()
-    pacer = Pacer(period, rtf, max_catch_up_s=limit, clock=clock)
+    stop = FakeStop(clock)
+    pacer = Pacer(period, rtf, max_catch_up_s=limit, clock=clock, sleep=stop.wait)
     pacer.reset(0.0)
-    return pacer, clock, FakeStop(clock)
+    return pacer, clock, stop
 
 
 def test_ticks_on_time_wait_for_their_due_time_and_are_never_late():
@@ -216,16 +217,16 @@ def test_a_throttle_ramp_moves_at_one_over_ramp_s():
 def test_outputs_are_the_static_state_then_the_last_samples():
     sim = LiveSimulation('clutch_c')
     position, velocity, effort, accel = sim.outputs(None)
-    np.testing.assert_array_equal(effort, sim.scenario.static_forces)
-    np.testing.assert_array_equal(accel, [0.0, 0.0])
+    np.testing.assert_array_equal(effort, [sim.scenario.static_forces])
+    np.testing.assert_array_equal(accel, [[0.0, 0.0]])
     rows = sim.advance(2e-3)
     layout = sim.stepper.layout
     position, velocity, effort, accel = sim.outputs(rows)
     assert rows[-1, 0] == pytest.approx(2e-3)
-    np.testing.assert_array_equal(position, rows[-1, 1:1 + layout.n])
-    np.testing.assert_array_equal(effort, [rows[-1, layout.column(n, 'force')]
-                                           for n in layout.names])
-    assert accel[1] == rows[-1, layout.column('unloaded_mesh', 'accel')]
+    np.testing.assert_array_equal(position, [rows[-1, 1:1 + layout.n]])
+    np.testing.assert_array_equal(effort, [[rows[-1, layout.column(n, 'force')]
+                                            for n in layout.names]])
+    assert accel[0, 1] == rows[-1, layout.column('unloaded_mesh', 'accel')]
 
 
 def test_a_tip_out_reverses_the_mean_clutch_torque():
@@ -264,7 +265,7 @@ def _rows(spec: TraceSpec, t: np.ndarray, amplitude: np.ndarray, firing_hz: floa
 def test_the_window_spans_the_last_cycles_and_follows_the_speed(live):
     spec = TraceSpec.from_driveline(live.scenario.driveline)
     f = 60.0
-    window = CycleWindow(spec, 2, f / 2)  # kept: enough for 2 cycles at f / 2
+    window = CycleWindow(spec, 2, f / 2, sample_rate_hz=4000 * f / 10.0)  # 2 cycles at f / 2
     assert window.metrics(f) is None
     t = np.arange(1, 4001) * (10.0 / f) / 4000  # 10 cycles, 400 samples per cycle
     amplitude = np.where(t < 7.0 / f - 1e-9, 5.0, 1.0)  # the last 3 cycles: amplitude 1
@@ -288,46 +289,89 @@ def test_the_window_spans_the_last_cycles_and_follows_the_speed(live):
 
 # LiveRunner ----------------------------------------------------------------------------------
 
-def test_the_runner_delivers_contiguous_chunks_up_to_the_duration():
-    sim = LiveSimulation('clutch_c')
-    pacer = Pacer(1e-3, 0.0)
-    window = CycleWindow(TraceSpec.from_driveline(sim.scenario.driveline), 1, sim.firing_hz)
-    chunks, lines = [], []
-    stop = StopRequest()
-    runner = LiveRunner(sim, pacer, window, on_chunk=chunks.append, stop=stop, duration_s=0.01,
-                        log=lines.append)
+def _window(sim: LiveSimulation, cycles: int) -> CycleWindow:
+    return CycleWindow(TraceSpec.from_driveline(sim.scenario.driveline), cycles, sim.firing_hz,
+                       sample_rate_hz=1.0 / sim.sample_dt)
+
+
+def _run(sim: LiveSimulation, pacer: Pacer, **kwargs) -> tuple:
+    """Run a runner to its end; return it, its chunks and the stop request."""
+    chunks, stop = [], StopRequest()
+    runner = LiveRunner(sim, pacer, _window(sim, 1), stop=stop,
+                        on_chunk=lambda rows, stamps, index: chunks.append(
+                            (None if rows is None else rows.copy(), stamps.copy(), index)),
+                        **kwargs)
     runner.start()
     assert stop.wait(60.0) and runner.join(10.0)
-    assert chunks[0] is None and len(chunks) == 11
-    t = np.concatenate([c[:, 0] for c in chunks[1:]])
-    assert np.allclose(np.diff(t), 1e-5) and t[-1] == pytest.approx(0.01)
+    return runner, chunks, stop
+
+
+@pytest.mark.parametrize('period, rtf, expected', [
+    (1e-3, 1.0, 1), (1e-3, 0.5, 1), (1e-3, 10.0, 10), (1e-4, 1.0, 10), (1e-3, 0.0, 20),
+    (1.0 / 300.0, 10.0, 1),  # 333.3 samples a period: each stamp needs the stepper's state
+])
+def test_a_chunk_spans_a_wall_millisecond_of_periods_on_the_sample_grid(period, rtf, expected):
+    assert periods_per_chunk(period, rtf, 1e-5) == expected
+
+
+def test_the_runner_delivers_contiguous_chunks_and_every_stamp_up_to_the_duration():
+    """Free-running chunks of 20 periods: every 1 ms stamp once, its row the sample there."""
+    sim = LiveSimulation('clutch_c')
+    lines = []
+    runner, chunks, stop = _run(sim, Pacer(1e-3, 0.0), duration_s=0.0305, log=lines.append)
+    assert chunks[0][0] is None and list(chunks[0][1]) == [0.0] and chunks[0][2] is None
+    stamps = np.concatenate([s for _, s, _ in chunks[1:]])
+    np.testing.assert_allclose(stamps, np.append(np.arange(1, 31) * 1e-3, 0.0305), atol=1e-15)
+    assert [len(s) for _, s, _ in chunks[1:]] == [20, 10, 1]  # 30.5 ms: a chunk of its own
+    for rows, stamps, index in chunks[1:-1]:
+        np.testing.assert_allclose(rows[index, 0], stamps, rtol=0, atol=1e-12)
+    assert chunks[-1][2] is None  # 30.5 ms lies between two samples
+    t = np.concatenate([rows[:, 0] for rows, _, _ in chunks[1:]])
+    assert np.allclose(np.diff(t), 1e-5) and t[-1] <= 0.0305
     assert runner.failure is None and stop.reason == 'the simulation ended'
-    assert lines == ['reached duration_s = 0.01 s']
-    assert runner.summary().startswith('simulated 0.010 s in ')
-    assert window.metrics(sim.firing_hz).end_s == pytest.approx(0.01)
+    assert lines == ['reached duration_s = 0.0305 s']
+    assert runner.summary().startswith('simulated 0.030 s in ')  # 0.0305 s, to 3 places
+    assert runner.window.metrics(sim.firing_hz).end_s == pytest.approx(t[-1])
+
+
+@pytest.mark.parametrize('chunk_s', [1e-3, 2e-2])
+def test_the_published_sample_at_a_chunk_end_is_the_stepper_state_there(chunk_s):
+    """The exact engine's sample row at a stamp is its state there, bit for bit."""
+    sim = LiveSimulation('clutch_a')
+    for k in range(1, 11):
+        rows = sim.advance(k * round(chunk_s * 1e5) * 1e-5)
+        sampled = sim.outputs(rows, np.array([len(rows) - 1]))
+        for from_row, from_state in zip(sampled, sim.outputs(rows)):
+            np.testing.assert_array_equal(from_row, from_state)
 
 
 def test_a_failure_on_the_thread_stops_the_runner_with_its_reason():
     sim = LiveSimulation('clutch_c')
-    window = CycleWindow(TraceSpec.from_driveline(sim.scenario.driveline), 1, sim.firing_hz)
     stop, calls = StopRequest(), []
 
-    def on_chunk(rows):
+    def on_chunk(rows, stamps, index):
         calls.append(rows)
         if len(calls) == 3:
             raise RuntimeError('publisher gone')
-    runner = LiveRunner(sim, Pacer(1e-3, 0.0), window, on_chunk=on_chunk, stop=stop)
+    runner = LiveRunner(sim, Pacer(1e-3, 0.0), _window(sim, 1), on_chunk=on_chunk, stop=stop)
     runner.start()
     assert stop.wait(60.0) and runner.join(10.0)
     assert runner.failure == "RuntimeError('publisher gone')"
     assert stop.reason == 'the simulation failed'
 
 
+def test_inputs_are_taken_before_each_chunk():
+    sim = LiveSimulation('clutch_c')
+    taken = []
+    _run(sim, Pacer(1e-3, 0.0), duration_s=0.06, take_inputs=lambda: taken.append(sim.t))
+    assert taken == pytest.approx([0.0, 0.02, 0.04])  # 0.05 s is the end of the third
+
+
 def test_configure_applies_run_time_settings():
     sim = LiveSimulation('clutch_c')
     pacer = Pacer(1e-3, 1.0)
-    window = CycleWindow(TraceSpec.from_driveline(sim.scenario.driveline), 20, sim.firing_hz)
-    runner = LiveRunner(sim, pacer, window, on_chunk=lambda rows: None, stop=StopRequest())
+    window = _window(sim, 20)
+    runner = LiveRunner(sim, pacer, window, on_chunk=lambda *chunk: None, stop=StopRequest())
     runner.configure(throttle=0.25, engine_rpm=2400, throttle_ramp_s=3.0,
                      diagnostics_window_cycles=5, duration_s=2.0, real_time_factor=0.5,
                      publish_rate_hz=500.0, max_catch_up_s=0.1)

@@ -8,6 +8,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64, Float64MultiArray
 import yaml
 
@@ -47,6 +48,20 @@ def node(context):
         sim.destroy_node()
 
 
+def _input(node: SimNode, topic, msg, info: dict) -> None:
+    """Hand ``msg`` to the node as its integration loop takes it, then sync the parameters."""
+    node._apply_input(topic, serialize_message(msg), info)
+    node._sync_parameters()
+
+
+def _eventually(predicate, timeout: float = 10.0) -> bool:
+    """Return whether ``predicate()`` holds within ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    return predicate()
+
+
 def _seq():
     count = iter(range(1, 1_000_000))
     return lambda: {'publication_sequence_number': next(count)}
@@ -84,7 +99,7 @@ def test_run_time_values_are_validated_and_an_int_is_taken_for_a_float(node):
     assert node.get_parameter('engine_rpm').type_ == Parameter.Type.DOUBLE
     assert node.sim.inputs.rpm == 2400.0
     assert node.set_parameters([Parameter('max_catch_up_s', value=1)])[0].successful
-    assert node.pacer.max_catch_up_s == 1.0
+    assert _eventually(lambda: node.pacer.max_catch_up_s == 1.0)  # from the next chunk on
     assert node.set_parameters([Parameter('diagnostics_window_cycles', value=5)])[0].successful
     assert node.window.cycles == 5 and node.params.diagnostics_window_cycles == 5
 
@@ -98,17 +113,17 @@ def test_read_only_parameters_cannot_change_at_run_time(node):
 def test_topic_inputs_keep_their_parameters_current(node):
     """After /throttle 0.0 the throttle parameter says 0.0 (a param dump is never stale)."""
     seq = _seq()
-    node._on_input(topics.THROTTLE, Float64(data=0.0), seq())
+    _input(node, topics.THROTTLE, Float64(data=0.0), seq())
     assert node.sim.inputs.throttle == 0.0 and node.get_parameter('throttle').value == 0.0
-    node._on_input(topics.ENGINE_SPEED, Float64(data=5000.0), seq())  # clamped
+    _input(node, topics.ENGINE_SPEED, Float64(data=5000.0), seq())  # clamped
     assert node.sim.inputs.rpm == 3000.0 and node.get_parameter('engine_rpm').value == 3000.0
 
 
 @pytest.mark.parametrize('value', [float('nan'), float('inf'), -0.1, 1.01])
 def test_bad_throttle_messages_are_counted_and_keep_the_last_good_input(node, value):
     seq = _seq()
-    node._on_input(topics.THROTTLE, Float64(data=0.4), seq())
-    node._on_input(topics.THROTTLE, Float64(data=value), seq())
+    _input(node, topics.THROTTLE, Float64(data=0.4), seq())
+    _input(node, topics.THROTTLE, Float64(data=value), seq())
     assert node.sim.inputs.throttle == 0.4 and node.get_parameter('throttle').value == 0.4
     counter = node.inputs['throttle']
     assert (counter.received, counter.rejected, counter.lost) == (2, 1, 0)
@@ -116,25 +131,25 @@ def test_bad_throttle_messages_are_counted_and_keep_the_last_good_input(node, va
 
 @pytest.mark.parametrize('data', [[1.0, 2.0], [float('nan')], [100.0, -5.0, 0.0]])
 def test_bad_torque_profiles_are_rejected(node, data):
-    node._on_input(topics.ENGINE_TORQUE_PROFILE, Float64MultiArray(data=data), {})
+    _input(node, topics.ENGINE_TORQUE_PROFILE, Float64MultiArray(data=data), {})
     assert node.sim.inputs.wot_override is None
     assert node.inputs['engine_torque_profile'].rejected == 1
 
 
 def test_a_torque_profile_overrides_wot_and_an_empty_one_restores_it(node):
-    node._on_input(topics.ENGINE_TORQUE_PROFILE, Float64MultiArray(data=[100.0, 50.0, 0.5]), {})
+    _input(node, topics.ENGINE_TORQUE_PROFILE, Float64MultiArray(data=[100.0, 50.0, 0.5]), {})
     profile = node.sim.profile()
     assert profile.mean == 100.0 and profile.amplitudes == (50.0,) and profile.phases == (0.5,)
-    node._on_input(topics.ENGINE_TORQUE_PROFILE, Float64MultiArray(data=[]), {})
+    _input(node, topics.ENGINE_TORQUE_PROFILE, Float64MultiArray(data=[]), {})
     assert node.sim.profile().mean == pytest.approx(168.9)
 
 
 def test_diagnostics_carry_the_input_counts(context, node):
     seq = _seq()
     for value in (0.5, 0.6):
-        node._on_input(topics.THROTTLE, Float64(data=value), seq())
+        _input(node, topics.THROTTLE, Float64(data=value), seq())
     seq()  # a message that never arrived
-    node._on_input(topics.THROTTLE, Float64(data=2.0), seq())
+    _input(node, topics.THROTTLE, Float64(data=2.0), seq())
     probe = rclpy.create_node('probe', context=context)
     got = []
     probe.create_subscription(DiagnosticArray, '/diagnostics', got.append, 10)

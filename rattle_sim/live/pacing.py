@@ -22,10 +22,14 @@ from typing import Callable, Mapping, Union
 import numpy as np
 
 __all__ = ['DEFAULT_MAX_CATCH_UP_S', 'injected_delays', 'LATENESS_TICKS', 'Pacer', 'process_age_s',
-           'TEST_DELAYS_ENV']
+           'SHORT_WAIT_S', 'TEST_DELAYS_ENV']
 
 #: Default largest delay that is caught up [s of wall time].
 DEFAULT_MAX_CATCH_UP_S = 0.25
+
+#: Waits up to this long sleep plainly, longer ones wait on the stop request [s of wall time]
+#: (a stop is then noticed within one such wait).
+SHORT_WAIT_S = 0.02
 
 #: Ticks whose lateness makes up the median and the 99th percentile.
 LATENESS_TICKS = 2000
@@ -42,15 +46,22 @@ class Pacer:
     :param max_catch_up_s: largest lateness that is caught up [s of wall time];
         a later tick re-anchors the schedule instead (0: never catch up)
     :param clock: the wall clock [s] (``time.monotonic``; a test passes its own)
+    :param sleep: sleeps a short wait [s] (``time.sleep``; a test passes its own)
     """
 
     def __init__(self, period_s: float, real_time_factor: float = 1.0, *,
                  max_catch_up_s: float = DEFAULT_MAX_CATCH_UP_S,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         self.period_s = float(period_s)
         self.real_time_factor = float(real_time_factor)
         self.max_catch_up_s = float(max_catch_up_s)
         self.clock = clock
+        self.sleep = sleep
+        #: Paced ticks so far.
+        self.ticks = 0
+        #: Ticks that started after they were due (the one before took too long).
+        self.late = 0
         #: Ticks that started more than one period late.
         self.missed = 0
         #: Times the schedule was given up and re-anchored (delays beyond max_catch_up_s).
@@ -90,12 +101,16 @@ class Pacer:
         due = self.due(sim_time)
         now = self.clock()
         late = now - due
+        self.ticks += 1
         if late < 0.0:
             self._lateness.append(0.0)
-            if stop.wait(-late):
+            if -late <= SHORT_WAIT_S:
+                self.sleep(-late)  # a plain sleep: half the CPU of an event's timed wait
+            elif stop.wait(-late):
                 return False
             return not stop.is_set()
         self._lateness.append(late)
+        self.late += 1
         if late > self.period_s / self.real_time_factor:
             self.missed += 1
         if late > self.max_catch_up_s:

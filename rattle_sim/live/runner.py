@@ -1,12 +1,21 @@
 """The integration loop of a live simulation: paced chunks on a thread of their own.
 
 A :class:`LiveRunner` advances a :class:`~rattle_sim.live.simulation.LiveSimulation`
-one chunk (one publish period of simulated time) at a time, each when the
-:class:`~rattle_sim.live.pacing.Pacer` says it is due, hands every chunk's
-sample rows to the diagnostics window and to a callback (the node publishes
-there), and stops on a stop request, at ``duration_s`` or on a failure.  It
-always ends by requesting a stop itself, so that whoever waits for the stop
-request (the node's main thread) learns that the simulation ended.
+one chunk at a time, each when the :class:`~rattle_sim.live.pacing.Pacer` says it is
+due.  A chunk is one publish period of simulated time, or several where that is
+still short in wall time (faster than real time, or running free; see
+:func:`periods_per_chunk`), so that the loop never wakes more often than about
+once per wall millisecond.  At each chunk boundary the runner first takes the
+inputs that have arrived (a callback: the node takes its subscriptions' queues),
+so the newest inputs apply from that chunk on; then it integrates, hands the
+chunk's sample rows to the diagnostics window and to a callback with the publish
+stamps the chunk holds (the node publishes a message set per stamp), and stops on
+a stop request, at ``duration_s`` or on a failure.  It always ends by requesting
+a stop itself, so that whoever waits for the stop request (the node's main
+thread) learns that the simulation ended.
+
+Stamps are counted in whole publish periods from an anchor, ``t = anchor + k P``,
+so that they do not drift with rounding.
 """
 
 import math
@@ -20,16 +29,46 @@ import numpy as np
 from rattle_sim.errors import RattleSimError
 from rattle_sim.live.pacing import Pacer
 from rattle_sim.live.simulation import LiveSimulation
+from rattle_sim.live.threads import name_this_thread
 from rattle_sim.live.window import CycleWindow
 
-__all__ = ['JOIN_TIMEOUT_S', 'LiveRunner', 'SWITCH_INTERVAL_S']
+__all__ = ['CHUNK_WALL_S', 'FREE_RUNNING_CHUNK_S', 'JOIN_TIMEOUT_S', 'LiveRunner',
+           'periods_per_chunk', 'SWITCH_INTERVAL_S', 'THREAD_NAME']
 
 #: Python's thread switch interval while a runner runs [s]: the default 5 ms would let
 #: another thread (the executor, the recorder's feeder) hold the GIL for several 1 ms chunks.
 SWITCH_INTERVAL_S = 2e-4
 
+#: The integration thread's name (in Python and for the operating system).
+THREAD_NAME = 'rattle_loop'
+
 #: Default longest wait for the loop to end [s].
 JOIN_TIMEOUT_S = 10.0
+
+#: Wall time a paced chunk lasts at least, where the publish period allows [s].
+CHUNK_WALL_S = 1e-3
+
+#: Simulated time of a chunk while running free [s].
+FREE_RUNNING_CHUNK_S = 0.02
+
+
+def periods_per_chunk(period_s: float, real_time_factor: float, sample_dt: float) -> int:
+    """Return the publish periods one chunk spans.
+
+    One at real time or slower; at a higher factor as many as last about
+    :data:`CHUNK_WALL_S` of wall time, and :data:`FREE_RUNNING_CHUNK_S` worth while
+    running free.  Only a period that is a whole number of samples is batched: the
+    messages of a batched chunk are its sample rows at the stamps.
+
+    :param period_s: publish period [s of simulated time]
+    :param real_time_factor: simulated seconds per wall second; 0 runs free
+    :param sample_dt: the integrator's sample interval [s]
+    """
+    samples = period_s / sample_dt
+    if abs(samples - round(samples)) > 1e-9 * max(samples, 1.0):
+        return 1
+    span = FREE_RUNNING_CHUNK_S if real_time_factor <= 0.0 else CHUNK_WALL_S * real_time_factor
+    return max(1, int(span / period_s + 1e-9))
 
 
 class LiveRunner:
@@ -38,8 +77,12 @@ class LiveRunner:
     :param sim: the live simulation
     :param pacer: its pacing against the wall clock (its period is the chunk length)
     :param window: the diagnostics window that every chunk is added to
-    :param on_chunk: called with each chunk's sample rows after the chunk (and once
-        with None for the initial state, before the first chunk)
+    :param on_chunk: called after each chunk as ``on_chunk(rows, stamps, index)``: its
+        sample rows (valid until the next call), its publish stamps [s] (an array) and
+        the index of the sample row at each stamp, or None where a stamp falls between
+        samples (then the chunk has one stamp, its end, and the stepper's state is
+        published); and once with ``(None, [t0], None)`` for the initial state
+    :param take_inputs: called at each chunk boundary, before the chunk is integrated
     :param stop: the stop request (``is_set()``, ``wait(timeout)``, ``request(reason)``)
     :param duration_s: simulated time after which the loop ends [s]; 0 runs until stopped
     :param log: called with a line of information (the first state, the duration reached)
@@ -47,18 +90,23 @@ class LiveRunner:
     """
 
     def __init__(self, sim: LiveSimulation, pacer: Pacer, window: CycleWindow, *,
-                 on_chunk: Callable[[Union[np.ndarray, None]], None], stop,
-                 duration_s: float = 0.0, log: Callable[[str], None] = lambda line: None,
+                 on_chunk: Callable, stop,
+                 take_inputs: Callable[[], None] = lambda: None, duration_s: float = 0.0,
+                 log: Callable[[str], None] = lambda line: None,
                  chunk_delay_s: float = 0.0) -> None:
         self.sim, self.pacer, self.window = sim, pacer, window
         self.on_chunk, self.stop, self.log = on_chunk, stop, log
+        self.take_inputs = take_inputs
         self.duration_s = float(duration_s)
         self.chunk_delay_s = float(chunk_delay_s)
         #: Why the loop failed (one line), or None.
         self.failure: Union[str, None] = None
         self.wall_start = time.monotonic()
         self.wall_end: Union[float, None] = None
-        self._thread = threading.Thread(target=self._run, name='rattle_sim_integrator',
+        self._anchor, self._k = sim.t, 0
+        self._buffer = None
+        self._pacing = {}  # pacing settings to apply at the next chunk boundary
+        self._thread = threading.Thread(target=self._run, name=THREAD_NAME,
                                         daemon=True)
 
     def start(self) -> None:
@@ -103,12 +151,22 @@ class LiveRunner:
             self.window.set_cycles(diagnostics_window_cycles)
         if duration_s is not None:
             self.duration_s = float(duration_s)
-        if (real_time_factor, publish_rate_hz, max_catch_up_s) != (None, None, None):
-            self.pacer.reset(self.sim.t, real_time_factor=real_time_factor,
-                             period_s=None if publish_rate_hz is None else 1.0 / publish_rate_hz,
-                             max_catch_up_s=max_catch_up_s)
+        pacing = {'real_time_factor': real_time_factor, 'max_catch_up_s': max_catch_up_s,
+                  'period_s': None if publish_rate_hz is None else 1.0 / publish_rate_hz}
+        pacing = {name: value for name, value in pacing.items() if value is not None}
+        if pacing:
+            if self._thread.is_alive():
+                self._pacing = {**self._pacing, **pacing}  # the loop applies it
+            else:
+                self._repace(pacing)
+
+    def _repace(self, pacing: dict) -> None:
+        """Apply new pacing settings and re-anchor the schedule and the stamps at now."""
+        self.pacer.reset(self.sim.t, **pacing)
+        self._anchor, self._k = self.sim.t, 0
 
     def _run(self) -> None:
+        name_this_thread(THREAD_NAME)
         try:
             self._loop()
         except Exception as exc:  # an integration failure, or one of the callback
@@ -121,30 +179,73 @@ class LiveRunner:
     def _loop(self) -> None:
         sim, pacer = self.sim, self.pacer
         pacer.reset(sim.t)
-        self.on_chunk(None)  # the initial (static) state, at once
+        self.on_chunk(None, np.array([sim.t]), None)  # the initial (static) state, at once
         while not self.stop.is_set():
             if 0.0 < self.duration_s <= sim.t + 1e-12:
                 self.log(f'reached duration_s = {self.duration_s:g} s')
                 return
-            t_next = sim.t + pacer.period_s
-            if self.duration_s > 0.0:
-                t_next = min(t_next, self.duration_s)
-            if not pacer.wait_for(t_next, self.stop):
+            stamps = self._next_stamps()
+            if not pacer.wait_for(stamps[-1], self.stop):
                 return
-            rows = sim.advance(t_next)
+            self.take_inputs()
+            rows = sim.advance(stamps[-1], out=self._rows_buffer(stamps[-1]))
             pacer.record(sim.t)
             self.window.add(rows)
-            self.on_chunk(rows)
+            self.on_chunk(rows, stamps, self._sample_index(rows, stamps))
             if self.chunk_delay_s > 0.0:
                 time.sleep(self.chunk_delay_s)
+
+    def _next_stamps(self) -> np.ndarray:
+        """Return the publish stamps [s] of the next chunk, and count them as published.
+
+        On the sample grid a stamp is the time of its sample, ``k dt`` as the engines
+        write it (so that the chunk to it holds it); between samples ``anchor + k P``.
+        """
+        if self._pacing:
+            pacing, self._pacing = self._pacing, {}
+            self._repace(pacing)
+        period, dt = self.pacer.period_s, self.sim.sample_dt
+        count = periods_per_chunk(period, self.pacer.real_time_factor, dt)
+        k = self._k + np.arange(1, count + 1)
+        samples = period / dt
+        if abs(samples - round(samples)) <= 1e-9 * max(samples, 1.0):
+            stamps = (round(self._anchor / dt) + k * round(samples)) * dt
+        else:
+            stamps = self._anchor + k * period
+        end = self.duration_s + 1e-6 * dt  # a stamp on the grid time of duration_s is its end
+        if self.duration_s > 0.0 and stamps[-1] > end:
+            # the stamps before the end, or the end alone (which may fall between samples)
+            before = stamps[stamps < end]
+            stamps = before if len(before) else np.array([self.duration_s])
+        self._k += len(stamps)
+        return stamps
+
+    def _rows_buffer(self, t_end: float) -> np.ndarray:
+        """Return a row buffer that holds the chunk to ``t_end`` (reused between chunks)."""
+        need = self.sim.stepper.row_capacity(t_end)
+        if self._buffer is None or len(self._buffer) < need:
+            self._buffer = np.empty((2 * need, self.sim.stepper.layout.width))
+        return self._buffer
+
+    def _sample_index(self, rows: np.ndarray, stamps: np.ndarray) -> Union[np.ndarray, None]:
+        """Return the index of the sample row at each stamp, or None if one has none."""
+        if not len(rows):
+            return None
+        dt = self.sim.sample_dt
+        index = np.rint((stamps - rows[0, 0]) / dt).astype(np.int64)
+        if index[0] < 0 or index[-1] >= len(rows) or \
+                np.abs(rows[index, 0] - stamps).max() > 1e-6 * dt:
+            return None
+        return index
 
     def summary(self) -> str:
         """Return a one-line account of the run so far."""
         wall = (self.wall_end or time.monotonic()) - self.wall_start
-        t = self.sim.t
-        median, p99 = self.pacer.lateness()
-        lateness = '' if math.isnan(median) else \
-            f', chunk lateness median {1e3 * median:.3f} ms, p99 {1e3 * p99:.3f} ms'
+        t, pacer = self.sim.t, self.pacer
+        median, p99 = pacer.lateness()
+        paced = '' if math.isnan(median) else (
+            f', chunk lateness median {1e3 * median:.3f} ms, p99 {1e3 * p99:.3f} ms, late '
+            f'chunks {100.0 * pacer.late / max(pacer.ticks, 1):.2f} %, fell behind '
+            f'{pacer.drops} times ({pacer.dropped_s:.3f} s)')
         return (f'simulated {t:.3f} s in {wall:.3f} s wall (real-time factor '
-                f'{t / wall if wall > 0 else 0.0:.3f}), missed deadlines {self.pacer.missed}'
-                + lateness)
+                f'{t / wall if wall > 0 else 0.0:.3f}), missed deadlines {pacer.missed}' + paced)

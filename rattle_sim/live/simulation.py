@@ -85,6 +85,12 @@ class LiveSimulation:
         self.ramp_s = float(ramp_s)
         self._lock = threading.Lock()
         self._load_key = None
+        layout = self.stepper.layout
+        self._state_columns = np.array([layout.column(name, quantity)
+                                        for quantity in ('delta', 'rate', 'force')
+                                        for name in layout.names])
+        self._accel_columns = np.array([layout.role_column(role, 'accel')
+                                        for role in ('engaged_mesh', 'unloaded_mesh')])
 
     # Inputs (thread-safe) ------------------------------------------------------------------
 
@@ -171,28 +177,42 @@ class LiveSimulation:
         drags = self.scenario.driveline.drag_vector(self.drags.at(rpm))
         self.stepper.set_load(excitation, self.scenario.model.drag_accel(drags))
 
-    def advance(self, t_end: float) -> np.ndarray:
-        """Apply the current inputs and integrate to ``t_end`` [s]; return the new samples."""
-        self._update_load(max(t_end - self.t, 0.0))
-        return self.stepper.advance(t_end)
+    @property
+    def sample_dt(self) -> float:
+        """Return the interval of the integrator's sample rows [s]."""
+        return 1.0 / self.stepper.sample_rate_hz
 
-    def outputs(self, rows: Union[np.ndarray, None] = None) -> tuple:
-        """Return the state to publish after a chunk: position, velocity, effort, mesh accel.
+    def advance(self, t_end: float, *, out: Union[np.ndarray, None] = None) -> np.ndarray:
+        """Apply the current inputs and integrate to ``t_end`` [s]; return the new samples.
 
-        :param rows: the chunk's sample rows, or None for the initial (static) state
-        :return: per coupling the relative displacement [rad or m], its rate and the
-            coupling force [N·m or N]; the [engaged, unloaded] relative mesh
-            accelerations [m/s²] (zero in the static state)
+        :param out: a row buffer to reuse (see the stepper's ``advance``)
         """
-        y = self.stepper.y
-        n = len(y) // 2
+        self._update_load(max(t_end - self.t, 0.0))
+        return self.stepper.advance(t_end, out=out)
+
+    def outputs(self, rows: Union[np.ndarray, None] = None,
+                index: Union[np.ndarray, None] = None) -> tuple:
+        """Return the states to publish: position, velocity, effort, mesh accel.
+
+        :param rows: a chunk's sample rows, or None for the initial (static) state
+        :param index: the rows whose samples to publish (one message set each); None
+            publishes the stepper's state now, with the forces and accelerations of
+            the last row
+        :return: arrays of one row per message set: per coupling the relative
+            displacement [rad or m], its rate and the coupling force [N·m or N]; the
+            [engaged, unloaded] relative mesh accelerations [m/s²] (zero in the static
+            state)
+        """
+        n = len(self.stepper.layout.names)
         if rows is None or not len(rows):
-            return y[:n], y[n:], np.asarray(self.scenario.static_forces), np.zeros(2)
-        layout = self.stepper.layout
-        forces = rows[-1, [layout.column(name, 'force') for name in layout.names]]
-        accel = rows[-1, [layout.role_column(role, 'accel')
-                          for role in ('engaged_mesh', 'unloaded_mesh')]]
-        return y[:n], y[n:], forces, accel
+            y = self.stepper.y
+            return y[None, :n], y[None, n:], np.asarray(self.scenario.static_forces)[None], \
+                np.zeros((1, len(self._accel_columns)))
+        rows_at = rows[-1:] if index is None else rows[index]
+        state = rows_at[:, self._state_columns]
+        if index is None:
+            state[0, :2 * n] = self.stepper.y
+        return state[:, :n], state[:, n:2 * n], state[:, 2 * n:], rows_at[:, self._accel_columns]
 
     def headline(self) -> str:
         """Return a line naming the preset, speed, throttle, engine and resolved damping."""

@@ -62,7 +62,8 @@ def joint_state(t: float, names: Sequence[str], position: Sequence[float],
 def mesh_accelerations(accel: Sequence[float]) -> Float64MultiArray:
     """Return the [engaged, unloaded] relative mesh accelerations [m/s²], labelled."""
     msg = Float64MultiArray(data=[float(a) for a in accel])
-    msg.layout.dim = [MultiArrayDimension(label='engaged_mesh,unloaded_mesh', size=2, stride=2)]
+    msg.layout.dim = [MultiArrayDimension(label=topics.MESH_ACCELERATION_LABEL, size=len(msg.data),
+                                          stride=len(msg.data))]
     return msg
 
 

@@ -7,7 +7,6 @@ simulation on its thread (:mod:`rattle_sim.live`) and stop requests
 is requested, then :meth:`SimNode.finish` stops the thread and finalises the bag.
 """
 
-from functools import partial
 import json
 import math
 import sys
@@ -17,7 +16,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from rattle_sim.errors import EXIT_FAILURE, EXIT_OK, RattleSimError
 from rattle_sim.live.pacing import injected_delays, Pacer, process_age_s
@@ -27,10 +26,12 @@ from rattle_sim.live.window import CycleWindow
 from rattle_sim.model.scenario import describe
 from rattle_sim.ros import diagnostics, lifecycle, messages as ros
 from rattle_sim.ros import topics as tp
+from rattle_sim.ros.inputs import TakenInput
 from rattle_sim.ros.parameters import PARAMETER_SPECS, validate_parameters
 from rattle_sim.ros.recording import BagRecorder
 from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.ros.state_recorder import StateRecorder
+from rattle_sim.ros.wire import ClockWire, float64_value, JointStateWire, MeshAccelerationWire
 from rattle_sim.solve.simulate import warm_up
 from rattle_sim.solve.trace import TraceSpec
 
@@ -40,6 +41,8 @@ SPECS = {spec.name: spec for spec in PARAMETER_SPECS}
 RCLPY_OWNED = ('use_sim_time', 'start_type_description_service', 'qos_overrides.')
 #: Seconds between two repeats of the same warning.
 WARN_THROTTLE_S = 2.0
+#: Seconds between two updates of the parameters that the input topics set.
+PARAMETER_SYNC_S = 0.1
 
 
 class SimNode(Node):
@@ -53,6 +56,7 @@ class SimNode(Node):
         self.stop_request = stop if stop is not None else StopRequest()
         self._code = self.runner = self.recorder = self.record_error = None
         self._last_warning, self._warnings, self._drops = {}, {}, 0
+        self._taken, self._parameter_updates, self._syncing = [], {}, False
         p = self._declare_parameters()
         self.sim = LiveSimulation(p.preset, rpm=p.engine_rpm, throttle=p.throttle,
                                   damping_ratio=p.damping_ratio, ramp_s=p.throttle_ramp_s,
@@ -61,26 +65,34 @@ class SimNode(Node):
         self.names, self.layout = list(driveline.coupling_names), self.sim.stepper.layout
         self.window = CycleWindow(TraceSpec.from_driveline(driveline),
                                   p.diagnostics_window_cycles, self.sim.lowest_firing_hz,
+                                  sample_rate_hz=1.0 / self.sim.sample_dt,
                                   band_hz=p.diagnostics_band_hz or None)
+        self.wires = {tp.JOINT_STATES.name: JointStateWire(self.names),
+                      tp.MESH_ACCELERATIONS.name: MeshAccelerationWire(),
+                      tp.CLOCK.name: ClockWire()}
         self.pacer = Pacer(1.0 / p.publish_rate_hz, p.real_time_factor,
                            max_catch_up_s=p.max_catch_up_s)
         self.delays, jit_s = injected_delays(), warm_up(p.engine)
         self.runner = LiveRunner(self.sim, self.pacer, self.window, on_chunk=self._publish,
-                                 stop=self.stop_request, duration_s=p.duration_s,
+                                 take_inputs=self._take_inputs, stop=self.stop_request,
+                                 duration_s=p.duration_s,
                                  log=self.get_logger().info,
                                  chunk_delay_s=self.delays.get('chunk', 0.0))
         self.inputs = {t.name: diagnostics.InputCounter() for t in tp.INPUTS}
         self.pubs = {t.name: self.create_publisher(ros.MSG[t.name], t.name,
                                                    ros.qos_profile(t.qos)) for t in tp.OUTPUTS}
-        for t in tp.INPUTS:
-            self.create_subscription(ros.MSG[t.name], t.name, partial(self._on_input, t),
-                                     ros.qos_profile(t.qos))
-        self.create_timer(1.0, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # rclpy's publish(bytes) without its per-call guard (the publishers outlive the loop)
+        self._publish_raw = [self.pubs[t.name].handle.publish_raw for t in tp.PUBLISHED_STATE]
+        self._taken = [(t, TakenInput(self, t.name, ros.MSG[t.name], ros.qos_profile(t.qos)))
+                       for t in tp.INPUTS]
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self._tick, clock=steady)
+        self.create_timer(PARAMETER_SYNC_S, self._sync_parameters, clock=steady)
         self._start_recording(p)
         description = ros.MSG[tp.DESCRIPTION.name](
             data=json.dumps(describe(self.sim.scenario), default=float))
         self.pubs[tp.DESCRIPTION.name].publish(description)
-        self._record(tp.DESCRIPTION, description)
+        self._record(tp.DESCRIPTION, serialize_message(description))
         self.get_logger().info(f'{self.sim.headline()}; JIT ready in {jit_s:.2f} s' + (
             f'; recording to {self.recorder.path}' if self.recorder else ''))
         self.runner.start()
@@ -104,13 +116,15 @@ class SimNode(Node):
         changed = {p.name: p.value for p in params if p.name in SPECS}
         try:
             values = validate_parameters(changed, base=self.params)
-            self.runner.configure(**{n: v for n, v in changed.items() if not SPECS[n].read_only})
+            if not self._syncing:  # a synced value is the simulation's already
+                self.runner.configure(**{n: v for n, v in changed.items()
+                                         if not SPECS[n].read_only})
         except RattleSimError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.params = values
         return SetParametersResult(successful=True)
 
-    # Inputs: a topic that sets what a parameter sets updates the parameter too --------------
+    # Inputs, taken on the integration thread at each chunk boundary ------------------------
 
     def _warn(self, key: str, message: str) -> None:
         now = time.monotonic()
@@ -118,12 +132,19 @@ class SimNode(Node):
             self._last_warning[key] = now
             self.get_logger().warning(message)
 
-    def _on_input(self, topic: tp.Topic, msg, info: dict) -> None:
+    def _take_inputs(self) -> None:
+        """Apply every input message that has arrived since the last chunk, in order."""
+        for topic, taken in self._taken:
+            for data, info in taken.take():
+                self._apply_input(topic, data, info)
+
+    def _apply_input(self, topic: tp.Topic, data: bytes, info: dict) -> None:
+        """Count, record and apply one input message (its CDR bytes); warn if rejected."""
         counter = self.inputs[topic.name]
         counter.receive(info.get('publication_sequence_number'))
-        self._record(topic, msg)
+        self._record(topic, data)
         try:
-            note = getattr(self, f'_set_{topic.name}')(msg)
+            note = getattr(self, f'_set_{topic.name}')(data)
         except RattleSimError as exc:
             counter.reject()
             self._warn(topic.name, f'{topic.name}: rejected {exc}; keeping the last good input')
@@ -131,37 +152,55 @@ class SimNode(Node):
         if note:
             self._warn(topic.name, f'{topic.name}: {note}')
 
-    def _sync(self, name: str, value: float) -> None:
-        if self.get_parameter(name).value != value:
-            self.set_parameters([Parameter(name, value=float(value))])
+    def _set_throttle(self, data: bytes) -> None:
+        self.sim.set_throttle(float64_value(data))
+        self._parameter_updates['throttle'] = self.sim.inputs.throttle
 
-    def _set_throttle(self, msg) -> None:
-        self.sim.set_throttle(msg.data)
-        self._sync('throttle', msg.data)
-
-    def _set_engine_speed(self, msg) -> str:
-        clamped = self.sim.set_engine_speed(msg.data)
-        self._sync('engine_rpm', self.sim.inputs.rpm)
+    def _set_engine_speed(self, data: bytes) -> str:
+        rpm = float64_value(data)
+        clamped = self.sim.set_engine_speed(rpm)
+        self._parameter_updates['engine_rpm'] = self.sim.inputs.rpm
         lo, hi = self.sim.speed_range
-        return (f'{msg.data:g} rpm is outside the tables [{lo:g}, {hi:g}] rpm: applying '
+        return (f'{rpm:g} rpm is outside the tables [{lo:g}, {hi:g}] rpm: applying '
                 f'{self.sim.inputs.rpm:g} rpm') if clamped else ''
 
-    def _set_engine_torque_profile(self, msg) -> None:
-        self.sim.set_wot_profile(parse_torque_profile(msg.data) if len(msg.data) else None)
+    def _set_engine_torque_profile(self, data: bytes) -> None:
+        values = deserialize_message(data, ros.MSG[tp.ENGINE_TORQUE_PROFILE.name]).data
+        self.sim.set_wot_profile(parse_torque_profile(values) if len(values) else None)
+
+    def _sync_parameters(self) -> None:
+        """Set the parameters that input topics changed (the executor's side; 10 Hz).
+
+        So ``ros2 param get`` and a parameter dump show what the topics set, without a
+        parameter update (and its /parameter_events message) per input message.
+        """
+        updates, self._parameter_updates = self._parameter_updates, {}
+        changed = [Parameter(name, value=float(value)) for name, value in updates.items()
+                   if self.get_parameter(name).value != value]
+        if changed:
+            self._syncing = True
+            try:
+                self.set_parameters(changed)
+            finally:
+                self._syncing = False
 
     # Outputs, on the integration thread -----------------------------------------------------
 
-    def _publish(self, rows) -> None:
-        t = self.sim.t
-        position, velocity, effort, accel = self.sim.outputs(rows)
-        messages = ((tp.JOINT_STATES, ros.joint_state(t, self.names, position, velocity, effort)),
-                    (tp.MESH_ACCELERATIONS, ros.mesh_accelerations(accel)),
-                    (tp.CLOCK, ros.MSG[tp.CLOCK.name](clock=ros.to_time(t))))
+    def _publish(self, rows, stamps, index) -> None:
+        """Publish (and record) one message set per stamp of a chunk."""
+        position, velocity, effort, accel = self.sim.outputs(rows, index)
+        joint_states, accelerations, clock = (self.wires[t.name] for t in tp.PUBLISHED_STATE)
+        split = [tp.split_stamp(t) for t in stamps.tolist()]
+        sets = list(zip(joint_states.batch(split, position, velocity, effort),
+                        accelerations.batch(split, accel), clock.batch(split)))
         self._record_state(rows)  # recorded before published: what a subscriber saw is in the bag
-        for topic, msg in messages:
-            self._record(topic, msg)
-        for topic, msg in messages:
-            self.pubs[topic.name].publish(msg)
+        if self.recorder is not None:
+            for t, payloads in zip(stamps, sets):
+                for topic, data in zip(tp.PUBLISHED_STATE, payloads):
+                    self._record(topic, data, t)
+        for payloads in sets:
+            for publish, data in zip(self._publish_raw, payloads):
+                publish(data)
         if rows is None:
             self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
                                    'process started')
@@ -197,7 +236,7 @@ class SimNode(Node):
             warnings=list(self._warnings.values()))
         array = ros.diagnostic_array(status, self.sim.t, self.get_fully_qualified_name())
         self.pubs[tp.DIAGNOSTICS.name].publish(array)
-        self._record(tp.DIAGNOSTICS, array)
+        self._record(tp.DIAGNOSTICS, serialize_message(array))
 
     # Recording: every call of the recorder is in this block ---------------------------------
 
@@ -206,10 +245,11 @@ class SimNode(Node):
         self.state_recorder = StateRecorder(self.recorder, self.layout, profile=p.record_profile,
                                             rate_hz=p.record_rate_hz) if self.recorder else None
 
-    def _record(self, topic: tp.Topic, msg) -> None:
+    def _record(self, topic: tp.Topic, data: bytes, t: float = None) -> None:
+        """Hand a message's CDR bytes to the bag, logged at ``t`` (default: now) [s]."""
         if self.recorder is not None and self.record_error is None:
-            self.recorder.write(topic.recorded_name, topic.msgtype, int(round(self.sim.t * 1e9)),
-                                serialize_message(msg))
+            stamp = self.sim.t if t is None else t
+            self.recorder.write(topic.recorded_name, topic.msgtype, int(round(stamp * 1e9)), data)
             if topic is tp.DIAGNOSTICS:
                 self.recorder.flush()
 
@@ -239,6 +279,11 @@ class SimNode(Node):
         return (f', recorded {self.recorder.written} messages to {self.recorder.path}'
                 f' ({self.recorder.dropped} dropped)')
 
+    def _input_summary(self) -> str:
+        counts = [f'{name} {c.received} received, {c.values(name)[f"{name}_lost"]} lost, '
+                  f'{c.rejected} rejected' for name, c in self.inputs.items() if c.received]
+        return f'; inputs: {"; ".join(counts)}' if counts else ''
+
     # Shutdown -------------------------------------------------------------------------------
 
     def finish(self) -> int:
@@ -257,7 +302,7 @@ class SimNode(Node):
                 log.error(f'simulation stopped: {self.runner.failure}')
             self._check_recording()
             self._publish_diagnostics()
-            summary = self.runner.summary() + self._finish_recording()
+            summary = self.runner.summary() + self._input_summary() + self._finish_recording()
             for name in self.stop_request.unreported():
                 log.warning(f'{name} during shutdown: ignored, finished first')
             failed = self.runner.failure or self.record_error or self.runner.wall_end is None
@@ -268,6 +313,9 @@ class SimNode(Node):
     def destroy_node(self) -> None:
         """Shut down (see :meth:`finish`), then destroy the node."""
         self.finish()
+        for _, taken in self._taken:
+            taken.destroy()
+        self._taken = []
         super().destroy_node()
 
 

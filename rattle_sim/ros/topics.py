@@ -29,9 +29,9 @@ from typing import Sequence
 
 __all__ = [
     'CLOCK', 'DESCRIPTION', 'DIAGNOSTICS', 'ENGINE_SPEED', 'ENGINE_TORQUE_PROFILE', 'help_text',
-    'INPUT_DEPTH', 'INPUTS', 'JOINT_STATES', 'MESH_ACCELERATIONS', 'message_class', 'NODE_NAME',
-    'OUTPUTS', 'Qos', 'RECORDED_TYPES', 'replay_name', 'split_stamp', 'STATE', 'THROTTLE', 'Topic',
-    'TOPICS',
+    'INPUT_DEPTH', 'INPUTS', 'JOINT_STATES', 'MESH_ACCELERATION_LABEL',
+    'MESH_ACCELERATIONS', 'message_class', 'NODE_NAME', 'OUTPUTS', 'PUBLISHED_STATE', 'Qos',
+    'RECORDED_TYPES', 'replay_name', 'split_stamp', 'STATE', 'THROTTLE', 'Topic', 'TOPICS',
 ]
 
 #: The node's default name.
@@ -39,6 +39,9 @@ NODE_NAME = 'rattle_sim'
 
 #: History depth of the input subscriptions.
 INPUT_DEPTH = 100
+
+#: The label of ``driveline/mesh_accelerations``' one dimension: its entries, in order.
+MESH_ACCELERATION_LABEL = 'engaged_mesh,unloaded_mesh'
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,9 @@ TOPICS = (JOINT_STATES, MESH_ACCELERATIONS, CLOCK, DIAGNOSTICS, DESCRIPTION, THR
 
 #: The inputs.
 INPUTS = tuple(t for t in TOPICS if t.role == 'subscribed')
+
+#: The state published once per publish period, in the order it is published.
+PUBLISHED_STATE = (JOINT_STATES, MESH_ACCELERATIONS, CLOCK)
 
 #: The published topics.
 OUTPUTS = tuple(t for t in TOPICS if t.role == 'published')

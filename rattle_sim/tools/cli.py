@@ -313,6 +313,32 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _node_bench(args: argparse.Namespace) -> int:
+    from rattle_sim.tools.bench_page import write_page
+    from rattle_sim.tools.node_bench import CASES, page_lines, run_node_bench
+    cases = [c.strip() for c in args.cases.split(',')] if args.cases else list(CASES)
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        raise ParameterError('cases', args.cases, f'unknown case {unknown[0]!r}; choose from '
+                             f'{", ".join(CASES)}')
+    say = (lambda m: None) if args.json else print
+    baseline = None
+    if args.baseline:
+        say(f'baseline: {args.baseline}')
+        baseline = run_node_bench(cases=cases, executable=args.baseline, progress=say)
+        say('this install:')
+    report = run_node_bench(cases=cases, progress=say)
+    if args.markdown:
+        path = write_page(Path(args.markdown), 'node', 'Node bench: sim_node as users run it',
+                          page_lines(report, baseline),
+                          load_start=(baseline or report)['load_average_start'],
+                          load_end=report['load_average_end'])
+        say(f'page: {path}')
+    if args.json:
+        _print_json({'report': report, 'baseline': baseline} if baseline else report)
+    return EXIT_OK
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """Benchmark both engines on every paper cell (or the node, recording or studies)."""
     if args.record:
@@ -337,11 +363,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             print(format_map_bench(report['map'], report['quiet_cells']))
         return EXIT_OK
     if args.node:
-        from rattle_sim.tools.node_bench import run_node_bench
-        report = run_node_bench(progress=(lambda m: None) if args.json else print)
-        if args.json:
-            _print_json(report)
-        return EXIT_OK
+        return _node_bench(args)
     if args.repeat < 1:
         raise ParameterError('repeat', args.repeat, 'must be at least 1')
     cells = [c.strip() for c in args.cells.split(',')] if args.cells else None
@@ -712,8 +734,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--sample-rates', action='store_true',
                    help='also show P-P convergence with rising sample rate')
     p.add_argument('--node', action='store_true',
-                   help='benchmark the ROS node instead: start-up latency and achieved '
-                        'real-time factor with recording on and off')
+                   help='benchmark the ROS node instead, case by case against its targets: '
+                        'CPU per thread at real time (recording off and on), free-running '
+                        'speed, a /throttle stream at 1 and 10 kHz, a 1000-harmonic profile, '
+                        'start-up, both engines (about 6 minutes; --cases picks some)')
+    p.add_argument('--cases', metavar='LIST',
+                   help='with --node: comma-separated cases (start_up, real_time, '
+                        'real_time_recording, free_running, free_running_recording, '
+                        'throttle_1khz, throttle_10khz, profile_1000, engines)')
+    p.add_argument('--baseline', metavar='SIM_NODE',
+                   help='with --node: also run every case with this sim_node executable '
+                        '(another install) first, and show both')
+    p.add_argument('--markdown', metavar='DIR',
+                   help='with --node: write the dated benchmark page DIR/node-<date>.md '
+                        '(docs/benchmarks)')
     p.add_argument('--study', action='store_true',
                    help='benchmark studies instead: cells per minute of the fixed 24-cell '
                         'study with 1 and 2 Dask workers, and the scaling; no-impact cells '

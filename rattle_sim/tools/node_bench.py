@@ -1,150 +1,463 @@
-"""Benchmarks of the node: start-up latency, real-time headroom, and the two engines.
+"""``rattle-sim bench --node``: the node as a user runs it, case by case, with its targets.
 
-Runs the installed ``sim_node`` in subprocesses on a private ROS domain with
-discovery on localhost, and reads the node's own end-of-run summary line.
+Every case runs the installed ``sim_node`` (or another executable, to compare two
+installs side by side) in a subprocess on a private ROS domain, discovery on
+localhost, and reads the node's own end-of-run summary line: the achieved
+real-time factor, the chunk lateness (median, 99th percentile, the share of late
+chunks), how often it fell behind ``max_catch_up_s``, and the input counts.
+
+CPU is read from ``/proc`` while the node runs: each thread's CPU time between two
+samples taken in its steady state (start-up excluded), per simulated second, and
+the bag writer's (a child process) the same way.  The node's threads are told
+apart by their names (``rattle_loop`` integrates and publishes; the main thread
+serves the executor; DDS and the recorder's threads are the rest).
+
+Cases (see :data:`TARGETS` for what each must reach):
+
+* ``real_time``: real time, no recording; ``real_time_recording``: the analysis
+  profile;
+* ``free_running`` and ``free_running_recording``: ``real_time_factor`` 0;
+* ``throttle_1khz`` and ``throttle_10khz``: a controller's ``/throttle`` stream,
+  alternating 0 and 1, for :data:`STREAM_S` seconds; sent = received + lost is
+  checked against the bench's own count;
+* ``profile_1000``: a 1000-harmonic ``engine_torque_profile`` at real time;
+* ``start_up``: the first ``JointState`` that a subscriber waiting before the
+  start receives (warm JIT cache), and the simulated time it carries;
+* ``engines``: the recording case with each engine.
 """
 
+from dataclasses import dataclass
+import math
 import os
+from pathlib import Path
 import random
 import re
-import statistics
 import subprocess
 import tempfile
 import time
+from typing import Callable, Optional
 
 from rattle_sim.tools.ros_session import ros_environment, Session, sim_node_command
 
-_FIRST = re.compile(r'first state published ([\d.]+) s after the process started')
+__all__ = ['CASES', 'NodeRun', 'run_node_bench', 'TARGETS']
+
+#: Simulated seconds of the real-time cases (the CPU window leaves out the first 2 s).
+REAL_TIME_S = 14.0
+#: Simulated seconds of the free-running cases.
+FREE_RUNNING_S = 60.0
+#: Wall seconds of an input stream.
+STREAM_S = 60.0
+#: Harmonics of the large profile (the most a profile may have).
+PROFILE_HARMONICS = 1000
+#: Seconds of the CPU window left out at a run's start (start-up) and end (shutdown).
+SETTLE_S, TAIL_S = 2.0, 1.0
+#: Repeats of the start-up case.
+START_UP_REPEATS = 5
+
+#: Every case, in the order they run.
+CASES = ('start_up', 'real_time', 'real_time_recording', 'free_running',
+         'free_running_recording', 'throttle_1khz', 'throttle_10khz', 'profile_1000',
+         'engines')
+
+#: ``case: (figure, comparison, target, description)``.
+TARGETS = {
+    'real_time': ('node_cpu_s_per_s', '<=', 0.10, 'CPU s per simulated s, node process'),
+    'real_time_recording': ('total_cpu_s_per_s', '<=', 0.20,
+                            'CPU s per simulated s, node + writer'),
+    'free_running': ('real_time_factor', '>=', 40.0, 'real-time factor, no recording'),
+    'throttle_1khz': ('real_time_factor', '>=', 0.999, 'real-time factor'),
+    'throttle_10khz': ('real_time_factor', '>=', 0.99, 'real-time factor'),
+    'profile_1000': ('late_chunks_percent', '<=', 1.0, 'late chunks [%]'),
+    'start_up': ('first_received_s_max', '<=', 1.5,
+                 's from process start to the first message received'),
+}
+
 _SUMMARY = re.compile(r'simulated ([\d.]+) s in ([\d.]+) s wall \(real-time factor ([\d.]+)\), '
                       r'missed deadlines (\d+)')
+_LATENESS = re.compile(r'chunk lateness median ([\d.]+) ms, p99 ([\d.]+) ms(?:, late chunks '
+                       r'([\d.]+) %, fell behind (\d+) times \(([\d.]+) s\))?')
+_INPUTS = re.compile(r'(\w+) (\d+) received, (\w+) lost, (\d+) rejected')
+_FIRST = re.compile(r'first state published ([\d.]+) s after the process started')
+_TICKS = os.sysconf('SC_CLK_TCK')
 
 
-def _node(params: dict, domain: int) -> subprocess.Popen:
-    return subprocess.Popen(sim_node_command(params), env=ros_environment(domain),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+def _threads(pid: int) -> dict:
+    """Return ``{tid: (name, CPU s)}`` of a process's threads (empty once it is gone)."""
+    threads = {}
+    try:
+        tids = os.listdir(f'/proc/{pid}/task')
+    except OSError:
+        return threads
+    for tid in tids:
+        try:
+            with open(f'/proc/{pid}/task/{tid}/stat') as stat:
+                text = stat.read()
+        except OSError:
+            continue
+        name = text[text.index('(') + 1:text.rindex(')')]
+        fields = text.rsplit(')', 1)[1].split()
+        threads[int(tid)] = (name, (int(fields[11]) + int(fields[12])) / _TICKS)
+    return threads
 
 
-def startup_latency(repeats: int = 3, preset: str = 'clutch_a') -> list:
-    """Return ``(published, received)`` seconds after process start, per repeat.
+def _children(pid: int) -> list:
+    try:
+        with open(f'/proc/{pid}/task/{pid}/children') as children:
+            return [int(c) for c in children.read().split()]
+    except OSError:
+        return []
 
-    *published* is the node's own account of its first JointState; *received*
-    adds DDS discovery and delivery to a probe that was waiting for it.
+
+def _sample(pid: int) -> dict:
+    """Return the CPU seconds of the node's thread groups and of its child processes."""
+    groups = {}
+    for tid, (name, cpu) in _threads(pid).items():
+        group = 'main (executor)' if tid == pid else name if name.startswith('rattle') \
+            else 'other threads (DDS, recorder)'
+        groups[group] = groups.get(group, 0.0) + cpu
+    for child in _children(pid):
+        groups['writer process'] = groups.get('writer process', 0.0) + sum(
+            cpu for _, cpu in _threads(child).values())
+    return groups
+
+
+@dataclass
+class NodeRun:
+    """What one run of the node showed: its summary figures and its CPU per thread group.
+
+    :param log: everything it printed
+    :param figures: the summary's figures (real-time factor, lateness, inputs, ...)
+    :param cpu: ``{thread group: CPU s per simulated s}`` over the steady window
+    """
+
+    log: str
+    figures: dict
+    cpu: dict
+
+
+def _parse(log: str) -> dict:
+    figures = {}
+    summary = _SUMMARY.search(log)
+    if summary:
+        figures.update(simulated_s=float(summary.group(1)), wall_s=float(summary.group(2)),
+                       real_time_factor=float(summary.group(3)),
+                       missed_deadlines=int(summary.group(4)))
+    late = _LATENESS.search(log)
+    if late:
+        figures.update(lateness_median_ms=float(late.group(1)),
+                       lateness_p99_ms=float(late.group(2)))
+        if late.group(3) is not None:
+            figures.update(late_chunks_percent=float(late.group(3)),
+                           fell_behind=int(late.group(4)), fell_behind_s=float(late.group(5)))
+    tail = log[log.rfind('simulated '):]
+    for name, received, lost, rejected in _INPUTS.findall(tail):
+        figures[f'{name}_received'] = int(received)
+        figures[f'{name}_lost'] = int(lost) if lost.isdigit() else None
+        figures[f'{name}_rejected'] = int(rejected)
+    first = _FIRST.search(log)
+    if first:
+        figures['first_state_published_s'] = float(first.group(1))
+    return figures
+
+
+def run_node(params: dict, *, executable: Optional[str] = None, domain: Optional[int] = None,
+             during: Optional[Callable[[int], None]] = None) -> NodeRun:
+    """Run the node to its ``duration_s``; return its summary figures and CPU per thread group.
+
+    :param params: the node's parameters (``duration_s`` among them)
+    :param executable: the ``sim_node`` to run (default: the one of this install)
+    :param domain: the ROS domain (default: a random private one)
+    :param during: called with the domain once the node runs (an input stream, say); the
+        CPU window is the time it takes, or the steady part of the run without it
+    """
+    domain = random.randint(101, 200) if domain is None else domain
+    command = sim_node_command(params)
+    if executable:
+        command[0] = executable
+    with tempfile.TemporaryFile() as log:
+        proc = subprocess.Popen(command, env=ros_environment(domain), stdout=log,
+                                stderr=subprocess.STDOUT)
+        start = time.monotonic()
+        time.sleep(SETTLE_S)
+        before, t0 = _sample(proc.pid), time.monotonic()
+        if during is not None:
+            during(domain)
+        else:
+            rtf = float(params.get('real_time_factor', 1.0))
+            span = float(params['duration_s']) / rtf - SETTLE_S - TAIL_S if rtf > 0 else 0.0
+            time.sleep(max(span - (time.monotonic() - start - SETTLE_S), 0.0))
+        after, t1 = _sample(proc.pid), time.monotonic()
+        proc.wait(timeout=900)
+        log.seek(0)
+        text = log.read().decode(errors='replace')
+    if proc.returncode != 0:
+        raise RuntimeError(f'sim_node failed ({proc.returncode}):\n{text[-3000:]}')
+    figures = _parse(text)
+    simulated = (t1 - t0) * float(params.get('real_time_factor', 1.0) or 0.0)
+    cpu = {group: (after[group] - before.get(group, 0.0)) / simulated
+           for group in after} if simulated > 0 else {}
+    return NodeRun(text, figures, cpu)
+
+
+def _stream(rate_hz: float, duration_s: float, counter: dict) -> Callable[[int], None]:
+    """Return a ``during`` that publishes ``/throttle`` 0, 1, 0, ... at ``rate_hz``."""
+    def publish(domain: int) -> None:
+        from std_msgs.msg import Float64
+
+        session = Session('rattle_bench_controller', domain)
+        try:
+            publisher = session.node.create_publisher(Float64, 'throttle', 100)
+            deadline = time.monotonic() + 30.0
+            while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            messages = [Float64(data=0.0), Float64(data=1.0)]
+            period, burst = 1.0 / rate_hz, max(1, int(rate_hz / 1000.0))
+            start = time.monotonic()
+            sent = 0
+            while True:
+                due = start + sent * period
+                now = time.monotonic()
+                if now - start >= duration_s:
+                    break
+                if due > now:
+                    time.sleep(due - now)
+                for _ in range(burst):
+                    publisher.publish(messages[sent % 2])
+                    sent += 1
+            counter['sent'] = sent
+            time.sleep(0.5)  # let the last messages arrive before the node stops
+        finally:
+            session.close()
+    return publish
+
+
+def _profile(harmonics: int, duration_s: float) -> Callable[[int], None]:
+    """Return a ``during`` that sends one profile of ``harmonics`` harmonics, then waits."""
+    def send(domain: int) -> None:
+        from std_msgs.msg import Float64MultiArray
+
+        session = Session('rattle_bench_profile', domain)
+        try:
+            publisher = session.node.create_publisher(Float64MultiArray,
+                                                      'engine_torque_profile', 10)
+            deadline = time.monotonic() + 30.0
+            while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            amplitudes = [200.0 / k for k in range(1, harmonics + 1)]
+            phases = [(0.7 * k) % 6.0 for k in range(1, harmonics + 1)]
+            publisher.publish(Float64MultiArray(data=[169.0] + amplitudes + phases))
+            time.sleep(duration_s)
+        finally:
+            session.close()
+    return send
+
+
+def start_up(*, preset: str, executable: Optional[str] = None,
+             repeats: int = START_UP_REPEATS) -> dict:
+    """Return when a subscriber waiting before the start gets its first ``JointState``.
+
+    Per repeat: the node's own account of its first publication, when the probe
+    received its first message (both in seconds after the process start) and the
+    simulated time that message carries (the states the probe missed).
     """
     from sensor_msgs.msg import JointState
 
-    results = []
+    published, received, missed = [], [], []
     for _ in range(repeats):
         domain = random.randint(101, 200)
         session = Session('rattle_bench_probe', domain)
         got = []
-        session.node.create_subscription(JointState, '/driveline/joint_states',
-                                         lambda m: got.append(time.monotonic()), 10)
+        session.node.create_subscription(
+            JointState, '/driveline/joint_states',
+            lambda m: got.append((time.monotonic(), m.header.stamp.sec +
+                                  1e-9 * m.header.stamp.nanosec)), 10)
         session.spin_once(0.1)
+        command = sim_node_command({'preset': preset})
+        if executable:
+            command[0] = executable
         start = time.monotonic()
-        proc = _node({'preset': preset}, domain)
-        while not got and time.monotonic() - start < 60.0:
-            session.spin_once(0.01)
-        deadline = time.monotonic() + 0.5  # let the node log its first-publish line
+        proc = subprocess.Popen(command, env=ros_environment(domain), stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+        while not got and time.monotonic() - start < 120.0:
+            session.spin_once(0.005)
+        deadline = time.monotonic() + 0.5
         while time.monotonic() < deadline:
             session.spin_once(0.05)
         proc.send_signal(2)
-        out, _ = proc.communicate(timeout=30)
-        match = _FIRST.search(out)
-        results.append((float(match.group(1)) if match else float('nan'),
-                        got[0] - start if got else float('inf')))
+        out, _ = proc.communicate(timeout=60)
         session.close()
-    return results
+        first = _FIRST.search(out)
+        published.append(float(first.group(1)) if first else math.nan)
+        received.append(got[0][0] - start if got else math.inf)
+        missed.append(got[0][1] if got else math.inf)
+    return {'first_published_s': published, 'first_received_s': received,
+            'first_received_stamp_s': missed, 'first_received_s_max': max(received)}
 
 
-def run_summary(params: dict) -> dict:
-    """Run the node to its ``duration_s`` and return its summary figures."""
-    proc = _node(params, random.randint(101, 200))
-    out, _ = proc.communicate(timeout=600)
-    match = _SUMMARY.search(out)
-    if proc.returncode != 0 or match is None:
-        raise RuntimeError(f'sim_node failed ({proc.returncode}):\n{out}')
-    simulated, wall, factor, missed = match.groups()
-    return {'simulated_s': float(simulated), 'wall_s': float(wall),
-            'real_time_factor': float(factor), 'missed_deadlines': int(missed)}
+def _case(name: str, *, preset: str, rpm: float, executable: Optional[str],
+          directory: Path) -> dict:
+    base = {'preset': preset, 'engine_rpm': rpm}
+    bag = {'record_path': str(directory / f'{name}_{time.monotonic_ns()}')}
+    if name == 'start_up':
+        return start_up(preset=preset, executable=executable)
+    if name == 'engines':
+        return {engine: _report(run_node({**base, **bag, 'engine': engine,
+                                          'duration_s': REAL_TIME_S}, executable=executable))
+                for engine in ('exact', 'dopri5')}
+    counter, during, params = {}, None, {**base, 'duration_s': REAL_TIME_S}
+    if name == 'real_time_recording':
+        params.update(bag)
+    elif name.startswith('free_running'):
+        params.update(real_time_factor=0.0, duration_s=FREE_RUNNING_S,
+                      **(bag if name.endswith('recording') else {}))
+    elif name.startswith('throttle_'):
+        rate = 1000.0 if name == 'throttle_1khz' else 10000.0
+        params['duration_s'] = STREAM_S + 5.0
+        during = _stream(rate, STREAM_S, counter)
+    elif name == 'profile_1000':
+        params['duration_s'] = 35.0
+        during = _profile(PROFILE_HARMONICS, 30.0)
+    report = _report(run_node(params, executable=executable, during=during))
+    if 'sent' in counter:
+        report['throttle_sent'] = counter['sent']
+        lost = report.get('throttle_lost')
+        report['sent_is_received_plus_lost'] = (
+            lost is not None and report.get('throttle_received', 0) + lost == counter['sent'])
+    return report
 
 
-_LATENESS = re.compile(r'chunk lateness median ([\d.]+) ms, p99 ([\d.]+) ms')
-
-#: Simulated seconds of the short and the long run at real time: the CPU rate is their
-#: difference over the difference of durations, so start-up cancels.
-ENGINE_RUNS_S = (3.0, 13.0)
-
-
-def _cpu_run(params: dict) -> tuple:
-    """Run the node to its duration; return (CPU s of the node and the writer, its log)."""
-    with tempfile.TemporaryFile() as log:
-        proc = subprocess.Popen(sim_node_command(params),
-                                env=ros_environment(random.randint(101, 200)),
-                                stdout=log, stderr=subprocess.STDOUT)
-        _, status, usage = os.wait4(proc.pid, 0)  # the node and the writer it waited for
-        log.seek(0)
-        text = log.read().decode(errors='replace')
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f'sim_node failed:\n{text}')
-    return usage.ru_utime + usage.ru_stime, text
+def _report(run: NodeRun) -> dict:
+    report = dict(run.figures)
+    report['cpu_s_per_simulated_s'] = run.cpu
+    node = sum(v for k, v in run.cpu.items() if k != 'writer process')
+    report['node_cpu_s_per_s'] = node
+    report['total_cpu_s_per_s'] = node + run.cpu.get('writer process', 0.0)
+    return report
 
 
-def engine_comparison(*, preset: str = 'clutch_a', rpm: float = 1800.0,
-                      progress=print) -> dict:
-    """Return, per engine, the node at real_time_factor 1 recording: CPU and lateness.
+def _verdict(case: str, report: dict) -> Optional[bool]:
+    if case not in TARGETS:
+        return None
+    figure, comparison, target, _ = TARGETS[case]
+    value = report.get(figure)
+    if value is None:
+        return False
+    return value <= target if comparison == '<=' else value >= target
 
-    CPU seconds per simulated second count the node and its bag writer together (the
-    difference of a short and a long run); the chunk lateness (median and 99th
-    percentile of the recent 1 ms chunks) and the missed deadlines are the long run's.
+
+def run_node_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0, cases=CASES,
+                   executable: Optional[str] = None, progress=print) -> dict:
+    """Run the node bench's cases; return ``{case: figures}`` with each target's verdict.
+
+    :param preset: the preset of every case
+    :param rpm: its engine speed [rev/min]
+    :param cases: which of :data:`CASES` to run
+    :param executable: the ``sim_node`` to benchmark (default: this install's)
+    :param progress: called with a line per case
     """
-    report = {}
-    short_s, long_s = ENGINE_RUNS_S
+    report = {'preset': preset, 'rpm': rpm, 'executable': executable or 'this install',
+              'load_average_start': os.getloadavg(), 'cases': {}}
     with tempfile.TemporaryDirectory() as tmp:
-        for engine in ('exact', 'dopri5'):
-            cpu, text = {}, ''
-            for duration in ENGINE_RUNS_S:
-                params = {'preset': preset, 'engine_rpm': rpm, 'duration_s': duration,
-                          'real_time_factor': 1.0, 'engine': engine,
-                          'record_path': f'{tmp}/{engine}_{duration:g}'}
-                cpu[duration], text = _cpu_run(params)
-            summary = _SUMMARY.search(text)
-            late = _LATENESS.search(text)
-            entry = {'cpu_s_per_simulated_s': (cpu[long_s] - cpu[short_s]) / (long_s - short_s),
-                     'real_time_factor': float(summary.group(3)) if summary else None,
-                     'missed_deadlines': int(summary.group(4)) if summary else None,
-                     'lateness_median_ms': float(late.group(1)) if late else None,
-                     'lateness_p99_ms': float(late.group(2)) if late else None}
-            report[engine] = entry
-            progress(f'engine {engine:6s} at real-time factor 1, recording: node + writer '
-                     f"{entry['cpu_s_per_simulated_s']:.3f} CPU s per simulated s, chunk "
-                     f"lateness median {entry['lateness_median_ms']} ms, p99 "
-                     f"{entry['lateness_p99_ms']} ms, missed deadlines "
-                     f"{entry['missed_deadlines']}")
+        for case in cases:
+            started = time.monotonic()
+            figures = _case(case, preset=preset, rpm=rpm, executable=executable,
+                            directory=Path(tmp))
+            figures['verdict'] = _verdict(case, figures)
+            report['cases'][case] = figures
+            progress(f'{case}: {format_case(case, figures)} '
+                     f'[{time.monotonic() - started:.0f} s]')
+    report['load_average_end'] = os.getloadavg()
     return report
 
 
-def run_node_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0,
-                   duration_s: float = 5.0, progress=print) -> dict:
-    """Return start-up latency and real-time figures of the node, recording on and off."""
-    latency = startup_latency()
-    published = [p for p, _ in latency]
-    received = [r for _, r in latency]
-    progress(f'first JointState published {", ".join(f"{x:.2f}" for x in published)} s after '
-             f'process start (warm JIT cache); received by a waiting subscriber after '
-             f'{", ".join(f"{x:.2f}" for x in received)} s (DDS discovery included)')
-    report = {'first_state_published_s': published, 'first_state_received_s': received,
-              'first_state_published_median_s': statistics.median(published),
-              'preset': preset, 'rpm': rpm, 'duration_s': duration_s}
-    base = {'preset': preset, 'engine_rpm': rpm, 'duration_s': duration_s}
-    with tempfile.TemporaryDirectory() as tmp:
-        for label, extra in (('free_running', {'real_time_factor': 0.0}),
-                             ('free_running_recording', {'real_time_factor': 0.0,
-                                                         'record_path': f'{tmp}/free'}),
-                             ('real_time_recording', {'real_time_factor': 1.0,
-                                                      'record_path': f'{tmp}/rt'})):
-            report[label] = run_summary({**base, **extra})
-            r = report[label]
-            progress(f'{label:24s} achieved real-time factor {r["real_time_factor"]:.2f}, '
-                     f'missed deadlines {r["missed_deadlines"]}')
-    report['engines'] = engine_comparison(preset=preset, rpm=rpm, progress=progress)
-    return report
+def format_case(case: str, figures: dict) -> str:
+    """Return a one-line account of a case's figures and its target."""
+    if case == 'start_up':
+        text = ('first JointState received ' +
+                ', '.join(f'{x:.2f}' for x in figures['first_received_s']) +
+                ' s after the process start (published ' +
+                ', '.join(f'{x:.2f}' for x in figures['first_published_s']) +
+                ' s; stamps of the first received ' +
+                ', '.join(f'{x:.3f}' for x in figures['first_received_stamp_s']) + ' s)')
+    elif case == 'engines':
+        return '; '.join(f'{engine}: node + writer {f["total_cpu_s_per_s"]:.3f} CPU s per s, '
+                         f'lateness p99 {f.get("lateness_p99_ms")} ms'
+                         for engine, f in figures.items() if isinstance(f, dict))
+    else:
+        parts = [f'real-time factor {figures.get("real_time_factor")}']
+        if figures.get('lateness_p99_ms') is not None:
+            parts.append(f'lateness median {figures["lateness_median_ms"]} ms, p99 '
+                         f'{figures["lateness_p99_ms"]} ms, late chunks '
+                         f'{figures.get("late_chunks_percent")} %, fell behind '
+                         f'{figures.get("fell_behind")} times')
+        cpu = figures.get('cpu_s_per_simulated_s') or {}
+        if cpu:
+            parts.append(f'node {figures["node_cpu_s_per_s"]:.3f} CPU s per simulated s (' +
+                         ', '.join(f'{k} {v:.3f}' for k, v in sorted(cpu.items())) + ')')
+        if 'throttle_sent' in figures:
+            parts.append(f'throttle sent {figures["throttle_sent"]}, received '
+                         f'{figures.get("throttle_received")}, lost '
+                         f'{figures.get("throttle_lost")}')
+        text = '; '.join(parts)
+    verdict = figures.get('verdict')
+    if verdict is not None:
+        figure, comparison, target, what = TARGETS[case]
+        text += f' -- target {what} {comparison} {target:g}: {"met" if verdict else "NOT met"}'
+    return text
+
+
+def page_lines(report: dict, baseline: Optional[dict] = None) -> list:
+    """Return the Markdown body of the node bench's dated page.
+
+    :param report: :func:`run_node_bench`'s report
+    :param baseline: the same report of another install, shown beside it
+    """
+    from rattle_sim.tools.bench_page import markdown_table
+
+    cases = report['cases']
+    lines = [f'Preset {report["preset"]} at {report["rpm"]:g} rpm; each case is one run of '
+             '`sim_node` (the start-up case: five).', '', '## Targets', '']
+    header = ['case', 'figure', 'target', 'measured'] + (['baseline'] if baseline else [])
+    rows = []
+    for case, (figure, comparison, target, what) in TARGETS.items():
+        if case not in cases:
+            continue
+        value = cases[case].get(figure)
+        row = [case, what, f'{comparison} {target:g}',
+               f'{_number(value)} ({"met" if cases[case]["verdict"] else "not met"})']
+        if baseline:
+            row.append(_number((baseline['cases'].get(case) or {}).get(figure)))
+        rows.append(row)
+    lines += markdown_table(header, rows) + ['', '## Every case', '']
+    rows = [[case, format_case(case, figures)] for case, figures in cases.items()]
+    lines += markdown_table(['case', 'figures'], rows)
+    for title, source in (('this install', report), ('baseline', baseline)):
+        if not source:
+            continue
+        cpu_cases = [(c, f) for c, f in source['cases'].items()
+                     if isinstance(f, dict) and f.get('cpu_s_per_simulated_s')]
+        groups = sorted({g for _, f in cpu_cases for g in f['cpu_s_per_simulated_s']})
+        lines += ['', f'## CPU s per simulated s, by thread ({title}: '
+                      f'{source["executable"]})', '']
+        lines += markdown_table(['case'] + groups + ['all'], [
+            [c] + [f'{f["cpu_s_per_simulated_s"].get(g, 0.0):.3f}' for g in groups] +
+            [f'{f["total_cpu_s_per_s"]:.3f}'] for c, f in cpu_cases])
+    lines += ['', '## How', '',
+              "- CPU: each thread's user + system time from `/proc/<pid>/task/*/stat` at two "
+              f'instants {SETTLE_S:g} s after the start and {TAIL_S:g} s before the end (or '
+              'around an input stream), divided by the simulated time between them; the bag '
+              "writer is the node's child process.",
+              '- Real-time factor, lateness, late chunks, falling behind and input counts: '
+              "the node's own summary line at exit.",
+              f'- Input streams: `/throttle` alternating 0 and 1 for {STREAM_S:g} s from an '
+              'rclpy publisher in the bench process (1 kHz: one message per ms; 10 kHz: ten '
+              'per ms).',
+              f'- Large profile: one `engine_torque_profile` of {PROFILE_HARMONICS} harmonics '
+              '(amplitudes 200/k N m) at real time, 30 s.']
+    return lines
+
+
+def _number(value) -> str:
+    if value is None:
+        return 'n/a'
+    return f'{value:.3g}' if isinstance(value, float) else str(value)
