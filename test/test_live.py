@@ -299,7 +299,7 @@ def _run(sim: LiveSimulation, pacer: Pacer, **kwargs) -> tuple:
     chunks, stop = [], StopRequest()
     runner = LiveRunner(sim, pacer, _window(sim, 1), stop=stop,
                         on_chunk=lambda rows, stamps, index: chunks.append(
-                            (None if rows is None else rows.copy(), stamps.copy(), index)),
+                            (None if rows is None else rows.copy(), list(stamps), index)),
                         **kwargs)
     runner.start()
     assert stop.wait(60.0) and runner.join(10.0)
@@ -320,7 +320,7 @@ def test_the_runner_delivers_contiguous_chunks_and_every_stamp_up_to_the_duratio
     lines = []
     runner, chunks, stop = _run(sim, Pacer(1e-3, 0.0), duration_s=0.0305, log=lines.append)
     assert chunks[0][0] is None and list(chunks[0][1]) == [0.0] and chunks[0][2] is None
-    stamps = np.concatenate([s for _, s, _ in chunks[1:]])
+    stamps = np.concatenate([s for _, s, _ in chunks[1:]])  # lists of floats
     np.testing.assert_allclose(stamps, np.append(np.arange(1, 31) * 1e-3, 0.0305), atol=1e-15)
     assert [len(s) for _, s, _ in chunks[1:]] == [20, 10, 1]  # 30.5 ms: a chunk of its own
     for rows, stamps, index in chunks[1:-1]:

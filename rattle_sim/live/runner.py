@@ -179,46 +179,53 @@ class LiveRunner:
     def _loop(self) -> None:
         sim, pacer = self.sim, self.pacer
         pacer.reset(sim.t)
-        self.on_chunk(None, np.array([sim.t]), None)  # the initial (static) state, at once
+        self.on_chunk(None, [sim.t], None)  # the initial (static) state, at once
         while not self.stop.is_set():
             if 0.0 < self.duration_s <= sim.t + 1e-12:
                 self.log(f'reached duration_s = {self.duration_s:g} s')
                 return
-            stamps = self._next_stamps()
-            if not pacer.wait_for(stamps[-1], self.stop):
+            stamps, samples = self._next_stamps()
+            t_end = stamps[-1]
+            if not pacer.wait_for(t_end, self.stop):
                 return
             self.take_inputs()
-            rows = sim.advance(stamps[-1], out=self._rows_buffer(stamps[-1]))
-            pacer.record(sim.t)
+            rows = sim.advance(t_end, out=self._rows_buffer(t_end))
+            pacer.record(t_end)
             self.window.add(rows)
-            self.on_chunk(rows, stamps, self._sample_index(rows, stamps))
+            self.on_chunk(rows, stamps, self._sample_index(rows, samples))
             if self.chunk_delay_s > 0.0:
                 time.sleep(self.chunk_delay_s)
 
-    def _next_stamps(self) -> np.ndarray:
-        """Return the publish stamps [s] of the next chunk, and count them as published.
+    def _next_stamps(self) -> tuple:
+        """Return the next chunk's publish stamps [s] and sample numbers, and count them.
 
-        On the sample grid a stamp is the time of its sample, ``k dt`` as the engines
-        write it (so that the chunk to it holds it); between samples ``anchor + k P``.
+        On the sample grid a stamp is the time of its sample ``k``, ``k dt`` as the
+        engines write it (so that the chunk to it holds it); between samples it is
+        ``anchor + k P`` and has no sample number (None).
         """
         if self._pacing:
             pacing, self._pacing = self._pacing, {}
             self._repace(pacing)
         period, dt = self.pacer.period_s, self.sim.sample_dt
         count = periods_per_chunk(period, self.pacer.real_time_factor, dt)
-        k = self._k + np.arange(1, count + 1)
-        samples = period / dt
-        if abs(samples - round(samples)) <= 1e-9 * max(samples, 1.0):
-            stamps = (round(self._anchor / dt) + k * round(samples)) * dt
+        periods = range(self._k + 1, self._k + count + 1)
+        per_period = period / dt
+        if abs(per_period - round(per_period)) <= 1e-9 * max(per_period, 1.0):
+            first, per_period = round(self._anchor / dt), round(per_period)
+            samples = [first + k * per_period for k in periods]
+            stamps = [k * dt for k in samples]
         else:
-            stamps = self._anchor + k * period
+            samples, stamps = None, [self._anchor + k * period for k in periods]
         end = self.duration_s + 1e-6 * dt  # a stamp on the grid time of duration_s is its end
         if self.duration_s > 0.0 and stamps[-1] > end:
             # the stamps before the end, or the end alone (which may fall between samples)
-            before = stamps[stamps < end]
-            stamps = before if len(before) else np.array([self.duration_s])
+            keep = sum(1 for t in stamps if t < end)
+            if keep:
+                stamps, samples = stamps[:keep], samples and samples[:keep]
+            else:
+                stamps, samples = [self.duration_s], None
         self._k += len(stamps)
-        return stamps
+        return stamps, samples
 
     def _rows_buffer(self, t_end: float) -> np.ndarray:
         """Return a row buffer that holds the chunk to ``t_end`` (reused between chunks)."""
@@ -227,16 +234,13 @@ class LiveRunner:
             self._buffer = np.empty((2 * need, self.sim.stepper.layout.width))
         return self._buffer
 
-    def _sample_index(self, rows: np.ndarray, stamps: np.ndarray) -> Union[np.ndarray, None]:
-        """Return the index of the sample row at each stamp, or None if one has none."""
-        if not len(rows):
+    def _sample_index(self, rows: np.ndarray, samples) -> Union[list, None]:
+        """Return the index of the row of each sample number, or None (no sample numbers)."""
+        if samples is None or not len(rows):
             return None
-        dt = self.sim.sample_dt
-        index = np.rint((stamps - rows[0, 0]) / dt).astype(np.int64)
-        if index[0] < 0 or index[-1] >= len(rows) or \
-                np.abs(rows[index, 0] - stamps).max() > 1e-6 * dt:
-            return None
-        return index
+        first = round(float(rows[0, 0]) / self.sim.sample_dt)
+        index = [k - first for k in samples]
+        return index if index[0] >= 0 and index[-1] < len(rows) else None
 
     def summary(self) -> str:
         """Return a one-line account of the run so far."""

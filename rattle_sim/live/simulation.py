@@ -195,7 +195,8 @@ class LiveSimulation:
         """Return the states to publish: position, velocity, effort, mesh accel.
 
         :param rows: a chunk's sample rows, or None for the initial (static) state
-        :param index: the rows whose samples to publish (one message set each); None
+        :param index: the rows whose samples to publish (one message set each, a list or
+            an array); None
             publishes the stepper's state now, with the forces and accelerations of
             the last row
         :return: arrays of one row per message set: per coupling the relative

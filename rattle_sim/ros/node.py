@@ -57,6 +57,7 @@ class SimNode(Node):
         self._code = self.runner = self.recorder = self.record_error = None
         self._last_warning, self._warnings, self._drops = {}, {}, 0
         self._taken, self._parameter_updates, self._syncing = [], {}, False
+        self._sync_due = None
         p = self._declare_parameters()
         self.sim = LiveSimulation(p.preset, rpm=p.engine_rpm, throttle=p.throttle,
                                   damping_ratio=p.damping_ratio, ramp_s=p.throttle_ramp_s,
@@ -85,9 +86,9 @@ class SimNode(Node):
         self._publish_raw = [self.pubs[t.name].handle.publish_raw for t in tp.PUBLISHED_STATE]
         self._taken = [(t, TakenInput(self, t.name, ros.MSG[t.name], ros.qos_profile(t.qos)))
                        for t in tp.INPUTS]
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0, self._tick, clock=steady)
-        self.create_timer(PARAMETER_SYNC_S, self._sync_parameters, clock=steady)
+        self.create_timer(1.0, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # the integration loop wakes the executor to sync parameters (at most every 0.1 s)
+        self._sync_due, self._last_sync = self.create_guard_condition(self._sync_parameters), 0.0
         self._start_recording(p)
         description = ros.MSG[tp.DESCRIPTION.name](
             data=json.dumps(describe(self.sim.scenario), default=float))
@@ -154,12 +155,12 @@ class SimNode(Node):
 
     def _set_throttle(self, data: bytes) -> None:
         self.sim.set_throttle(float64_value(data))
-        self._parameter_updates['throttle'] = self.sim.inputs.throttle
+        self._update_parameter('throttle', self.sim.inputs.throttle)
 
     def _set_engine_speed(self, data: bytes) -> str:
         rpm = float64_value(data)
         clamped = self.sim.set_engine_speed(rpm)
-        self._parameter_updates['engine_rpm'] = self.sim.inputs.rpm
+        self._update_parameter('engine_rpm', self.sim.inputs.rpm)
         lo, hi = self.sim.speed_range
         return (f'{rpm:g} rpm is outside the tables [{lo:g}, {hi:g}] rpm: applying '
                 f'{self.sim.inputs.rpm:g} rpm') if clamped else ''
@@ -168,11 +169,20 @@ class SimNode(Node):
         values = deserialize_message(data, ros.MSG[tp.ENGINE_TORQUE_PROFILE.name]).data
         self.sim.set_wot_profile(parse_torque_profile(values) if len(values) else None)
 
+    def _update_parameter(self, name: str, value: float) -> None:
+        """Have the executor set parameter ``name`` to what an input topic set (soon)."""
+        self._parameter_updates[name] = value
+        now = time.monotonic()
+        if self._sync_due is not None and now - self._last_sync >= PARAMETER_SYNC_S:
+            self._last_sync = now
+            self._sync_due.trigger()
+
     def _sync_parameters(self) -> None:
-        """Set the parameters that input topics changed (the executor's side; 10 Hz).
+        """Set the parameters that input topics changed (on the executor; at most 10 Hz).
 
         So ``ros2 param get`` and a parameter dump show what the topics set, without a
-        parameter update (and its /parameter_events message) per input message.
+        parameter update (and its /parameter_events message) per input message.  The
+        1 Hz tick syncs what arrived after the last wake-up.
         """
         updates, self._parameter_updates = self._parameter_updates, {}
         changed = [Parameter(name, value=float(value)) for name, value in updates.items()
@@ -190,7 +200,7 @@ class SimNode(Node):
         """Publish (and record) one message set per stamp of a chunk."""
         position, velocity, effort, accel = self.sim.outputs(rows, index)
         joint_states, accelerations, clock = (self.wires[t.name] for t in tp.PUBLISHED_STATE)
-        split = [tp.split_stamp(t) for t in stamps.tolist()]
+        split = [tp.split_stamp(t) for t in stamps]
         sets = list(zip(joint_states.batch(split, position, velocity, effort),
                         accelerations.batch(split, accel), clock.batch(split)))
         self._record_state(rows)  # recorded before published: what a subscriber saw is in the bag
@@ -208,6 +218,7 @@ class SimNode(Node):
     # Every second: the ROS graph, the pacing, the recording's health, /diagnostics ---------
 
     def _tick(self) -> None:
+        self._sync_parameters()
         try:
             for topic in tp.INPUTS:
                 self.inputs[topic.name].set_publishers(self.count_publishers(topic.name))
