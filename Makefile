@@ -23,6 +23,7 @@ $(VPY):
 $(STAMP): $(VPY) requirements.txt setup.py setup.cfg
 	$(VPY) -m pip install -r requirements.txt
 	$(VPY) -m pip install -e .
+	$(VENV)/bin/sim_node --warm-up
 	touch $@
 
 demo: $(STAMP)

@@ -345,3 +345,49 @@ def test_a_slow_loop_drops_behind_instead_of_bursting(domain, probe, max_catch_u
             assert p99_s > 1.0, values
     finally:
         assert node.stop() == 0, node.output()
+
+
+def test_the_messages_on_the_wire_are_the_models_samples_at_their_stamps(domain, probe):
+    """Each JointState, mesh acceleration and /clock equals the model's, bit for bit.
+
+    The node runs clutch A at real time in 1 ms chunks; the same LiveSimulation advanced
+    chunk by chunk here gives the same samples (the engine is deterministic for the same
+    chunk ends), so every message received is compared with the model's at its stamp.  (DDS
+    discovery takes up to 3 s: what the probe receives starts at some stamp.)
+    """
+    from rattle_sim.live.simulation import LiveSimulation
+
+    states = probe.subscribe('/driveline/joint_states', JointState, keep_all=True)
+    accel = probe.subscribe('/driveline/mesh_accelerations', Float64MultiArray, keep_all=True)
+    clock = probe.subscribe('/clock', Clock, keep_all=True)
+    node = NodeProcess(domain, {'preset': 'clutch_a', 'duration_s': 4.0})
+    try:
+        assert node.wait(60.0) == 0, node.output()
+        probe.spin_for(0.5)
+    finally:
+        node.stop()
+    assert len(states) > 50 and len(accel) > 50 and len(clock) > 50, node.output()
+    sim = LiveSimulation('clutch_a')
+    expected = {(0, 0): sim.outputs(None)}
+    for k in range(1, 4001):
+        rows = sim.advance(k * 100 * 1e-5)
+        sec, nanosec = divmod(k * 1_000_000, 1_000_000_000)
+        expected[(sec, nanosec)] = sim.outputs(rows, [len(rows) - 1])
+    for _, msg in states:
+        position, velocity, effort, mesh = expected[_key(msg)]
+        assert list(msg.name) == NAMES_SMF
+        assert list(msg.position) == list(position[0]) and list(msg.velocity) == list(velocity[0])
+        assert list(msg.effort) == list(effort[0])
+    # a Python subscriber misses some of 3000 messages a second (keep-last 10 on the node's
+    # side): each message received is checked, in order, not that every one arrived
+    keys = [_key(m) for _, m in states]
+    assert keys == sorted(keys)
+    stamp_of = {tuple(expected[key][3][0]): key for key in expected}
+    accel_keys = [stamp_of[tuple(m.data)] for _, m in accel]  # KeyError: not the model's
+    assert accel_keys == sorted(accel_keys)
+    clock_keys = [(m.clock.sec, m.clock.nanosec) for _, m in clock]
+    assert clock_keys == sorted(clock_keys) and set(clock_keys) <= set(expected)
+
+
+def _key(msg) -> tuple:
+    return (msg.header.stamp.sec, msg.header.stamp.nanosec)

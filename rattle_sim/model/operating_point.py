@@ -11,7 +11,6 @@ own law at zero rate (the centre line of the hysteresis loop).
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.model.driveline import Driveline, RelativeModel
@@ -66,10 +65,31 @@ def _refine(law, force: float, guess: float) -> float:
     for _ in range(80):
         lo, hi = guess - width, guess + width
         if residual(lo) * residual(hi) <= 0.0:
-            return brentq(residual, lo, hi, xtol=STATIC_XTOL, rtol=4 * np.finfo(float).eps,
-                          maxiter=500)
+            return _bisect(residual, lo, hi)
         width *= 2.0
     return guess  # the smoothed law never crosses: keep its piecewise-linear limit
+
+
+def _bisect(residual, lo: float, hi: float) -> float:
+    """Return the root of ``residual`` in ``[lo, hi]`` (opposite signs) to :data:`STATIC_XTOL`.
+
+    Bisection: the bracket starts a few smoothing widths wide at most, so some 60
+    halvings reach the tolerance (plain code: scipy.optimize would add a quarter of a
+    second to every start of the node, for one root per coupling).
+    """
+    low = residual(lo)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if hi - lo <= STATIC_XTOL + 4 * np.finfo(float).eps * abs(mid) or mid in (lo, hi):
+            return mid
+        value = residual(mid)
+        if value == 0.0:
+            return mid
+        if (value < 0.0) == (low < 0.0):
+            lo, low = mid, value
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def linear_stiffness(driveline: Driveline, deflections: np.ndarray) -> np.ndarray:

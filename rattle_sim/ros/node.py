@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 
-from rattle_sim.errors import EXIT_FAILURE, EXIT_OK, RattleSimError
+from rattle_sim.errors import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, RattleSimError
 from rattle_sim.live.pacing import injected_delays, Pacer, process_age_s
 from rattle_sim.live.runner import JOIN_TIMEOUT_S, LiveRunner
 from rattle_sim.live.simulation import LiveSimulation, parse_torque_profile
@@ -32,8 +32,8 @@ from rattle_sim.ros.recording import BagRecorder
 from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.ros.state_recorder import StateRecorder
 from rattle_sim.ros.wire import ClockWire, float64_value, JointStateWire, MeshAccelerationWire
-from rattle_sim.solve.simulate import warm_up
 from rattle_sim.solve.trace import TraceSpec
+from rattle_sim.solve.warming import warm_up
 
 #: The parameters, by name.
 SPECS = {spec.name: spec for spec in PARAMETER_SPECS}
@@ -59,6 +59,15 @@ class SimNode(Node):
         self._taken, self._parameter_updates, self._syncing = [], {}, False
         self._sync_due = None
         p = self._declare_parameters()
+        # The topics first: DDS discovers them while the engine loads (or compiles).
+        self.inputs = {t.name: diagnostics.InputCounter() for t in tp.INPUTS}
+        self.pubs = {t.name: self.create_publisher(ros.MSG[t.name], t.name,
+                                                   ros.qos_profile(t.qos)) for t in tp.OUTPUTS}
+        # rclpy's publish(bytes) without its per-call guard (the publishers outlive the loop)
+        self._publish_raw = [self.pubs[t.name].handle.publish_raw for t in tp.PUBLISHED_STATE]
+        self._taken = [(t, TakenInput(self, t.name, ros.MSG[t.name], ros.qos_profile(t.qos)))
+                       for t in tp.INPUTS]
+        jit_s = warm_up(p.engine, log=self.get_logger().info)  # said first, if it compiles
         self.sim = LiveSimulation(p.preset, rpm=p.engine_rpm, throttle=p.throttle,
                                   damping_ratio=p.damping_ratio, ramp_s=p.throttle_ramp_s,
                                   engine=p.engine)
@@ -73,19 +82,12 @@ class SimNode(Node):
                       tp.CLOCK.name: ClockWire()}
         self.pacer = Pacer(1.0 / p.publish_rate_hz, p.real_time_factor,
                            max_catch_up_s=p.max_catch_up_s)
-        self.delays, jit_s = injected_delays(), warm_up(p.engine)
+        self.delays = injected_delays()
         self.runner = LiveRunner(self.sim, self.pacer, self.window, on_chunk=self._publish,
                                  take_inputs=self._take_inputs, stop=self.stop_request,
                                  duration_s=p.duration_s,
                                  log=self.get_logger().info,
                                  chunk_delay_s=self.delays.get('chunk', 0.0))
-        self.inputs = {t.name: diagnostics.InputCounter() for t in tp.INPUTS}
-        self.pubs = {t.name: self.create_publisher(ros.MSG[t.name], t.name,
-                                                   ros.qos_profile(t.qos)) for t in tp.OUTPUTS}
-        # rclpy's publish(bytes) without its per-call guard (the publishers outlive the loop)
-        self._publish_raw = [self.pubs[t.name].handle.publish_raw for t in tp.PUBLISHED_STATE]
-        self._taken = [(t, TakenInput(self, t.name, ros.MSG[t.name], ros.qos_profile(t.qos)))
-                       for t in tp.INPUTS]
         self.create_timer(1.0, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         # the integration loop wakes the executor to sync parameters (at most every 0.1 s)
         self._sync_due, self._last_sync = self.create_guard_condition(self._sync_parameters), 0.0
@@ -333,10 +335,28 @@ class SimNode(Node):
 def main(args=None, *, stop=None) -> int:
     """Run the node until a stop request (a signal, ``duration_s``); return the exit code."""
     argv = sys.argv[1:] if args is None else list(args)
-    if {'-h', '--help'} & set(argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv):
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if {'-h', '--help'} & set(own):
         print(tp.help_text(PARAMETER_SPECS))
         return EXIT_OK
+    if '--warm-up' in own:
+        return warm_up_engines(own[own.index('--warm-up') + 1:])
     return lifecycle.run(SimNode, tp.NODE_NAME, args=args, stop=stop)
+
+
+def warm_up_engines(engines) -> int:
+    """``sim_node --warm-up [ENGINE ...]``: compile the engines (default: all); exit code."""
+    from rattle_sim.solve.engines import ENGINE_NAMES
+
+    unknown = [e for e in engines if e not in ENGINE_NAMES]
+    if unknown:
+        print(f'sim_node: error: --warm-up {unknown[0]}: unknown engine; choose from '
+              f'{", ".join(ENGINE_NAMES)}', file=sys.stderr)
+        return EXIT_USAGE
+    for engine in engines or ENGINE_NAMES:
+        seconds = warm_up(engine, log=lambda line: print(f'sim_node: {line}', flush=True))
+        print(f'sim_node: the {engine} engine is ready ({seconds:.1f} s)', flush=True)
+    return EXIT_OK
 
 
 if __name__ == '__main__':

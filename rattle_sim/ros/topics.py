@@ -153,9 +153,13 @@ def help_text(parameters: Sequence) -> str:
     :param parameters: parameter specs (name, default, description, range, read-only,
         choices), :data:`rattle_sim.ros.parameters.PARAMETER_SPECS`
     """
-    lines = ['usage: sim_node [-h] [--ros-args -p NAME:=VALUE ... | --params-file FILE]', '',
+    lines = ['usage: sim_node [-h] [--warm-up [ENGINE ...]] '
+             '[--ros-args -p NAME:=VALUE ... | --params-file FILE]', '',
              'Run the rattle_sim driveline (Yoon & Kim 2015) in soft real time as the ROS 2 '
-             f'node "{NODE_NAME}".', '', 'parameters:']
+             f'node "{NODE_NAME}".', '',
+             '--warm-up [ENGINE ...]: compile the engines (default: all) into the JIT cache '
+             'and exit; a first start after an install or upgrade compiles otherwise (about '
+             'a minute)', '', 'parameters:']
     for spec in parameters:
         bounds = f' [{spec.range[0]:g}, {spec.range[1]:g}]' if spec.range else ''
         choices = f' one of {", ".join(spec.choices)}' if spec.choices else ''

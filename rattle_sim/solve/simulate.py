@@ -31,7 +31,7 @@ from rattle_sim.solve.trace import SteadyStateDetector, TraceSpec, window_metric
 from rattle_sim.solve.trace import WindowMetrics
 
 __all__ = ['DEFAULT_ENGINE', 'DEFAULT_SAMPLE_RATE_HZ', 'ENGINE_NAMES', 'RunResult', 'simulate',
-           'SteadyState', 'warm_up']
+           'SteadyState']
 
 #: Windows kept for the result of a fixed-duration run: the last one.
 _FIXED = 'fixed-duration'
@@ -224,13 +224,3 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
     return RunResult(scenario, metrics, bool(steady_now), kind if steady_now or kind == _FIXED
                      else None, steady, stepper.t, wall, rows, layout,
                      [r.to_dict() for r in detector.records], statistics, solver)
-
-
-def warm_up(engine: str = DEFAULT_ENGINE) -> float:
-    """Compile (or load from the cache) an engine's kernels; return the time it took [s]."""
-    from rattle_sim.model.scenario import build_scenario
-    start = time.perf_counter()
-    stepper = make_stepper(engine, build_scenario('clutch_c', 'wot', 1800.0),
-                           EngineOptions(sample_rate_hz=1e4))
-    stepper.advance(1e-4)
-    return time.perf_counter() - start

@@ -125,7 +125,7 @@ def warm_orbits() -> None:
     """Compile everything a shot and a seeded cell call (so that timings exclude it)."""
     from rattle_sim.model.scenario import build_scenario
     from rattle_sim.orbits.steady import steady_state
-    from rattle_sim.solve.simulate import warm_up
+    from rattle_sim.solve.warming import warm_up
     warm_up('exact')
     first = steady_state(build_scenario('clutch_c', 'wot', 3000.0), method='shooting')
     steady_state(build_scenario('clutch_c', 'wot', 2900.0), method='shooting',

@@ -198,7 +198,7 @@ def _cluster_line(client) -> str:
 
 def warm_workers(client) -> None:
     """Load the compiled integrator on every worker (so that timings exclude it)."""
-    from rattle_sim.solve.simulate import warm_up
+    from rattle_sim.solve.warming import warm_up
     client.run(warm_up)
 
 

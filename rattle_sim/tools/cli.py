@@ -211,12 +211,12 @@ def _engine_options(args: argparse.Namespace):
 def cmd_run(args: argparse.Namespace) -> int:
     """Find one scenario's steady state (shooting or simulation), or simulate it, and report."""
     from rattle_sim.orbits.steady import steady_state
-    from rattle_sim.solve.simulate import warm_up
+    from rattle_sim.solve.warming import warm_up
     scenario = _scenario(args)
     _check_run(args, scenario)
     if not args.quiet:
         _stderr(_damping_line(scenario))
-    jit_s = warm_up(args.engine)
+    jit_s = warm_up(args.engine, log=None if args.quiet else _stderr)
     if not args.quiet:
         _stderr(f'JIT ready in {jit_s:.2f} s')
     result = steady_state(scenario, method=args.method, engine=args.engine,
@@ -297,9 +297,9 @@ def _solver_summary(solver: dict, simulated_s: float) -> str:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run every cell of the paper's Tables 4, 6 and 8 and compare."""
-    from rattle_sim.solve.simulate import warm_up
+    from rattle_sim.solve.warming import warm_up
     from rattle_sim.tools.reproduce import markdown_table, reproduce
-    warm_up(args.engine)
+    warm_up(args.engine, log=_stderr)
 
     def progress(i, total, cell):
         if not args.quiet:
@@ -449,14 +449,14 @@ def cmd_overview(args: argparse.Namespace) -> int:
 def cmd_continue(args: argparse.Namespace) -> int:
     """Follow a preset's periodic orbit over a parameter: table, diagram, events."""
     from rattle_sim.orbits.continuation import ContinuationOptions, continue_orbit
-    from rattle_sim.solve.simulate import warm_up
+    from rattle_sim.solve.warming import warm_up
     from rattle_sim.tools import bifurcation
     family = bifurcation.family(args.preset, args.condition, args.param, start=args.start,
                                 stop=args.stop, rpm=args.rpm, damping_ratio=args.damping_ratio,
                                 inertia_reading=args.inertia_reading)
     for note in family(args.start).notes:
         _stderr(f'warning: {note}')
-    warm_up('exact')
+    warm_up('exact', log=_stderr)
     settings = ContinuationOptions(step=args.step, max_points=args.max_points)
     branch = continue_orbit(family, args.start, args.stop, parameter=args.param,
                             options=_engine_options(args), settings=settings,

@@ -49,8 +49,8 @@ FREE_RUNNING_S = 60.0
 STREAM_S = 60.0
 #: Harmonics of the large profile (the most a profile may have).
 PROFILE_HARMONICS = 1000
-#: Seconds of the CPU window left out at a run's start (start-up) and end (shutdown).
-SETTLE_S, TAIL_S = 2.0, 1.0
+#: Seconds of the CPU window left out after the first state is published, and at the end.
+SETTLE_S, TAIL_S = 1.0, 1.0
 #: Repeats of the start-up case.
 START_UP_REPEATS = 5
 
@@ -160,6 +160,18 @@ def _parse(log: str) -> dict:
     return figures
 
 
+def _wait_for_first_state(proc: subprocess.Popen, log_path: str,
+                          timeout: float = 300.0) -> float:
+    """Wait until the node has published its first state (or exited); return when."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        with open(log_path, 'rb') as log:
+            if b'first state published' in log.read():
+                break
+        time.sleep(0.02)
+    return time.monotonic()
+
+
 def run_node(params: dict, *, executable: Optional[str] = None, domain: Optional[int] = None,
              during: Optional[Callable[[int], None]] = None) -> NodeRun:
     """Run the node to its ``duration_s``; return its summary figures and CPU per thread group.
@@ -174,10 +186,10 @@ def run_node(params: dict, *, executable: Optional[str] = None, domain: Optional
     command = sim_node_command(params)
     if executable:
         command[0] = executable
-    with tempfile.TemporaryFile() as log:
+    with tempfile.NamedTemporaryFile() as log:
         proc = subprocess.Popen(command, env=ros_environment(domain), stdout=log,
                                 stderr=subprocess.STDOUT)
-        start = time.monotonic()
+        running = _wait_for_first_state(proc, log.name)
         time.sleep(SETTLE_S)
         before, t0 = _sample(proc.pid), time.monotonic()
         if during is not None:
@@ -185,7 +197,7 @@ def run_node(params: dict, *, executable: Optional[str] = None, domain: Optional
         else:
             rtf = float(params.get('real_time_factor', 1.0))
             span = float(params['duration_s']) / rtf - SETTLE_S - TAIL_S if rtf > 0 else 0.0
-            time.sleep(max(span - (time.monotonic() - start - SETTLE_S), 0.0))
+            time.sleep(max(span - (time.monotonic() - running), 0.0))
         after, t1 = _sample(proc.pid), time.monotonic()
         proc.wait(timeout=900)
         log.seek(0)
@@ -193,7 +205,8 @@ def run_node(params: dict, *, executable: Optional[str] = None, domain: Optional
     if proc.returncode != 0:
         raise RuntimeError(f'sim_node failed ({proc.returncode}):\n{text[-3000:]}')
     figures = _parse(text)
-    simulated = (t1 - t0) * float(params.get('real_time_factor', 1.0) or 0.0)
+    rtf = float(params.get('real_time_factor', 1.0)) and figures.get('real_time_factor', 1.0)
+    simulated = (t1 - t0) * rtf  # what the node achieved (it may have fallen behind)
     cpu = {group: (after[group] - before.get(group, 0.0)) / simulated
            for group in after} if simulated > 0 else {}
     return NodeRun(text, figures, cpu)
@@ -444,9 +457,9 @@ def page_lines(report: dict, baseline: Optional[dict] = None) -> list:
             [f'{f["total_cpu_s_per_s"]:.3f}'] for c, f in cpu_cases])
     lines += ['', '## How', '',
               "- CPU: each thread's user + system time from `/proc/<pid>/task/*/stat` at two "
-              f'instants {SETTLE_S:g} s after the start and {TAIL_S:g} s before the end (or '
-              'around an input stream), divided by the simulated time between them; the bag '
-              "writer is the node's child process.",
+              f'instants, {SETTLE_S:g} s after the first state was published and {TAIL_S:g} s '
+              'before the end (or around an input stream), divided by the simulated time '
+              "between them; the bag writer is the node's child process.",
               '- Real-time factor, lateness, late chunks, falling behind and input counts: '
               "the node's own summary line at exit.",
               f'- Input streams: `/throttle` alternating 0 and 1 for {STREAM_S:g} s from an '

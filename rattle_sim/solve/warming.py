@@ -1,0 +1,92 @@
+"""Compiling an engine's kernels before a run needs them, and saying so while it takes long.
+
+numba compiles the kernels for this machine the first time they run after an
+install or an upgrade (a minute or more for the exact engine) and caches them on
+disk (:mod:`rattle_sim.jit`); later starts load them in a fraction of a second.
+:func:`warm_up` compiles (or loads) one engine's kernels on a small scenario.  When
+the cache holds no warm-up of this engine yet, it says first that it is compiling
+and about how long that takes, and then every :data:`PROGRESS_S` seconds that it
+still is, so that a first start is never silent.  A finished warm-up leaves a
+marker in the cache folder of these sources (a new version compiles again).
+"""
+
+import os
+from pathlib import Path
+import threading
+import time
+from typing import Callable, Optional
+
+from rattle_sim.jit import HAVE_NUMBA
+
+__all__ = ['COMPILE_ESTIMATE_S', 'is_warm', 'PROGRESS_S', 'warm_up']
+
+#: Seconds between two progress lines while compiling.
+PROGRESS_S = 10.0
+
+#: About how long a first compile takes on a 2-core machine [s], per engine.
+COMPILE_ESTIMATE_S = {'exact': 90, 'dopri5': 30}
+
+
+def _marker(engine: str) -> Optional[Path]:
+    """Return the file that says this engine's kernels are in the cache (None without numba)."""
+    if not HAVE_NUMBA:
+        return None
+    import numba
+    return Path(numba.config.CACHE_DIR) / f'warm-{engine}'
+
+
+def is_warm(engine: str) -> bool:
+    """Return whether the JIT cache holds a finished warm-up of ``engine`` (True without numba)."""
+    marker = _marker(engine)
+    return marker is None or marker.exists()
+
+
+def warm_up(engine: str = 'exact', *, log: Optional[Callable[[str], None]] = None) -> float:
+    """Compile (or load from the cache) an engine's kernels; return the time it took [s].
+
+    :param engine: the engine's name (:data:`rattle_sim.solve.engines.ENGINE_NAMES`)
+    :param log: called with a line before a compile (not a cache load), every
+        :data:`PROGRESS_S` seconds during it and at its end
+    """
+    from rattle_sim.model.scenario import build_scenario
+    from rattle_sim.solve.engines import EngineOptions, make_stepper
+
+    cold = not is_warm(engine)
+    done = threading.Event()
+    start = time.perf_counter()
+    if cold and log is not None:
+        log(f'compiling the {engine} engine for this machine: once after an install or '
+            f'upgrade, about {COMPILE_ESTIMATE_S.get(engine, 60)} s on 2 cores '
+            f'(cache {_marker(engine).parent})')
+        threading.Thread(target=_progress, args=(engine, log, done, start), daemon=True,
+                         name='rattle_compile').start()
+    try:
+        stepper = make_stepper(engine, build_scenario('clutch_c', 'wot', 1800.0),
+                               EngineOptions(sample_rate_hz=1e4))
+        stepper.advance(1e-4)
+    finally:
+        done.set()
+    elapsed = time.perf_counter() - start
+    if cold:
+        _write_marker(engine)
+        if log is not None:
+            log(f'compiled the {engine} engine in {elapsed:.0f} s; later starts load it from '
+                'the cache')
+    return elapsed
+
+
+def _progress(engine: str, log: Callable[[str], None], done: threading.Event,
+              start: float) -> None:
+    while not done.wait(PROGRESS_S):
+        log(f'still compiling the {engine} engine ({time.perf_counter() - start:.0f} s so far)')
+
+
+def _write_marker(engine: str) -> None:
+    marker = _marker(engine)
+    if marker is None:
+        return
+    try:
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text(f'{time.strftime("%Y-%m-%dT%H:%M:%S")} pid {os.getpid()}\n')
+    except OSError:
+        pass  # a read-only cache: numba could not have written its files either
