@@ -10,7 +10,8 @@ another reason is a :class:`SimulationError`, a :class:`RecordingError` or an
 
 __all__ = [
     'EXIT_FAILURE', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_RATTLE', 'EXIT_TRUNCATED',
-    'EXIT_USAGE', 'BagError', 'ConfigError', 'InputError', 'OutputError', 'ParameterError',
+    'EXIT_USAGE', 'BagError', 'ConfigError', 'ControlError', 'InputError', 'OutputError',
+    'ParameterError',
     'RattleSimError', 'RecordingError', 'SimulationError', 'UnknownPresetError', 'exit_code',
 ]
 
@@ -79,6 +80,10 @@ class BagError(InputError):
 
 class SimulationError(RattleSimError):
     """A simulation failed: step underflow, a step budget, non-finite values, a bad mode."""
+
+
+class ControlError(RattleSimError):
+    """A request to pause, resume, step or reset the simulation that cannot be served."""
 
 
 class RecordingError(RattleSimError):

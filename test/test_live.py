@@ -2,11 +2,12 @@
 
 import math
 import threading
+import time
 
 import numpy as np
 import pytest
 
-from rattle_sim.errors import ParameterError
+from rattle_sim.errors import ControlError, ParameterError
 from rattle_sim.live.pacing import injected_delays, Pacer, process_age_s, TEST_DELAYS_ENV
 from rattle_sim.live.runner import LiveRunner, periods_per_chunk
 from rattle_sim.live.simulation import LiveSimulation
@@ -382,3 +383,105 @@ def test_configure_applies_run_time_settings():
     assert (pacer.real_time_factor, pacer.period_s) == (2.0, 2e-3)
     with pytest.raises(ParameterError):
         runner.configure(throttle=float('nan'))
+
+
+# Control: pause, resume, step, reset -------------------------------------------------------
+
+def _controlled(sim: LiveSimulation, **kwargs):
+    chunks, stop = [], StopRequest()
+    runner = LiveRunner(sim, Pacer(1e-3, 1.0), _window(sim, 1), stop=stop,
+                        on_chunk=lambda rows, stamps, index: chunks.append(
+                            (None if rows is None else rows.copy(), list(stamps), index)),
+                        **kwargs)
+    runner.start()
+    return runner, chunks, stop
+
+
+def _published(chunks) -> list:
+    """Return (stamp, the sample row there) of every published set after the initial state."""
+    return [(t, rows[i].tobytes()) for rows, stamps, index in chunks if rows is not None
+            for t, i in zip(stamps, index)]
+
+
+def test_a_paused_simulation_advances_only_by_its_steps_and_publishes_every_period():
+    sim = LiveSimulation('clutch_c')
+    runner, chunks, stop = _controlled(sim, paused=True)
+    try:
+        assert runner.step(3) == pytest.approx(3e-3)
+        time.sleep(0.05)
+        assert sim.t == pytest.approx(3e-3)  # nothing more while paused
+        assert runner.step(45) == pytest.approx(48e-3)
+        stamps = [t for t, _ in _published(chunks)]
+        np.testing.assert_allclose(stamps, np.arange(1, 49) * 1e-3, atol=1e-15)
+    finally:
+        stop.request('test')
+        runner.join()
+
+
+def test_two_runs_of_the_same_steps_and_inputs_publish_the_same_bits():
+    """Lock-step: the outputs depend on the inputs and the steps only (a rattling cell)."""
+    runs = []
+    for _ in range(2):
+        sim = LiveSimulation('clutch_a', rpm=1800.0)
+        runner, chunks, stop = _controlled(sim, paused=True)
+        try:
+            runner.step(7)
+            sim.set_throttle(0.0)  # an input between two steps
+            runner.step(60)
+            runner.step(1)
+        finally:
+            stop.request('test')
+            runner.join()
+        runs.append(_published(chunks))
+    assert len(runs[0]) == 68 and runs[0] == runs[1]
+
+
+def test_a_step_while_running_is_refused_with_a_reason():
+    sim = LiveSimulation('clutch_c')
+    runner, _, stop = _controlled(sim)
+    try:
+        with pytest.raises(ControlError, match='pause it first'):
+            runner.step(1)
+        t = runner.pause()
+        time.sleep(0.05)
+        assert sim.t == t  # paused where it said
+        assert runner.step(2) == pytest.approx(t + 2e-3)
+        assert runner.resume() == pytest.approx(t + 2e-3)
+        deadline = time.monotonic() + 10.0
+        while sim.t < t + 0.05 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert sim.t >= t + 0.05  # running again, in real time
+    finally:
+        stop.request('test')
+        runner.join()
+
+
+def test_a_reset_starts_again_at_zero_from_the_static_point_of_the_current_inputs():
+    sim = LiveSimulation('clutch_a', rpm=3000.0)
+    resets = []
+    runner, chunks, stop = _controlled(sim, paused=True, on_reset=lambda: resets.append(sim.t))
+    try:
+        runner.step(30)
+        sim.set_throttle(0.0)
+        assert runner.reset() == 0.0 and resets == [0.0]
+        rows, stamps, index = chunks[-1]
+        assert rows is None and stamps == [0.0]  # the initial state, published again
+        coast = LiveSimulation('clutch_a', rpm=3000.0, throttle=0.0)
+        np.testing.assert_allclose(sim.stepper.y, coast.stepper.y, rtol=1e-12, atol=1e-15)
+        runner.step(5)
+        first = [rows for rows, _, _ in chunks if rows is not None][-1]
+        assert first[0, 0] == 0.0 and first[-1, 0] == pytest.approx(5e-3)  # from t = 0 again
+        n = len(sim.stepper.layout.names)
+        np.testing.assert_allclose(first[0, 1:1 + n], coast.stepper.y[:n], rtol=1e-12)
+    finally:
+        stop.request('test')
+        runner.join()
+
+
+def test_a_request_to_an_ended_runner_is_refused():
+    sim = LiveSimulation('clutch_c')
+    runner, _, stop = _controlled(sim, paused=True)
+    stop.request('test')
+    runner.join()
+    with pytest.raises(ControlError, match='shutting down'):
+        runner.step(1)

@@ -27,6 +27,7 @@ from typing import Callable, Union
 import numpy as np
 
 from rattle_sim.errors import RattleSimError
+from rattle_sim.live.control import Control, PAUSE, RESET, RESUME, STEP
 from rattle_sim.live.pacing import Pacer
 from rattle_sim.live.simulation import LiveSimulation
 from rattle_sim.live.threads import name_this_thread
@@ -48,8 +49,11 @@ JOIN_TIMEOUT_S = 10.0
 #: Wall time a paced chunk lasts at least, where the publish period allows [s].
 CHUNK_WALL_S = 1e-3
 
-#: Simulated time of a chunk while running free [s].
+#: Simulated time of a chunk while running free or stepping [s].
 FREE_RUNNING_CHUNK_S = 0.02
+
+#: Longest wait of a paused loop before it takes the inputs that arrived [s].
+PARK_S = 0.02
 
 
 def periods_per_chunk(period_s: float, real_time_factor: float, sample_dt: float) -> int:
@@ -82,7 +86,11 @@ class LiveRunner:
         the index of the sample row at each stamp, or None where a stamp falls between
         samples (then the chunk has one stamp, its end, and the stepper's state is
         published); and once with ``(None, [t0], None)`` for the initial state
-    :param take_inputs: called at each chunk boundary, before the chunk is integrated
+    :param take_inputs: called at each chunk boundary, before the chunk is integrated (and
+        while paused; in a step only at its start, so that a step's outputs follow from the
+        inputs that arrived before it)
+    :param on_reset: called after a reset, before the initial state is handed on
+    :param paused: start paused: the simulation advances only when stepped
     :param stop: the stop request (``is_set()``, ``wait(timeout)``, ``request(reason)``)
     :param duration_s: simulated time after which the loop ends [s]; 0 runs until stopped
     :param log: called with a line of information (the first state, the duration reached)
@@ -93,10 +101,15 @@ class LiveRunner:
                  on_chunk: Callable, stop,
                  take_inputs: Callable[[], None] = lambda: None, duration_s: float = 0.0,
                  log: Callable[[str], None] = lambda line: None,
-                 chunk_delay_s: float = 0.0) -> None:
+                 chunk_delay_s: float = 0.0, on_reset: Callable[[], None] = lambda: None,
+                 paused: bool = False) -> None:
         self.sim, self.pacer, self.window = sim, pacer, window
         self.on_chunk, self.stop, self.log = on_chunk, stop, log
-        self.take_inputs = take_inputs
+        self.take_inputs, self.on_reset = take_inputs, on_reset
+        #: Whether the simulation waits for steps (see :meth:`pause`).
+        self.paused = bool(paused)
+        #: Where other threads ask to pause, resume, step or reset.
+        self.control = Control()
         self.duration_s = float(duration_s)
         self.chunk_delay_s = float(chunk_delay_s)
         #: Why the loop failed (one line), or None.
@@ -120,6 +133,33 @@ class LiveRunner:
         if self._thread.ident is not None:
             self._thread.join(timeout)
         return not self._thread.is_alive()
+
+    def pause(self, timeout: float = JOIN_TIMEOUT_S) -> float:
+        """Stop the simulation at its next chunk boundary; return the simulated time there [s].
+
+        Paused, nothing is integrated or published; inputs are still taken (and counted)
+        and apply from the next step or the resumption on.
+        """
+        return self.control.ask(PAUSE, timeout=timeout)
+
+    def resume(self, timeout: float = JOIN_TIMEOUT_S) -> float:
+        """Run on in real time (the pacing re-anchored at now); return the simulated time [s]."""
+        return self.control.ask(RESUME, timeout=timeout)
+
+    def step(self, periods: int, timeout: float = 600.0) -> float:
+        """Advance a paused simulation by ``periods`` publish periods as fast as it goes.
+
+        Every period's message set is handed on, as when running; the inputs that
+        arrived before the step apply from its start.  Return the simulated time after
+        it [s].
+
+        :raises ControlError: while the simulation runs (pause it first)
+        """
+        return self.control.ask(STEP, periods, timeout=timeout)
+
+    def reset(self, timeout: float = JOIN_TIMEOUT_S) -> float:
+        """Start again at t = 0 from the static point of the current inputs; return 0.0."""
+        return self.control.ask(RESET, timeout=timeout)
 
     def configure(self, *, throttle: Union[float, None] = None,
                   engine_rpm: Union[float, None] = None,
@@ -173,6 +213,8 @@ class LiveRunner:
             self.failure = str(exc) if isinstance(exc, RattleSimError) else repr(exc)
         finally:
             self.wall_end = time.monotonic()
+            self.control.close('the simulation failed' if self.failure else
+                               'the node is shutting down')
             self.stop.request('the simulation failed' if self.failure else
                               'the simulation ended')
 
@@ -181,23 +223,67 @@ class LiveRunner:
         pacer.reset(sim.t)
         self.on_chunk(None, [sim.t], None)  # the initial (static) state, at once
         while not self.stop.is_set():
+            request = self.control.take(PARK_S if self.paused else 0.0)
+            if request is not None:
+                self._serve(request)
+                continue
             if 0.0 < self.duration_s <= sim.t + 1e-12:
                 self.log(f'reached duration_s = {self.duration_s:g} s')
                 return
-            stamps, samples = self._next_stamps()
-            t_end = stamps[-1]
-            if not pacer.wait_for(t_end, self.stop):
+            if self.paused:
+                self.take_inputs()  # counted now, applied from the next step on
+                continue
+            stamps, samples = self._next_stamps(pacer.real_time_factor)
+            if not pacer.wait_for(stamps[-1], self.stop):
                 return
             self.take_inputs()
-            rows = sim.advance(t_end, out=self._rows_buffer(t_end))
-            pacer.record(t_end)
-            self.window.add(rows)
-            self.on_chunk(rows, stamps, self._sample_index(rows, samples))
-            if self.chunk_delay_s > 0.0:
-                time.sleep(self.chunk_delay_s)
+            self._chunk(stamps, samples)
 
-    def _next_stamps(self) -> tuple:
+    def _chunk(self, stamps: list, samples) -> None:
+        """Integrate to the last stamp and hand the chunk on."""
+        t_end = stamps[-1]
+        rows = self.sim.advance(t_end, out=self._rows_buffer(t_end))
+        self.pacer.record(t_end)
+        self.window.add(rows)
+        self.on_chunk(rows, stamps, self._sample_index(rows, samples))
+        if self.chunk_delay_s > 0.0:
+            time.sleep(self.chunk_delay_s)
+
+    def _serve(self, request) -> None:
+        """Serve a control request on the loop's thread."""
+        sim = self.sim
+        if request.kind == PAUSE:
+            self.paused = True
+        elif request.kind == RESUME:
+            if self.paused:
+                self.paused = False
+                self._repace({})  # no burst to make up for the pause
+        elif request.kind == STEP:
+            if not self.paused:
+                self.control.serve(request, refused='the simulation is running: pause it '
+                                                    'first (~/pause), or start it paused '
+                                                    '(start_paused)')
+                return
+            self.take_inputs()  # what arrived before the step applies from its start
+            remaining = request.periods
+            while remaining > 0 and not self.stop.is_set() and not (
+                    0.0 < self.duration_s <= sim.t + 1e-12):
+                stamps, samples = self._next_stamps(0.0, limit=remaining)
+                self._chunk(stamps, samples)
+                remaining -= len(stamps)
+        elif request.kind == RESET:
+            sim.reset()
+            self.window.clear()
+            self._repace({})
+            self.on_reset()
+            self.on_chunk(None, [sim.t], None)
+        self.control.serve(request, t=sim.t)
+
+    def _next_stamps(self, real_time_factor: float, limit: Union[int, None] = None) -> tuple:
         """Return the next chunk's publish stamps [s] and sample numbers, and count them.
+
+        :param real_time_factor: the pace the chunk runs at (0: as fast as it goes)
+        :param limit: the most periods the chunk may span
 
         On the sample grid a stamp is the time of its sample ``k``, ``k dt`` as the
         engines write it (so that the chunk to it holds it); between samples it is
@@ -207,7 +293,9 @@ class LiveRunner:
             pacing, self._pacing = self._pacing, {}
             self._repace(pacing)
         period, dt = self.pacer.period_s, self.sim.sample_dt
-        count = periods_per_chunk(period, self.pacer.real_time_factor, dt)
+        count = periods_per_chunk(period, real_time_factor, dt)
+        if limit is not None:
+            count = min(count, limit)
         periods = range(self._k + 1, self._k + count + 1)
         per_period = period / dt
         if abs(per_period - round(per_period)) <= 1e-9 * max(per_period, 1.0):

@@ -79,6 +79,7 @@ class LiveSimulation:
         rpm, _ = self.clamp_rpm(rpm)
         self.scenario: Scenario = build_scenario(self.preset, 'coast', rpm, throttle=throttle,
                                                  damping_ratio=damping_ratio)
+        self._engine_name, self._options = engine, options
         self.stepper = make_stepper(engine, self.scenario, options)
         self.inputs = LiveInputs(throttle, rpm)
         self.throttle = float(throttle)
@@ -176,6 +177,24 @@ class LiveSimulation:
         excitation = self.profile().excitation(self.engine.omega(rpm))
         drags = self.scenario.driveline.drag_vector(self.drags.at(rpm))
         self.stepper.set_load(excitation, self.scenario.model.drag_accel(drags))
+
+    def reset(self) -> None:
+        """Start again at t = 0 from the static operating point of the current inputs.
+
+        The throttle jumps to its target (a ramp starts afresh); the damping stays the
+        coefficients resolved at start-up.  The static point is that of the tables'
+        torque at the current throttle and speed; a WOT profile override applies from
+        t = 0 on.
+        """
+        with self._lock:
+            throttle, rpm = self.inputs.throttle, self.inputs.rpm
+        damping = dict(zip(self.scenario.driveline.coupling_names, self.scenario.damping))
+        self.scenario = build_scenario(self.preset, 'coast', rpm, throttle=throttle,
+                                       damping=damping,
+                                       damping_ratio=self.scenario.damping_ratio)
+        self.stepper = make_stepper(self._engine_name, self.scenario, self._options)
+        self.throttle, self._load_key = throttle, None
+        self._update_load(0.0)
 
     @property
     def sample_dt(self) -> float:
