@@ -7,6 +7,7 @@ simulation on its thread (:mod:`rattle_sim.live`) and stop requests
 is requested, then :meth:`SimNode.finish` stops the thread and finalises the bag.
 """
 
+from functools import partial
 import json
 import math
 import sys
@@ -17,6 +18,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
+from std_srvs.srv import Trigger
 
 from rattle_sim.errors import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, RattleSimError
 from rattle_sim.live.pacing import injected_delays, Pacer, process_age_s
@@ -43,6 +45,10 @@ RCLPY_OWNED = ('use_sim_time', 'start_type_description_service', 'qos_overrides.
 WARN_THROTTLE_S = 2.0
 #: Seconds between two updates of the parameters that the input topics set.
 PARAMETER_SYNC_S = 0.1
+#: Parameters of the node itself (not of the simulation's run-time settings).
+NODE_SETTINGS = ('step_s',)
+#: The simulation-control services (std_srvs/srv/Trigger), private names: ``~/pause`` ...
+CONTROL_SERVICES = ('pause', 'resume', 'step', 'reset')
 
 
 class SimNode(Node):
@@ -57,12 +63,16 @@ class SimNode(Node):
         self._code = self.runner = self.recorder = self.record_error = None
         self._last_warning, self._warnings, self._drops = {}, {}, 0
         self._taken, self._parameter_updates, self._syncing = [], {}, False
-        self._sync_due = None
+        self._sync_due, self._published = None, False
         p = self._declare_parameters()
         # The topics first: DDS discovers them while the engine loads (or compiles).
         self.inputs = {t.name: diagnostics.InputCounter() for t in tp.INPUTS}
-        self.pubs = {t.name: self.create_publisher(ros.MSG[t.name], t.name,
-                                                   ros.qos_profile(t.qos)) for t in tp.OUTPUTS}
+        # in lock-step the state keeps every message until each reliable subscriber has it:
+        # a step's burst of messages never overruns the history (a slow reader slows steps)
+        self.pubs = {t.name: self.create_publisher(
+            ros.MSG[t.name], t.name, ros.qos_profile(
+                t.qos, keep_all=p.start_paused and t in tp.PUBLISHED_STATE))
+            for t in tp.OUTPUTS}
         # rclpy's publish(bytes) without its per-call guard (the publishers outlive the loop)
         self._publish_raw = [self.pubs[t.name].handle.publish_raw for t in tp.PUBLISHED_STATE]
         self._taken = [(t, TakenInput(self, t.name, ros.MSG[t.name], ros.qos_profile(t.qos)))
@@ -85,9 +95,11 @@ class SimNode(Node):
         self.delays = injected_delays()
         self.runner = LiveRunner(self.sim, self.pacer, self.window, on_chunk=self._publish,
                                  take_inputs=self._take_inputs, stop=self.stop_request,
-                                 duration_s=p.duration_s,
-                                 log=self.get_logger().info,
-                                 chunk_delay_s=self.delays.get('chunk', 0.0))
+                                 duration_s=p.duration_s, log=self.get_logger().info,
+                                 chunk_delay_s=self.delays.get('chunk', 0.0),
+                                 on_reset=self._on_reset, paused=p.start_paused)
+        for name in CONTROL_SERVICES:
+            self.create_service(Trigger, f'~/{name}', partial(self._on_control, name))
         self.create_timer(1.0, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         # the integration loop wakes the executor to sync parameters (at most every 0.1 s)
         self._sync_due, self._last_sync = self.create_guard_condition(self._sync_parameters), 0.0
@@ -121,7 +133,7 @@ class SimNode(Node):
             values = validate_parameters(changed, base=self.params)
             if not self._syncing:  # a synced value is the simulation's already
                 self.runner.configure(**{n: v for n, v in changed.items()
-                                         if not SPECS[n].read_only})
+                                         if not SPECS[n].read_only and n not in NODE_SETTINGS})
         except RattleSimError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.params = values
@@ -213,9 +225,33 @@ class SimNode(Node):
         for payloads in sets:
             for publish, data in zip(self._publish_raw, payloads):
                 publish(data)
-        if rows is None:
+        if rows is None and not self._published:
+            self._published = True
             self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
                                    'process started')
+
+    # Simulation control: ~/pause, ~/resume, ~/step, ~/reset (std_srvs/srv/Trigger) ---------
+
+    def _on_control(self, name: str, request, response):
+        """Serve a control service: success and the simulated time after it, or the reason."""
+        try:
+            if name == 'step':
+                t = self.runner.step(self._step_periods())
+            else:
+                t = getattr(self.runner, name)()
+        except RattleSimError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        response.success, response.message = True, f'{t:.9f}'
+        return response
+
+    def _step_periods(self) -> int:
+        """Return the publish periods of one ~/step: step_s in whole periods, at least one."""
+        step_s = self.params.step_s
+        return max(1, round(step_s / self.pacer.period_s)) if step_s > 0.0 else 1
+
+    def _on_reset(self) -> None:
+        self.get_logger().info('reset: t = 0 from the static point of the current inputs')
 
     # Every second: the ROS graph, the pacing, the recording's health, /diagnostics ---------
 

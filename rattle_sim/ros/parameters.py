@@ -28,6 +28,9 @@ from rattle_sim.validation import validate
 __all__ = ['NodeParameters', 'PARAMETER_SPECS', 'ParameterSpec', 'check_parameters',
            'validate_parameters']
 
+#: The longest step of one ~/step call [s of simulated time].
+STEP_S_MAX = 3600.0
+
 #: Tolerance of "divides the internal sample rate" for record_rate_hz.
 _DIVIDES_TOLERANCE = 1e-9
 
@@ -95,6 +98,14 @@ class NodeParameters(pydantic.BaseModel):
         description='what /driveline/state records: analysis (mesh displacements and '
                     'accelerations, clutch twist and torque, float32) or full (every column, '
                     'float64)')
+    start_paused: bool = Field(
+        False, json_schema_extra=_read_only(),
+        description='start paused, in lock-step: the simulation advances only on ~/step '
+                    '(and ~/resume runs it in real time)')
+    step_s: float = Field(
+        0.0, ge=0.0, le=STEP_S_MAX,
+        description='simulated time one ~/step call advances [s], rounded to whole publish '
+                    'periods; 0 is one publish period')
 
     @field_validator('preset')
     @classmethod
