@@ -9,7 +9,8 @@ import rattle_sim
 #: Modules that are the ROS shell (they import rclpy by design).
 ROS_SHELL = {'rattle_sim.ros.node', 'rattle_sim.ros.replay', 'rattle_sim.tools.demo',
              'rattle_sim.tools.node_bench', 'rattle_sim.tools.ros_session',
-             'rattle_sim.ros.lifecycle', 'rattle_sim.ros.messages'}
+             'rattle_sim.ros.lifecycle', 'rattle_sim.ros.messages', 'rattle_sim.ros.inputs',
+             'rattle_sim.ros.wire'}
 
 
 def core_modules() -> list:

@@ -221,7 +221,8 @@ class LiveRunner:
     def _loop(self) -> None:
         sim, pacer = self.sim, self.pacer
         pacer.reset(sim.t)
-        self.on_chunk(None, [sim.t], None)  # the initial (static) state, at once
+        if not self.paused:  # in lock-step nothing is published before a step or a reset
+            self.on_chunk(None, [sim.t], None)  # the initial (static) state, at once
         while not self.stop.is_set():
             request = self.control.take(PARK_S if self.paused else 0.0)
             if request is not None:
