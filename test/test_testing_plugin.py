@@ -1,0 +1,87 @@
+"""The pytest plugin (rattle_sim.testing) as another package's tests use it: lock-step, inputs.
+
+These tests use the plugin's fixtures the way a downstream package does (the entry
+point registers them); each starts the installed ``sim_node``.
+"""
+
+import struct
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def _bits(values) -> bytes:
+    return struct.pack(f'<{len(values)}d', *values)
+
+
+def _fields(msg) -> tuple:
+    """Return a message's content with every float as its bits (serialized CDR has padding)."""
+    if hasattr(msg, 'clock'):
+        return (msg.clock.sec, msg.clock.nanosec)
+    if hasattr(msg, 'position'):
+        return (msg.header.stamp.sec, msg.header.stamp.nanosec, tuple(msg.name),
+                _bits(msg.position), _bits(msg.velocity), _bits(msg.effort))
+    return (msg.layout.dim[0].label, _bits(msg.data))
+
+
+def _session_script(sim) -> list:
+    """Run a scripted session (WOT, a tip-out, a new speed); return every message's fields."""
+    sim.step(0.02)
+    sim.publish('throttle', 0.0)
+    sim.step(0.03)
+    sim.publish('engine_speed', 2400.0)
+    sim.publish('throttle', 0.5)
+    for _ in range(5):
+        sim.step(0.001)
+    return [[_fields(m) for m in box]
+            for box in (sim.joint_states, sim.mesh_accelerations, sim.clock)]
+
+
+def test_two_runs_of_a_lock_step_session_publish_the_same_bits(rattle_sim_session):
+    """The outputs are a function of the inputs and the steps alone (clutch A rattles).
+
+    The second run shares the machine with two busy processes: its load changes nothing.
+    """
+    first = _session_script(rattle_sim_session('clutch_a'))
+    hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(2)]
+    try:
+        second = _session_script(rattle_sim_session('clutch_a'))
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    assert [len(box) for box in first] == [56, 56, 56]  # t = 0 and every period stepped
+    assert first == second
+
+
+def test_a_step_publishes_every_period_and_an_input_applies_from_the_next_step(rattle_sim):
+    rattle_sim.step(0.005)
+    assert [m.header.stamp.nanosec for m in rattle_sim.joint_states] == \
+        [k * 1_000_000 for k in range(6)]
+    torque = rattle_sim.latest().effort[0]
+    assert torque > 0.0  # WOT drives the clutch damper forward
+    rattle_sim.publish('throttle', 0.0)
+    rattle_sim.step(0.2)
+    assert rattle_sim.latest().effort[0] < 0.0  # coast drags it back
+    assert rattle_sim.wait_for(lambda: rattle_sim.diagnostics_values().get('condition') ==
+                               'coast', 5.0)
+
+
+def test_a_step_while_running_is_refused_with_its_reason(rattle_sim_session):
+    from rattle_sim.testing import SimNodeError
+
+    sim = rattle_sim_session('clutch_c', lockstep=False)
+    with pytest.raises(SimNodeError, match='pause it first'):
+        sim.step(0.001)
+    t = sim.pause()
+    assert sim.step(0.01) == pytest.approx(t + 0.01)
+    assert sim.resume() == pytest.approx(t + 0.01)
+
+
+@pytest.mark.rattle_sim(preset='clutch_c', record=True)
+def test_a_recorded_session_is_finalised_when_the_test_ends(rattle_sim):
+    rattle_sim.step(0.1)
+    assert rattle_sim.bag is not None  # the fixture checks that the bag is finalised
