@@ -22,7 +22,9 @@ EXIT_FAILURE = 1
 EXIT_USAGE = 2
 #: ``design-check``: the clutch rattles somewhere in the operating range.
 EXIT_RATTLE = 3
-#: ``rattle-analyze`` / ``rattle-replay``: the bag is truncated (analysed up to its end).
+#: ``rattle-analyze`` / ``rattle-replay``: the recording is incomplete (the bag is truncated or
+#: not finalised, or its session ended in the node's death or a recording failure); the tool
+#: read it up to its end.
 EXIT_TRUNCATED = 4
 #: Interrupted by SIGINT (128 + 2, as a shell reports it).
 EXIT_INTERRUPTED = 130

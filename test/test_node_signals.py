@@ -2,26 +2,30 @@
 
 The harness starts ``sim_node`` in a session of its own, so that a signal to its
 process group reaches the node and every process it started (the bag writer),
-as Ctrl-C in a terminal does.
+as Ctrl-C in a terminal or a closed terminal (SIGHUP) does.  A parent that
+dies (a killed ``ros2 launch``) stops the node too.
 """
 
+import os
+from pathlib import Path
+import re
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
 from sensor_msgs.msg import JointState
+import yaml
 
-from rattle_sim.ros import recording
-from rattle_sim.ros.bag_reader import is_finalized, read_topic_counts
-from ros_harness import next_domain_id, NodeProcess, Probe
+from rattle_sim.ros.bag_reader import BagReader, is_finalized, read_topic_counts
+from rattle_sim.ros.session_end import STOPPED
+from ros_harness import executable, next_domain_id, NodeProcess, Probe, ros_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-#: The bag writer of this tree survives a signal to the process group (issue 11.1).
-WRITER_SURVIVES = hasattr(recording, 'WRITER_IGNORES')
-needs_writer = pytest.mark.skipif(
-    not WRITER_SURVIVES, reason='the bag writer of this tree dies of a SIGINT to the process '
-    'group (the recorder side of issue 11.1 is not merged yet)')
+#: The node's summary of its recording.
+RECORDED = re.compile(r'recorded (\d+) messages to (\S+) \((\d+) dropped\)')
 
 
 def _running(params: dict, **kwargs):
@@ -78,29 +82,123 @@ def test_a_signal_during_start_up_stops_the_node_cleanly(delay_s):
     assert 'Traceback' not in out and 'KeyboardInterrupt' not in out, out
 
 
-@needs_writer
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_to_the_group_while_recording_finalises_the_bag(tmp_path, sig):
-    bag = tmp_path / 'bag'
-    node = _running({'preset': 'clutch_c', 'record_path': str(bag)})
-    _clean_exit(node, node.stop(sig, group=True))
-    assert is_finalized(bag)
-    assert read_topic_counts(bag)['/driveline/joint_states'] >= 5
+def _assert_summary_counts_the_bag(out: str, bag: Path) -> None:
+    """Check that the node's summary says what the bag holds: every message, none dropped."""
+    found = RECORDED.search(out)
+    assert found, out
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert int(found.group(1)) == meta['message_count'] == sum(read_topic_counts(bag).values())
+    assert found.group(3) == '0', out
 
 
-@needs_writer
-def test_two_sigints_while_recording_finalise_the_bag(tmp_path):
+@pytest.mark.parametrize('times', [1, 2], ids=['once', 'twice'])
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM, signal.SIGHUP],
+                         ids=['SIGINT', 'SIGTERM', 'SIGHUP'])
+def test_a_signal_to_the_group_while_recording_finalises_the_bag(tmp_path, sig, times):
+    """Ctrl-C, kill of the group or a closed terminal, once or twice: exit 0, a whole bag.
+
+    The second signal comes while the node shuts down (slowed by 1 s); the bag writer, in
+    the same process group, survives both.
+    """
     bag = tmp_path / 'bag'
     node = _running({'preset': 'clutch_c', 'record_path': str(bag)},
                     env={'RATTLE_SIM_TEST_DELAYS': 'shutdown=1'})
-    node.signal_group(signal.SIGINT)
-    assert node.wait_for_output('shutting down (SIGINT)', 30.0), node.output()
-    node.signal_group(signal.SIGINT)
-    _clean_exit(node, node.wait(60.0))
+    node.signal_group(sig)
+    if times == 2:
+        assert node.wait_for_output('shutting down (', 30.0), node.output()
+        node.signal_group(sig)
+    out = _clean_exit(node, node.wait(60.0))
+    assert f'shutting down ({signal.Signals(sig).name})' in out
+    if times == 2:
+        assert f'{signal.Signals(sig).name} during shutdown: ignored' in out
+    status = BagReader(bag).status()
+    assert status.complete, status.describe()
+    assert (status.session.how, status.session.reason) == (STOPPED, signal.Signals(sig).name)
+    assert status.counts['/driveline/joint_states'] >= 5
+    _assert_summary_counts_the_bag(out, bag)
+
+
+_PARENT = """
+import subprocess, sys
+node = subprocess.Popen(sys.argv[1:])  # as ros2 launch starts it: no shell in between
+print(node.pid, flush=True)
+node.wait()
+"""
+
+
+def _pid_gone(pid: int, timeout: float) -> bool:
+    """Wait until ``pid`` has exited (gone, or a zombie that nobody reaped)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+        except (FileNotFoundError, ProcessLookupError, IndexError):
+            return True
+        if state in ('Z', 'X'):
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.05)
+
+
+def _orphaned_node(tmp_path: Path, params: dict) -> tuple:
+    """Start sim_node from a parent process, SIGKILL the parent; return (node pid, log, bag)."""
+    domain = next_domain_id()
+    bag = tmp_path / 'bag'
+    log = tmp_path / 'node.log'
+    command = [executable('sim_node'), '--ros-args']
+    for name, value in {'preset': 'clutch_c', 'record_path': bag, **params}.items():
+        command += ['-p', f'{name}:={value}']
+    probe = Probe(domain)
+    states = probe.subscribe('/driveline/joint_states', JointState)
+    with open(log, 'wb') as out:
+        parent = subprocess.Popen([sys.executable, '-c', _PARENT] + command,
+                                  env=ros_env(domain), stdout=subprocess.PIPE, stderr=out,
+                                  start_new_session=True)
+    pid = int(parent.stdout.readline())
+    try:
+        assert probe.spin_until(lambda: len(states) >= 5, 60.0), log.read_text()
+    finally:
+        probe.close()
+    parent.kill()  # SIGKILL: the parent cannot pass anything on
+    parent.wait(10)
+    return pid, log, bag
+
+
+def test_the_node_stops_and_finalises_its_bag_when_its_parent_is_killed(tmp_path):
+    """A SIGKILLed parent (a killed ros2 launch): the node stops within seconds, bag whole."""
+    pid, log, bag = _orphaned_node(tmp_path, {})
+    killed = time.monotonic()
+    try:
+        assert _pid_gone(pid, 10.0), log.read_text()
+        took = time.monotonic() - killed
+    finally:
+        if not _pid_gone(pid, 0.0):
+            os.kill(pid, signal.SIGKILL)
+    out = log.read_text()
+    assert took < 5.0, (took, out)
+    assert re.search(r'shutting down \(the parent process \d+ ended\)', out), out
+    assert 'Traceback' not in out and 'simulated ' in out, out
+    status = BagReader(bag).status()
+    assert status.complete, status.describe()
+    assert status.session.reason.startswith('the parent process ')
+    _assert_summary_counts_the_bag(out, bag)
+
+
+def test_stop_with_parent_false_lets_the_node_run_on_without_its_parent(tmp_path):
+    """With stop_with_parent:=false the orphan runs on until it is stopped itself."""
+    pid, log, bag = _orphaned_node(tmp_path, {'stop_with_parent': 'false'})
+    try:
+        assert not _pid_gone(pid, 2.0), log.read_text()
+        os.kill(pid, signal.SIGINT)
+        assert _pid_gone(pid, 30.0), log.read_text()
+    finally:
+        if not _pid_gone(pid, 0.0):
+            os.kill(pid, signal.SIGKILL)
+    assert 'shutting down (SIGINT)' in log.read_text()
     assert is_finalized(bag)
 
 
-@needs_writer
 @pytest.mark.parametrize('delay_s', [0.3, 1.5])
 def test_a_signal_during_start_up_while_recording_leaves_no_broken_bag(tmp_path, delay_s):
     """Signalled before the bag exists there is none; after, it is finalised."""
@@ -112,7 +210,6 @@ def test_a_signal_during_start_up_while_recording_leaves_no_broken_bag(tmp_path,
     assert not bag.exists() or is_finalized(bag), node.output()
 
 
-@needs_writer
 def test_sigints_until_the_very_end_of_the_process_leave_exit_0(tmp_path):
     """A forwarded SIGINT may come at any moment of the exit, even after the summary line.
 

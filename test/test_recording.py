@@ -6,12 +6,17 @@ file) and the offline metrics against the in-process ones.  The second part
 runs the installed node and signals its process group as a terminal does.
 """
 
+import errno
+from io import BytesIO
 import json
 import os
 from pathlib import Path
+import pickle
+import re
 import shutil
 import signal
 import subprocess
+import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -31,6 +36,7 @@ from rattle_sim.live.simulation import LiveSimulation
 from rattle_sim.model.scenario import describe
 from rattle_sim.ros.bag_reader import BagReader, is_finalized, read_state, read_topic_counts
 from rattle_sim.ros.recording import BagRecorder
+from rattle_sim.ros.session_end import NODE_DIED, RECORDING_FAILED, SessionEnd, STOPPED
 from rattle_sim.ros.state_recorder import ANALYSIS, decode_state, FULL, state_message
 from rattle_sim.ros.state_recorder import STATE_TOPIC, StateRecorder, typestore
 from rattle_sim.solve.trace import RollingWindow, SampleLayout, TraceSpec
@@ -212,6 +218,17 @@ def test_bag_recorder_refuses_a_dangling_symlink_at_once(tmp_path):
     assert not (tmp_path / 'nowhere').exists()
 
 
+def test_bag_recorder_names_a_file_in_the_way_of_the_record_path(tmp_path):
+    """A record path under a regular file names that file, not a missing directory."""
+    (tmp_path / 'notes.txt').write_text('x')
+    for path in (tmp_path / 'notes.txt' / 'bag', tmp_path / 'notes.txt' / 'deeper' / 'bag'):
+        with pytest.raises(RecordingError,
+                           match=re.escape(f"'{tmp_path / 'notes.txt'}' is not a directory")):
+            BagRecorder(path)
+    with pytest.raises(RecordingError, match='parent directory does not exist'):
+        BagRecorder(tmp_path / 'missing' / 'bag')
+
+
 def test_bag_recorder_refuses_a_read_only_directory_at_once(tmpfs):
     """A read-only file system fails in the constructor, naming EROFS."""
     target = tmpfs('ro', read_only=True)
@@ -219,8 +236,17 @@ def test_bag_recorder_refuses_a_read_only_directory_at_once(tmpfs):
         BagRecorder(target / 'bag')
 
 
+def _session(bag: Path) -> SessionEnd:
+    return BagReader(bag).status().session
+
+
 def test_a_full_disk_is_reported_while_recording_and_the_start_stays_readable(tmpfs):
-    """On a 3 MB tmpfs the error is known before close; the bag keeps what was written."""
+    """On a 3 MB tmpfs the error is known before close; the bag keeps what was written.
+
+    The writer cuts the file back to its last complete chunk and finalises that part when
+    the room freed suffices (the summary takes a few kB), recording the failure; else the
+    file stays cut cleanly.  Either way every message is counted: written or dropped.
+    """
     target = tmpfs('small', size='3m')
     recorder = BagRecorder(target / 'bag', flush_interval_s=0.1)
     state = StateRecorder(recorder, LAYOUT, profile=FULL)
@@ -236,33 +262,182 @@ def test_a_full_disk_is_reported_while_recording_and_the_start_stays_readable(tm
     for _ in range(20):  # the recording goes on: no exception, the rest counted as dropped
         state.add(_rows(k, 1000), 1.0, 1800.0, 60.0)
         k += 1000
+    state.flush()
     recorder.close()
-    assert recorder.dropped > 0 and not recorder.finalized
+    assert recorder.offered == k // 1000 and recorder.dropped >= 20
+    assert recorder.written + recorder.dropped == recorder.offered
     status = BagReader(target / 'bag').status()
-    assert status.truncated and not status.finalized
+    assert not status.complete
+    if status.finalized:
+        assert status.session.how == RECORDING_FAILED and 'ENOSPC' in status.session.error
+        assert 'the recording FAILED' in status.describe()
+    else:
+        assert status.truncated
+        assert any('stops cleanly after its last complete record' in p for p in status.problems)
     rows, _ = read_state(target / 'bag')
-    assert len(rows) >= 1000
+    assert len(rows) == 1000 * recorder.written
     assert np.array_equal(rows[:, :LAYOUT.width], np.concatenate(
         [_rows(a, 1000) for a in range(0, len(rows), 1000)]))
 
 
-def test_the_writer_survives_sigint_and_sigterm_and_finalises_when_its_input_ends(tmp_path):
-    """Signals to the writer (as a terminal's Ctrl-C, twice) change nothing; close finalises."""
+def test_after_a_write_failure_the_bag_is_finalised_as_it_was_at_its_last_chunk(
+        tmp_path, monkeypatch):
+    """A failure in the middle of a chunk (injected): the chunks before it make a whole bag.
+
+    The MCAP summary, metadata.yaml and the readers agree on the messages of the complete
+    chunks; metadata.yaml records the failure; later messages are drained, not written.
+    """
+    from rattle_sim.ros import recording
+
+    store = typestore()
+    f64 = store.types['std_msgs/msg/Float64']
+    payload = bytes(store.serialize_cdr(f64(data=0.5), 'std_msgs/msg/Float64'))
+    columns = ['t', *(f'c{j}.delta' for j in range(20)), 'throttle', 'engine_rpm', 'firing_hz']
+    state = state_message(store, FULL, np.random.default_rng(0).normal(size=(1000, 24)),
+                          columns)  # 192 kB
+    original = recording._Storage.write
+    calls = []
+
+    def failing(self, topic, msgtype, stamp, data):
+        calls.append(stamp)
+        if len(calls) == 30:  # past the first 1 MiB chunk (each state batch is ~192 kB)
+            raise OSError(errno.EIO, 'Input/output error')
+        original(self, topic, msgtype, stamp, data)
+    monkeypatch.setattr(recording._Storage, 'write', failing)
+    items = [('messages', [('/throttle', 'std_msgs/msg/Float64', k * 1000, payload),
+                           (STATE_TOPIC, 'std_msgs/msg/Float64MultiArray', k * 1000 + 1,
+                            state)]) for k in range(40)]
+    items.append(('end', {'reason': 'SIGINT', 'dropped': 0}))
+    stream, report = BytesIO(), BytesIO()
+    for item in items:
+        pickle.dump(item, stream)
+    stream.seek(0)
+    code = recording.write_bag(str(tmp_path / 'bag'), 60.0, stream, report)
+    report.seek(0)
+    reports = []
+    while report.tell() < len(report.getvalue()):
+        reports.append(pickle.load(report))
+    done = reports[-1][1]
+    errors = [d for k, d in reports if k == 'error']
+    assert code == 1 and done['finalized'] and done['session_end'] == RECORDING_FAILED
+    assert len(errors) == 1 and 'Input/output error (EIO)' in errors[0]
+    durable = done['durable']
+    assert 0 < durable < 29 and durable % 2 == 0  # whole chunks only, each /throttle + state
+    status = BagReader(tmp_path / 'bag').status()
+    assert status.finalized and not status.complete
+    assert status.counts == {'/throttle': durable // 2, STATE_TOPIC: durable // 2}
+    assert status.session.how == RECORDING_FAILED and 'EIO' in status.session.error
+    with AnyReader([tmp_path / 'bag'], default_typestore=store) as reader:
+        assert sum(1 for _ in reader.messages()) == durable
+
+
+def test_the_writer_survives_every_stop_signal_and_finalises_when_its_input_ends(tmp_path):
+    """SIGINT, SIGTERM and SIGHUP to the writer, twice each, change nothing; close finalises."""
     recorder = BagRecorder(tmp_path / 'bag')
     state = StateRecorder(recorder, LAYOUT)
     assert recorder.wait_ready(30.0)
     state.add(_rows(0, 1500), 1.0, 1800.0, 60.0)
     recorder.flush()
-    for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP) * 2:
         os.kill(recorder._process.pid, sig)
         time.sleep(0.05)
     state.add(_rows(1500, 500), 1.0, 1800.0, 60.0)
     state.flush()
-    recorder.close()
+    recorder.close(reason='SIGHUP')
     assert recorder.error is None and recorder._process.returncode == 0
-    assert BagReader(tmp_path / 'bag').status().finalized
+    assert (recorder.written, recorder.dropped, recorder.session_end) == (2, 0, STOPPED)
+    status = BagReader(tmp_path / 'bag').status()
+    assert status.complete and status.session.reason == 'SIGHUP'
+    assert status.session.reached_s == pytest.approx(1999 * DT, abs=1e-9)
+    assert status.describe() == 'finalized; the session stopped (SIGHUP)'
     rows, _ = read_state(tmp_path / 'bag')
     assert len(rows) == 2000 and rows[-1, 0] == 1999 * DT
+
+
+_PRODUCER = """
+import sys, time
+from rattle_sim.ros.recording import BagRecorder
+from rattle_sim.ros.session_end import NODE_DIED, RECORDING_FAILED, SessionEnd, STOPPED
+from rattle_sim.ros.state_recorder import typestore
+store = typestore()
+f64 = store.types['std_msgs/msg/Float64']
+recorder = BagRecorder(sys.argv[1], flush_interval_s=0.05)
+assert recorder.wait_ready(30.0)
+for k in range(640):  # 10 batches, handed over
+    recorder.write('/clock', 'std_msgs/msg/Float64', k * 1_000_000,
+                   store.serialize_cdr(f64(data=k), 'std_msgs/msg/Float64'))
+time.sleep(0.5)  # on disk now
+for k in range(640, 660):  # pending in this process: lost with it
+    recorder.write('/clock', 'std_msgs/msg/Float64', k * 1_000_000,
+                   store.serialize_cdr(f64(data=k), 'std_msgs/msg/Float64'))
+print('ready', recorder._process.pid, flush=True)
+time.sleep(600)
+"""
+
+
+def test_a_recording_process_that_dies_leaves_a_bag_that_says_so(tmp_path):
+    """SIGKILL of the process that records (not its writer): the bag says the node died.
+
+    The writer sees its input end without the last word, finalises what it received and
+    records how far the dead process had got: 659 ms, where the bag ends at 639 ms.
+    """
+    bag = tmp_path / 'bag'
+    producer = subprocess.Popen([sys.executable, '-c', _PRODUCER, str(bag)],
+                                stdout=subprocess.PIPE, text=True)
+    try:
+        line = producer.stdout.readline().split()
+        assert line[0] == 'ready', line
+        writer = int(line[1])
+    finally:
+        producer.kill()
+        producer.wait(30)
+    deadline = time.monotonic() + 30.0
+    while (bag / 'metadata.yaml').exists() is False and time.monotonic() < deadline:
+        time.sleep(0.05)
+    while os.path.exists(f'/proc/{writer}') and time.monotonic() < deadline:
+        time.sleep(0.05)
+    status = BagReader(bag).status()
+    assert status.finalized and not status.complete
+    assert status.counts == {'/clock': 640}
+    session = status.session
+    assert session.how == NODE_DIED and session.reached_s == pytest.approx(0.659, abs=1e-9)
+    assert session.missing_s(status.samples_end_s) == pytest.approx(0.020, abs=1e-9)
+    assert status.describe() == ('finalized; the node DIED (killed or crashed) after 0.659 s '
+                                 'simulated: up to 0.020 s before its death is missing')
+
+
+def test_recorded_qos_is_what_rosbag2_jazzy_writes(tmp_path):
+    """metadata.yaml (v9) lists each topic's offered QoS as rosbag2 Jazzy does.
+
+    The description is transient local (latched), the outputs volatile; the inputs'
+    publishers are other nodes, whose offers are not known (rosbag2 plays its default).
+    """
+    store = typestore()
+    recorder = BagRecorder(tmp_path / 'bag')
+    for topic, msgtype, msg in (
+            ('/rattle_sim/description', 'std_msgs/msg/String',
+             store.types['std_msgs/msg/String'](data='{}')),
+            ('/clock', 'std_msgs/msg/Float64', store.types['std_msgs/msg/Float64'](data=0.0)),
+            ('/throttle', 'std_msgs/msg/Float64', store.types['std_msgs/msg/Float64'](data=1.0))):
+        recorder.write(topic, msgtype, 0, store.serialize_cdr(msg, msgtype))
+    recorder.close()
+    info = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
+    qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
+           for t in info['rosbag2_bagfile_information']['topics_with_message_count']}
+    infinite = {'sec': 9223372036, 'nsec': 854775807}
+    assert qos['/rattle_sim/description'] == [{
+        'history': 'keep_last', 'depth': 1, 'reliability': 'reliable',
+        'durability': 'transient_local', 'deadline': infinite, 'lifespan': infinite,
+        'liveliness': 'automatic', 'liveliness_lease_duration': infinite,
+        'avoid_ros_namespace_conventions': False}]
+    assert [(p['reliability'], p['durability'], p['depth']) for p in qos['/clock']] == \
+        [('reliable', 'volatile', 10)]
+    assert qos['/throttle'] == []
+    # The MCAP channel carries the same profiles as a YAML string (rosbag2's MCAP plugin).
+    with open(next((tmp_path / 'bag').glob('*.mcap')), 'rb') as stream:
+        channels = make_reader(stream).get_summary().channels.values()
+    by_topic = {c.topic: yaml.safe_load(c.metadata['offered_qos_profiles']) for c in channels}
+    assert by_topic['/rattle_sim/description'] == qos['/rattle_sim/description']
 
 
 # Truncated and malformed bags -------------------------------------------------------------------
@@ -625,20 +800,18 @@ def _assert_holds_everything_published(bag: Path, last_seen: float) -> None:
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize('signals', [(signal.SIGINT,), (signal.SIGTERM,),
+@pytest.mark.parametrize('signals', [(signal.SIGINT,), (signal.SIGTERM,), (signal.SIGHUP,),
                                      (signal.SIGINT, signal.SIGINT)],
-                         ids=['SIGINT', 'SIGTERM', 'SIGINT-twice'])
+                         ids=['SIGINT', 'SIGTERM', 'SIGHUP', 'SIGINT-twice'])
 def test_a_signal_to_the_process_group_finalises_the_recording(tmp_path, signals):
     """Ctrl-C (once or twice) or SIGTERM to the group: exit 0, and the bag holds all published."""
     run = _Recording(tmp_path, 'signalled')
     run.wait_for(1.0)
     code = run.signal_group(*signals)
-    if len(signals) == 1:
-        assert code == 0, run.node.output()
-    else:  # the node's own exit on a second SIGINT is the node's concern (issue 11.1)
-        assert code in (0, -signal.SIGINT), run.node.output()
+    assert code == 0, run.node.output()
     assert run.last_seen() >= 1.0
     _assert_holds_everything_published(run.bag, run.last_seen())
+    assert BagReader(run.bag).status().session.how == STOPPED
     meta = yaml.safe_load((run.bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['message_count'] == sum(read_topic_counts(run.bag).values())
 
@@ -661,18 +834,35 @@ def test_a_signal_during_start_up_leaves_no_broken_bag(tmp_path):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_a_bag_is_finalised_when_the_node_is_killed(tmp_path):
-    """SIGKILL of the node alone: its writer process notices and finalises the bag."""
+    """SIGKILL of the node alone: its writer finalises the bag and records the node's death.
+
+    What a subscriber received and the bag lacks lies within what the bag says may be
+    missing; rattle-analyze reports the death and exits 4, not as a clean run.
+    """
     run = _Recording(tmp_path, 'killed_node')
     run.wait_for(2.0)
-    run.probe.close()
     assert run.node.stop(signal.SIGKILL) == -signal.SIGKILL
+    run.probe.spin_for(0.3)
+    last_seen = run.last_seen()
+    run.probe.close()
     for _ in range(100):  # the orphaned writer finishes within a flush interval or two
         if (run.bag / 'metadata.yaml').exists():
             break
         time.sleep(0.1)
-    assert is_finalized(run.bag)
+    status = BagReader(run.bag).status()
+    assert status.finalized and not status.complete
+    session = status.session
+    assert session.how == NODE_DIED and session.reached_s >= last_seen - 1e-9
     rows, _ = read_state(run.bag)
-    assert rows[-1, 0] > 1.0
+    assert rows[-1, 0] > 1.0 and rows[-1, 0] == pytest.approx(status.samples_end_s, abs=1e-9)
+    missing = session.missing_s(rows[-1, 0])
+    assert last_seen - rows[-1, 0] <= missing + 1e-9 < 0.25  # the node's buffers, a few ms
+    result = _run([executable('rattle-analyze'), str(run.bag), '--json'])
+    assert result.returncode == EXIT_TRUNCATED, result.stderr
+    report = json.loads(result.stdout)
+    assert report['complete'] is False and report['session_end']['how'] == NODE_DIED
+    assert report['session_end']['missing_at_most_s'] == pytest.approx(missing)
+    assert 'the node DIED' in result.stderr and 'is missing' in result.stderr
 
 
 @pytest.mark.ros
@@ -703,15 +893,24 @@ def test_a_full_disk_under_the_node_keeps_what_was_written(tmp_path, tmpfs):
     """The node recording into a 3 MB tmpfs: the run goes on, the bag's start reads."""
     target = tmpfs('small_node', size='3m')
     run = _Recording(target, 'bag', {'record_profile': 'full'})
-    run.wait_for(1.5)  # about 19 MB/s: the disk fills within the first 0.2 s
+    run.wait_for(4.0)  # about 19 MB/s: the disk fills within the first 0.2 s
     code = run.signal_group(signal.SIGINT)
     output = run.node.output()
-    assert 'No space left on device' in output, output
+    assert code == 1 and 'No space left on device' in output, output
     assert 'Traceback' not in output, (code, output)
     status = BagReader(run.bag).status()
-    assert status.truncated and not status.finalized
+    assert not status.complete
+    assert status.session.how == RECORDING_FAILED if status.finalized else status.truncated
     rows, _ = read_state(run.bag)
     assert 0.0 < rows[-1, 0] < 0.5
+    # Every message from the failure to the end is counted: at least the joint state, mesh
+    # accelerations and clock of every chunk published after the bag's last sample.
+    written, dropped = (int(n) for n in re.search(
+        r'recorded (\d+) messages to \S+ \((\d+) dropped\)', output).groups())
+    assert written == sum(status.counts.values())
+    after = sum(1 for _, m in run.states
+                if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > rows[-1, 0])
+    assert after > 2000 and dropped >= 3 * after, (after, dropped)
     assert _run([executable('rattle-analyze'), str(run.bag)]).returncode == EXIT_TRUNCATED
 
 

@@ -11,8 +11,12 @@ While reading, :class:`BagReader` counts the messages of every topic and
 compares them with what the bag claims.  A bag is *finalised* only when
 every file ends in its MCAP footer, every MCAP summary's statistics equal
 the messages read, and ``metadata.yaml`` lists the same files and counts.
-It is *truncated* when a file ends before its footer (a partial record),
-has no summary, or claims more messages than it holds.
+It is *truncated* when a file ends before its footer (in a partial record,
+or cut cleanly after its last complete one), has no summary, or claims more
+messages than it holds.  ``metadata.yaml`` also says how the recording
+session ended (:mod:`rattle_sim.ros.session_end`): a bag is *complete* when
+it is finalised and its session neither failed to record nor ended in the
+node's death.
 """
 
 from dataclasses import dataclass, field
@@ -27,6 +31,7 @@ import numpy as np
 import yaml
 
 from rattle_sim.errors import BagError
+from rattle_sim.ros.session_end import SessionEnd
 from rattle_sim.ros.state_recorder import decode_state, INPUT_COLUMNS, STATE_TOPIC
 from rattle_sim.ros.state_recorder import StateBatch, typestore
 
@@ -66,8 +71,12 @@ class BagStatus:
     :param truncated: the data stops short (partial record, no summary, counts short)
     :param problems: one line per disagreement, empty when finalised
     :param counts: ``{topic: messages read}``
+    :param types: ``{topic: message type}`` of the topics read
+    :param starts: ``{topic: earliest log time read [ns]}``
+    :param ends: ``{topic: latest log time read [ns]}``
     :param start_ns: earliest log time read [ns], or None
     :param end_ns: latest log time read [ns], or None
+    :param session: how the recording session ended, as ``metadata.yaml`` records it
     """
 
     path: str
@@ -75,15 +84,32 @@ class BagStatus:
     truncated: bool = False
     problems: list = field(default_factory=list)
     counts: dict = field(default_factory=dict)
+    types: dict = field(default_factory=dict)
+    starts: dict = field(default_factory=dict)
+    ends: dict = field(default_factory=dict)
     start_ns: Union[int, None] = None
     end_ns: Union[int, None] = None
+    session: SessionEnd = field(default_factory=SessionEnd)
+
+    @property
+    def complete(self) -> bool:
+        """Return True if the bag is finalised and its session ended neither failed nor dead."""
+        return self.finalized and self.session.complete
+
+    @property
+    def samples_end_s(self) -> Union[float, None]:
+        """Return where the recorded samples end [s]: the state topic's last, else any topic's."""
+        end = self.ends.get(STATE_TOPIC, self.end_ns)
+        return None if end is None else end * 1e-9
 
     def describe(self) -> str:
-        """Return one line: finalised, or what is wrong."""
+        """Return one line: finalised or what is wrong, and how the session ended."""
         if self.finalized:
-            return 'finalized'
-        return ('TRUNCATED' if self.truncated else 'NOT finalized') + ': ' + \
+            return 'finalized; ' + self.session.describe(self.samples_end_s)
+        line = ('TRUNCATED' if self.truncated else 'NOT finalized') + ': ' + \
             '; '.join(self.problems)
+        return line + ('; ' + self.session.describe(self.samples_end_s)
+                       if self.session.how else '')
 
 
 def mcap_files(path: Union[str, Path]) -> list:
@@ -172,7 +198,9 @@ class BagReader:
         summary = None
         ended = False
         with open(file, 'rb') as stream:
+            size = file.stat().st_size
             records = StreamReader(stream).records
+            good_end = 0  # the end of the last complete record read
             while True:
                 try:
                     record = next(records)
@@ -180,21 +208,34 @@ class BagReader:
                     break
                 except _READ_ERRORS as exc:
                     status.truncated = True
-                    status.problems.append(f'{file.name} ends in a partial record after '
-                                           f'{stream.tell()} bytes ({type(exc).__name__})')
+                    if good_end < size:
+                        status.problems.append(
+                            f'{file.name} ends in a partial record at byte {good_end} of {size} '
+                            f'({type(exc).__name__})')
+                    else:
+                        status.problems.append(f'{file.name} stops cleanly after its last '
+                                               f'complete record, at byte {good_end}')
                     break
+                good_end = stream.tell()
                 if isinstance(record, Message):
                     channel = channels.get(record.channel_id)
                     if channel is None:
                         continue
-                    counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                    topic = channel.topic
+                    counts[topic] = counts.get(topic, 0) + 1
                     t = record.log_time
+                    if t > status.ends.get(topic, -1):
+                        status.ends[topic] = t
+                    if t < status.starts.get(topic, t + 1):
+                        status.starts[topic] = t
                     status.start_ns = t if status.start_ns is None else min(status.start_ns, t)
                     status.end_ns = t if status.end_ns is None else max(status.end_ns, t)
-                    if wanted is None or channel.topic in wanted:
+                    if topic not in status.types:
                         schema = schemas.get(channel.schema_id)
-                        yield BagMessage(channel.topic, schema.name if schema else '',
-                                         record.log_time, bytes(record.data))
+                        status.types[topic] = schema.name if schema else ''
+                    if wanted is None or topic in wanted:
+                        yield BagMessage(topic, status.types[topic], record.log_time,
+                                         bytes(record.data))
                 elif isinstance(record, Channel):
                     channels[record.id] = record
                 elif isinstance(record, Schema):
@@ -207,13 +248,10 @@ class BagReader:
                     ended = True
         for topic, n in counts.items():
             status.counts[topic] = status.counts.get(topic, 0) + n
-        if not status.truncated and not ended:
-            status.truncated = True
-            status.problems.append(f'{file.name} has no end of data')
         if summary is None:
             status.truncated = True
-            status.problems.append(f'{file.name} has no MCAP summary (its writer never '
-                                   'finished it)')
+            status.problems.append(f'{file.name} has no {"" if ended else "end of data and no "}'
+                                   'MCAP summary (its writer never finished it)')
             return
         claimed = {}
         for cid, n in summary.channel_message_counts.items():
@@ -233,6 +271,7 @@ class BagReader:
         elif isinstance(info, str):
             status.problems.append(info)
         else:
+            status.session = SessionEnd.from_custom_data(info.get('custom_data'))
             claimed = {}
             for entry in info.get('topics_with_message_count') or []:
                 try:

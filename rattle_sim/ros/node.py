@@ -65,6 +65,8 @@ class SimNode(Node):
         self.pacer = Pacer(1.0 / p.publish_rate_hz, p.real_time_factor,
                            max_catch_up_s=p.max_catch_up_s)
         self.delays, jit_s = injected_delays(), warm_up(p.engine)
+        if p.stop_with_parent:
+            self.stop_request.watch_parent()
         self.runner = LiveRunner(self.sim, self.pacer, self.window, on_chunk=self._publish,
                                  stop=self.stop_request, duration_s=p.duration_s,
                                  log=self.get_logger().info,
@@ -207,7 +209,8 @@ class SimNode(Node):
                                             rate_hz=p.record_rate_hz) if self.recorder else None
 
     def _record(self, topic: tp.Topic, msg) -> None:
-        if self.recorder is not None and self.record_error is None:
+        # After a failure too: the recorder counts what it can no longer write as dropped.
+        if self.recorder is not None:
             self.recorder.write(topic.recorded_name, topic.msgtype, int(round(self.sim.t * 1e9)),
                                 serialize_message(msg))
             if topic is tp.DIAGNOSTICS:
@@ -215,7 +218,7 @@ class SimNode(Node):
 
     def _record_state(self, rows, *, flush: bool = False) -> None:
         """Hand the chunk's samples (with throttle and speed) to /driveline/state."""
-        if self.recorder is not None and self.record_error is None:
+        if self.recorder is not None:
             if rows is not None and len(rows):
                 self.state_recorder.add(rows, self.sim.throttle, self.sim.inputs.rpm,
                                         self.sim.firing_hz)
@@ -234,7 +237,7 @@ class SimNode(Node):
         if self.recorder is None:
             return ''
         self._record_state(None, flush=True)
-        self.recorder.close()
+        self.recorder.close(reason=self.stop_request.reason or 'shutdown')
         self._check_recording()
         return (f', recorded {self.recorder.written} messages to {self.recorder.path}'
                 f' ({self.recorder.dropped} dropped)')

@@ -95,6 +95,10 @@ class NodeParameters(pydantic.BaseModel):
         description='what /driveline/state records: analysis (mesh displacements and '
                     'accelerations, clutch twist and torque, float32) or full (every column, '
                     'float64)')
+    stop_with_parent: bool = Field(
+        True, json_schema_extra=_read_only(),
+        description='stop cleanly (finalising the bag) when the process that started the node '
+                    'ends, e.g. a killed ros2 launch; false lets the node run on without it')
 
     @field_validator('preset')
     @classmethod
@@ -132,7 +136,7 @@ class ParameterSpec:
     """What the node needs to declare one ROS parameter.
 
     :param name: parameter name
-    :param default: default value; its type is the parameter's type (str, float or int)
+    :param default: default value; its type is the parameter's type (str, float, int or bool)
     :param description: one-line description, with units
     :param range: inclusive ``(from, to)``, or None
     :param read_only: whether it may change after start-up
@@ -148,7 +152,7 @@ class ParameterSpec:
 
     @property
     def kind(self) -> type:
-        """Return the parameter's type: str, float or int."""
+        """Return the parameter's type: str, float, int or bool."""
         return type(self.default)
 
 

@@ -9,7 +9,9 @@ them in batches into the writer's standard input.
 The MCAP chunks are compressed with zstd (rosbags' ``storage`` compression
 mode; ``metadata.yaml`` then names no file or message compression): the
 ``mcap`` readers, rosbags and rosbag2's own MCAP plugin, whose ``zstd_fast``
-preset writes the same, all read them.
+preset writes the same, all read them.  Each topic's offered QoS is recorded
+as rosbag2 (Jazzy) records it (:data:`OFFERED_QOS`), so that ``ros2 bag play``
+offers the description latched again.
 
 Safety:
 
@@ -23,36 +25,56 @@ Safety:
 * a failure while writing (a full disk, say) is reported at once: the
   writer sends it back and :attr:`BagRecorder.error` is set while the
   recording goes on; the writer stops writing, cuts the file back to the
-  end of the last complete chunk (which stays readable) and drains its
-  input;
-* the writer ignores SIGINT and SIGTERM (they are blocked from before it
-  starts), so that Ctrl-C in a terminal, which signals the whole process
-  group, cannot kill it: it finalises the bag when its input ends, that is
-  when the recorder is closed or the recording process dies (SIGKILL, a
-  crash);
-* :meth:`BagRecorder.close` finishes even when interrupted (a second Ctrl-C).
+  end of the last complete chunk and finalises that part if it still can
+  (MCAP summary and ``metadata.yaml``), then drains its input;
+* the writer ignores the signals that stop the node
+  (:data:`rattle_sim.ros.shutdown.STOP_SIGNALS`: SIGINT, SIGTERM, SIGHUP; they
+  are blocked from before it starts), so that Ctrl-C in a terminal, a closed
+  terminal or ``kill`` of the process group cannot kill it: it finalises the
+  bag when its input ends, that is when the recorder is closed or the
+  recording process dies (SIGKILL, a crash);
+* the bag records how the session ended (:mod:`rattle_sim.ros.session_end`):
+  :meth:`BagRecorder.close` sends the node's last word; input that ends
+  without it is the node's death, and the writer then records how far the
+  node had got (the latest log time handed to the recorder, which the writer
+  reads from a few bytes of memory the two processes share);
+* :meth:`BagRecorder.close` finishes even when interrupted (a second Ctrl-C),
+  and its counts are what the bag holds: :attr:`BagRecorder.written` the
+  messages on disk, :attr:`BagRecorder.dropped` every other message handed
+  to the recorder.
 """
 
+from collections import defaultdict
 import errno
 import functools
+from io import BytesIO
+import mmap
 import os
 from pathlib import Path
 import pickle
 import queue
 import resource
 import signal
+import struct
 import subprocess
 import sys
 import threading
 import time
 from typing import Union
 
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
+from rosbags.interfaces import QosTime
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import PendingChunk
 
 from rattle_sim.errors import RecordingError
+from rattle_sim.ros import topics
+from rattle_sim.ros.session_end import CUSTOM_PREFIX, NODE_DIED, RECORDING_FAILED, SessionEnd
+from rattle_sim.ros.session_end import STOPPED
+from rattle_sim.ros.shutdown import STOP_SIGNALS
 from rattle_sim.ros.state_recorder import typestore
 
-__all__ = ['BAG_VERSION', 'BagRecorder', 'write_bag']
+__all__ = ['BAG_VERSION', 'BagRecorder', 'OFFERED_QOS', 'offered_qos', 'write_bag']
 
 #: Metadata version written (rosbag2 on Jazzy reads 9).
 BAG_VERSION = 9
@@ -63,11 +85,31 @@ BATCH_SIZE = 64
 #: Seconds to wait for the writer process to finish the bag.
 CLOSE_TIMEOUT_S = 120.0
 
-#: Signals the writer process never acts on (the recording process decides when to stop).
-WRITER_IGNORES = (signal.SIGINT, signal.SIGTERM)
+#: Signals the writer process never acts on: those the node survives (it decides when to stop).
+WRITER_IGNORES = STOP_SIGNALS
 
-#: Prefix of the ``custom_data`` keys of ``metadata.yaml`` written by rattle_sim.
-CUSTOM_PREFIX = 'rattle_sim.'
+#: rmw's infinite duration, as rosbag2 records it.
+INFINITE = QosTime(9223372036, 854775807)
+
+#: What the recorder tells the writer when it is closed: the node's last word.
+END = 'end'
+
+
+def offered_qos(qos: topics.Qos) -> Qos:
+    """Return the rosbags QoS profile that a publisher with ``qos`` offers.
+
+    :param qos: the node's QoS of a topic, as data
+    """
+    return Qos(QosHistory.KEEP_LAST, qos.depth,
+               QosReliability.RELIABLE if qos.reliable else QosReliability.BEST_EFFORT,
+               QosDurability.TRANSIENT_LOCAL if qos.latched else QosDurability.VOLATILE,
+               INFINITE, INFINITE, QosLiveliness.AUTOMATIC, INFINITE, False)
+
+
+#: The offered QoS recorded per topic (by recorded name): what the node's publishers offer;
+#: none for the inputs, whose publishers are other nodes (rosbag2 plays them with its default).
+OFFERED_QOS = {t.recorded_name: (offered_qos(t.qos),) for t in topics.TOPICS
+               if t.role != 'subscribed'}
 
 
 @functools.lru_cache(maxsize=1)
@@ -86,8 +128,37 @@ def _send(report, kind: str, detail) -> None:
         pass  # the recording process is gone; the bag is all that matters now
 
 
+class _Progress:
+    """The latest log time handed to the recorder [ns] (-1 before any), in shared memory.
+
+    :param fd: the memory's file descriptor, in the writer process; None creates it
+    """
+
+    SIZE = 8
+
+    def __init__(self, fd: Union[int, None] = None) -> None:
+        self.fd = os.memfd_create('rattle_sim_progress') if fd is None else fd
+        if fd is None:
+            os.ftruncate(self.fd, self.SIZE)
+        self._map = mmap.mmap(self.fd, self.SIZE)
+        if fd is None:
+            self.set(-1)
+        else:
+            os.close(fd)
+
+    def set(self, stamp_ns: int) -> None:
+        struct.pack_into('<q', self._map, 0, stamp_ns)
+
+    def get(self) -> int:
+        return struct.unpack_from('<q', self._map, 0)[0]
+
+
 class _Storage:
-    """The rosbags writer, and the end of the data known to be on disk."""
+    """The rosbags writer, the end of the data known to be on disk, and its bookkeeping there.
+
+    At every point where everything written is on disk (:meth:`_sync`) the writer's
+    bookkeeping is noted, so that after a failure the bag can be finalised as it was then.
+    """
 
     def __init__(self, path: Path) -> None:
         self.writer = Writer(path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
@@ -96,6 +167,7 @@ class _Storage:
         self.good_offset = 0
         self.durable = 0
         self.written = 0
+        self._noted = None
 
     def open(self) -> None:
         self.writer.open()
@@ -104,8 +176,9 @@ class _Storage:
     def write(self, topic: str, msgtype: str, stamp: int, data: bytes) -> None:
         key = (topic, msgtype)
         if key not in self.connections:
-            self.connections[key] = self.writer.add_connection(topic, msgtype,
-                                                               typestore=typestore())
+            self.connections[key] = self.writer.add_connection(
+                topic, msgtype, typestore=typestore(),
+                offered_qos_profiles=OFFERED_QOS.get(topic, ()))
         storage = self.writer.storage
         chunks = len(storage.chunks)
         self.writer.write(self.connections[key], stamp, data)
@@ -121,17 +194,30 @@ class _Storage:
             storage.close_chunk()
         self._sync()
 
+    def finish(self, end: SessionEnd, cpu_s: float) -> None:
+        """Finalise the bag (MCAP summary, ``metadata.yaml``), recording how it ended."""
+        self._set_custom(end.custom_data())
+        self.writer.set_custom_data(CUSTOM_PREFIX + 'writer_cpu_s', f'{cpu_s:.3f}')
+        self.writer.close()
+        self.durable = self.written
+
+    def _set_custom(self, values: dict) -> None:
+        for key, value in values.items():
+            self.writer.set_custom_data(CUSTOM_PREFIX + key, str(value))
+
     def _sync(self) -> None:
         storage = self.writer.storage
         storage.bio.flush()
         self.good_offset = storage.bio.tell()
         self.durable = self.written
+        w = self.writer
+        self._noted = (len(w.connections), dict(w.counts), set(w.added_types), w.min_timestamp,
+                       w.max_timestamp, len(storage.schemas), len(storage.channels),
+                       len(storage.chunks), dict(storage.channel_stats),
+                       storage.message_start_time, storage.message_end_time,
+                       dict(self.connections))
 
-    def abandon(self) -> None:
-        """Stop writing after a failure: cut the file back to its last complete chunk."""
-        storage, self.writer.storage = self.writer.storage, None
-        if storage is None:
-            return
+    def _cut(self, storage) -> None:
         raw = storage.bio.raw  # below the buffer, which holds what failed to go out
         try:
             raw.truncate(self.good_offset)
@@ -139,21 +225,74 @@ class _Storage:
             pass
         raw.close()  # a closed raw file makes the buffer's close a no-op
 
+    def abandon(self) -> None:
+        """Stop writing: cut the file back to its last complete chunk."""
+        storage, self.writer.storage = self.writer.storage, None
+        if storage is not None:
+            self._cut(storage)
 
-def write_bag(path: str, flush_interval_s: float, stream, report) -> int:
+    def salvage(self, end: SessionEnd) -> bool:
+        """After a failure, finalise the bag as it was at its last complete chunk.
+
+        The file is cut back there and the writer's bookkeeping set back to what it
+        was then; its summary and ``metadata.yaml`` (which records ``end``) are then
+        written if there is room.  Return True if the bag is finalised; if not, it
+        stays cut at its last complete chunk.
+        """
+        storage = self.writer.storage
+        if storage is None or self._noted is None:
+            return False
+        self._cut(storage)
+        (connections, counts, types, t_min, t_max, schemas, channels, chunks, stats, start,
+         stop, keys) = self._noted
+        w = self.writer
+        del w.connections[connections:], storage.schemas[schemas:]
+        del storage.channels[channels:], storage.chunks[chunks:]
+        w.counts, w.added_types, w.min_timestamp, w.max_timestamp = counts, types, t_min, t_max
+        storage.channel_stats, storage.message_start_time = stats, start
+        storage.message_end_time, self.connections = stop, keys
+        storage.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        self.written = self.durable
+        try:
+            storage.bio = open(storage.path, 'r+b')
+            storage.bio.seek(self.good_offset)
+            self._set_custom(end.custom_data())
+            w.close()
+            return True
+        except Exception:  # no room for the summary either: keep the cut file
+            w.storage = None
+            if not storage.bio.closed:
+                self._cut(storage)
+            for leftover in (w.metapath, w.metapath.with_suffix('.yaml.tmp')):
+                try:
+                    leftover.unlink(missing_ok=True)
+                except OSError:
+                    pass
+            return False
+
+
+def _cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def write_bag(path: str, flush_interval_s: float, stream, report,
+              progress: Union[_Progress, None] = None) -> int:
     """Write the items arriving on ``stream`` into a new bag; return an exit code.
 
     This is the writer process's main loop (``python -m rattle_sim.ros.recording``).
     It finalises the bag when the stream ends, whether the recorder closed it
-    or the recording process died.  It reports on ``report``, each as soon as
-    it happens: ``('ready', mcap path)``, ``('error', message)`` and finally
-    ``('done', {'written', 'durable', 'finalized', 'cpu_s'})``.
+    (its last word, an ``end`` item, came first) or the recording process died.
+    It reports on ``report``, each as soon as it happens: ``('ready', mcap path)``,
+    ``('durable', messages on disk)``, ``('error', message)`` and finally
+    ``('done', {'written', 'durable', 'finalized', 'session_end', 'cpu_s'})``.
 
     :param path: bag directory to create
     :param flush_interval_s: how often pending data is forced to disk [s]
-    :param stream: binary stream of pickled ``('messages', [(topic, type, stamp, cdr)])``
-        and ``('custom', {key: value})`` items
+    :param stream: binary stream of pickled ``('messages', [(topic, type, stamp, cdr)])``,
+        ``('custom', {key: value})`` and finally ``('end', {'reason', 'dropped'})`` items
     :param report: binary stream for the reports
+    :param progress: the latest log time handed to the recorder, shared with it
     """
     storage = None
     try:
@@ -167,8 +306,8 @@ def write_bag(path: str, flush_interval_s: float, stream, report) -> int:
     _send(report, 'ready', str(storage.writer.storage.path))
     inbox = queue.Queue()
     threading.Thread(target=_read_items, args=(stream, inbox), daemon=True).start()
-    failed = False
-    last_flush = time.monotonic()
+    last_word, end, finalized = None, None, False
+    last_flush, reported = time.monotonic(), storage.durable
     while True:
         try:
             item = inbox.get(timeout=flush_interval_s)
@@ -177,8 +316,11 @@ def write_bag(path: str, flush_interval_s: float, stream, report) -> int:
         if item is None:
             break
         kind, data = item
-        if failed:
-            continue  # drain the input, so that the recording process never blocks
+        if kind == END:
+            last_word = data
+            continue
+        if end is not None:
+            continue  # failed: drain the input, so that the recording process never blocks
         try:
             if kind == 'custom':
                 for key, value in data.items():
@@ -190,27 +332,36 @@ def write_bag(path: str, flush_interval_s: float, stream, report) -> int:
                 storage.flush()
                 last_flush = time.monotonic()
         except Exception as exc:  # a full disk, an I/O error, a bad message
-            failed = True
-            _send(report, 'error', f'writing {path!r} failed: {_describe(exc)}; the bag keeps '
-                                   f'the {storage.durable} messages written before')
-            storage.abandon()
-    finalized = False
-    if not failed:
+            error = f'writing {path!r} failed: {_describe(exc)}'
+            end = SessionEnd(RECORDING_FAILED, error=error)
+            finalized = storage.salvage(end)
+            _send(report, 'error', f'{error}; the bag keeps the {storage.durable} messages '
+                                   'written before' + ('' if finalized else ', not finalised'))
+        if storage.durable != reported:
+            reported = storage.durable
+            _send(report, 'durable', reported)
+    if end is None:
+        reached = progress.get() if progress is not None else -1
+        reached_s = reached * 1e-9 if reached >= 0 else None
+        if last_word is not None:
+            end = SessionEnd(STOPPED, reason=last_word.get('reason'), reached_s=reached_s)
+            if last_word.get('dropped'):
+                storage.writer.set_custom_data(CUSTOM_PREFIX + 'dropped_messages',
+                                               str(last_word['dropped']))
+        else:
+            end = SessionEnd(NODE_DIED, reached_s=reached_s)
         try:
-            usage = resource.getrusage(resource.RUSAGE_SELF)
-            storage.writer.set_custom_data(CUSTOM_PREFIX + 'writer_cpu_s',
-                                           f'{usage.ru_utime + usage.ru_stime:.3f}')
-            storage.writer.close()
-            storage.durable = storage.written
+            storage.finish(end, _cpu_s())
             finalized = True
         except Exception as exc:
-            _send(report, 'error', f'finalising {path!r} failed: {_describe(exc)}; the bag '
-                                   f'keeps the {storage.durable} messages written before')
-            storage.abandon()
-    usage = resource.getrusage(resource.RUSAGE_SELF)
+            error = f'finalising {path!r} failed: {_describe(exc)}'
+            end = SessionEnd(RECORDING_FAILED, error=error)
+            finalized = storage.salvage(end)
+            _send(report, 'error', f'{error}; the bag keeps the {storage.durable} messages '
+                                   'written before' + ('' if finalized else ', not finalised'))
     _send(report, 'done', {'written': storage.written, 'durable': storage.durable,
-                           'finalized': finalized, 'cpu_s': usage.ru_utime + usage.ru_stime})
-    return 0 if finalized else 1
+                           'finalized': finalized, 'session_end': end.how, 'cpu_s': _cpu_s()})
+    return 0 if finalized and end.how != RECORDING_FAILED else 1
 
 
 def _read_items(stream, inbox: queue.Queue) -> None:
@@ -223,18 +374,30 @@ def _read_items(stream, inbox: queue.Queue) -> None:
     inbox.put(None)
 
 
-def _spawn_writer(path: Path, flush_interval_s: float) -> subprocess.Popen:
-    """Start the writer process with SIGINT and SIGTERM blocked from its first instruction."""
+def _spawn_writer(path: Path, flush_interval_s: float, progress: _Progress) -> subprocess.Popen:
+    """Start the writer process with the stop signals blocked from its first instruction."""
     command = [sys.executable, '-m', 'rattle_sim.ros.recording', str(path),
-               repr(float(flush_interval_s))]
+               repr(float(flush_interval_s)), str(progress.fd)]
     # The child inherits the signal mask of the thread that starts it, and exec keeps it:
     # a terminal's Ctrl-C reaches the writer before Python has run a line, so block it here.
     old = signal.pthread_sigmask(signal.SIG_BLOCK, WRITER_IGNORES)
     try:
         return subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                close_fds=True)
+                                close_fds=True, pass_fds=(progress.fd,))
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        os.close(progress.fd)  # the map keeps the memory; the writer has its own descriptor
+
+
+def _exit_text(code: Union[int, None]) -> str:
+    if code is None:
+        return 'still running'
+    if code < 0:
+        try:
+            return f'killed by {signal.Signals(-code).name}'
+        except ValueError:
+            return f'killed by signal {-code}'
+    return f'exit code {code}'
 
 
 class BagRecorder:
@@ -253,21 +416,30 @@ class BagRecorder:
                  max_batches: int = 2000) -> None:
         self.path = Path(path)
         _check_path(self.path)
+        #: Messages handed to :meth:`write` (dropped ones included).
+        self.offered = 0
         self.queued = 0
+        #: Messages on disk in the bag (as the writer last reported).
         self.written = 0
+        #: Messages handed to the recorder that the bag does not hold (all of them once
+        #: closed; before that, those the recorder itself dropped).
         self.dropped = 0
         self.finalized = False
+        #: How the session ended, as the bag records it (set by :meth:`close`).
+        self.session_end = None
         self.writer_cpu_s = None
         self.mcap_path = None
         #: The first failure of the recording, as soon as it is known (None while all is well).
         self.error: Union[str, None] = None
         self._closed = False
         self._pending = []
+        self._latest = -1
         self._lock = threading.Lock()
         self._ready = threading.Event()
         self._done = threading.Event()
         self._batches = queue.Queue(maxsize=max_batches)
-        self._process = _spawn_writer(self.path, flush_interval_s)
+        self._progress = _Progress()
+        self._process = _spawn_writer(self.path, flush_interval_s, self._progress)
         self._feeder = threading.Thread(target=self._feed, name='rattle_sim_recorder_feed',
                                         daemon=True)
         self._reporter = threading.Thread(target=self._read_reports,
@@ -306,16 +478,23 @@ class BagRecorder:
                 if kind == 'ready':
                     self.mcap_path = detail
                     self._ready.set()
+                elif kind == 'durable':
+                    self.written = detail
                 elif kind == 'error':
                     self._fail(detail)
                 elif kind == 'done':
                     self.written = detail['durable']
                     self.finalized = detail['finalized']
+                    self.session_end = detail['session_end']
                     self.writer_cpu_s = detail['cpu_s']
                     break
         except (EOFError, pickle.UnpicklingError, OSError, ValueError):
-            self._fail('the bag writer ended unexpectedly (exit code '
-                       f'{self._process.poll()}); the bag is not finalised')
+            try:
+                code = self._process.wait(5.0)
+            except subprocess.TimeoutExpired:
+                code = None
+            self._fail(f'the bag writer ended unexpectedly ({_exit_text(code)}); the bag keeps '
+                       f'the {self.written} messages it had on disk, not finalised')
         finally:
             self._ready.set()
             self._done.set()
@@ -337,15 +516,20 @@ class BagRecorder:
         :param timestamp_ns: log time [ns]
         :param payload: CDR bytes (a memoryview is copied to bytes)
         """
-        if isinstance(payload, (memoryview, bytearray)):
-            payload = bytes(payload)
         with self._lock:
             if self._closed:
                 return
+            self.offered += 1
+            stamp = int(timestamp_ns)
+            if stamp > self._latest:
+                self._latest = stamp
+                self._progress.set(stamp)
             if self.error is not None:
                 self.dropped += 1
                 return
-            self._pending.append((topic, msgtype, int(timestamp_ns), payload))
+            if isinstance(payload, (memoryview, bytearray)):
+                payload = bytes(payload)
+            self._pending.append((topic, msgtype, stamp, payload))
             if len(self._pending) >= BATCH_SIZE:
                 self._hand_over()
 
@@ -378,24 +562,25 @@ class BagRecorder:
         except queue.Full:
             self.dropped += len(batch)
 
-    def close(self, timeout: float = CLOSE_TIMEOUT_S) -> None:
+    def close(self, reason: str = 'the recorder was closed',
+              timeout: float = CLOSE_TIMEOUT_S) -> None:
         """Write what is queued, then finalise the bag (MCAP summary and metadata.yaml).
 
         Runs to its end even if interrupted (KeyboardInterrupt is held back while it
-        waits): the bag matters more than a second Ctrl-C.
+        waits): the bag matters more than a second Ctrl-C.  Afterwards :attr:`written`
+        is what the bag holds and :attr:`dropped` every other message handed over.
+
+        :param reason: why the session stops, recorded in the bag (``stop_reason``)
+        :param timeout: longest wait for the writer [s]
         """
         with self._lock:
             if self._closed:
                 return
             self._hand_over()
             self._closed = True
-            if self.dropped:
-                try:
-                    self._batches.put_nowait(('custom', {'dropped_messages': self.dropped}))
-                except queue.Full:
-                    pass
+            last_word = (END, {'reason': str(reason), 'dropped': self.dropped})
         deadline = time.monotonic() + timeout
-        self._uninterrupted(lambda: self._end_input(deadline), deadline)
+        self._uninterrupted(lambda: self._end_input(last_word, deadline), deadline)
         self._uninterrupted(lambda: self._feeder.join(max(deadline - time.monotonic(), 0.0)),
                             deadline)
         self._uninterrupted(lambda: self._done.wait(max(deadline - time.monotonic(), 0.0)),
@@ -404,14 +589,16 @@ class BagRecorder:
                             deadline)
         if not self._done.is_set():
             self._fail(f'the bag writer did not finish within {timeout:g} s')
+        self.dropped = max(self.offered - self.written, 0)
 
-    def _end_input(self, deadline: float) -> None:
-        while self._feeder.is_alive() and time.monotonic() < deadline:
-            try:
-                self._batches.put(None, timeout=0.1)
-                return
-            except queue.Full:
-                continue
+    def _end_input(self, last_word: tuple, deadline: float) -> None:
+        for item in (last_word, None):
+            while self._feeder.is_alive() and time.monotonic() < deadline:
+                try:
+                    self._batches.put(item, timeout=0.1)
+                    break
+                except queue.Full:
+                    continue
 
     @staticmethod
     def _uninterrupted(step, deadline: float) -> None:
@@ -436,8 +623,14 @@ def _check_path(path: Path) -> None:
             else 'already exists'
         msg = f'record path {str(path)!r} {what}; refusing to overwrite it (choose a new path)'
         raise RecordingError(msg)
-    if not path.parent.is_dir():
-        msg = f'record path {str(path)!r}: parent directory does not exist'
+    parent = path.parent
+    if not parent.is_dir():
+        ancestor = next((p for p in parent.parents if os.path.lexists(p)), None)
+        if parent.exists() or (ancestor is not None and not ancestor.is_dir()):
+            blocker = parent if parent.exists() else ancestor
+            msg = f'record path {str(path)!r}: {str(blocker)!r} is not a directory'
+        else:
+            msg = f'record path {str(path)!r}: parent directory does not exist'
         raise RecordingError(msg)
     try:
         path.mkdir()
@@ -448,11 +641,15 @@ def _check_path(path: Path) -> None:
 
 
 def _main(argv: list) -> int:
-    """Entry point of the writer process: ``python -m rattle_sim.ros.recording PATH FLUSH_S``."""
+    """Entry point of the writer process: ``python -m rattle_sim.ros.recording PATH FLUSH_S FD``.
+
+    ``FD`` is the shared memory of :class:`_Progress` (optional).
+    """
     for sig in WRITER_IGNORES:
         signal.signal(sig, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, WRITER_IGNORES)  # ignored now, not pending
-    return write_bag(argv[0], float(argv[1]), sys.stdin.buffer, sys.stdout.buffer)
+    progress = _Progress(int(argv[2])) if len(argv) > 2 else None
+    return write_bag(argv[0], float(argv[1]), sys.stdin.buffer, sys.stdout.buffer, progress)
 
 
 if __name__ == '__main__':

@@ -1,4 +1,4 @@
-"""``rattle-replay``: republish a recorded bag with its original timing.
+"""``rattle-replay``: republish a recorded bag with its original timing, streamed.
 
 Messages are published as recorded (raw CDR) on their topics, paced by
 their log times scaled by ``--rate``; ``/clock`` carries the recorded time,
@@ -7,57 +7,94 @@ other than ``/clock`` and ``/diagnostics`` are republished under relative
 names (see :func:`rattle_sim.ros.topics.replay_name`), so that
 ``--ros-args -r __ns:=/car1`` moves them.  The publishers keep every message
 until each reliable subscriber has it (keep-all history), so a subscriber
-that has discovered them receives everything from then on.
+that has discovered them receives everything from then on; the description
+is published latched (transient local), as the node offers it.
+
+The bag is read twice, message by message, never held in memory: a first
+pass finds its topics, what it covers and whether it is complete (see
+:class:`rattle_sim.ros.bag_reader.BagStatus`); the second publishes.  The
+second puts the messages in log-time order within :data:`REORDER_WINDOW_NS`
+(the node records a few messages, such as ``/diagnostics``, a little after
+later ones), so memory stays at that window's messages whatever the bag's
+length.
 
 A bag that is not finalised (cut, killed, a full disk) is replayed up to its
-last complete record: the tool says how much simulated time that covers and
-exits with :data:`rattle_sim.errors.EXIT_TRUNCATED`.
+last complete record, and a finalised one whose node died or whose recording
+failed is replayed as it is: the tool says so, with how much simulated time
+that covers, and exits with :data:`rattle_sim.errors.EXIT_TRUNCATED`.
 """
 
+import heapq
+import itertools
 import sys
 import time
-from typing import Sequence, Union
+from typing import Iterable, Iterator, Sequence, Union
 
 from rattle_sim.errors import BagError, EXIT_OK, EXIT_TRUNCATED, EXIT_USAGE
-from rattle_sim.ros.bag_reader import BagReader
+from rattle_sim.ros.bag_reader import BagMessage, BagReader, BagStatus
 from rattle_sim.ros.topics import message_class
 from rattle_sim.tools.args import bounded_float, OneLineParser
+
+__all__ = ['coverage', 'in_time_order', 'make_publishers', 'main', 'replay', 'REORDER_WINDOW_NS',
+           'selected_topics']
 
 #: Depth of the replay publishers' queues.
 QUEUE_DEPTH = 1000
 
-
 #: Accepted playback speed factors.
 RATE_RANGE = (1e-3, 1e3)
 
+#: Span of log time within which messages recorded out of order are put back in order [ns].
+REORDER_WINDOW_NS = 1_000_000_000
 
-def load(bag: str, topics: Union[Sequence[str], None]) -> tuple:
-    """Return the bag's messages (optionally only ``topics``) sorted by log time, and its status.
 
-    :return: ``(messages, status)``, status a :class:`~rattle_sim.ros.bag_reader.BagStatus`
+def selected_topics(status: BagStatus, topics: Union[Sequence[str], None]) -> dict:
+    """Return ``{topic: message type}`` of the bag's topics to replay (all, or ``topics``)."""
+    wanted = None if topics is None else set(topics)
+    return {t: msgtype for t, msgtype in status.types.items() if wanted is None or t in wanted}
+
+
+def coverage(status: BagStatus, topics: dict) -> str:
+    """Return one line on what is replayed: the messages, their span, and the bag's state.
+
+    :param status: a complete pass's status
+    :param topics: the topics to replay (:func:`selected_topics`)
     """
-    reader = BagReader(bag)
-    messages = list(reader.messages(topics=topics))
-    messages.sort(key=lambda m: m.log_time_ns)
-    return messages, reader.status()
-
-
-def coverage(messages: list, status) -> str:
-    """Return one line on what is replayed: the messages, their span, and the bag's state."""
-    if not messages:
+    count = sum(status.counts.get(t, 0) for t in topics)
+    if not count:
         return f'no messages ({status.describe()})'
-    first, last = messages[0].log_time_ns * 1e-9, messages[-1].log_time_ns * 1e-9
-    line = f'{len(messages)} messages, {first:.3f}-{last:.3f} s of recorded time'
+    first = min(status.starts[t] for t in topics) * 1e-9
+    last = max(status.ends[t] for t in topics) * 1e-9
+    line = f'{count} messages, {first:.3f}-{last:.3f} s of recorded time'
     if not status.finalized:
         line += f' (the bag is {status.describe()}; replaying up to its last complete record)'
+    elif not status.complete:
+        line += f' (the bag is {status.describe()})'
     return line
 
 
-def make_publishers(node, messages: list, *, clock_from_log: bool = True) -> dict:
+def in_time_order(messages: Iterable[BagMessage],
+                  window_ns: int = REORDER_WINDOW_NS) -> Iterator[BagMessage]:
+    """Yield ``messages`` sorted by log time within ``window_ns``, holding only that window.
+
+    A message is released once one more than ``window_ns`` later has been read; one that
+    comes later than that after its successors is yielded as soon as it is read.
+    """
+    heap, order, newest = [], itertools.count(), None
+    for m in messages:
+        newest = m.log_time_ns if newest is None else max(newest, m.log_time_ns)
+        heapq.heappush(heap, (m.log_time_ns, next(order), m))
+        while heap[0][0] < newest - window_ns:
+            yield heapq.heappop(heap)[2]
+    while heap:
+        yield heapq.heappop(heap)[2]
+
+
+def make_publishers(node, topics: dict, *, clock_from_log: bool = True) -> dict:
     """Create one publisher per recorded topic (plus ``/clock`` if the bag has none).
 
     :param node: an rclpy node that will own the publishers
-    :param messages: the bag messages to be replayed
+    :param topics: ``{recorded topic: message type}`` to be replayed
     :param clock_from_log: add a ``/clock`` publisher fed from log times if needed
     :return: ``{topic: publisher}``
     """
@@ -68,22 +105,21 @@ def make_publishers(node, messages: list, *, clock_from_log: bool = True) -> dic
 
     every = qos_profile(Qos(QUEUE_DEPTH), keep_all=True)
     publishers = {}
-    for m in messages:
-        if m.topic not in publishers:
-            qos = qos_profile(DESCRIPTION.qos) if m.topic == DESCRIPTION.recorded_name else every
-            publishers[m.topic] = node.create_publisher(message_class(m.msgtype),
-                                                        replay_name(m.topic), qos)
+    for topic, msgtype in topics.items():
+        qos = qos_profile(DESCRIPTION.qos) if topic == DESCRIPTION.recorded_name else every
+        publishers[topic] = node.create_publisher(message_class(msgtype), replay_name(topic), qos)
     if clock_from_log and '/clock' not in publishers:
         publishers[None] = node.create_publisher(Clock, '/clock', every)
     return publishers
 
 
-def replay(publishers: dict, messages: list, *, rate: float = 1.0, loop: bool = False,
+def replay(publishers: dict, passes, *, rate: float = 1.0, loop: bool = False,
            should_stop=lambda: False) -> int:
-    """Publish ``messages`` with their recorded timing; return how many were published.
+    """Publish the messages of each pass with their recorded timing; return how many.
 
     :param publishers: from :func:`make_publishers`; key None is a synthetic ``/clock``
-    :param messages: bag messages sorted by log time
+    :param passes: called with no argument, returns the messages of one pass over the bag,
+        in log-time order (:func:`in_time_order`)
     :param rate: playback speed factor (2 plays twice as fast)
     :param loop: start over at the end, until ``should_stop()``
     :param should_stop: callable polled between messages
@@ -94,17 +130,14 @@ def replay(publishers: dict, messages: list, *, rate: float = 1.0, loop: bool = 
 
     clock = publishers.get(None)
     count = 0
-    if not messages:
-        return 0
     while True:
-        start_wall = time.monotonic()
-        t0 = messages[0].log_time_ns
-        last_clock = None
-        for m in messages:
+        start_wall, t0, last_clock, published = None, None, None, count
+        for m in passes():
             if should_stop():
                 return count
-            due = start_wall + (m.log_time_ns - t0) * 1e-9 / rate
-            delay = due - time.monotonic()
+            if t0 is None:
+                start_wall, t0 = time.monotonic(), m.log_time_ns
+            delay = start_wall + (m.log_time_ns - t0) * 1e-9 / rate - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             if clock is not None and m.log_time_ns != last_clock:
@@ -112,7 +145,7 @@ def replay(publishers: dict, messages: list, *, rate: float = 1.0, loop: bool = 
                 last_clock = m.log_time_ns
             publishers[m.topic].publish(m.data)
             count += 1
-        if not loop:
+        if not loop or count == published:
             return count
 
 
@@ -123,9 +156,9 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
         description='Republish the topics of a rattle_sim bag with their original timing '
                     '(scaled by --rate), with /clock from the recorded time. A bag that is not '
                     'finalised is replayed up to its last complete record.',
-        epilog=f'exit codes: {EXIT_OK} finalised bag replayed, {EXIT_TRUNCATED} truncated or '
-               f'unfinalised bag replayed up to its end, {EXIT_USAGE} bad option or unreadable '
-               'bag')
+        epilog=f'exit codes: {EXIT_OK} complete recording replayed, {EXIT_TRUNCATED} incomplete '
+               'recording (truncated or not finalised, the node died, or the recording failed) '
+               f'replayed up to its end, {EXIT_USAGE} bad option or unreadable bag')
     parser.add_argument('bag', help='bag directory (or its .mcap file)')
     parser.add_argument('--rate', type=bounded_float(*RATE_RANGE), default=1.0,
                         help=f'playback speed factor, {RATE_RANGE[0]:g}..{RATE_RANGE[1]:g} '
@@ -138,15 +171,18 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
                              '(default: 1)')
     args, ros_args = parser.parse_known_args(argv)
     try:
-        messages, status = load(args.bag, args.topics)
+        reader = BagReader(args.bag)
+        status = reader.status()  # the first pass: topics, span, completeness
     except BagError as exc:
         print(f'rattle-replay: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
-    if not messages:
-        print(f'rattle-replay: error: {coverage(messages, status)} to replay', file=sys.stderr)
+    topics = selected_topics(status, args.topics)
+    line = coverage(status, topics)
+    if not sum(status.counts.get(t, 0) for t in topics):
+        print(f'rattle-replay: error: {line} to replay', file=sys.stderr)
         return EXIT_USAGE
-    if not status.finalized:
-        print(f'rattle-replay: warning: replaying {coverage(messages, status)}', file=sys.stderr)
+    if not status.complete:
+        print(f'rattle-replay: warning: replaying {line}', file=sys.stderr)
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -155,12 +191,11 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     node = rclpy.create_node('rattle_replay')
     count = 0
     try:
-        node.get_logger().info(f'replaying {coverage(messages, status)} from {args.bag} at '
-                               f'rate {args.rate:g}')
-        publishers = make_publishers(node, messages)
+        node.get_logger().info(f'replaying {line} from {args.bag} at rate {args.rate:g}')
+        publishers = make_publishers(node, topics)
         time.sleep(max(args.delay, 0.0))  # let subscribers discover the publishers
-        count = replay(publishers, messages, rate=args.rate, loop=args.loop,
-                       should_stop=lambda: not rclpy.ok())
+        count = replay(publishers, lambda: in_time_order(reader.messages(topics=topics)),
+                       rate=args.rate, loop=args.loop, should_stop=lambda: not rclpy.ok())
         node.get_logger().info(f'published {count} messages')
         time.sleep(0.2)  # let the last messages leave
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -168,7 +203,7 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return EXIT_OK if status.finalized else EXIT_TRUNCATED
+    return EXIT_OK if status.complete else EXIT_TRUNCATED
 
 
 if __name__ == '__main__':

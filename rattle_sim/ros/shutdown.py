@@ -9,6 +9,15 @@ shutting down); a handler never raises, so no ``KeyboardInterrupt`` can cut
 the shutdown short.  ``SIGKILL`` (or ``SIGQUIT``, Ctrl+Backslash) still ends the
 process at once; the bag writer then finalises the bag when its input ends.
 
+A process that starts the node may die without stopping it (``ros2 launch``
+killed with SIGTERM exits at once and leaves its children running).
+:meth:`StopRequest.watch_parent` turns the death of the process that started
+this one into a stop request: the process is then adopted by another (init,
+or a subreaper), so its parent id changes, which a daemon thread checks every
+:data:`PARENT_POLL_S`.  (Linux's ``PR_SET_PDEATHSIG`` is not used: it fires
+when the parent *thread* that started the process ends, which a parent that
+starts its children from a worker thread does while it lives on.)
+
 The ``sim_node`` console script enters through :func:`sim_node_main`, which
 installs the handlers *before* the node's imports (numpy, numba, rclpy: about
 a second), so that a signal during start-up is a stop request too (from about
@@ -16,13 +25,17 @@ a second), so that a signal during start-up is a stop request too (from about
 signal handlers are not installed (the node initialises rclpy without them).
 """
 
+import os
 import signal
 import threading  # and nothing heavier: this module is imported before the handlers exist
 
-__all__ = ['sim_node_main', 'STOP_SIGNALS', 'StopRequest']
+__all__ = ['PARENT_POLL_S', 'sim_node_main', 'STOP_SIGNALS', 'StopRequest']
 
 #: The signals that ask the node to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+#: How often :meth:`StopRequest.watch_parent` looks at the parent process [s].
+PARENT_POLL_S = 0.25
 
 
 class StopRequest:
@@ -42,6 +55,9 @@ class StopRequest:
         self.late = []
         #: Why the stop was requested first (a signal's name or the program's reason), or None.
         self.reason = None
+        #: The process that started this one (its parent when this request was made).
+        self.parent_pid = os.getppid()
+        self._watcher = None
 
     def install(self) -> 'StopRequest':
         """Handle the stop signals from now on (main thread only); return self."""
@@ -65,6 +81,27 @@ class StopRequest:
         for signum in self._signals:
             signal.signal(signum, signal.SIG_IGN)
         self._previous.clear()
+
+    def watch_parent(self, poll_s: float = PARENT_POLL_S) -> None:
+        """Request a stop once the process that started this one has ended (on a thread).
+
+        Its end is seen at once if it came before this call.  A process started by init
+        (parent id 1) has no parent to watch.
+
+        :param poll_s: how often the parent id is looked at [s]
+        """
+        if self._watcher is not None or self.parent_pid <= 1:
+            return
+
+        def watch(parent: int = self.parent_pid) -> None:
+            while os.getppid() == parent:
+                if self._event.wait(poll_s):
+                    return
+            self.request(f'the parent process {parent} ended')
+
+        self._watcher = threading.Thread(target=watch, name='rattle_sim_parent_watch',
+                                         daemon=True)
+        self._watcher.start()
 
     def _on_signal(self, signum: int, frame) -> None:
         # Runs in the main thread between two bytecodes: record only, never print or raise.

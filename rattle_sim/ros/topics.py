@@ -159,6 +159,7 @@ def help_text(parameters: Sequence) -> str:
     lines += ['', 'topics (relative names move with the namespace, -r __ns:=/car1):']
     lines += [f'  {t.name} ({t.msgtype}, {t.role}): {t.summary}' for t in TOPICS]
     lines += ['', 'signals: SIGINT, SIGTERM and SIGHUP stop the node cleanly (exit 0); more '
-              'signals during shutdown are ignored', '',
+              'signals during shutdown are ignored; so does the end of the process that '
+              'started it (stop_with_parent)', '',
               'example: sim_node --ros-args -p preset:=clutch_c -p engine_rpm:=3000']
     return '\n'.join(lines)

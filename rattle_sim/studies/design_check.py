@@ -16,10 +16,12 @@ pair leaves contact in any cell.  The guideline checks read the measured cells:
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
+import re
 from typing import Dict, List, Sequence, Tuple
 
 import yaml
 
+from rattle_sim.errors import ConfigError
 from rattle_sim.studies.cells import Cell, stopper_fraction
 from rattle_sim.studies.clutch import clutch_facts
 from rattle_sim.studies.spec import parse_study, StudySpec
@@ -45,8 +47,13 @@ def design_check_spec(preset: str, *, name: str = '') -> StudySpec:
     :param name: study name (default ``design_check_<preset stem>``)
     """
     path = Path(preset)
-    base = str(path.resolve()) if path.suffix in ('.yaml', '.yml') or path.is_file() else preset
-    name = name or f'design_check_{path.stem if path.suffix else preset}'
+    if path.is_dir():
+        msg = f'design-check: {preset!r} is a folder; give a preset name or a preset YAML file'
+        raise ConfigError(msg)
+    is_file = path.suffix in ('.yaml', '.yml') or path.is_file() or len(path.parts) > 1
+    base = str(path.resolve()) if is_file else preset
+    name = name or 'design_check_' + (re.sub(r'[^A-Za-z0-9_]+', '_', path.stem if is_file
+                                             else preset).strip('_') or 'preset')
     raw = {'name': name, 'description': f'design check of {preset}', 'base': base,
            'conditions': ['wot', 'coast'], 'rpm': dict(RPM_MAP)}
     return parse_study(raw, source=f'design-check {preset}',

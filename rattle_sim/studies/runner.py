@@ -232,7 +232,8 @@ def run_study(cells: List[Cell], *, name: str, out: Union[str, Path], study_text
     :param resume: reuse the store's done cells; without it an existing store is an error
     :param client: a connected Dask client to use (else one is made from ``workers`` /
         ``scheduler`` and closed at the end)
-    :param workers: worker processes of the local cluster (default: one per core)
+    :param workers: worker processes of the local cluster (default: one per core); never
+        more than the distinct cells to compute
     :param scheduler: address of an existing scheduler
     :param stream: where the progress line goes (None: nowhere)
     :raises InputError: if ``out`` holds results and ``resume`` is False
@@ -265,7 +266,9 @@ def run_study(cells: List[Cell], *, name: str, out: Union[str, Path], study_text
             if client is not None:
                 _compute(client, groups, store, progress, outcome)
             else:
-                with dask_client(workers=workers, scheduler=scheduler) as own:
+                # No more local workers than distinct cells: the others would only start.
+                own_workers = min(workers or default_workers(), len(groups))
+                with dask_client(workers=own_workers, scheduler=scheduler) as own:
                     _compute(own, groups, store, progress, outcome)
         else:
             progress.note(f'[{name}] all {len(cells)} cells reused from {out}')

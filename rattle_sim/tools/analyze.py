@@ -14,7 +14,10 @@ segment ends.
 
 A bag that is not finalised (cut, killed, a full disk) is analysed up to its
 last complete record and reported as such, with the simulated time it
-covers; ``rattle-analyze`` then exits with :data:`rattle_sim.errors.EXIT_TRUNCATED`.
+covers.  So is a finalised bag whose session did not end cleanly: the node
+died (the verdict says how much can be missing before its death) or the
+recording failed.  ``rattle-analyze`` then exits with
+:data:`rattle_sim.errors.EXIT_TRUNCATED` (4): only a complete recording gives 0.
 """
 
 from collections import deque
@@ -312,8 +315,13 @@ def analyze_bag(bag: Union[str, Path], *, cycles: int = DEFAULT_CYCLES,
         msg = f'{str(bag)!r}: no /driveline/state samples in the bag ({status.describe()})'
         raise BagError(msg)
     segments = analyzer.finish()
+    session = status.session
     return {'bag': str(bag), 'finalized': status.finalized, 'truncated': status.truncated,
-            'status': status.describe(), 'problems': list(status.problems),
+            'complete': status.complete, 'status': status.describe(),
+            'problems': list(status.problems),
+            'session_end': {'how': session.how, 'reason': session.reason,
+                            'error': session.error, 'reached_s': session.reached_s,
+                            'missing_at_most_s': session.missing_s(analyzer.last_s)},
             'covered_s': [analyzer.first_s, analyzer.last_s], 'gaps': analyzer.gaps,
             'preset': description.get('preset'), 'half_backlash_m': list(spec.half_backlash),
             'roles': dict(spec.layout.roles), 'columns': columns, 'segments': segments,
@@ -331,11 +339,11 @@ def _plot(segment: dict, window: np.ndarray, spec: TraceSpec, preset, directory:
 
 
 def _state_line(report: dict) -> str:
-    if report['finalized']:
-        return 'finalized'
+    if report['complete']:
+        return report['status']
     first, last = report['covered_s']
-    return (f"{report['status']}; analysed up to its last complete record: "
-            f'{first:.3f}-{last:.3f} s simulated')
+    upto = 'analysed' if report['finalized'] else 'analysed up to its last complete record'
+    return f"{report['status']}; {upto}: {first:.3f}-{last:.3f} s simulated"
 
 
 def format_table(report: dict) -> str:
@@ -376,11 +384,12 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
                     'P-P mesh accelerations and impact types over its last window. The bag is '
                     'streamed (memory does not grow with its length). A bag that is not '
                     'finalised (cut, killed, a full disk) is analysed up to its last complete '
-                    f'record, labelled with the time it covers, and the exit code is '
+                    'record, labelled with the time it covers; so is a bag whose node died or '
+                    'whose recording failed, and the exit code is then '
                     f'{EXIT_TRUNCATED}.',
-        epilog=f'exit codes: {EXIT_OK} finalised bag analysed, {EXIT_TRUNCATED} bag truncated '
-               f'or not finalised (analysed up to its end), {EXIT_USAGE} bad option or '
-               'unreadable bag')
+        epilog=f'exit codes: {EXIT_OK} complete recording analysed, {EXIT_TRUNCATED} incomplete '
+               'recording (truncated or not finalised, the node died, or the recording failed) '
+               f'analysed up to its end, {EXIT_USAGE} bad option or unreadable bag')
     parser.add_argument('bag', help='bag directory (or its .mcap file)')
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.add_argument('--plot', metavar='DIR', help='write one PNG per segment into DIR')
@@ -406,7 +415,7 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     if report['gaps']:
         print(f"rattle-analyze: warning: the recorded state has {report['gaps']} gap(s) "
               '(the recorder dropped samples)', file=sys.stderr)
-    if not report['finalized']:
+    if not report['complete']:
         print(f'rattle-analyze: warning: {_state_line(report)}', file=sys.stderr)
         return EXIT_TRUNCATED
     return EXIT_OK

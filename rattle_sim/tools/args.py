@@ -8,6 +8,8 @@ the option, the value and the accepted range, and exit code 2
 """
 
 import argparse
+import os
+from pathlib import Path
 import sys
 from typing import Callable
 
@@ -16,7 +18,8 @@ import pydantic
 from rattle_sim.errors import EXIT_USAGE
 from rattle_sim.model.schema import integer, quantity
 
-__all__ = ['bounded_float', 'bounded_int', 'OneLineParser', 'schema_value']
+__all__ = ['bounded_float', 'bounded_int', 'cpu_cores', 'OneLineParser', 'output_folder',
+           'schema_value']
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -58,3 +61,23 @@ def bounded_float(lo: float, hi: float) -> Callable[[str], float]:
 def bounded_int(lo: int, hi: int) -> Callable[[str], int]:
     """Return an argparse type: a whole number in ``[lo, hi]``."""
     return schema_value(quantity(lo, hi, parse=integer))
+
+
+def output_folder(text: str) -> str:
+    """Return ``text`` if a folder can be made there: refuse a file, or a path under a file."""
+    path = Path(text)
+    blocker = next((p for p in (path, *path.parents) if os.path.lexists(p) and not p.is_dir()),
+                   None)
+    if blocker is not None:
+        where = '' if blocker == path else f' ({str(blocker)!r} is a file)'
+        what = 'is a file, not a folder' if blocker == path else 'cannot be a folder'
+        raise argparse.ArgumentTypeError(f'{text!r} {what}{where}')
+    return text
+
+
+def cpu_cores() -> int:
+    """Return the number of CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1

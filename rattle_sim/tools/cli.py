@@ -563,15 +563,20 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def _add_cluster_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--workers', type=int, default=None, metavar='N',
-                   help='worker processes of the local Dask cluster (default: one per core)')
+    from rattle_sim.tools.args import bounded_int, cpu_cores
+    cores = cpu_cores()
+    p.add_argument('--workers', type=bounded_int(1, cores), default=None, metavar='N',
+                   help=f'worker processes of the local Dask cluster, 1..{cores} (the cores '
+                        'here; default: one per core, and never more than the cells to '
+                        'compute)')
     p.add_argument('--scheduler', metavar='ADDRESS', default=None,
                    help='use an existing Dask cluster, e.g. tcp://host:8786 (see the README)')
 
 
 def _add_study_arguments(p: argparse.ArgumentParser) -> None:
     from rattle_sim.solve.engines import ENGINE_NAMES
-    p.add_argument('--out', metavar='DIR', default=None,
+    from rattle_sim.tools.args import output_folder
+    p.add_argument('--out', metavar='DIR', default=None, type=output_folder,
                    help='output folder (default: studies/<name>/)')
     _add_cluster_arguments(p)
     p.add_argument('--engine', choices=ENGINE_NAMES, default=None,
@@ -814,7 +819,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('targets', nargs='?', metavar='TARGETS',
                    help='a targets YAML file, or a shipped one by name (see --list)')
     p.add_argument('--list', action='store_true', help='list the shipped targets files')
-    p.add_argument('--out', metavar='DIR', default=None,
+    from rattle_sim.tools.args import output_folder
+    p.add_argument('--out', metavar='DIR', default=None, type=output_folder,
                    help='output folder (default: calibrations/<name>/)')
     p.add_argument('--resume', action='store_true',
                    help='reuse the cells computed by an earlier run into --out')
