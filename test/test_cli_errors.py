@@ -9,6 +9,7 @@ import pytest
 
 from rattle_sim.errors import EXIT_USAGE
 from rattle_sim.tools.args import cpu_cores
+from rattle_sim.tools.cli import WORKERS_PER_CORE
 from ros_harness import executable
 
 
@@ -35,9 +36,9 @@ def test_an_out_that_is_a_file_or_under_one_is_refused(tmp_path, command):
     assert taken.read_text() == 'keep me'
 
 
-@pytest.mark.parametrize('value', ['0', str(cpu_cores() + 1), '1e9', 'many'])
+@pytest.mark.parametrize('value', ['0', str(WORKERS_PER_CORE * cpu_cores() + 1), '1e9', 'many'])
 def test_workers_is_bounded_by_the_cores(tmp_path, value):
-    """--workers lies in 1..cores (the help says so); beyond is refused at once."""
+    """--workers lies in 1..2 x cores (the help says so); beyond is refused at once."""
     line = _refused(['study', 'fig18c_stopper', '--workers', value, '--out',
                      str(tmp_path / 'out')], tmp_path)
     assert '--workers' in line and value in line
@@ -47,7 +48,7 @@ def test_workers_is_bounded_by_the_cores(tmp_path, value):
 def test_workers_help_states_the_bound():
     result = subprocess.run([executable('rattle-sim'), 'study', '--help'], capture_output=True,
                             text=True, timeout=60)
-    assert f'1..{cpu_cores()}' in ' '.join(result.stdout.split())
+    assert f'1..{WORKERS_PER_CORE * cpu_cores()}' in ' '.join(result.stdout.split())
 
 
 def test_design_check_of_a_folder_or_a_path_without_suffix_is_one_line(tmp_path):

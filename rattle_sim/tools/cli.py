@@ -28,6 +28,10 @@ def _stderr(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+#: Most local Dask workers per CPU core that ``--workers`` accepts (the cells are CPU-bound).
+WORKERS_PER_CORE = 2
+
+
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr, with exit code 2."""
 
@@ -564,11 +568,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def _add_cluster_arguments(p: argparse.ArgumentParser) -> None:
     from rattle_sim.tools.args import bounded_int, cpu_cores
-    cores = cpu_cores()
-    p.add_argument('--workers', type=bounded_int(1, cores), default=None, metavar='N',
-                   help=f'worker processes of the local Dask cluster, 1..{cores} (the cores '
-                        'here; default: one per core, and never more than the cells to '
-                        'compute)')
+    most = WORKERS_PER_CORE * cpu_cores()
+    p.add_argument('--workers', type=bounded_int(1, most), default=None, metavar='N',
+                   help=f'worker processes of the local Dask cluster, 1..{most} '
+                        f'({WORKERS_PER_CORE} per core here; default: one per core; never '
+                        'more than the cells to compute)')
     p.add_argument('--scheduler', metavar='ADDRESS', default=None,
                    help='use an existing Dask cluster, e.g. tcp://host:8786 (see the README)')
 
