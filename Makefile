@@ -11,7 +11,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 # Keep DDS discovery on the loopback interface (tests and the demo talk only to localhost).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: venv demo test lint clean
+.PHONY: venv demo test lint docs clean
 
 venv: $(STAMP)
 
@@ -27,6 +27,10 @@ $(STAMP): $(VPY) requirements.txt setup.py setup.cfg
 
 demo: $(STAMP)
 	$(VENV)/bin/rattle-sim demo
+
+# Regenerate the blocks of real output (<!-- real-output --> in the Markdown files).
+docs: $(STAMP)
+	$(VPY) -m rattle_sim.tools.real_output README.md $(wildcard docs/*.md)
 
 lint: $(STAMP)
 	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node

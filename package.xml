@@ -7,26 +7,38 @@
   <maintainer email="dev@rattle-sim.invalid">rattle_sim maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- ROS packages -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>ros2launch</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+
+  <!-- Python packages with a rosdep key (rosdistro's rosdep/python.yaml) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pydantic</exec_depend>
+  <exec_depend>python3-pandas</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <!--
-    numba, mcap and rosbags are not declared here because there are no rosdep
-    keys for them that can be relied on. On a real ROS 2 install, resolve the
-    keys above with rosdep and install those three with pip, at the versions
-    pinned in requirements.txt.
+    mcap, dask, distributed and pyarrow have no rosdep key: install them with pip, at the
+    versions pinned in requirements.txt (the README's "real ROS 2 Jazzy install" recipe
+    does). The system packages rosdep installs may be older than the pinned versions the
+    package is tested with; the recipe's pip line installs those over them.
   -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

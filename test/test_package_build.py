@@ -1,7 +1,9 @@
-"""Packaging checks: package.xml metadata and a colcon build into a temporary tree."""
+"""Packaging checks: package.xml's dependencies, and a colcon build into a temporary tree."""
 
+import ast
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 from xml.etree import ElementTree
@@ -10,21 +12,45 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'rattle_sim'
+#: The executables, each run as ``ros2 run rattle_sim <name>`` after a colcon build.
 EXECUTABLES = ('sim_node', 'rattle-sim', 'rattle-analyze', 'rattle-replay')
-EXEC_DEPENDS = (
-    'rclpy',
-    'std_msgs',
-    'sensor_msgs',
-    'diagnostic_msgs',
-    'rosgraph_msgs',
-    'ros2launch',
-    'python3-numpy',
-    'python3-scipy',
-    'python3-yaml',
-    'python3-matplotlib',
-)
-TEST_DEPENDS = ('ament_flake8', 'ament_pep257', 'python3-pytest')
+#: What each third-party module that the package imports is declared as: its rosdep key,
+#: or None where there is none (installed with pip from requirements-ros.txt).
+IMPORTS = {
+    'rclpy': 'rclpy', 'builtin_interfaces': 'builtin_interfaces',
+    'rcl_interfaces': 'rcl_interfaces', 'std_msgs': 'std_msgs', 'sensor_msgs': 'sensor_msgs',
+    'diagnostic_msgs': 'diagnostic_msgs', 'rosgraph_msgs': 'rosgraph_msgs',
+    'launch': 'launch', 'launch_ros': 'launch_ros',
+    'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
+    'matplotlib': 'python3-matplotlib', 'pydantic': 'python3-pydantic',
+    'annotated_types': 'python3-pydantic',  # installed with pydantic, which needs it
+    'pandas': 'python3-pandas', 'numba': 'python3-numba',
+    'llvmlite': 'python3-numba',  # installed with numba, which needs it
+    'rosbags': 'python3-rosbags-pip',
+    'mcap': None, 'dask': None, 'distributed': None, 'pyarrow': None,
+}
+#: Needed without being imported: pandas' parquet engine, which studies/store.py names.
+NAMED_ONLY = {'pyarrow'}
+#: The pip names of the modules without a rosdep key.
+PIP_NAMES = {'mcap': 'mcap', 'dask': 'dask', 'distributed': 'distributed', 'pyarrow': 'pyarrow'}
+#: Declared for ``ros2 launch``, which the package's launch file needs.
+EXEC_ONLY = ('ros2launch',)
+TEST_DEPENDS = ('ament_flake8', 'ament_pep257', 'python3-pytest', 'mcap-ros2-support')
 BUILD_TIMEOUT_S = 300.0
+
+
+def _third_party_imports() -> set:
+    """Return the top-level modules that rattle_sim, its scripts and launch file import."""
+    found = set()
+    files = [*(REPO / PACKAGE).rglob('*.py'), REPO / 'scripts' / 'sim_node',
+             *(REPO / 'launch').glob('*.py')]
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+            if isinstance(node, ast.Import):
+                found.update(alias.name.split('.')[0] for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                found.add(node.module.split('.')[0])
+    return found - set(sys.stdlib_module_names) - {PACKAGE}
 
 
 def _build_artifacts(root: Path) -> set[str]:
@@ -49,9 +75,33 @@ def test_package_xml_declares_format3_ament_python_and_dependencies() -> None:
     assert root.findtext('license') == 'Apache-2.0'
     assert root.findtext('export/build_type') == 'ament_python'
     exec_depends = [e.text for e in root.findall('exec_depend')]
-    assert sorted(exec_depends) == sorted(EXEC_DEPENDS)
+    keys = {key for key in IMPORTS.values() if key}
+    assert sorted(exec_depends) == sorted(keys | set(EXEC_ONLY))
     test_depends = [e.text for e in root.findall('test_depend')]
     assert sorted(test_depends) == sorted(TEST_DEPENDS)
+
+
+def test_every_import_is_declared_with_its_rosdep_key_or_pinned_for_pip() -> None:
+    """Each third-party module imported is in package.xml, or has no key and is pinned.
+
+    A module without a rosdep key is named in package.xml and the README, and pinned in
+    requirements-ros.txt at the version of requirements.txt (as every pin there is).
+    """
+    assert _third_party_imports() | NAMED_ONLY == set(IMPORTS)
+    pins = dict(re.findall(r'^([A-Za-z0-9_.-]+)==(\S+)', (REPO / 'requirements.txt').read_text(),
+                           re.M))
+    ros_pins = dict(re.findall(r'^([A-Za-z0-9_.-]+)==(\S+)',
+                               (REPO / 'requirements-ros.txt').read_text(), re.M))
+    assert ros_pins and all(pins.get(name) == version for name, version in ros_pins.items())
+    comment = ' '.join(c.text for c in ElementTree.parse(
+        REPO / 'package.xml', ElementTree.XMLParser(target=ElementTree.TreeBuilder(
+            insert_comments=True))).getroot().iter(ElementTree.Comment))
+    readme = (REPO / 'README.md').read_text()
+    for module, key in IMPORTS.items():
+        if key is None:
+            assert PIP_NAMES[module] in ros_pins, module
+            assert PIP_NAMES[module] in comment, module
+            assert f'`{PIP_NAMES[module]}`' in readme, module
 
 
 @pytest.mark.slow
@@ -98,10 +148,16 @@ def test_colcon_build_installs_executables_index_marker_and_config(tmp_path: Pat
     # presets (what `ros2 run` would start after `source install/setup.bash`).
     site = next(prefix.glob('lib/python3*/site-packages'))
     env = dict(os.environ, PYTHONPATH=str(site))
-    for args in (['sim_node', '--help'], ['rattle-sim', 'modes', '--preset', 'dmf', '--json']):
-        run = subprocess.run([sys.executable, str(lib / args[0])] + args[1:], env=env,
+    # `ros2 run rattle_sim NAME` runs lib/rattle_sim/NAME of the package's prefix: each one
+    # starts from there and answers --help.
+    for name in EXECUTABLES:
+        run = subprocess.run([sys.executable, str(lib / name), '--help'], env=env,
                              capture_output=True, text=True, timeout=120, cwd=tmp_path)
-        assert run.returncode == 0, run.stderr
+        assert run.returncode == 0 and 'usage: ' in run.stdout, (name, run.stderr)
+    run = subprocess.run([sys.executable, str(lib / 'rattle-sim'), 'modes', '--preset', 'dmf',
+                          '--json'], env=env, capture_output=True, text=True, timeout=120,
+                         cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
     assert 'natural_frequencies_hz' in run.stdout
     probe = subprocess.run([sys.executable, '-c', 'import rattle_sim; print(rattle_sim.__file__)'],
                            env=env, capture_output=True, text=True, timeout=60, cwd=tmp_path)

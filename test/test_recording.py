@@ -357,7 +357,6 @@ def test_the_writer_survives_every_stop_signal_and_finalises_when_its_input_ends
 _PRODUCER = """
 import sys, time
 from rattle_sim.ros.recording import BagRecorder
-from rattle_sim.ros.session_end import NODE_DIED, RECORDING_FAILED, SessionEnd, STOPPED
 from rattle_sim.ros.state_recorder import typestore
 store = typestore()
 f64 = store.types['std_msgs/msg/Float64']
@@ -973,6 +972,115 @@ def test_replay_delivers_every_message_in_order(recorded):
     assert got and got == expected[len(expected) - len(got):], out
     sent = recorded['sent']['/throttle']
     assert [m.data for _, m in throttle] == sent[len(sent) - len(throttle):]
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_replay_offers_the_description_latched(recorded):
+    """The replay's description publisher is transient local: a late subscriber still gets it.
+
+    The probe subscribes only once the replay's publisher is in the graph and has had half
+    a second to publish (the description is the bag's first message, replayed at once).
+    """
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+    domain = next_domain_id()
+    probe = Probe(domain)
+    replay = subprocess.Popen([executable('rattle-replay'), str(recorded['bag']), '--delay', '0',
+                               '--topics', '/rattle_sim/description', '/clock'],
+                              env=ros_env(domain), stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        info = []
+        assert probe.spin_until(lambda: info.extend(probe.node.get_publishers_info_by_topic(
+            '/rattle_sim/description')) or info, 30.0)
+        assert info[0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        probe.spin_for(0.5)
+        got = []
+        probe.node.create_subscription(
+            String, '/rattle_sim/description', got.append,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        assert probe.spin_until(lambda: got, 10.0)
+        assert json.loads(got[0].data)['preset'] == 'clutch_a'
+    finally:
+        replay.kill()
+        replay.communicate(timeout=30)
+        probe.close()
+
+
+def _write_long_bag(bag: Path, seconds: int) -> int:
+    """Record ``seconds`` of what the node records at its defaults, built from canned messages.
+
+    Per simulated millisecond a joint state, the mesh accelerations and the clock; every
+    10 ms an analysis-profile state batch of 1000 samples (random float32, 24 kB, which
+    zstd cannot shrink); every second the diagnostics.  Return the messages written.
+    """
+    store = typestore()
+    types = store.types
+    joint = types['sensor_msgs/msg/JointState'](
+        header=types['std_msgs/msg/Header'](stamp=types['builtin_interfaces/msg/Time'](
+            sec=0, nanosec=0), frame_id=''), name=list(NAMES), position=np.zeros(5),
+        velocity=np.zeros(5), effort=np.zeros(5))
+    mesh = types['std_msgs/msg/Float64MultiArray'](
+        layout=types['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0), data=np.zeros(2))
+    clock = types['rosgraph_msgs/msg/Clock'](clock=types['builtin_interfaces/msg/Time'](
+        sec=0, nanosec=0))
+    text = types['std_msgs/msg/String'](data=json.dumps({'preset': 'clutch_a'}))
+    canned = {topic: bytes(store.serialize_cdr(msg, msgtype)) for topic, msgtype, msg in (
+        ('/driveline/joint_states', 'sensor_msgs/msg/JointState', joint),
+        ('/driveline/mesh_accelerations', 'std_msgs/msg/Float64MultiArray', mesh),
+        ('/clock', 'rosgraph_msgs/msg/Clock', clock),
+        ('/rattle_sim/description', 'std_msgs/msg/String', text))}
+    columns = ['engaged_mesh.delta', 'unloaded_mesh.delta', 'clutch_damper.delta',
+               'engaged_mesh.accel', 'unloaded_mesh.accel', 'clutch_damper.force']
+    rng = np.random.default_rng(1)
+    recorder = BagRecorder(bag)
+    recorder.write('/rattle_sim/description', 'std_msgs/msg/String', 0,
+                   canned['/rattle_sim/description'])
+    for ms in range(1, seconds * 1000 + 1):
+        stamp = ms * 1_000_000
+        for topic, msgtype in (('/driveline/joint_states', 'sensor_msgs/msg/JointState'),
+                               ('/driveline/mesh_accelerations',
+                                'std_msgs/msg/Float64MultiArray'),
+                               ('/clock', 'rosgraph_msgs/msg/Clock')):
+            recorder.write(topic, msgtype, stamp, canned[topic])
+        if ms % 10 == 0:
+            label = (f'sample k0={(ms - 10) * 100} dk=1 rate_hz=100000.0 throttle=1.0 '
+                     'engine_rpm=1800.0 firing_hz=60.0')
+            recorder.write(STATE_TOPIC, 'std_msgs/msg/Float32MultiArray', stamp,
+                           state_message(store, ANALYSIS, rng.normal(size=(1000, 6)), columns,
+                                         label))
+        if ms % 1000 == 0:
+            recorder.write('/rattle_sim/description', 'std_msgs/msg/String', stamp,
+                           canned['/rattle_sim/description'])
+            while recorder.backlog() > 50:  # a producer no faster than the writer
+                time.sleep(0.01)
+    recorder.close()
+    assert recorder.error is None and recorder.dropped == 0
+    return recorder.written
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_replaying_a_60_s_recording_streams_in_under_300_mb(tmp_path, monkeypatch):
+    """rattle-replay of 60 simulated seconds (186,000 messages, 130 MB) peaks under 300 MB.
+
+    It reads the bag message by message twice, holding at most a second of it; holding its
+    messages in memory instead takes about 370 MiB on this bag (measured).
+    """
+    bag = tmp_path / 'long'
+    count = _write_long_bag(bag, 60)
+    size = sum(f.stat().st_size for f in bag.iterdir())
+    assert count == 60 * 3100 + 61 and size > 120e6
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(next_domain_id()))
+    proc, peak_kb = run_measuring_peak('rattle_sim.ros.replay',
+                                       [str(bag), '--rate', '1000', '--delay', '0'],
+                                       timeout_s=600)
+    assert proc.returncode == 0, proc.stderr
+    assert f'published {count} messages' in proc.stdout + proc.stderr
+    print(f'peak RSS of rattle-replay on 60 s ({size / 1e6:.0f} MB): {peak_kb / 1024:.0f} MiB')
+    assert 0 < peak_kb < 300 * 1024, peak_kb
 
 
 @pytest.mark.ros

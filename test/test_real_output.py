@@ -1,0 +1,66 @@
+"""The blocks of real output in the Markdown files still match what their commands print.
+
+``rattle_sim.tools.real_output`` runs each marked block's commands (``make docs`` rewrites
+the blocks); here every marked block of every Markdown file of the repository is run and
+compared, numbers aside.  The mechanism itself is tested on small files first.
+"""
+
+from pathlib import Path
+
+import pytest
+
+from rattle_sim.tools.real_output import check_file, find_blocks, masked, regenerate_file
+
+REPO = Path(__file__).resolve().parents[1]
+#: Folders that hold no documentation of this repository.
+SKIPPED = {'.git', '.venv', 'build', 'install', 'log', 'runs', 'studies', 'calibrations'}
+
+
+def _markdown_files() -> list:
+    return sorted(p for p in REPO.rglob('*.md')
+                  if not SKIPPED & set(p.relative_to(REPO).parts[:-1]))
+
+
+def test_masking_ignores_numbers_and_blank_runs_but_not_words():
+    assert masked('simulated 6.000 s in  6.007 s (x1.2e-3, -4)') == \
+        masked('simulated 5.999 s in 12.5 s (x7e+8, 0)')
+    assert masked('recorded 18613 messages') != masked('recorded 18613 samples')
+    assert masked('a\n\nb') == masked('a\nb')
+
+
+def test_a_marked_block_is_regenerated_and_then_checks_clean(tmp_path):
+    doc = tmp_path / 'doc.md'
+    doc.write_text('Intro.\n\n<!-- real-output: printf "x y\\n" > data.txt -->\n```text\n'
+                   '$ cat data.txt\nstale 1\n$ echo 42; ros2 run rattle_sim rattle-sim '
+                   '--version | cut -c1-10\n```\n\n```text\n$ unmarked\nkept\n```\n')
+    (block,) = find_blocks(doc)
+    assert [c for c, _ in block.commands] == [
+        'cat data.txt', 'echo 42; ros2 run rattle_sim rattle-sim --version | cut -c1-10']
+    reports = check_file(doc)
+    assert len(reports) == 2 and '-stale #' in reports[0] and '+x y' in reports[0]
+    assert regenerate_file(doc) == 1
+    text = doc.read_text()
+    assert '$ cat data.txt\nx y\n$ echo 42' in text and 'rattle-sim' in text.split('42')[1]
+    assert '$ unmarked\nkept\n' in text
+    assert check_file(doc) == []
+
+
+def test_a_marker_must_stand_on_a_block_of_commands(tmp_path):
+    doc = tmp_path / 'doc.md'
+    doc.write_text('<!-- real-output -->\nnot a fence\n')
+    with pytest.raises(ValueError, match='right above a fence'):
+        find_blocks(doc)
+    doc.write_text('<!-- real-output -->\n```text\nno prompt\n```\n')
+    with pytest.raises(ValueError, match='begins with'):
+        find_blocks(doc)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_every_real_output_block_of_the_docs_matches_its_commands():
+    """README.md (and any docs/*.md) blocks marked real-output are what the code prints."""
+    files = _markdown_files()
+    assert REPO / 'README.md' in files
+    assert sum(len(find_blocks(f)) for f in files) >= 6
+    reports = [r for f in files for r in check_file(f)]
+    assert not reports, '\n\n'.join(reports) + '\n\n(run `make docs` to regenerate them)'
