@@ -156,15 +156,22 @@ def test_diagnostics_carry_the_input_counts(context, node):
 
 
 class FakeRecorder:
-    """A bag recorder whose writer fails when told to (as with a full disk)."""
+    """A bag recorder whose writer fails when told to (as with a full disk).
+
+    As the real one, it counts what it is handed after the failure as dropped.
+    """
 
     def __init__(self, path) -> None:
         self.path, self.error, self.written, self.dropped = path, None, 0, 0
         self.closed = False
+        self.reason = None
 
     def write(self, topic, msgtype, stamp, payload) -> None:
         assert not self.closed
-        self.written += 1
+        if self.error is not None:
+            self.dropped += 1
+        else:
+            self.written += 1
 
     def write_state(self, stamp, rows, columns) -> None:
         self.write('/driveline/state', None, stamp, rows)
@@ -172,8 +179,8 @@ class FakeRecorder:
     def flush(self) -> None:
         pass
 
-    def close(self) -> None:
-        self.closed = True
+    def close(self, reason: str = '') -> None:
+        self.closed, self.reason = True, reason
 
 
 def test_a_failed_recording_is_an_error_at_once_and_the_node_goes_on(context, monkeypatch):
@@ -194,13 +201,14 @@ def test_a_failed_recording_is_an_error_at_once_and_the_node_goes_on(context, mo
         while sim.sim.t < t + 0.05 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert sim.sim.t >= t + 0.05  # the simulation goes on
-        assert recorder.written <= written + 1  # nothing more is handed to a failed writer
+        assert recorder.written <= written + 1  # nothing more is written by a failed writer
+        assert recorder.dropped >= 3 * 50  # every later message is counted: 3 per chunk
         status = []
         monkeypatch.setattr(sim.pubs['/diagnostics'], 'publish', status.append)
         sim._publish_diagnostics()
         assert status[0].status[0].level == bytes([2])
         assert diagnostics_values(status[0])['recording_error'] == recorder.error
-        assert sim.finish() == 1 and recorder.closed
+        assert sim.finish() == 1 and recorder.closed and recorder.reason == 'shutdown'
     finally:
         sim.destroy_node()
 

@@ -354,6 +354,33 @@ def test_the_writer_survives_every_stop_signal_and_finalises_when_its_input_ends
     assert len(rows) == 2000 and rows[-1, 0] == 1999 * DT
 
 
+def test_a_killed_writer_is_named_and_the_counts_say_what_the_bag_holds(tmp_path):
+    """SIGKILL of the writer alone: the error names the signal; written is what the file holds.
+
+    The writer reports what is on disk after every flush, so the recorder still knows it
+    when the writer is gone; every other message handed over counts as dropped.
+    """
+    store = typestore()
+    f64 = store.types['std_msgs/msg/Float64']
+    payload = store.serialize_cdr(f64(data=1.0), 'std_msgs/msg/Float64')
+    recorder = BagRecorder(tmp_path / 'bag', flush_interval_s=0.05)
+    assert recorder.wait_ready(30.0)
+    for k in range(640):
+        recorder.write('/clock', 'std_msgs/msg/Float64', k, payload)
+    deadline = time.monotonic() + 30.0
+    while recorder.written < 640 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    os.kill(recorder._process.pid, signal.SIGKILL)
+    for k in range(640, 1000):
+        recorder.write('/clock', 'std_msgs/msg/Float64', k, payload)
+    recorder.close()
+    assert recorder.error == ('the bag writer ended unexpectedly (killed by SIGKILL); the bag '
+                              'keeps the 640 messages it had on disk, not finalised')
+    assert (recorder.written, recorder.dropped, recorder.offered) == (640, 360, 1000)
+    status = BagReader(tmp_path / 'bag').status()
+    assert status.truncated and status.counts == {'/clock': 640}
+
+
 _PRODUCER = """
 import sys, time
 from rattle_sim.ros.recording import BagRecorder
@@ -541,6 +568,40 @@ def test_a_bag_cut_in_half_is_analysed_up_to_its_end_and_labelled_truncated(inpr
     assert rows[-1, 0] == last
     full_rows, _ = read_state(inprocess['full'])
     assert np.array_equal(rows, full_rows[:len(rows)])  # what is there is exactly as recorded
+
+
+def _record_ends(mcap: Path) -> list:
+    """Return the byte offset after each top-level record of an MCAP file (chunks whole)."""
+    ends = []
+    with open(mcap, 'rb') as stream:
+        for _ in StreamReader(stream, emit_chunks=True).records:
+            ends.append(stream.tell())
+    return ends
+
+
+def test_the_truncation_message_says_where_and_how_the_file_ends(inprocess, tmp_path):
+    """Cut mid-record: the offset named is where the partial record starts, not the size.
+
+    Cut at the end of a complete chunk (what the writer does after a failure): the file
+    stops cleanly there, and the message says so.
+    """
+    mcap = next(inprocess['full'].glob('*.mcap'))
+    data = mcap.read_bytes()
+    ends = _record_ends(mcap)
+    middle = len(data) // 2
+    last_whole = max(e for e in ends if e <= middle)
+    assert last_whole < middle
+    for name, size in (('partial', middle), ('clean', last_whole)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / mcap.name).write_bytes(data[:size])
+    partial = BagReader(tmp_path / 'partial').status().problems
+    assert f'{mcap.name} ends in a partial record at byte {last_whole} of {middle} ' \
+           '(EndOfFile)' in partial[0], partial
+    clean = BagReader(tmp_path / 'clean').status()
+    assert clean.truncated and clean.problems[:2] == [
+        f'{mcap.name} stops cleanly after its last complete record, at byte {last_whole}',
+        f'{mcap.name} has no end of data and no MCAP summary (its writer never finished it)']
+    assert clean.counts == BagReader(tmp_path / 'partial').status().counts
 
 
 def test_a_bag_without_its_summary_is_not_finalised(inprocess, tmp_path):

@@ -463,6 +463,8 @@ class BagRecorder:
                 pickle.dump(item, stream, protocol=pickle.HIGHEST_PROTOCOL)
                 stream.flush()
             except (BrokenPipeError, OSError, ValueError) as exc:
+                # The writer is gone: its report (how it ended) is the error to keep.
+                self._done.wait(10.0)
                 self._fail(f'the bag writer stopped: {_describe(exc)}')
                 break
         try:
