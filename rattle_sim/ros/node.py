@@ -93,6 +93,8 @@ class SimNode(Node):
         self.pacer = Pacer(1.0 / p.publish_rate_hz, p.real_time_factor,
                            max_catch_up_s=p.max_catch_up_s)
         self.delays = injected_delays()
+        if p.stop_with_parent:
+            self.stop_request.watch_parent()
         self.runner = LiveRunner(self.sim, self.pacer, self.window, on_chunk=self._publish,
                                  take_inputs=self._take_inputs, stop=self.stop_request,
                                  duration_s=p.duration_s, log=self.get_logger().info,
@@ -295,8 +297,11 @@ class SimNode(Node):
                                             rate_hz=p.record_rate_hz) if self.recorder else None
 
     def _record(self, topic: tp.Topic, data: bytes, t: float = None) -> None:
-        """Hand a message's CDR bytes to the bag, logged at ``t`` (default: now) [s]."""
-        if self.recorder is not None and self.record_error is None:
+        """Hand a message's CDR bytes to the bag, logged at ``t`` (default: now) [s].
+
+        After a failure too: the recorder counts what it can no longer write as dropped.
+        """
+        if self.recorder is not None:
             stamp = self.sim.t if t is None else t
             self.recorder.write(topic.recorded_name, topic.msgtype, int(round(stamp * 1e9)), data)
             if topic is tp.DIAGNOSTICS:
@@ -304,7 +309,7 @@ class SimNode(Node):
 
     def _record_state(self, rows, *, flush: bool = False) -> None:
         """Hand the chunk's samples (with throttle and speed) to /driveline/state."""
-        if self.recorder is not None and self.record_error is None:
+        if self.recorder is not None:
             if rows is not None and len(rows):
                 self.state_recorder.add(rows, self.sim.throttle, self.sim.inputs.rpm,
                                         self.sim.firing_hz)
@@ -323,7 +328,7 @@ class SimNode(Node):
         if self.recorder is None:
             return ''
         self._record_state(None, flush=True)
-        self.recorder.close()
+        self.recorder.close(reason=self.stop_request.reason or 'shutdown')
         self._check_recording()
         return (f', recorded {self.recorder.written} messages to {self.recorder.path}'
                 f' ({self.recorder.dropped} dropped)')
