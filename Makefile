@@ -38,7 +38,7 @@ lint: $(STAMP)
 
 test: $(STAMP)
 	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node
-	$(VPY) -m pytest -q test
+	$(VPY) -m pytest -q --durations=15 test examples/tip_out_shaper/test
 
 clean:
 	rm -rf build install log $(VENV) .numba_cache .pytest_cache .ruff_cache *.egg-info

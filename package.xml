@@ -15,6 +15,8 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>ros2launch</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
@@ -28,6 +30,8 @@
   <exec_depend>python3-pandas</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- the pytest plugin (rattle_sim.testing) that other packages' tests use -->
+  <exec_depend>python3-pytest</exec_depend>
   <!--
     mcap, dask, distributed and pyarrow have no rosdep key: install them with pip, at the
     versions pinned in requirements.txt (the README's "real ROS 2 Jazzy install" recipe

@@ -20,6 +20,8 @@ IMPORTS = {
     'rclpy': 'rclpy', 'builtin_interfaces': 'builtin_interfaces',
     'rcl_interfaces': 'rcl_interfaces', 'std_msgs': 'std_msgs', 'sensor_msgs': 'sensor_msgs',
     'diagnostic_msgs': 'diagnostic_msgs', 'rosgraph_msgs': 'rosgraph_msgs',
+    'std_srvs': 'std_srvs', 'ament_index_python': 'ament_index_python',
+    'pytest': 'python3-pytest',  # the plugin of rattle_sim.testing
     'launch': 'launch', 'launch_ros': 'launch_ros',
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
     'matplotlib': 'python3-matplotlib', 'pydantic': 'python3-pydantic',
@@ -163,4 +165,44 @@ def test_colcon_build_installs_executables_index_marker_and_config(tmp_path: Pat
                            env=env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert probe.stdout.strip().startswith(str(site))
 
+    assert _build_artifacts(REPO) == artifacts_before, 'colcon wrote into the source tree'
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+def test_the_example_package_builds_and_its_fixture_test_passes_under_colcon_test(tmp_path):
+    """``colcon build`` of rattle_sim and the example, then ``colcon test`` of the example.
+
+    Its test uses the rattle_sim fixture of the install tree (the plugin found through the
+    installed entry point).  The node it starts is this environment's (``RATTLE_SIM_NODE``,
+    without the install tree's PYTHONPATH): the install tree's would compile the engine
+    again, for its sources' new paths.  (The whole example test runs under plain pytest in
+    ``make test``; here its quick test.)
+    """
+    artifacts_before = _build_artifacts(REPO)
+    colcon = str(Path(sys.executable).parent / 'colcon')
+    base = [colcon, '--log-base', str(tmp_path / 'log')]
+    paths = ['--paths', str(REPO), str(REPO / 'examples' / 'tip_out_shaper')]
+    trees = ['--build-base', str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install')]
+    build = subprocess.run(base + ['build', *paths, *trees, '--event-handlers', 'console_direct-'],
+                           cwd=tmp_path, capture_output=True, text=True,
+                           timeout=BUILD_TIMEOUT_S, check=False)
+    assert build.returncode == 0, f'colcon build failed:\n{build.stdout}\n{build.stderr}'
+    assert (tmp_path / 'install' / 'tip_out_shaper' / 'lib' / 'tip_out_shaper' /
+            'tip_out_shaper').is_file()
+    node = tmp_path / 'sim_node'
+    venv_node = Path(sys.executable).parent / 'sim_node'
+    node.write_text(f'#!/bin/sh\nunset PYTHONPATH\nexec {venv_node} "$@"\n')
+    node.chmod(0o755)
+    test = subprocess.run(base + ['test', *paths, *trees, '--packages-select', 'tip_out_shaper',
+                                  '--pytest-args', '-k', 'tip_in', '-p', 'no:cacheprovider',
+                                  '--event-handlers', 'console_direct-'],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                          check=False, env=dict(os.environ, RATTLE_SIM_NODE=str(node)))
+    assert test.returncode == 0, f'colcon test failed:\n{test.stdout[-4000:]}\n{test.stderr}'
+    result = subprocess.run(base + ['test-result', '--test-result-base', str(tmp_path / 'build'),
+                                    '--verbose'], cwd=tmp_path, capture_output=True, text=True,
+                            timeout=60, check=False)
+    assert result.returncode == 0 and '0 errors, 0 failures' in result.stdout, result.stdout
+    assert re.search(r'Summary: [1-9]\d* tests?,', result.stdout), result.stdout
     assert _build_artifacts(REPO) == artifacts_before, 'colcon wrote into the source tree'
