@@ -34,10 +34,10 @@ docs: $(STAMP)
 	$(VPY) -m rattle_sim.tools.real_output README.md $(wildcard docs/*.md)
 
 lint: $(STAMP)
-	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node
+	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
 
 test: $(STAMP)
-	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node
+	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
 	$(VPY) -m pytest -q --durations=15 test examples/tip_out_shaper/test
 
 clean:
