@@ -85,3 +85,23 @@ def test_a_step_while_running_is_refused_with_its_reason(rattle_sim_session):
 def test_a_recorded_session_is_finalised_when_the_test_ends(rattle_sim):
     rattle_sim.step(0.1)
     assert rattle_sim.bag is not None  # the fixture checks that the bag is finalised
+
+
+def test_a_reset_starts_the_clock_again_and_the_recording_a_new_segment(rattle_sim_session):
+    """/clock restarts at 0; the bag's time goes on, and rattle-analyze segments at the reset."""
+    from rattle_sim.tools.analyze import analyze_bag
+
+    sim = rattle_sim_session('clutch_c', record=True)
+    sim.step(0.3)
+    assert sim.reset() == 0.0
+    assert sim.wait_for(lambda: sim.latest('clock').clock.nanosec == 0 and
+                        sim.latest('clock').clock.sec == 0, 5.0)
+    sim.step(0.2)
+    assert sim.latest().header.stamp.nanosec == 200_000_000
+    assert sim.stop() == 0
+    report = analyze_bag(sim.bag)
+    runs = [(s['run'], s['condition']) for s in report['segments']]
+    assert runs == [(0, 'wot'), (1, 'wot')]
+    first, second = report['segments']
+    assert first['end_s'] == pytest.approx(0.3) and second['start_s'] > first['end_s']
+    assert second['end_s'] - second['start_s'] == pytest.approx(0.2, abs=2e-5)

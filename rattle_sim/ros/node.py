@@ -64,6 +64,8 @@ class SimNode(Node):
         self._last_warning, self._warnings, self._drops = {}, {}, 0
         self._taken, self._parameter_updates, self._syncing = [], {}, False
         self._sync_due, self._published = None, False
+        # the recording's time: the simulated time, continued across resets
+        self._record_offset, self._t_published = 0.0, 0.0
         p = self._declare_parameters()
         # The topics first: DDS discovers them while the engine loads (or compiles).
         self.inputs = {t.name: diagnostics.InputCounter() for t in tp.INPUTS}
@@ -215,6 +217,7 @@ class SimNode(Node):
     def _publish(self, rows, stamps, index) -> None:
         """Publish (and record) one message set per stamp of a chunk."""
         position, velocity, effort, accel = self.sim.outputs(rows, index)
+        self._t_published = stamps[-1]
         joint_states, accelerations, clock = (self.wires[t.name] for t in tp.PUBLISHED_STATE)
         split = [tp.split_stamp(t) for t in stamps]
         sets = list(zip(joint_states.batch(split, position, velocity, effort),
@@ -253,7 +256,14 @@ class SimNode(Node):
         return max(1, round(step_s / self.pacer.period_s)) if step_s > 0.0 else 1
 
     def _on_reset(self) -> None:
-        self.get_logger().info('reset: t = 0 from the static point of the current inputs')
+        """Log a reset; a recording goes on after the run that ended, as a new run."""
+        if self._t_published > 0.0:  # a reset before any step starts no new run
+            self._record_offset += self._t_published + self.sim.sample_dt
+            self._t_published = 0.0
+            if self.state_recorder is not None:
+                self.state_recorder.reset(self._record_offset)
+        self.get_logger().info('reset: t = 0 from the static point of the current inputs' + (
+            f'; recorded from {self._record_offset:.6f} s on' if self.recorder else ''))
 
     # Every second: the ROS graph, the pacing, the recording's health, /diagnostics ---------
 
@@ -302,7 +312,7 @@ class SimNode(Node):
         After a failure too: the recorder counts what it can no longer write as dropped.
         """
         if self.recorder is not None:
-            stamp = self.sim.t if t is None else t
+            stamp = self._record_offset + (self.sim.t if t is None else t)
             self.recorder.write(topic.recorded_name, topic.msgtype, int(round(stamp * 1e9)), data)
             if topic is tp.DIAGNOSTICS:
                 self.recorder.flush()

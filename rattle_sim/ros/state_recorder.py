@@ -10,21 +10,26 @@ which batches them into messages for a bag writer (see
     clutch's (and the damper's) twist and torque.  One
     ``std_msgs/msg/Float32MultiArray`` per batch; the time is implicit.
     The layout's first dimension is labelled
-    ``sample k0=K dk=D rate_hz=R throttle=X engine_rpm=N firing_hz=F``: row
-    ``j`` was sampled at ``(K + j D) / R`` seconds (``R`` the integrator's
-    sample rate, ``D`` the decimation), under the given throttle [0..1],
-    engine speed [rpm] and firing frequency [Hz]; a batch ends where they
-    change.  The second dimension's label lists the columns,
-    ``<coupling>.<quantity>`` separated by commas.  float32 keeps 24 bits of
+    ``sample k0=K dk=D rate_hz=R throttle=X engine_rpm=N firing_hz=F run=U``: row
+    ``j`` was sampled at ``(K + j D) / R`` seconds of the recording (``R`` the
+    integrator's sample rate, ``D`` the decimation), under the given throttle
+    [0..1], engine speed [rpm] and firing frequency [Hz], in run ``U`` (0, then
+    one more after each reset of the simulation); a batch ends where they change.
+    The second dimension's label lists the columns, ``<coupling>.<quantity>``
+    separated by commas.  float32 keeps 24 bits of
     mantissa: 6e-8 relative, i.e. 6e-12 m on a 0.1 mm displacement and 6e-8
     of a P-P acceleration.
 ``full``
     every column of the sample layout in float64, as earlier bags: one
     ``std_msgs/msg/Float64MultiArray`` per batch whose second dimension is
-    labelled ``t,<coupling>.delta|rate|accel|force...,throttle,engine_rpm,firing_hz``.
+    labelled ``t,<coupling>.delta|rate|accel|force...,throttle,engine_rpm,firing_hz``
+    and whose first is ``sample run=U``; ``t`` is the recording's time.
 
-The messages' log time is the simulated time of their last sample.  This
-module does not import rclpy.
+The recording's time is the simulated time, continued across resets: after a
+reset the simulation starts again at t = 0, and its samples are recorded from
+the end of the run before on (see :meth:`StateRecorder.reset`), so that a bag's
+time never goes back.  The messages' log time is the recording time of their
+last sample.  This module does not import rclpy.
 """
 
 from dataclasses import dataclass
@@ -102,6 +107,7 @@ class StateBatch:
     :param firing_hz: firing frequency per sample [Hz], shape (m,)
     :param index: ``(k0, dk, rate_hz)`` of an analysis batch (sample ``j`` at
         ``(k0 + j dk) / rate_hz``), or None for a full one
+    :param run: the run of the samples: 0, and one more after each reset
     """
 
     t: np.ndarray
@@ -111,6 +117,7 @@ class StateBatch:
     engine_rpm: np.ndarray
     firing_hz: np.ndarray
     index: Union[tuple, None] = None
+    run: int = 0
 
     def __len__(self) -> int:
         """Return the number of samples."""
@@ -140,10 +147,10 @@ def state_message(store, profile: str, rows: np.ndarray, columns: Sequence[str],
                                      msgtype))
 
 
-def _sample_label(k0: int, dk: int, rate_hz: float, inputs: tuple) -> str:
+def _sample_label(k0: int, dk: int, rate_hz: float, inputs: tuple, run: int) -> str:
     throttle, rpm, firing = inputs
     return (f'{SAMPLE_LABEL} k0={k0} dk={dk} rate_hz={rate_hz!r} throttle={throttle!r} '
-            f'engine_rpm={rpm!r} firing_hz={firing!r}')
+            f'engine_rpm={rpm!r} firing_hz={firing!r} run={run}')
 
 
 def _parse_label(label: str) -> dict:
@@ -173,18 +180,19 @@ def decode_state(msg) -> StateBatch:
         raise ValueError(msg_)
     data = data.reshape(m, width)
     meta = _parse_label(dims[0].label)
-    if not meta:  # a full batch: t, the layout's columns, then the inputs
+    run = int(meta.get('run', 0))
+    if 'k0' not in meta:  # a full batch: t, the layout's columns, then the inputs
         if columns[0] != 't' or tuple(columns[-3:]) != INPUT_COLUMNS:
             msg_ = f'full state columns {list(columns[:3])}... do not begin with t and end ' \
                    f'with {list(INPUT_COLUMNS)}'
             raise ValueError(msg_)
         return StateBatch(data[:, 0], columns[1:-3], data[:, 1:-3], data[:, -3], data[:, -2],
-                          data[:, -1])
+                          data[:, -1], run=run)
     k0, dk, rate = int(meta['k0']), int(meta['dk']), float(meta['rate_hz'])
     t = (k0 + dk * np.arange(m, dtype=np.int64)) * (1.0 / rate)
     return StateBatch(t, columns, data, np.full(m, float(meta['throttle'])),
                       np.full(m, float(meta['engine_rpm'])), np.full(m, float(meta['firing_hz'])),
-                      (k0, dk, rate))
+                      (k0, dk, rate), run)
 
 
 class StateRecorder:
@@ -229,6 +237,9 @@ class StateRecorder:
         self.rows_recorded = 0
         self.messages = 0
         self.t_last_s = None
+        #: The run being recorded: 0, and one more after each :meth:`reset`.
+        self.run = 0
+        self._offset_k = 0  # integrator samples before this run, in the recording's time
         self._store = typestore()
         self._lock = threading.Lock()
         self._pending = []
@@ -250,7 +261,7 @@ class StateRecorder:
         """
         if rows is None or not len(rows):
             return
-        k = np.rint(rows[:, 0] * self.sample_rate_hz).astype(np.int64)
+        k = np.rint(rows[:, 0] * self.sample_rate_hz).astype(np.int64) + self._offset_k
         if self.every > 1:
             keep = k % self.every == 0
             rows, k = rows[keep], k[keep]
@@ -277,6 +288,17 @@ class StateRecorder:
         with self._lock:
             self._emit()
 
+    def reset(self, offset_s: float) -> None:
+        """Start the next run: its samples (from t = 0 again) are recorded from ``offset_s``.
+
+        :param offset_s: the recording's time of the new run's t = 0 [s], after every
+            sample recorded so far
+        """
+        with self._lock:
+            self._emit()
+            self.run += 1
+            self._offset_k = int(round(offset_s * self.sample_rate_hz))
+
     def _next_k(self) -> int:
         return self._pending_k0 + self._pending_rows * self.every
 
@@ -285,6 +307,7 @@ class StateRecorder:
             return rows[:, self._select].astype(np.float32)
         out = np.empty((len(rows), rows.shape[1] + len(INPUT_COLUMNS)))
         out[:, :rows.shape[1]] = rows
+        out[:, 0] += self._offset_k / self.sample_rate_hz  # the recording's time
         out[:, rows.shape[1]:] = inputs
         return out
 
@@ -294,10 +317,10 @@ class StateRecorder:
         batch = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
         k_last = self._pending_k0 + (self._pending_rows - 1) * self.every
         t_last = k_last * (1.0 / self.sample_rate_hz)
-        label = SAMPLE_LABEL
+        label = f'{SAMPLE_LABEL} run={self.run}'
         if self.profile == ANALYSIS:
             label = _sample_label(self._pending_k0, self.every, self.sample_rate_hz,
-                                  self._pending_inputs)
+                                  self._pending_inputs, self.run)
         payload = state_message(self._store, self.profile, batch, self.columns, label)
         self._pending, self._pending_rows = [], 0
         self.recorder.write(STATE_TOPIC, self.msgtype, int(round(t_last * 1e9)), payload)

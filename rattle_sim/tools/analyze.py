@@ -2,10 +2,12 @@
 
 The recording's high-rate state topic holds the integrator's samples with
 the effective throttle, so the run is split into segments of one condition
-(WOT, coast or mixed).  Each segment's metrics are those of its last window
-of N firing cycles (:func:`rattle_sim.solve.trace.last_window`, as the node's
-diagnostics cut it), and the segment counts as converged when that window's
-P-P agrees with the window before.
+(WOT, coast or mixed); a reset of the simulation (the node's ``~/reset``)
+starts a new segment too, and the table then names each segment's run.  Each
+segment's metrics are those of its last window of N firing cycles
+(:func:`rattle_sim.solve.trace.last_window`, as the node's diagnostics cut it),
+and the segment counts as converged when that window's P-P agrees with the
+window before.
 
 The bag is read batch by batch (:mod:`rattle_sim.ros.bag_reader`), and only
 the last two windows of the current segment are kept, so memory does not
@@ -99,7 +101,7 @@ def _count(counts: dict, values: np.ndarray) -> None:
 class _Segment:
     """The samples of the open segment that its last two windows can still need."""
 
-    def __init__(self, condition: str, code: int, t0: float) -> None:
+    def __init__(self, condition: str, code: tuple, t0: float) -> None:
         self.condition = condition
         self.code = code
         self.start_s = t0
@@ -185,10 +187,11 @@ class SegmentAnalyzer:
         code = _codes(np.asarray(batch.throttle))
         edges = np.concatenate(([0], np.flatnonzero(np.diff(code)) + 1, [len(code)]))
         for a, b in zip(edges[:-1], edges[1:]):
-            if self._open is None or self._open.code != code[a]:
+            key = (int(code[a]), batch.run)  # a reset of the simulation starts a segment too
+            if self._open is None or self._open.code != key:
                 self._close()
                 condition = condition_for_throttle(float(batch.throttle[a])).value
-                self._open = _Segment(condition, int(code[a]), float(t[a]))
+                self._open = _Segment(condition, key, float(t[a]))
             firing = np.asarray(batch.firing_hz[a:b], dtype=float)
             keep_s = 2.0 * self.cycles / min(self._open.min_firing, float(firing.min())) * 1.01
             self._open.add(rows[a:b], np.asarray(batch.engine_rpm[a:b], dtype=float), firing,
@@ -223,7 +226,8 @@ class SegmentAnalyzer:
             converged = all(relative_change(a, b) <= self.tolerance
                             for a, b in zip(metrics.pp(), before.pp()))
         result = {
-            'condition': seg.condition, 'start_s': seg.start_s, 'end_s': seg.end_s,
+            'condition': seg.condition, 'run': seg.code[1],
+            'start_s': seg.start_s, 'end_s': seg.end_s,
             'steady': steady, 'converged': converged,
             'engaged': metrics.engaged.to_dict(), 'unloaded': metrics.unloaded.to_dict(),
             'impact': metrics.impact.value, 'band_hz': metrics.band_hz,
@@ -348,12 +352,15 @@ def _state_line(report: dict) -> str:
 
 def format_table(report: dict) -> str:
     """Return a human-readable table of the segments."""
+    runs = any(s.get('run') for s in report['segments'])
     lines = [f"bag {report['bag']} ({_state_line(report)}), preset "
              f"{report['preset'] or 'unknown'}",
-             f"{'#':>2} {'condition':9s} {'from [s]':>9s} {'to [s]':>8s} {'steady':>6s} "
+             f"{'#':>2} {'cond/run' if runs else 'condition':9s} {'from [s]':>9s} "
+             f"{'to [s]':>8s} {'steady':>6s} "
              f"{'engaged P-P':>12s} {'impact':13s} {'unloaded P-P':>13s} {'impact':13s}"]
     for k, s in enumerate(report['segments']):
-        lines.append(f"{k:2d} {s['condition']:9s} {s['start_s']:9.3f} {s['end_s']:8.3f} "
+        condition = f"{s['condition']}/{s['run']}" if runs else s['condition']
+        lines.append(f"{k:2d} {condition:9s} {s['start_s']:9.3f} {s['end_s']:8.3f} "
                      f"{'yes' if s['steady'] else 'no':>6s} "
                      f"{format_pp(s['engaged']['pp_acceleration_m_s2']):>12s} "
                      f"{s['engaged']['impact']:13s} "
