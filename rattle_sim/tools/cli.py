@@ -419,9 +419,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Live demo: WOT, tip-out, coast; record a bag, then analyse it."""
+    """Live demo: WOT, tip-out, coast for each clutch; record, analyse, compare."""
     from rattle_sim.tools.demo import run_demo
-    return run_demo(preset=args.preset, rpm=args.rpm, runs_dir=Path(args.runs_dir))
+    presets = tuple(p.strip() for p in args.presets.split(',') if p.strip())
+    return run_demo(presets=presets, rpm=args.rpm, runs_dir=Path(args.runs_dir))
 
 
 def cmd_overview(args: argparse.Namespace) -> int:
@@ -799,14 +800,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--quiet', action='store_true', help='no progress on stderr')
     p.set_defaults(func=cmd_continue, rtol=1e-6)
 
-    p = sub.add_parser('demo', help='the main job: live node run with a tip-out, recorded '
-                                    'and analysed',
-                       description='Start sim_node (WOT), tip out to coast after about 3 s on '
-                                   '/throttle, stop after about 3 s of coast, record a bag '
-                                   'under runs/ and analyse it.')
-    p.add_argument('--preset', default='clutch_a', help='preset (default: clutch_a)')
-    p.add_argument('--rpm', type=_value(schema.EngineSpeedRpm), default=1800.0,
-                   help='engine speed [rev/min] (default: 1800)')
+    p = sub.add_parser('demo', help="the main job: the paper's tip-out (Fig. 13) live on the "
+                                    'node, clutch A against clutch C, recorded and analysed',
+                       description='For each clutch: start sim_node in real time at WOT, tip '
+                                   'out to coast on /throttle after 2 s, stop after 3 s of '
+                                   'coast, record a bag under runs/ and analyse it; then '
+                                   "print the clutches' segments side by side with the "
+                                   "paper's impact types and draw the unloaded pair around "
+                                   'the tip-out.')
+    p.add_argument('--presets', default='clutch_a,clutch_c', metavar='LIST',
+                   help='comma-separated presets (default: clutch_a,clutch_c)')
+    p.add_argument('--rpm', type=_value(schema.EngineSpeedRpm), default=3000.0,
+                   help='engine speed [rev/min] (default: 3000, as Fig. 13)')
     p.add_argument('--runs-dir', default='runs', help='where bags and plots go (default: runs)')
     p.set_defaults(func=cmd_demo)
 

@@ -1,92 +1,142 @@
-"""The main job: a live tip-in / tip-out run of the node, recorded and analysed.
+"""The main job: the paper's tip-out (Fig. 13), live on the node, recorded and analysed.
 
-1. start ``sim_node`` (clutch_a, 1800 rpm, WOT) recording to a new bag under ``runs/``;
-2. after about 3 s of WOT, tip out to coast on ``/throttle``;
-3. stop after about 3 s of coast (the node's ``duration_s``), which finalises the bag;
-4. analyse the bag offline and print the table and where the plots are.
+For clutch A and then clutch C (Yoon & Kim 2015, Table 1), at 3000 rpm:
 
-Only the virtual environment is needed: the node runs from its console script
-and the tip-out is published by a small rclpy node here.  Discovery stays on
-localhost.
+1. start ``sim_node`` in real time, recording to a new bag under ``runs/``
+   (:class:`rattle_sim.testing.SimHandle`: a private ROS domain, discovery on
+   localhost, stopped as a terminal would);
+2. after :data:`WOT_S` of wide-open throttle, tip out to coast on ``/throttle``;
+3. the node stops after :data:`COAST_S` of coast (its ``duration_s``), which
+   finalises the bag;
+4. analyse the bag offline.
+
+Then print both clutches' segments side by side with the paper's impact types
+(Tables 4 and 6: A rattles double-sided once it coasts, C stays quiet), and draw
+the unloaded pair's relative motion and acceleration around the tip-out, where
+clutch A's rattle sets in.
 """
 
 from datetime import datetime
 from pathlib import Path
-import random
-import subprocess
 import time
 
+import numpy as np
+
+__all__ = ['COAST_S', 'PRESETS', 'run_demo', 'RPM', 'WOT_S']
+
+#: The clutches compared: the paper's rattling and quiet ones.
+PRESETS = ('clutch_a', 'clutch_c')
+#: Engine speed [rpm] (Fig. 13: WOT 3000 rpm, then coast).
+RPM = 3000.0
 #: Simulated seconds of WOT before the tip-out, and of coast after it.
-WOT_S = 3.0
-COAST_S = 3.0
+WOT_S, COAST_S = 2.0, 3.0
+#: The span drawn around the tip-out [s before, s after].
+AROUND_S = (0.1, 0.4)
 
 
 def _say(message: str) -> None:
     print(message, flush=True)
 
 
-def run_demo(*, preset: str = 'clutch_a', rpm: float = 1800.0,
-             runs_dir: Path = Path('runs')) -> int:
-    """Run the live demo; return the exit code."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from std_msgs.msg import Float64
+def _live_run(preset: str, rpm: float, bag: Path) -> None:
+    """Run one clutch live: WOT, the tip-out, coast, recorded into ``bag``."""
+    from rattle_sim.testing import SimHandle
 
-    from rattle_sim.tools.analyze import analyze_bag, format_table
-    from rattle_sim.tools.ros_session import ros_environment, Session, sim_node_command
-
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
-    bag = runs_dir / f'demo_{preset}_{stamp}'
-    domain = random.randint(1, 100)
-    command = sim_node_command({'preset': preset, 'engine_rpm': rpm,
-                                'duration_s': WOT_S + COAST_S, 'record_path': bag})
-    _say(f'[demo] starting sim_node ({preset}, {rpm:g} rpm, WOT) on ROS domain {domain}, '
-         f'recording to {bag}')
-    node = subprocess.Popen(command, env=ros_environment(domain))
-    session = Session('rattle_demo', domain)
-    # Simulated time from the 1 Hz diagnostics, advanced by the wall clock in between
-    # (the node runs at real_time_factor 1): cheaper than following the 1 kHz /clock.
-    anchor = {}
-
-    def on_diagnostics(msg) -> None:
-        values = {kv.key: kv.value for kv in msg.status[0].values}
-        anchor['sim'], anchor['wall'] = float(values['sim_time_s']), time.monotonic()
-        _say(f"[demo] simulated {anchor['sim']:.1f} s of {WOT_S + COAST_S:g} s "
-             f"({values['condition']}): unloaded mesh {values.get('unloaded_impact', '...')}")
-
-    session.node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
-    throttle = session.node.create_publisher(Float64, '/throttle', 10)
-    tipped = False
+    duration = WOT_S + COAST_S
+    _say(f'[demo] starting sim_node ({preset}, {rpm:g} rpm, WOT) in real time, recording to '
+         f'{bag}')
+    sim = SimHandle(preset, lockstep=False, record=bag,
+                    parameters={'engine_rpm': rpm, 'duration_s': duration})
+    tipped, shown = None, 0
     try:
-        deadline = time.monotonic() + 120.0
-        while node.poll() is None and time.monotonic() < deadline:
-            session.spin_once(0.005)
-            if tipped or not anchor:
-                continue
-            sim_time = anchor['sim'] + time.monotonic() - anchor['wall']
-            if sim_time >= WOT_S:
-                throttle.publish(Float64(data=0.0))
-                tipped = True
-                _say(f'[demo] tip-out at t = {sim_time:.3f} s: /throttle <- 0.0')
-        code = node.wait(timeout=30.0)
-    except KeyboardInterrupt:
-        node.send_signal(2)
-        node.wait(timeout=30.0)
-        raise
+        while sim.process.poll() is None:
+            time.sleep(0.002)
+            clock = sim.latest('clock')
+            t = clock.clock.sec + 1e-9 * clock.clock.nanosec if clock else 0.0
+            if tipped is None and t >= WOT_S:
+                sim.publish('throttle', 0.0)
+                tipped = t
+                _say(f'[demo] tip-out at t = {t:.3f} s: /throttle <- 0.0')
+            if len(sim.diagnostics) > shown:
+                shown = len(sim.diagnostics)
+                values = sim.diagnostics_values()
+                _say(f"[demo] simulated {float(values['sim_time_s']):.1f} s of {duration:g} s "
+                     f"({values['condition']}): unloaded mesh "
+                     f"{values.get('unloaded_impact', '...')}")
     finally:
-        session.close()
-        if node.poll() is None:
-            node.terminate()
-            node.wait(timeout=30.0)
+        code = sim.stop()
     if code != 0:
-        _say(f'[demo] sim_node exited with code {code}')
-        return 1
-    if not tipped:
-        _say('[demo] warning: the run ended before the tip-out could be sent')
-    _say(f'[demo] analysing {bag}')
-    report = analyze_bag(bag, plot_dir=runs_dir / f'{bag.name}_plots')
-    print(format_table(report))
-    for path in report['plots']:
-        _say(f'[demo] plot: {path}')
-    _say(f'[demo] bag: {bag} (open it with ros2 bag info / play, or rattle-replay)')
+        raise RuntimeError(f'sim_node exited with code {code}:\n{sim.log()}')
+
+
+def _around(bag: Path, t_tip: float) -> tuple:
+    """Return the unloaded pair's (t, relative displacement, acceleration) around the tip-out."""
+    from rattle_sim.ros.bag_reader import BagReader, iter_state
+
+    t, delta, accel = [], [], []
+    lo, hi = t_tip - AROUND_S[0], t_tip + AROUND_S[1]
+    for batch in iter_state(BagReader(bag)):
+        keep = (batch.t >= lo) & (batch.t <= hi)
+        if keep.any():
+            t.append(batch.t[keep])
+            delta.append(batch.data[keep, batch.columns.index('unloaded_mesh.delta')])
+            accel.append(batch.data[keep, batch.columns.index('unloaded_mesh.accel')])
+    return np.concatenate(t), np.concatenate(delta), np.concatenate(accel)
+
+
+def side_by_side(reports: dict, rpm: float = RPM) -> str:
+    """Return every clutch's segments in one table, with the paper's impact type at ``rpm``."""
+    from rattle_sim.solve.trace import format_pp
+    from rattle_sim.tools.reproduce import paper_cells
+
+    paper = {(c.preset, c.condition, c.rpm): c.impact for c in paper_cells()}
+    lines = [f"{'clutch':9s} {'condition':9s} {'from [s]':>8s} {'to [s]':>7s} "
+             f"{'engaged P-P':>12s} {'impact':13s} {'unloaded P-P':>13s} {'impact':13s} paper"]
+    for preset, report in reports.items():
+        for s in report['segments']:
+            lines.append(
+                f"{preset:9s} {s['condition']:9s} {s['start_s']:8.3f} {s['end_s']:7.3f} "
+                f"{format_pp(s['engaged']['pp_acceleration_m_s2']):>12s} "
+                f"{s['engaged']['impact']:13s} "
+                f"{format_pp(s['unloaded']['pp_acceleration_m_s2']):>13s} "
+                f"{s['unloaded']['impact']:13s} "
+                f"{paper.get((preset, s['condition'], rpm), '—')}")
+    return '\n'.join(lines)
+
+
+def run_demo(*, presets=PRESETS, rpm: float = RPM, runs_dir: Path = Path('runs')) -> int:
+    """Run the demo; return the exit code.
+
+    :param presets: the clutches, one live run each
+    :param rpm: the engine speed [rev/min]
+    :param runs_dir: where the bags and plots go
+    """
+    from rattle_sim.ros.bag_reader import BagReader
+    from rattle_sim.tools.analyze import analyze_bag, format_table, read_description
+    from rattle_sim.tools.plots import plot_tip_out
+
+    stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
+    reports, traces = {}, []
+    for preset in presets:
+        bag = runs_dir / f'demo_{preset}_{stamp}'
+        runs_dir.mkdir(parents=True, exist_ok=True)
+        _live_run(preset, rpm, bag)
+        _say(f'[demo] analysing {bag}')
+        report = analyze_bag(bag, plot_dir=runs_dir / f'{bag.name}_plots')
+        # where the recorded throttle changed: the node applies the tip-out at a chunk
+        t_tip = next((s['start_s'] for s in report['segments'] if s['condition'] != 'wot'),
+                     WOT_S)
+        print(format_table(report))
+        for path in report['plots']:
+            _say(f'[demo] plot: {path}')
+        reports[preset] = report
+        description = read_description(BagReader(bag)) or {}
+        backlash = description.get('couplings', {}).get('unloaded_mesh', {}).get('backlash_m')
+        traces.append((preset, t_tip, *_around(bag, t_tip), backlash))
+        _say(f'[demo] bag: {bag} (open it with ros2 bag info / play, or rattle-replay)')
+    _say(f"[demo] the paper's tip-out at {rpm:g} rpm, clutch by clutch (Tables 4 and 6):")
+    print(side_by_side(reports, rpm))
+    path = plot_tip_out(traces, runs_dir / f'demo_{stamp}_tip_out.png',
+                        title=f'tip-out at {rpm:g} rpm: the unloaded pair')
+    _say(f'[demo] plot of the tip-out: {path}')
     return 0

@@ -95,6 +95,39 @@ def plot_rattle(rows: np.ndarray, layout: SampleLayout, half_backlash: Sequence[
     return save_figure(fig, path)
 
 
+def plot_tip_out(traces: Sequence[tuple], path: Union[str, Path], *, title: str = '') -> Path:
+    """Draw the unloaded pair around a tip-out, one row per run, as in Fig. 13.
+
+    Left its relative displacement with the backlash limits +-b/2 (impacts where it
+    reaches them), right its relative acceleration; a dashed line marks the tip-out.
+
+    :param traces: per run ``(label, t_tip [s], t [s], displacement [m], acceleration
+        [m/s²], backlash b [m] or None)``
+    :param path: output PNG path
+    :param title: figure title
+    """
+    fig = Figure(figsize=(12, 2.8 * len(traces) + 0.6), dpi=DPI)
+    axes = np.atleast_2d(fig.subplots(len(traces), 2, squeeze=False))
+    for (label, t_tip, t, delta, accel, backlash), (ax_d, ax_a) in zip(traces, axes):
+        ax_d.plot(t, delta * 1e3, linewidth=0.6)
+        if backlash:
+            for level in (0.5 * backlash, -0.5 * backlash):
+                ax_d.axhline(level * 1e3, color='red', linestyle=':', linewidth=1.0)
+        ax_a.plot(t, accel, linewidth=0.5)
+        for ax, unit in ((ax_d, 'relative displacement [mm]'),
+                         (ax_a, 'relative acceleration [m/s^2]')):
+            ax.axvline(t_tip, color='black', linestyle='--', linewidth=0.8)
+            ax.set_ylabel(unit)
+            ax.set_title(f'{label}: unloaded pair')
+            ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel('time [s] (dashed: the tip-out)')
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
 def plot_clutch_curve(law, path: Union[str, Path], *, title: str = '') -> Path:
     """Draw a clutch damper's torque curve and hysteresis loop, as in Fig. 2."""
     fig = Figure(figsize=(6, 4.2), dpi=DPI)
