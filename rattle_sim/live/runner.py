@@ -119,6 +119,9 @@ class LiveRunner:
         self._anchor, self._k = sim.t, 0
         self._buffer = None
         self._pacing = {}  # pacing settings to apply at the next chunk boundary
+        #: Resets so far.
+        self.resets = 0
+        self._simulated_before = 0.0  # simulated time before the last reset [s]
         self._thread = threading.Thread(target=self._run, name=THREAD_NAME,
                                         daemon=True)
 
@@ -273,6 +276,8 @@ class LiveRunner:
                 self._chunk(stamps, samples)
                 remaining -= len(stamps)
         elif request.kind == RESET:
+            self._simulated_before += sim.t
+            self.resets += 1
             sim.reset()
             self.window.clear()
             self._repace({})
@@ -334,11 +339,12 @@ class LiveRunner:
     def summary(self) -> str:
         """Return a one-line account of the run so far."""
         wall = (self.wall_end or time.monotonic()) - self.wall_start
-        t, pacer = self.sim.t, self.pacer
+        t, pacer = self._simulated_before + self.sim.t, self.pacer
         median, p99 = pacer.lateness()
         paced = '' if math.isnan(median) else (
             f', chunk lateness median {1e3 * median:.3f} ms, p99 {1e3 * p99:.3f} ms, late '
             f'chunks {100.0 * pacer.late / max(pacer.ticks, 1):.2f} %, fell behind '
             f'{pacer.drops} times ({pacer.dropped_s:.3f} s)')
-        return (f'simulated {t:.3f} s in {wall:.3f} s wall (real-time factor '
+        runs = f' in {self.resets + 1} runs' if self.resets else ''
+        return (f'simulated {t:.3f} s{runs} in {wall:.3f} s wall (real-time factor '
                 f'{t / wall if wall > 0 else 0.0:.3f}), missed deadlines {pacer.missed}' + paced)

@@ -72,8 +72,8 @@ TARGETS = {
                  's from process start to the first message received'),
 }
 
-_SUMMARY = re.compile(r'simulated ([\d.]+) s in ([\d.]+) s wall \(real-time factor ([\d.]+)\), '
-                      r'missed deadlines (\d+)')
+_SUMMARY = re.compile(r'simulated ([\d.]+) s(?: in \d+ runs)? in ([\d.]+) s wall \(real-time '
+                      r'factor ([\d.]+)\), missed deadlines (\d+)')
 _LATENESS = re.compile(r'chunk lateness median ([\d.]+) ms, p99 ([\d.]+) ms(?:, late chunks '
                        r'([\d.]+) %, fell behind (\d+) times \(([\d.]+) s\))?')
 _INPUTS = re.compile(r'(\w+) (\d+) received, (\w+) lost, (\d+) rejected')
