@@ -32,6 +32,7 @@ import os
 from pathlib import Path
 import random
 import re
+import statistics
 import subprocess
 import tempfile
 import time
@@ -54,10 +55,13 @@ SETTLE_S, TAIL_S = 1.0, 1.0
 #: Repeats of the start-up case.
 START_UP_REPEATS = 5
 
+#: Steps of 1 ms in the lock-step case, and repeats of its 1 s step.
+LOCKSTEP_STEPS, LONG_STEPS = 2000, 3
+
 #: Every case, in the order they run.
 CASES = ('start_up', 'real_time', 'real_time_recording', 'free_running',
          'free_running_recording', 'throttle_1khz', 'throttle_10khz', 'profile_1000',
-         'engines')
+         'lockstep', 'engines')
 
 #: ``case: (figure, comparison, target, description)``.
 TARGETS = {
@@ -70,6 +74,8 @@ TARGETS = {
     'profile_1000': ('late_chunks_percent', '<=', 1.0, 'late chunks [%]'),
     'start_up': ('first_received_s_max', '<=', 1.5,
                  's from process start to the first message received'),
+    'lockstep': ('steps_per_s', '>=', 500.0, '~/step calls of 1 ms per second'),
+    'lockstep_1s': ('real_time_factor', '>=', 30.0, 'real-time factor of one 1 s ~/step'),
 }
 
 _SUMMARY = re.compile(r'simulated ([\d.]+) s(?: in \d+ runs)? in ([\d.]+) s wall \(real-time '
@@ -307,12 +313,65 @@ def start_up(*, preset: str, executable: Optional[str] = None,
             'first_received_stamp_s': missed, 'first_received_s_max': max(received)}
 
 
+def lockstep(*, preset: str, rpm: float, executable: Optional[str] = None) -> dict:
+    """Return how fast an rclpy client steps the paused node: 1 ms steps, then 1 s steps.
+
+    The client calls ``~/step`` and spins until the reply, one call after the other
+    (``spin_once``: rclpy's ``spin_until_future_complete`` adds milliseconds per call).
+    """
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    domain = random.randint(101, 200)
+    session = Session('rattle_bench_stepper', domain)
+    command = sim_node_command({'preset': preset, 'engine_rpm': rpm, 'start_paused': 'true',
+                                'step_s': 0.001})
+    if executable:
+        command[0] = executable
+    proc = subprocess.Popen(command, env=ros_environment(domain), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.STDOUT)
+    try:
+        step = session.node.create_client(Trigger, '/rattle_sim/step')
+        parameters = session.node.create_client(SetParameters, '/rattle_sim/set_parameters')
+        if not (step.wait_for_service(timeout_sec=300.0) and
+                parameters.wait_for_service(timeout_sec=30.0)):
+            raise RuntimeError('the node did not offer ~/step')
+
+        def call(client, request):
+            future = client.call_async(request)
+            while not future.done():
+                session.spin_once(0.01)
+            return future.result()
+        call(step, Trigger.Request())  # the first step loads what it needs
+        start = time.perf_counter()
+        for _ in range(LOCKSTEP_STEPS):
+            reply = call(step, Trigger.Request())
+        rate = LOCKSTEP_STEPS / (time.perf_counter() - start)
+        call(parameters, SetParameters.Request(parameters=[
+            Parameter('step_s', value=1.0).to_parameter_msg()]))
+        walls = []
+        for _ in range(LONG_STEPS):
+            start = time.perf_counter()
+            reply = call(step, Trigger.Request())
+            walls.append(time.perf_counter() - start)
+        return {'steps_per_s': rate, 'one_s_step_wall_s': walls,
+                'real_time_factor': 1.0 / statistics.median(walls),
+                'simulated_s': float(reply.message)}
+    finally:
+        proc.send_signal(2)
+        proc.wait(timeout=60)
+        session.close()
+
+
 def _case(name: str, *, preset: str, rpm: float, executable: Optional[str],
           directory: Path) -> dict:
     base = {'preset': preset, 'engine_rpm': rpm}
     bag = {'record_path': str(directory / f'{name}_{time.monotonic_ns()}')}
     if name == 'start_up':
         return start_up(preset=preset, executable=executable)
+    if name == 'lockstep':
+        return lockstep(preset=preset, rpm=rpm, executable=executable)
     if name == 'engines':
         return {engine: _report(run_node({**base, **bag, 'engine': engine,
                                           'duration_s': REAL_TIME_S}, executable=executable))
@@ -349,8 +408,12 @@ def _report(run: NodeRun) -> dict:
 
 
 def _verdict(case: str, report: dict) -> Optional[bool]:
-    if case not in TARGETS:
-        return None
+    if case == 'lockstep':
+        return _verdict('lockstep_1s', report) and _met('lockstep', report)
+    return _met(case, report) if case in TARGETS else None
+
+
+def _met(case: str, report: dict) -> bool:
     figure, comparison, target, _ = TARGETS[case]
     value = report.get(figure)
     if value is None:
@@ -392,6 +455,12 @@ def format_case(case: str, figures: dict) -> str:
                 ', '.join(f'{x:.2f}' for x in figures['first_published_s']) +
                 ' s; stamps of the first received ' +
                 ', '.join(f'{x:.3f}' for x in figures['first_received_stamp_s']) + ' s)')
+    elif case == 'lockstep':
+        walls = ', '.join(f'{w * 1e3:.1f}' for w in figures['one_s_step_wall_s'])
+        return (f'{figures["steps_per_s"]:.0f} steps of 1 ms per second from an rclpy client '
+                f'(target >= 500: {"met" if _met("lockstep", figures) else "NOT met"}); one '
+                f'step of 1 s in {walls} ms, real-time factor {figures["real_time_factor"]:.1f} '
+                f'(target >= 30: {"met" if _met("lockstep_1s", figures) else "NOT met"})')
     elif case == 'engines':
         return '; '.join(f'{engine}: node + writer {f["total_cpu_s_per_s"]:.3f} CPU s per s, '
                          f'lateness p99 {f.get("lateness_p99_ms")} ms'
@@ -433,16 +502,18 @@ def page_lines(report: dict, baseline: Optional[dict] = None) -> list:
     header = ['case', 'figure', 'target', 'measured'] + (['baseline'] if baseline else [])
     rows = []
     for case, (figure, comparison, target, what) in TARGETS.items():
-        if case not in cases:
+        source = 'lockstep' if case == 'lockstep_1s' else case  # one case, two targets
+        if source not in cases:
             continue
-        value = cases[case].get(figure)
+        figures = cases[source]
         row = [case, what, f'{comparison} {target:g}',
-               f'{_number(value)} ({"met" if cases[case]["verdict"] else "not met"})']
+               f'{_number(figures.get(figure))} ({"met" if _met(case, figures) else "not met"})']
         if baseline:
-            row.append(_number((baseline['cases'].get(case) or {}).get(figure)))
+            row.append(_number((baseline['cases'].get(source) or {}).get(figure)))
         rows.append(row)
     lines += markdown_table(header, rows) + ['', '## Every case', '']
-    rows = [[case, format_case(case, figures)] for case, figures in cases.items()]
+    rows = [[case, format_case(case, figures).replace('|', '/')]
+            for case, figures in cases.items()]
     lines += markdown_table(['case', 'figures'], rows)
     for title, source in (('this install', report), ('baseline', baseline)):
         if not source:
