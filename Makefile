@@ -31,7 +31,7 @@ demo: $(STAMP)
 
 # Regenerate the blocks of real output (<!-- real-output --> in the Markdown files).
 docs: $(STAMP)
-	$(VPY) -m rattle_sim.tools.real_output README.md $(wildcard docs/*.md)
+	$(VPY) -m rattle_sim.docs.real_output README.md $(wildcard docs/*.md)
 
 lint: $(STAMP)
 	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples

@@ -11,7 +11,7 @@ setup(
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
     package_data={package_name: ['data/*.yaml', 'data/studies/*.yaml', 'data/targets/*.yaml',
-                                'testing/*.xml', 'py.typed']},
+                                'ros/*.xml', 'py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -29,9 +29,9 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'rattle-sim = rattle_sim.tools.cli:main',
-            'rattle-analyze = rattle_sim.tools.analyze:main',
-            'rattle-replay = rattle_sim.ros.replay:main',
+            'rattle-sim = rattle_sim.cli:main',
+            'rattle-analyze = rattle_sim.cli.analyze:main',
+            'rattle-replay = rattle_sim.cli.replay:main',
         ],
         # the pytest plugin: any package's tests can use the rattle_sim fixture
         'pytest11': ['rattle_sim = rattle_sim.testing.plugin'],

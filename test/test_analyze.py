@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from rattle_sim.ros.analysis import analyze_rows, split_segments
 from rattle_sim.solve.trace import SampleLayout, TraceSpec
-from rattle_sim.tools.analyze import analyze_rows, split_segments
 
 HB = 0.05e-3
 ROLES = {'engaged_mesh': 'engaged_mesh', 'unloaded_mesh': 'unloaded_mesh',
@@ -88,7 +88,7 @@ def test_streaming_gives_the_same_segments_whatever_the_batch_size(batch_rows):
 
 def test_the_median_of_counted_values_is_numpys_median():
     """Firing frequency and speed medians from value counts equal np.median of the samples."""
-    from rattle_sim.tools.analyze import _count, _median
+    from rattle_sim.ros.analysis import _count, _median
     rng = np.random.default_rng(3)
     for n in (1, 2, 3, 10, 11, 1000):
         values = rng.choice([60.0, 61.5, 66.0, 100.0], size=n)

@@ -19,13 +19,13 @@ import pytest
 import yaml
 
 from rattle_sim.calibration.objective import impact_margins, impact_violation
+from rattle_sim.cli import main
 from rattle_sim.errors import EXIT_USAGE
 from rattle_sim.model.operating_point import effective_masses
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario
 from rattle_sim.solve.engines import EngineOptions
 from rattle_sim.solve.simulate import simulate, SteadyState
-from rattle_sim.tools.cli import main
 
 RATTLE_SIM = Path(sys.executable).with_name('rattle-sim')
 

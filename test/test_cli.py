@@ -1,4 +1,4 @@
-"""Command-line smoke tests, run in-process through rattle_sim.tools.cli.main."""
+"""Command-line smoke tests, run in-process through rattle_sim.cli.main."""
 
 import errno
 import json
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from rattle_sim.tools.cli import main
+from rattle_sim.cli import main
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 SUBCOMMANDS = ('params', 'modes', 'run', 'reproduce', 'bench', 'demo')

@@ -7,9 +7,9 @@ import subprocess
 
 import pytest
 
+from rattle_sim.cli.args import cpu_cores
+from rattle_sim.cli.common import WORKERS_PER_CORE
 from rattle_sim.errors import EXIT_USAGE
-from rattle_sim.tools.args import cpu_cores
-from rattle_sim.tools.cli import WORKERS_PER_CORE
 from ros_harness import executable
 
 

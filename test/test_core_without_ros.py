@@ -7,8 +7,8 @@ import sys
 import rattle_sim
 
 #: Modules that are the ROS shell (they import rclpy by design).
-ROS_SHELL = {'rattle_sim.ros.node', 'rattle_sim.ros.replay', 'rattle_sim.tools.demo',
-             'rattle_sim.tools.node_bench', 'rattle_sim.tools.ros_session',
+ROS_SHELL = {'rattle_sim.ros.node', 'rattle_sim.ros.replay', 'rattle_sim.ros.demo',
+             'rattle_sim.bench.node', 'rattle_sim.ros.session',
              'rattle_sim.ros.lifecycle', 'rattle_sim.ros.messages', 'rattle_sim.ros.inputs',
              'rattle_sim.ros.wire'}
 
@@ -38,7 +38,7 @@ def test_core_modules_do_not_import_rclpy():
 def test_the_bag_reader_and_replay_import_neither_the_writer_nor_the_node():
     """Reading a bag needs the message format, not the bag writer or the ROS node."""
     code = ('import sys\n'
-            'import rattle_sim.ros.bag_reader, rattle_sim.tools.analyze\n'
+            'import rattle_sim.ros.bag_reader, rattle_sim.ros.analysis\n'
             "bad = [m for m in ('rattle_sim.ros.recording', 'rattle_sim.ros.node') "
             'if m in sys.modules]\n'
             'assert not bad, bad\n')

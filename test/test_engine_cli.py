@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from rattle_sim.tools.cli import main
+from rattle_sim.cli import main
 
 SCRIPT = Path(sys.executable).with_name('rattle-sim')
 
@@ -133,7 +133,7 @@ def test_reproduce_takes_the_reference_engine(capsys: pytest.CaptureFixture) -> 
 
 def test_bench_line_says_how_far_a_rattling_mean_lies_outside_the_spread() -> None:
     """A mean outside DOPRI5's spread is reported with its distance from the nearer edge."""
-    from rattle_sim.tools.bench import _cell_line
+    from rattle_sim.bench.engines import _cell_line
     run = {'real_time_factor': 40.0, 'cpu_real_time_factor': 40.0, 'impact': 'double-sided'}
     spread = {'exact_mean': 5202.0, 'low': 5199.0, 'high': 5200.0, 'within': False}
     check = {'clutch_smoothing': 1e4, 'unloaded': {'dopri5_mean': 5201.7, 'gap': 2e-5,
@@ -174,7 +174,7 @@ def test_bench_on_a_rattling_cell_runs_the_smoothing_check(capsys: pytest.Captur
 def test_sharper_clutch_multiplies_only_the_clutch_smoothing() -> None:
     """The smoothing check's scenario: sigma_c times 10 in the clutch law, the rest kept."""
     from rattle_sim.model.scenario import build_scenario
-    from rattle_sim.tools.bench import sharper_clutch
+    from rattle_sim.bench.engines import sharper_clutch
     scenario = build_scenario('clutch_b', 'coast', 3000.0)
     sharper = sharper_clutch(scenario, 10.0)
     law, near = (s.driveline.coupling('clutch_damper').law for s in (scenario, sharper))

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from rattle_sim.model.scenario import build_scenario
+from rattle_sim.paper.tables import paper_cells
 from rattle_sim.solve.engines import EngineOptions, make_stepper
 from rattle_sim.solve.trace import Impact, TraceSpec, window_metrics
-from rattle_sim.tools.reproduce import paper_cells
 
 DURATION_S = 2.0
 RATTLING_DURATION_S = 5.0
@@ -107,7 +107,7 @@ def test_the_rattling_gap_to_dopri5_is_the_clutch_smoothing(runs: dict, cell: tu
     of the gap at the paper's sigma_c (or 1e-4 of the mean).  A defect of the exact engine's
     own would keep a gap as sigma_c grows.
     """
-    from rattle_sim.tools.bench import sharper_clutch
+    from rattle_sim.bench.engines import sharper_clutch
     scenario = sharper_clutch(build_scenario(*cell), 10.0)
     stepper = make_stepper('dopri5', scenario, EngineOptions(rtol=1e-8))
     spec = TraceSpec.from_driveline(scenario.driveline)

@@ -3,13 +3,13 @@
 import math
 from typing import Callable, List, Tuple
 
+from rattle_sim.model.paths import parse_path, set_path
 from rattle_sim.model.presets import load_preset
 from rattle_sim.studies.cells import Cell
 from rattle_sim.studies.clutch import clutch_facts
 from rattle_sim.studies.design_check import assess, design_check_spec, format_check
 from rattle_sim.studies.expand import expand
 from rattle_sim.studies.guidelines import evaluate, format_report
-from rattle_sim.studies.paths import parse_path, set_path
 from rattle_sim.studies.spec import load_study
 
 

@@ -15,6 +15,7 @@ from rattle_sim.ros.parameters import PARAMETER_SPECS, validate_parameters
 from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.solve.engines import DEFAULT_ENGINE, ENGINE_NAMES
 from rattle_sim.solve.trace import GearMetrics, Impact, WindowMetrics
+from ros_harness import ROOT
 
 
 # Parameters (the schema itself: test_parameters.py) ---------------------------------------
@@ -222,7 +223,7 @@ def test_a_programs_request_comes_first_and_later_signals_are_late():
 
 
 def test_sim_node_takes_a_signal_during_its_imports_as_a_stop_request():
-    """sim_node_main handles SIGINT before it imports the node (about a second of imports)."""
+    """The sim_node script handles SIGINT before it imports the node (a second of imports)."""
     code = """if True:
         import importlib.abc, importlib.util, os, signal, sys
 
@@ -232,7 +233,7 @@ def test_sim_node_takes_a_signal_during_its_imports_as_a_stop_request():
 
             def exec_module(self, module):
                 os.kill(os.getpid(), signal.SIGINT)
-                module.main = lambda args, stop: 0 if stop.reason == 'SIGINT' else 1
+                module.main = lambda args=None, stop=None: 0 if stop.reason == 'SIGINT' else 1
 
         class Finder(importlib.abc.MetaPathFinder):
             def find_spec(self, name, path, target=None):
@@ -241,10 +242,10 @@ def test_sim_node_takes_a_signal_during_its_imports_as_a_stop_request():
                 return None
 
         sys.meta_path.insert(0, Finder())
-        from rattle_sim.ros.shutdown import sim_node_main
-        sys.exit(sim_node_main())
+        import runpy
+        runpy.run_path(sys.argv[1], run_name='__main__')
     """
-    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                            timeout=120)
+    result = subprocess.run([sys.executable, '-c', code, str(ROOT / 'scripts' / 'sim_node')],
+                            capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert 'Traceback' not in result.stderr

@@ -144,7 +144,8 @@ def test_colcon_build_installs_executables_index_marker_and_config(tmp_path: Pat
     launch_file = share / PACKAGE / 'launch' / 'sim.launch.py'
     assert 'def generate_launch_description' in launch_file.read_text()
     # sim_node is the plain script, which handles signals before any heavy import.
-    assert 'sim_node_main' in (lib / 'sim_node').read_text()
+    script = (lib / 'sim_node').read_text()
+    assert script.index('StopRequest().install()') < script.index('import main')
 
     # The installed tree runs on its own: its scripts import the installed package and its
     # presets (what `ros2 run` would start after `source install/setup.bash`).

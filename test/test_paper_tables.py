@@ -10,7 +10,7 @@ from typing import NamedTuple, Union
 import pytest
 
 from rattle_sim.calibration.targets import load_targets
-from rattle_sim.tools.reproduce import PAPER_BAND_HZ, paper_cells, PaperCell, run_cell
+from rattle_sim.paper.tables import PAPER_BAND_HZ, paper_cells, PaperCell, run_cell
 
 
 class Cell(NamedTuple):

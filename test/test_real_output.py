@@ -1,6 +1,6 @@
 """The blocks of real output in the Markdown files still match what their commands print.
 
-``rattle_sim.tools.real_output`` runs each marked block's commands (``make docs`` rewrites
+``rattle_sim.docs.real_output`` runs each marked block's commands (``make docs`` rewrites
 the blocks); here every marked block of every Markdown file of the repository is run and
 compared, numbers aside.  The mechanism itself is tested on small files first.
 """
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from rattle_sim.tools.real_output import check_file, find_blocks, masked, regenerate_file
+from rattle_sim.docs.real_output import check_file, find_blocks, masked, regenerate_file
 
 REPO = Path(__file__).resolve().parents[1]
 #: Folders that hold no documentation of this repository.

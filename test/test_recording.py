@@ -31,17 +31,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 import yaml
 
+from rattle_sim.bench.peak_memory import run_measuring_peak
 from rattle_sim.errors import EXIT_TRUNCATED, EXIT_USAGE, ParameterError, RecordingError
 from rattle_sim.live.simulation import LiveSimulation
 from rattle_sim.model.scenario import describe
+from rattle_sim.ros.analysis import analyze_bag, format_table
 from rattle_sim.ros.bag_reader import BagReader, is_finalized, read_state, read_topic_counts
 from rattle_sim.ros.recording import BagRecorder
 from rattle_sim.ros.session_end import NODE_DIED, RECORDING_FAILED, SessionEnd, STOPPED
 from rattle_sim.ros.state_recorder import ANALYSIS, decode_state, FULL, state_message
 from rattle_sim.ros.state_recorder import STATE_TOPIC, StateRecorder, typestore
 from rattle_sim.solve.trace import RollingWindow, SampleLayout, TraceSpec
-from rattle_sim.tools.analyze import analyze_bag, format_table
-from rattle_sim.tools.peak_memory import run_measuring_peak
 from ros_harness import diagnostics_values, executable, next_domain_id, NodeProcess, Probe
 from ros_harness import ros_env
 
@@ -1135,7 +1135,7 @@ def test_replaying_a_60_s_recording_streams_in_under_300_mb(tmp_path, monkeypatc
     size = sum(f.stat().st_size for f in bag.iterdir())
     assert count == 60 * 3100 + 61 and size > 120e6
     monkeypatch.setenv('ROS_DOMAIN_ID', str(next_domain_id()))
-    proc, peak_kb = run_measuring_peak('rattle_sim.ros.replay',
+    proc, peak_kb = run_measuring_peak('rattle_sim.cli.replay',
                                        [str(bag), '--rate', '1000', '--delay', '0'],
                                        timeout_s=600)
     assert proc.returncode == 0, proc.stderr
@@ -1193,7 +1193,7 @@ def test_analysing_a_120_s_recording_stays_under_500_mb(tmp_path):
     assert recorder.error is None and recorder.dropped == 0
     # The analysis reports its own peak resident set (run_measuring_peak: getrusage would
     # charge the child with the memory of this whole test run, which forked it).
-    proc, peak_kb = run_measuring_peak('rattle_sim.tools.analyze', [str(bag), '--json'])
+    proc, peak_kb = run_measuring_peak('rattle_sim.cli.analyze', [str(bag), '--json'])
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     report = json.loads(out)

@@ -1,6 +1,6 @@
 """One schema at the boundary: every bad preset file or value is one line naming it, exit 2.
 
-The preset cases run through ``rattle_sim.tools.cli.main`` in this process (what the
+The preset cases run through ``rattle_sim.cli.main`` in this process (what the
 installed ``rattle-sim`` runs), a handful also through the installed script in a
 subprocess.  Each must exit 2 with exactly one line on stderr that names the field path
 and the value as written, and no traceback.
@@ -15,6 +15,7 @@ from typing import Sequence, Tuple, Union
 
 import pytest
 
+from rattle_sim.cli import main
 from rattle_sim.errors import ParameterError
 from rattle_sim.live.simulation import parse_torque_profile
 from rattle_sim.model import operating_point as op
@@ -23,7 +24,6 @@ from rattle_sim.model.laws import ClutchDamper
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.schema import (
     TORQUE_MAX_NM, torque_profile_values, validate_preset, WINDOW_CYCLES_MAX)
-from rattle_sim.tools.cli import main
 
 #: Clutch A's section of Table 1, key by key, as a preset file writes it.
 CLUTCH_A = {

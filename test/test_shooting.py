@@ -248,7 +248,7 @@ def test_the_diagram_draws_each_run_of_stability_in_its_own_style() -> None:
     """A lone unstable orbit between stable ones: dashed there, solid on either side."""
     from types import SimpleNamespace
 
-    from rattle_sim.tools.bifurcation import _runs, run_style
+    from rattle_sim.plots.branch import _runs, run_style
     pattern = (True, True, False, True, True)
     points = [SimpleNamespace(value=float(i), stable=s) for i, s in enumerate(pattern)]
     runs = _runs(points)

@@ -10,8 +10,8 @@ whose last 20 firing cycles are past every transient (10 s to 20 s moves them < 
 import pytest
 
 from rattle_sim.model.scenario import build_scenario
+from rattle_sim.paper.tables import paper_cells, run_cell
 from rattle_sim.solve.simulate import simulate
-from rattle_sim.tools.reproduce import paper_cells, run_cell
 
 #: Quiet cells with the slowest approach to their steady state (clutch A WOT 3000 still
 #: carried 5 % of transient when the adjacent-window detector stopped it at 0.6 s).

@@ -7,15 +7,15 @@ import sys
 
 import pytest
 
+from rattle_sim.cli import main
 from rattle_sim.errors import ParameterError
+from rattle_sim.model.paths import parse_path, PathError, scaled, set_path
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario, describe
 from rattle_sim.studies.cells import scenario_hash, scenario_of
 from rattle_sim.studies.expand import expand
-from rattle_sim.studies.paths import parse_path, PathError, scaled, set_path
 from rattle_sim.studies.spec import builtin_studies, load_study, parse_study
 from rattle_sim.studies.store import ResultStore
-from rattle_sim.tools.cli import main
 
 RATTLE_SIM = Path(sys.executable).with_name('rattle-sim')
 

@@ -14,9 +14,9 @@ import sys
 
 import pandas as pd
 
+from rattle_sim.bench.study import format_map_bench
 from rattle_sim.model.scenario import build_scenario
 from rattle_sim.orbits.steady import steady_state
-from rattle_sim.studies.bench import format_map_bench
 from rattle_sim.studies.cells import line_key, run_cell, run_line
 from rattle_sim.studies.expand import expand
 from rattle_sim.studies.runner import _lines

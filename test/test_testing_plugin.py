@@ -89,7 +89,7 @@ def test_a_recorded_session_is_finalised_when_the_test_ends(rattle_sim):
 
 def test_a_reset_starts_the_clock_again_and_the_recording_a_new_segment(rattle_sim_session):
     """/clock restarts at 0; the bag's time goes on, and rattle-analyze segments at the reset."""
-    from rattle_sim.tools.analyze import analyze_bag
+    from rattle_sim.ros.analysis import analyze_bag
 
     sim = rattle_sim_session('clutch_c', record=True)
     sim.step(0.3)

@@ -4,10 +4,10 @@ from pathlib import Path
 
 import pytest
 
+from rattle_sim.cli import main
 from rattle_sim.errors import ConfigError, ParameterError, UnknownPresetError
 from rattle_sim.model.driveline import Inertia
 from rattle_sim.model.presets import load_preset, Preset
-from rattle_sim.tools.cli import main
 
 
 def _error(overrides: dict, preset: str = 'clutch_a') -> ParameterError:

@@ -21,11 +21,11 @@ import numpy as np
 
 from rattle_sim.calibration.targets import Parameter, Targets
 from rattle_sim.errors import ConfigError, ParameterError, SimulationError
+from rattle_sim.model.paths import get_path, PathError, scaled, set_path
 from rattle_sim.model.presets import load_preset, PRESET_NAMES
 from rattle_sim.model.schema import COUPLING_NAMES
 from rattle_sim.studies.cells import Cell, cell_hash, scenario_of
 from rattle_sim.studies.expand import expand
-from rattle_sim.studies.paths import get_path, PathError, scaled, set_path
 from rattle_sim.studies.runner import run_study
 from rattle_sim.studies.spec import CellDef, StudySpec
 from rattle_sim.studies.store import ResultStore
@@ -80,7 +80,7 @@ def initial_point(targets: Targets) -> np.ndarray:
 
     :raises ParameterError: naming ``parameters.<path>`` and the value
     """
-    from rattle_sim.studies.cells import preset_from_data
+    from rattle_sim.model.presets import preset_from_data
     presets = {}
     for name in targets.presets:
         index = next(c.index for c in targets.cells if c.preset == name)

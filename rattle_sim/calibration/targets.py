@@ -21,7 +21,7 @@ to them::
     fit: {start_samples: 8}           # see FitOptions
 
 The parameters are paths into each cell's merged preset data, in the preset's units
-(:mod:`rattle_sim.studies.paths`): the common damping ratio ``damping.ratio``, a
+(:mod:`rattle_sim.model.paths`): the common damping ratio ``damping.ratio``, a
 coupling's own ratio ``damping.coupling_ratios.<coupling>``, the unloaded mesh's factor
 ``damping.unloaded_mesh_scale``, or any other number of the preset; ``scale: true``
 fits a factor on the preset's value (a number or a list).  Every field passes one
@@ -39,8 +39,8 @@ from pydantic import BeforeValidator, ConfigDict, Field
 from rattle_sim.errors import ConfigError, ParameterError
 from rattle_sim.model import schema
 from rattle_sim.model.conditions import CONDITIONS
+from rattle_sim.model.paths import parse_path, PathError
 from rattle_sim.solve.trace import IMPACT_TYPES
-from rattle_sim.studies.paths import parse_path, PathError
 from rattle_sim.studies.spec import Options
 from rattle_sim.validation import read_document, shipped_descriptions, validate
 

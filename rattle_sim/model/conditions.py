@@ -2,7 +2,7 @@
 
 import enum
 
-__all__ = ['Condition', 'condition_for_throttle', 'CONDITIONS']
+__all__ = ['Condition', 'condition_for_throttle', 'CONDITIONS', 'DEFAULT_RPM']
 
 
 class Condition(str, enum.Enum):
@@ -19,6 +19,10 @@ class Condition(str, enum.Enum):
 
 #: The conditions a scenario is built for (a throttle between them is ``mixed``).
 CONDITIONS = (Condition.WOT.value, Condition.COAST.value)
+
+#: The engine speed of a condition where none is given [rev/min]: the paper's WOT tables
+#: start at 1800 rpm, its coast results are at 3000 rpm (Table 6).
+DEFAULT_RPM = {Condition.WOT.value: 1800.0, Condition.COAST.value: 3000.0}
 
 
 def condition_for_throttle(throttle: float) -> Condition:

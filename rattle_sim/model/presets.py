@@ -371,3 +371,15 @@ def load_preset(name: str, *, inertia_reading: str = 'corrected',
     validate_preset(data, source=source)
     description = str(data.get('description', name))
     return Preset(str(name), description, inertia_reading, data)
+
+
+def preset_from_data(name: str, data: Mapping, inertia_reading: str) -> Preset:
+    """Return the preset of merged ``data``, validated by the preset schema as load_preset does.
+
+    :param name: the preset's name (or file) as the study writes it
+    :param data: merged preset data, in the paper's units
+    :param inertia_reading: ``corrected`` or ``as_printed``
+    :raises ParameterError: naming the preset field and the value
+    """
+    validate_preset(data)
+    return Preset(name, str(data.get('description', name)), inertia_reading, data)

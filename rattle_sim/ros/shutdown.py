@@ -18,18 +18,18 @@ or a subreaper), so its parent id changes, which a daemon thread checks every
 when the parent *thread* that started the process ends, which a parent that
 starts its children from a worker thread does while it lives on.)
 
-The ``sim_node`` console script enters through :func:`sim_node_main`, which
-installs the handlers *before* the node's imports (numpy, numba, rclpy: about
-a second), so that a signal during start-up is a stop request too (from about
-0.1 s after the process starts, once the interpreter runs this module).  rclpy's own
-signal handlers are not installed (the node initialises rclpy without them).
+The ``sim_node`` script installs a :class:`StopRequest`'s handlers *before* the
+node's imports (numpy, numba, rclpy: about a second), so that a signal during
+start-up is a stop request too (from about 0.1 s after the process starts, once
+the interpreter runs this module).  rclpy's own signal handlers are not
+installed (the node initialises rclpy without them).
 """
 
 import os
 import signal
 import threading  # and nothing heavier: this module is imported before the handlers exist
 
-__all__ = ['PARENT_POLL_S', 'sim_node_main', 'STOP_SIGNALS', 'StopRequest']
+__all__ = ['PARENT_POLL_S', 'STOP_SIGNALS', 'StopRequest']
 
 #: The signals that ask the node to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -129,13 +129,3 @@ class StopRequest:
         new = self.late[self._reported:]
         self._reported += len(new)
         return [signal.Signals(s).name for s in new]
-
-
-def sim_node_main(args=None) -> int:
-    """Run ``sim_node``: handle the stop signals first, then import and run the node."""
-    stop = StopRequest().install()
-    try:
-        from rattle_sim.ros.node import main
-        return main(args, stop=stop)
-    finally:
-        stop.ignore()  # to the very end of the process: a late signal must not kill it

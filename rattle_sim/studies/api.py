@@ -80,7 +80,7 @@ def run(study: Union[str, StudySpec], *, out: Union[str, Path, None] = None,
                         client=client, workers=workers, scheduler=scheduler, stream=stream)
     figures = []
     if plots:
-        from rattle_sim.studies.plots import plot_study
+        from rattle_sim.plots.study import plot_study
         figures = plot_study(outcome.records, out, name=spec.name)
     return StudyRun(spec, cells, outcome, figures)
 
@@ -184,5 +184,5 @@ def _pp(gear: dict) -> str:
 
 
 def _varied_keys(records) -> List[str]:
-    from rattle_sim.studies.plots import varied
+    from rattle_sim.plots.study import varied
     return varied([r for r in records if 'inputs' in r])

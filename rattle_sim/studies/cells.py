@@ -26,11 +26,11 @@ from typing import Any, Mapping, Optional
 
 from rattle_sim import __version__
 from rattle_sim.errors import EXIT_FAILURE
-from rattle_sim.model.presets import Preset
+from rattle_sim.model.presets import Preset, preset_from_data
 from rattle_sim.model.scenario import build_scenario, describe, Scenario
 
 __all__ = ['Cell', 'Settings', 'canonical', 'cell_record', 'code_fingerprint', 'error_record',
-           'line_key', 'preset_from_data', 'preset_of', 'run_cell', 'run_line', 'scenario_hash',
+           'line_key', 'preset_of', 'run_cell', 'run_line', 'scenario_hash',
            'scenario_of', 'stopper_fraction']
 
 #: Hex digits kept of a SHA-256 hash.
@@ -192,19 +192,6 @@ def cell_hash(scenario_digest: str, settings: Settings) -> str:
     """Return the hash of a cell: its scenario, its engine settings and the numerical code."""
     return _digest({'scenario': scenario_digest, 'settings': settings.key(),
                     'code': code_fingerprint()})
-
-
-def preset_from_data(name: str, data: Mapping, inertia_reading: str) -> Preset:
-    """Return the preset of merged ``data``, validated by the preset schema as load_preset does.
-
-    :param name: the preset's name (or file) as the study writes it
-    :param data: merged preset data, in the paper's units
-    :param inertia_reading: ``corrected`` or ``as_printed``
-    :raises ParameterError: naming the preset field and the value
-    """
-    from rattle_sim.model.schema import validate_preset
-    validate_preset(data)
-    return Preset(name, str(data.get('description', name)), inertia_reading, data)
 
 
 def preset_of(cell: Cell) -> Preset:

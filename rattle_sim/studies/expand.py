@@ -12,10 +12,11 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Tuple
 
 from rattle_sim.errors import ConfigError, InputError, ParameterError, UnknownPresetError
+from rattle_sim.model.paths import format_path, get_path, PathError, scaled, set_path
 from rattle_sim.model.presets import load_preset, Preset, PRESET_NAMES
+from rattle_sim.model.presets import preset_from_data
 from rattle_sim.model.scenario import build_scenario
-from rattle_sim.studies.cells import Cell, cell_hash, preset_from_data, scenario_hash, Settings
-from rattle_sim.studies.paths import format_path, get_path, PathError, scaled, set_path
+from rattle_sim.studies.cells import Cell, cell_hash, scenario_hash, Settings
 from rattle_sim.studies.spec import StudySpec
 
 __all__ = ['expand', 'resolve_settings']

@@ -31,8 +31,8 @@ from pydantic import ConfigDict, Field
 from rattle_sim.errors import ConfigError, ParameterError
 from rattle_sim.model import schema
 from rattle_sim.model.conditions import CONDITIONS
+from rattle_sim.model.paths import parse_path, PathError
 from rattle_sim.model.presets import INERTIA_READINGS
-from rattle_sim.studies.paths import parse_path, PathError
 from rattle_sim.validation import read_document, shipped_descriptions, validate
 
 __all__ = ['AxisDef', 'CellDef', 'MAX_CELLS', 'Options', 'SteadyOptions', 'StudySpec',

@@ -1,6 +1,6 @@
 """The pytest plugin of rattle_sim: the ``rattle_sim`` and ``rattle_sim_session`` fixtures.
 
-``rattle_sim`` is a :class:`~rattle_sim.testing.session.SimHandle` with the
+``rattle_sim`` is a :class:`~rattle_sim.ros.handle.SimHandle` with the
 defaults (clutch A at 1800 rpm, lock-step), or what the test's marker asks::
 
     @pytest.mark.rattle_sim(preset='clutch_c', parameters={'engine_rpm': 3000.0})
@@ -52,7 +52,7 @@ def rattle_sim_session(request, tmp_path):
     params_file=None, record=False, domain_id=None)``.
     """
     from rattle_sim.ros.bag_reader import BagReader
-    from rattle_sim.testing.session import SimHandle
+    from rattle_sim.ros.handle import SimHandle
 
     handles = []
     request.node._rattle_sim_handles = handles

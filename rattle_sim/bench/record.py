@@ -31,7 +31,7 @@ import time
 import numpy as np
 import yaml
 
-from rattle_sim.tools.peak_memory import run_measuring_peak
+from rattle_sim.bench.peak_memory import run_measuring_peak
 
 __all__ = ['LONG_S', 'run_record_bench', 'writer_headroom']
 
@@ -49,7 +49,7 @@ _FACTOR = re.compile(r'real-time factor ([\d.]+)')
 
 def _node_run(params: dict, domain: int) -> dict:
     """Run ``sim_node`` to its duration; return its CPU time, wall time and log."""
-    from rattle_sim.tools.ros_session import ros_environment, sim_node_command
+    from rattle_sim.ros.session import ros_environment, sim_node_command
 
     start = time.monotonic()
     with tempfile.TemporaryFile() as log:
@@ -208,7 +208,7 @@ def analysis_memory(*, preset: str, rpm: float, duration_s: float, directory: Pa
     node = _node_run({'preset': preset, 'engine_rpm': rpm, 'real_time_factor': 0.0,
                       'duration_s': duration_s, 'record_path': bag}, 101 + os.getpid() % 100)
     start = time.monotonic()
-    proc, peak_kb = run_measuring_peak('rattle_sim.tools.analyze', [str(bag), '--json'])
+    proc, peak_kb = run_measuring_peak('rattle_sim.cli.analyze', [str(bag), '--json'])
     report = json.loads(proc.stdout or '{}')
     segments = report.get('segments') or [{}]
     return {'simulated_s': duration_s, 'bag_mb': _bag_figures(bag)['bytes'] / 1e6,

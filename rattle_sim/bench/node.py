@@ -38,7 +38,7 @@ import tempfile
 import time
 from typing import Callable, Optional
 
-from rattle_sim.tools.ros_session import ros_environment, Session, sim_node_command
+from rattle_sim.ros.session import ros_environment, Session, sim_node_command
 
 __all__ = ['CASES', 'NodeRun', 'run_node_bench', 'TARGETS']
 
@@ -494,7 +494,7 @@ def page_lines(report: dict, baseline: Optional[dict] = None) -> list:
     :param report: :func:`run_node_bench`'s report
     :param baseline: the same report of another install, shown beside it
     """
-    from rattle_sim.tools.bench_page import markdown_table
+    from rattle_sim.bench.page import markdown_table
 
     cases = report['cases']
     lines = [f'Preset {report["preset"]} at {report["rpm"]:g} rpm; each case is one run of '

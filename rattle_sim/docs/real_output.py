@@ -23,7 +23,7 @@ a ROS domain of its own.  :func:`masked` writes ``#`` for every number and one s
 every run of blanks, so that a check compares the wording and the layout, not the times,
 counts and measured values.
 
-``python -m rattle_sim.tools.real_output FILE.md ...`` regenerates the marked blocks of
+``python -m rattle_sim.docs.real_output FILE.md ...`` regenerates the marked blocks of
 the files (``make docs``); ``--check`` only says which blocks differ (exit 1).
 """
 
@@ -201,7 +201,7 @@ def regenerate_file(path: Union[str, Path]) -> int:
 def main(argv: Union[Sequence[str], None] = None) -> int:
     """Regenerate (or ``--check``) the real-output blocks of Markdown files; return 0 or 1."""
     parser = argparse.ArgumentParser(
-        prog='python -m rattle_sim.tools.real_output',
+        prog='python -m rattle_sim.docs.real_output',
         description='Regenerate the blocks of real output marked <!-- real-output --> in '
                     'Markdown files by running their $ commands, or check them (numbers '
                     'aside).')

@@ -40,7 +40,7 @@ def _say(message: str) -> None:
 
 def _live_run(preset: str, rpm: float, bag: Path) -> None:
     """Run one clutch live: WOT, the tip-out, coast, recorded into ``bag``."""
-    from rattle_sim.testing import SimHandle
+    from rattle_sim.ros.handle import SimHandle
 
     duration = WOT_S + COAST_S
     _say(f'[demo] starting sim_node ({preset}, {rpm:g} rpm, WOT) in real time, recording to '
@@ -87,7 +87,7 @@ def _around(bag: Path, t_tip: float) -> tuple:
 def side_by_side(reports: dict, rpm: float = RPM) -> str:
     """Return every clutch's segments in one table, with the paper's impact type at ``rpm``."""
     from rattle_sim.solve.trace import format_pp
-    from rattle_sim.tools.reproduce import paper_cells
+    from rattle_sim.paper.tables import paper_cells
 
     paper = {(c.preset, c.condition, c.rpm): c.impact for c in paper_cells()}
     lines = [f"{'clutch':9s} {'condition':9s} {'from [s]':>8s} {'to [s]':>7s} "
@@ -112,8 +112,8 @@ def run_demo(*, presets=PRESETS, rpm: float = RPM, runs_dir: Path = Path('runs')
     :param runs_dir: where the bags and plots go
     """
     from rattle_sim.ros.bag_reader import BagReader
-    from rattle_sim.tools.analyze import analyze_bag, format_table, read_description
-    from rattle_sim.tools.plots import plot_tip_out
+    from rattle_sim.ros.analysis import analyze_bag, format_table, read_description
+    from rattle_sim.plots.driveline import plot_tip_out
 
     stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
     reports, traces = {}, []

@@ -22,7 +22,7 @@ from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from rattle_sim.figures import save_figure
+from rattle_sim.plots.files import save_figure
 
 __all__ = ['IMPACT_MARKERS', 'plot_one_factor', 'plot_rattle_map', 'plot_study', 'varied']
 

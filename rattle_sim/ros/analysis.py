@@ -1,4 +1,4 @@
-"""``rattle-analyze``: offline rattle analysis of a recorded bag, streamed.
+"""Offline rattle analysis of a recorded bag, streamed (``rattle-analyze``).
 
 The recording's high-rate state topic holds the integrator's samples with
 the effective throttle, so the run is split into segments of one condition
@@ -18,30 +18,28 @@ A bag that is not finalised (cut, killed, a full disk) is analysed up to its
 last complete record and reported as such, with the simulated time it
 covers.  So is a finalised bag whose session did not end cleanly: the node
 died (the verdict says how much can be missing before its death) or the
-recording failed.  ``rattle-analyze`` then exits with
+recording failed.  ``rattle-analyze`` (:mod:`rattle_sim.cli.analyze`) then exits with
 :data:`rattle_sim.errors.EXIT_TRUNCATED` (4): only a complete recording gives 0.
 """
 
 from collections import deque
 import json
-import os
 from pathlib import Path
-import sys
 from typing import Callable, Sequence, Union
 
 import numpy as np
 
-from rattle_sim.errors import BagError, EXIT_OK, EXIT_TRUNCATED, EXIT_USAGE, RattleSimError
+from rattle_sim.errors import BagError
 from rattle_sim.model.conditions import condition_for_throttle
-from rattle_sim.model.schema import BandHz, WINDOW_CYCLES_MAX, WindowCycles
+from rattle_sim.model.schema import WINDOW_CYCLES_MAX
 from rattle_sim.ros.bag_reader import BagReader, decode, iter_state
 from rattle_sim.ros.state_recorder import analysis_columns, StateBatch
 from rattle_sim.solve.trace import format_pp, last_window, relative_change, SampleLayout
 from rattle_sim.solve.trace import TraceSpec, window_metrics
-from rattle_sim.tools.args import OneLineParser, schema_value
 
 __all__ = ['analyze_bag', 'analyze_rows', 'DEFAULT_CYCLES', 'DEFAULT_TOLERANCE',
-           'format_table', 'main', 'MAX_CYCLES', 'SegmentAnalyzer', 'split_segments']
+           'format_table', 'MAX_CYCLES', 'read_description', 'SegmentAnalyzer',
+           'split_segments', 'state_line']
 
 #: Default firing cycles per window, as ``rattle-sim run``.
 DEFAULT_CYCLES = 20
@@ -334,7 +332,7 @@ def analyze_bag(bag: Union[str, Path], *, cycles: int = DEFAULT_CYCLES,
 
 def _plot(segment: dict, window: np.ndarray, spec: TraceSpec, preset, directory: Path,
           k: int) -> Path:
-    from rattle_sim.tools.plots import plot_rattle
+    from rattle_sim.plots.driveline import plot_rattle
     path = directory / f'segment_{k:02d}_{segment["condition"]}.png'
     return plot_rattle(window, spec.layout, spec.half_backlash, path,
                        title=f'{preset or "bag"}: {segment["condition"]} '
@@ -342,7 +340,7 @@ def _plot(segment: dict, window: np.ndarray, spec: TraceSpec, preset, directory:
                              f'(last {segment["window_s"]:.3f} s)')
 
 
-def _state_line(report: dict) -> str:
+def state_line(report: dict) -> str:
     if report['complete']:
         return report['status']
     first, last = report['covered_s']
@@ -353,7 +351,7 @@ def _state_line(report: dict) -> str:
 def format_table(report: dict) -> str:
     """Return a human-readable table of the segments."""
     runs = any(s.get('run') for s in report['segments'])
-    lines = [f"bag {report['bag']} ({_state_line(report)}), preset "
+    lines = [f"bag {report['bag']} ({state_line(report)}), preset "
              f"{report['preset'] or 'unknown'}",
              f"{'#':>2} {'cond/run' if runs else 'condition':9s} {'from [s]':>9s} "
              f"{'to [s]':>8s} {'steady':>6s} "
@@ -367,66 +365,3 @@ def format_table(report: dict) -> str:
                      f"{format_pp(s['unloaded']['pp_acceleration_m_s2']):>13s} "
                      f"{s['unloaded']['impact']:13s}")
     return '\n'.join(lines)
-
-
-def _print(text: str) -> bool:
-    """Print to stdout; return False if the reader went away (``| head``)."""
-    try:
-        print(text, flush=True)
-        return True
-    except BrokenPipeError:
-        # Point stdout at /dev/null so that the interpreter's final flush stays quiet.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-        return False
-
-
-def main(argv: Union[Sequence[str], None] = None) -> int:
-    """Run ``rattle-analyze``; return the exit code."""
-    parser = OneLineParser(
-        prog='rattle-analyze',
-        description='Offline rattle analysis of a rattle_sim bag: split it by condition '
-                    '(WOT / coast) using the recorded throttle and report, per segment, the '
-                    'P-P mesh accelerations and impact types over its last window. The bag is '
-                    'streamed (memory does not grow with its length). A bag that is not '
-                    'finalised (cut, killed, a full disk) is analysed up to its last complete '
-                    'record, labelled with the time it covers; so is a bag whose node died or '
-                    'whose recording failed, and the exit code is then '
-                    f'{EXIT_TRUNCATED}.',
-        epilog=f'exit codes: {EXIT_OK} complete recording analysed, {EXIT_TRUNCATED} incomplete '
-               'recording (truncated or not finalised, the node died, or the recording failed) '
-               f'analysed up to its end, {EXIT_USAGE} bad option or unreadable bag')
-    parser.add_argument('bag', help='bag directory (or its .mcap file)')
-    parser.add_argument('--json', action='store_true', help='print JSON')
-    parser.add_argument('--plot', metavar='DIR', help='write one PNG per segment into DIR')
-    parser.add_argument('--cycles', type=schema_value(WindowCycles), default=DEFAULT_CYCLES,
-                        metavar='N', help=f'firing cycles per window, 1..{MAX_CYCLES} '
-                                          f'(default: {DEFAULT_CYCLES})')
-    parser.add_argument('--band-hz', type=schema_value(BandHz), default=None, metavar='HZ',
-                        help='also report P-P after a zero-phase low-pass at HZ, below the '
-                             'Nyquist frequency of the recorded samples (a measurement band, '
-                             'e.g. 1000), as rattle-sim run --band-hz')
-    args = parser.parse_args(argv)
-    try:
-        report = analyze_bag(args.bag, cycles=args.cycles, plot_dir=args.plot,
-                             band_hz=args.band_hz)
-    except RattleSimError as exc:
-        print(f'rattle-analyze: error: {exc}', file=sys.stderr)
-        return EXIT_USAGE if isinstance(exc, BagError) else exc.exit_code
-    text = json.dumps(report, indent=2) if args.json else format_table(report)
-    if not _print(text):
-        return EXIT_OK
-    for path in report['plots']:
-        print(f'wrote {path}', file=sys.stderr)
-    if report['gaps']:
-        print(f"rattle-analyze: warning: the recorded state has {report['gaps']} gap(s) "
-              '(the recorder dropped samples)', file=sys.stderr)
-    if not report['complete']:
-        print(f'rattle-analyze: warning: {_state_line(report)}', file=sys.stderr)
-        return EXIT_TRUNCATED
-    return EXIT_OK
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -33,7 +33,7 @@ def run_measuring_peak(module: str, argv: Sequence[str], *,
                        timeout_s: float = 600.0) -> tuple:
     """Run ``module.main(argv)`` in a new Python process; return its result and peak memory.
 
-    :param module: a module with ``main(argv) -> exit code``, e.g. ``rattle_sim.tools.analyze``
+    :param module: a module with ``main(argv) -> exit code``, e.g. ``rattle_sim.ros.analysis``
     :param argv: its arguments
     :param timeout_s: give up after this long [s]
     :return: ``(completed process (text output), peak resident set [kB], -1 if unknown)``

@@ -10,9 +10,9 @@ from typing import Sequence, Union
 from matplotlib.figure import Figure
 import numpy as np
 
-from rattle_sim.figures import save_figure
 from rattle_sim.model import units
 from rattle_sim.model.linear import Modes
+from rattle_sim.plots.files import save_figure
 from rattle_sim.solve.trace import SampleLayout
 
 __all__ = ['plot_clutch_curve', 'plot_modes', 'plot_rattle']

@@ -29,11 +29,11 @@ from typing import Callable, Sequence, Union
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.model.scenario import build_scenario, Scenario
+from rattle_sim.paper.tables import paper_cells
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ, EngineOptions, make_stepper
 from rattle_sim.solve.simulate import simulate
 from rattle_sim.solve.trace import Impact, relative_change, TraceSpec, window_metrics
 from rattle_sim.solve.warming import warm_up
-from rattle_sim.tools.reproduce import paper_cells
 
 __all__ = ['ACCURACY_GOAL', 'bench_cell', 'events_line', 'REFERENCE_RTOL', 'run_bench',
            'RTF_GOAL', 'sample_rate_study', 'sharper_clutch', 'SPEEDUP_GOAL', 'timed_run']

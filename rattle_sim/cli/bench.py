@@ -1,0 +1,164 @@
+"""``rattle-sim bench``: the engines side by side, or the node, recording or studies."""
+
+import argparse
+from pathlib import Path
+
+from rattle_sim.cli import common
+from rattle_sim.cli.args import schema_value as value
+from rattle_sim.errors import EXIT_OK, ParameterError
+from rattle_sim.model import schema
+
+NAME = 'bench'
+
+
+def add_parser(sub) -> None:
+    """Register the verb and its options."""
+    p = sub.add_parser('bench', help='both engines side by side: real-time factor, work, '
+                                     'accuracy',
+                       description='Benchmark the exact and the dopri5 engine alternately, '
+                                   'cell by cell, on one core with a warm JIT: real-time '
+                                   'factor at the uniform output rate, the speedup, the '
+                                   'coarse figure, events and modes, and the accuracy '
+                                   'against dopri5 at rtol 1e-9.')
+    p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--duration', type=value(schema.SimulatedDuration), default=10.0,
+                   metavar='S', help='simulated seconds per run (default: 10)')
+    p.add_argument('--repeat', type=value(schema.Repeat), default=1, metavar='N',
+                   help='rounds of runs per cell (each engine alternately, then the coarse run); '
+                        'the fastest run of each counts (default: 1)')
+    p.add_argument('--cells', metavar='LIST',
+                   help='comma-separated preset:condition:rpm, e.g. clutch_a:wot:1800 '
+                        '(default: every paper cell)')
+    p.add_argument('--no-reference', action='store_true',
+                   help='skip the dopri5 accuracy references (rtol 1e-9; rtol 1e-7 and 1e-8 '
+                        'too on rattling cells, and the smoothing check there: sigma_c x 10 '
+                        'at rtol 1e-8)')
+    p.add_argument('--sample-rates', action='store_true',
+                   help='also show P-P convergence with rising sample rate')
+    p.add_argument('--node', action='store_true',
+                   help='benchmark the ROS node instead, case by case against its targets: '
+                        'CPU per thread at real time (recording off and on), free-running '
+                        'speed, a /throttle stream at 1 and 10 kHz, a 1000-harmonic profile, '
+                        'start-up, both engines (about 6 minutes; --cases picks some)')
+    p.add_argument('--cases', metavar='LIST',
+                   help='with --node: comma-separated cases (start_up, real_time, '
+                        'real_time_recording, free_running, free_running_recording, '
+                        'throttle_1khz, throttle_10khz, profile_1000, engines)')
+    p.add_argument('--baseline', metavar='SIM_NODE',
+                   help='with --node: also run every case with this sim_node executable '
+                        '(another install) first, and show both')
+    p.add_argument('--markdown', metavar='DIR',
+                   help='with --node: write the dated benchmark page DIR/node-<date>.md '
+                        '(docs/benchmarks)')
+    p.add_argument('--study', action='store_true',
+                   help='benchmark studies instead: cells per minute of the fixed 24-cell '
+                        'study with 1 and 2 Dask workers, and the scaling; no-impact cells '
+                        'by shooting against 10-s runs; the mostly quiet map bench_map '
+                        'with and without shooting')
+    p.add_argument('--record', action='store_true',
+                   help='benchmark recording instead: MB and CPU s per simulated s of the node '
+                        'and its bag writer, the real-time factor the writer sustains, and '
+                        "rattle-analyze's peak memory on a 120-s recording")
+    common.add_engine(p, coarse=False)
+    p.set_defaults(func=run)
+
+
+def _node(args: argparse.Namespace) -> int:
+    from rattle_sim.bench.page import write_page
+    from rattle_sim.bench.node import CASES, page_lines, run_node_bench
+    cases = [c.strip() for c in args.cases.split(',')] if args.cases else list(CASES)
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        raise ParameterError('cases', args.cases, f'unknown case {unknown[0]!r}; choose from '
+                             f'{", ".join(CASES)}')
+    say = (lambda m: None) if args.json else print
+    baseline = None
+    if args.baseline:
+        say(f'baseline: {args.baseline}')
+        baseline = run_node_bench(cases=cases, executable=args.baseline, progress=say)
+        say('this install:')
+    report = run_node_bench(cases=cases, progress=say)
+    if args.markdown:
+        path = write_page(Path(args.markdown), 'node', 'Node bench: sim_node as users run it',
+                          page_lines(report, baseline),
+                          load_start=(baseline or report)['load_average_start'],
+                          load_end=report['load_average_end'])
+        say(f'page: {path}')
+    if args.json:
+        common.print_json({'report': report, 'baseline': baseline} if baseline else report)
+    return EXIT_OK
+
+
+def run(args: argparse.Namespace) -> int:
+    """Benchmark both engines on every paper cell (or the node, recording or studies)."""
+    if args.record:
+        from rattle_sim.bench.record import run_record_bench
+        report = run_record_bench(progress=(lambda m: None) if args.json else print)
+        if args.json:
+            common.print_json(report)
+        return EXIT_OK
+    from rattle_sim.bench.engines import events_line, run_bench, sample_rate_study
+    if args.study:
+        from rattle_sim.bench.study import format_map_bench, format_study_bench
+        from rattle_sim.bench.study import quiet_cells_bench, run_map_bench, run_study_bench
+        say = None if args.json else print
+        report = run_study_bench(progress=say)
+        if not args.json:
+            print(format_study_bench(report))
+        report['quiet_cells'] = quiet_cells_bench()
+        report['map'] = run_map_bench(progress=say)
+        if args.json:
+            common.print_json(report)
+        else:
+            print(format_map_bench(report['map'], report['quiet_cells']))
+        return EXIT_OK
+    if args.node:
+        return _node(args)
+    if args.repeat < 1:
+        raise ParameterError('repeat', args.repeat, 'must be at least 1')
+    cells = [c.strip() for c in args.cells.split(',')] if args.cells else None
+    try:
+        report = run_bench(duration_s=args.duration, repeat=args.repeat,
+                           reference=not args.no_reference, cells=cells,
+                           progress=None if args.json else print)
+    except ParameterError:
+        raise
+    except ValueError as exc:
+        raise ParameterError('cells', args.cells, str(exc)) from None
+    if args.sample_rates:
+        report['sample_rate_study'] = sample_rate_study(engine=args.engine)
+    if args.json:
+        common.print_json(report)
+        return EXIT_OK
+    print(f"worst real-time factor of the exact engine at {report['sample_rate_hz']:g} Hz "
+          f"output over the whole run: {report['worst_real_time_factor']:.1f} "
+          f"({report['worst_cell']}; CPU time {report['worst_cpu_real_time_factor']:.1f}); "
+          f"goal >= {report['rtf_goal']:g}: {'met' if report['rtf_goal_met'] else 'NOT met'}")
+    print(f"worst speedup over dopri5 in the same run {report['worst_speedup']:.1f} "
+          f"({report['worst_speedup_cell']}); goal >= {report['speedup_goal']:g}: "
+          f"{'met' if report['speedup_goal_met'] else 'NOT met'}")
+    print('coarse outside the analysed windows: worst real-time factor '
+          f"{report['worst_coarse_real_time_factor']:.1f}")
+    if 'worst_accuracy_error' in report:
+        worst = report['worst_accuracy_error']
+        print(f'accuracy vs dopri5 rtol 1e-9: worst P-P error on no-impact cells '
+              f"{'-' if worst is None else f'{100 * worst:.3f} %'} (goal <= "
+              f"{100 * report['accuracy_goal']:g} %: "
+              f"{'met' if report['accuracy_goal_met'] else 'NOT met'}); impact types "
+              f"{'identical' if report['impact_types_agree'] else 'DIFFER'}; rattling means "
+              f"{'within' if report['rattling_means_within_spread'] else 'NOT within'} "
+              "dopri5's spread over rtol 1e-6..1e-9")
+    check = report.get('smoothing_check')
+    if check:
+        print(f"smoothing check on rattling cells: dopri5 with sigma_c x {check['factor']:g} "
+              f"(rtol {check['rtol']:g}) lies within {100 * check['worst_gap']:.3f} % of the "
+              f"exact means ({100 * check['worst_gap_at_preset_smoothing']:.3f} % at the "
+              "preset's sigma_c), "
+              + ('all within 2 standard errors: the gap is the smoothing'
+                 if check['within_two_standard_errors'] else 'NOT all within 2 standard errors'))
+    for cell in report['cells']:
+        print(events_line(cell))
+    for row in report.get('sample_rate_study', []):
+        print(f"  sample rate {row['sample_rate_hz']:8.0f} Hz: P-P engaged "
+              f"{row['engaged_pp_m_s2']:.5g}, unloaded {row['unloaded_pp_m_s2']:.5g} m/s^2")
+    return EXIT_OK

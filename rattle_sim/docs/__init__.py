@@ -1,0 +1,1 @@
+"""The documentation's machinery: real-output blocks regenerated and checked, reference tables."""
