@@ -36,6 +36,12 @@ docs: $(STAMP)
 lint: $(STAMP)
 	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
 
+# The fast lane while working: lint and the unit tier (about a minute).
+check: $(STAMP)
+	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
+	$(VPY) -m pytest -q test/unit
+
+# Everything: lint, the unit, node and system tiers, and the example package's tests.
 test: $(STAMP)
 	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
 	$(VPY) -m pytest -q --durations=15 test examples/tip_out_shaper/test

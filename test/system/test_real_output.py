@@ -11,7 +11,7 @@ import pytest
 
 from rattle_sim.docs.real_output import check_file, find_blocks, masked, regenerate_file
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 #: Folders that hold no documentation of this repository.
 SKIPPED = {'.git', '.venv', 'build', 'install', 'log', 'runs', 'studies', 'calibrations'}
 

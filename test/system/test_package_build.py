@@ -10,7 +10,7 @@ from xml.etree import ElementTree
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PACKAGE = 'rattle_sim'
 #: The executables, each run as ``ros2 run rattle_sim <name>`` after a colcon build.
 EXECUTABLES = ('sim_node', 'rattle-sim', 'rattle-analyze', 'rattle-replay')

@@ -11,7 +11,7 @@ import runpy
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAUNCH_FILE = ROOT / 'launch' / 'sim.launch.py'
 
 #: The arguments issue 11.6 asks for, and the clock remapping.
