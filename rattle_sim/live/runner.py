@@ -119,6 +119,7 @@ class LiveRunner:
         self._anchor, self._k = sim.t, 0
         self._buffer = None
         self._pacing = {}  # pacing settings to apply at the next chunk boundary
+        self._grid_key, self._grid = None, None  # the chunk's periods at a pace, cached
         #: Resets so far.
         self.resets = 0
         self._simulated_before = 0.0  # simulated time before the last reset [s]
@@ -299,25 +300,33 @@ class LiveRunner:
             pacing, self._pacing = self._pacing, {}
             self._repace(pacing)
         period, dt = self.pacer.period_s, self.sim.sample_dt
-        count = periods_per_chunk(period, real_time_factor, dt)
+        key = (period, real_time_factor, dt)
+        if key != self._grid_key:  # the grid of this pace, worked out once
+            per_period = period / dt
+            on_grid = abs(per_period - round(per_period)) <= 1e-9 * max(per_period, 1.0)
+            self._grid = (periods_per_chunk(period, real_time_factor, dt),
+                          round(per_period) if on_grid else None)
+            self._grid_key = key
+        count, per_period = self._grid
         if limit is not None:
             count = min(count, limit)
-        periods = range(self._k + 1, self._k + count + 1)
-        per_period = period / dt
-        if abs(per_period - round(per_period)) <= 1e-9 * max(per_period, 1.0):
-            first, per_period = round(self._anchor / dt), round(per_period)
-            samples = [first + k * per_period for k in periods]
-            stamps = [k * dt for k in samples]
+        k = self._k
+        if per_period is not None:
+            first = round(self._anchor / dt)
+            samples = [first + j * per_period for j in range(k + 1, k + count + 1)]
+            stamps = [j * dt for j in samples]
         else:
-            samples, stamps = None, [self._anchor + k * period for k in periods]
-        end = self.duration_s + 1e-6 * dt  # a stamp on the grid time of duration_s is its end
-        if self.duration_s > 0.0 and stamps[-1] > end:
-            # the stamps before the end, or the end alone (which may fall between samples)
-            keep = sum(1 for t in stamps if t < end)
-            if keep:
-                stamps, samples = stamps[:keep], samples and samples[:keep]
-            else:
-                stamps, samples = [self.duration_s], None
+            samples = None
+            stamps = [self._anchor + j * period for j in range(k + 1, k + count + 1)]
+        if self.duration_s > 0.0:
+            end = self.duration_s + 1e-6 * dt  # a stamp on duration_s's grid time is its end
+            if stamps[-1] > end:
+                # the stamps before the end, or the end alone (which may fall between samples)
+                keep = sum(1 for t in stamps if t < end)
+                if keep:
+                    stamps, samples = stamps[:keep], samples and samples[:keep]
+                else:
+                    stamps, samples = [self.duration_s], None
         self._k += len(stamps)
         return stamps, samples
 

@@ -15,7 +15,7 @@ this module uses rclpy's C extension (``rclpy.impl.implementation_singleton``),
 the one that :meth:`rclpy.node.Node.create_subscription` itself calls.
 """
 
-from typing import Iterator, Tuple
+from typing import Optional, Tuple
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.type_support import check_is_valid_msg_type
@@ -41,17 +41,12 @@ class TakenInput:
             self._handle = _rclpy.Subscription(node.handle, msg_type, topic,
                                                qos.get_c_qos_profile())
 
-    def take(self) -> Iterator[Tuple[bytes, dict]]:
-        """Yield every queued message as ``(cdr bytes, message info)``, oldest first.
+    def take_one(self) -> Optional[Tuple[bytes, dict]]:
+        """Return the oldest queued message as ``(cdr bytes, message info)``, or None.
 
         The info holds ``publication_sequence_number`` (the publisher's count).
         """
-        handle, msg_type = self._handle, self.msg_type
-        while True:
-            taken = handle.take_message(msg_type, True)
-            if taken is None:
-                return
-            yield taken
+        return self._handle.take_message(self.msg_type, True)
 
     def destroy(self) -> None:
         """Destroy the subscription (before its node)."""

@@ -154,8 +154,10 @@ class SimNode(Node):
     def _take_inputs(self) -> None:
         """Apply every input message that has arrived since the last chunk, in order."""
         for topic, taken in self._taken:
-            for data, info in taken.take():
-                self._apply_input(topic, data, info)
+            message = taken.take_one()
+            while message is not None:
+                self._apply_input(topic, *message)
+                message = taken.take_one()
 
     def _apply_input(self, topic: tp.Topic, data: bytes, info: dict) -> None:
         """Count, record and apply one input message (its CDR bytes); warn if rejected."""
