@@ -10,8 +10,8 @@ another reason is a :class:`SimulationError`, a :class:`RecordingError` or an
 
 __all__ = [
     'EXIT_FAILURE', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_RATTLE', 'EXIT_TRUNCATED',
-    'EXIT_USAGE', 'BagError', 'ConfigError', 'ControlError', 'InputError', 'OutputError',
-    'ParameterError',
+    'EXIT_USAGE', 'BagError', 'ConfigError', 'ControlError', 'InputError', 'NodeError',
+    'OutputError', 'ParameterError',
     'RattleSimError', 'RecordingError', 'SimulationError', 'UnknownPresetError', 'exit_code',
 ]
 
@@ -86,6 +86,10 @@ class SimulationError(RattleSimError):
 
 class ControlError(RattleSimError):
     """A request to pause, resume, step or reset the simulation that cannot be served."""
+
+
+class NodeError(RattleSimError):
+    """The ROS node failed, did not answer, or a message of its could not be built."""
 
 
 class RecordingError(RattleSimError):

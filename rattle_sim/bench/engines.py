@@ -247,7 +247,7 @@ def run_bench(*, duration_s: float = 10.0, repeat: int = 1, reference: bool = Tr
     chosen = [cell for cell in paper_cells()
               if not cells or f'{cell.preset}:{cell.condition}:{cell.rpm:.0f}' in cells]
     if not chosen:
-        raise ValueError(f'no paper cell is called {list(cells)}')
+        raise ParameterError('cells', list(cells), 'no paper cell is called so')
     scenarios = [build_scenario(cell.preset, cell.condition, cell.rpm) for cell in chosen]
     longest = max(WINDOW_CYCLES / scenario.firing_hz for scenario in scenarios)
     if duration_s < longest * (1.0 - 1e-9):

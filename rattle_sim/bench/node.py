@@ -38,6 +38,7 @@ import tempfile
 import time
 from typing import Callable, Optional
 
+from rattle_sim.errors import NodeError
 from rattle_sim.ros.session import ros_environment, Session, sim_node_command
 
 __all__ = ['CASES', 'NodeRun', 'run_node_bench', 'TARGETS']
@@ -209,7 +210,7 @@ def run_node(params: dict, *, executable: Optional[str] = None, domain: Optional
         log.seek(0)
         text = log.read().decode(errors='replace')
     if proc.returncode != 0:
-        raise RuntimeError(f'sim_node failed ({proc.returncode}):\n{text[-3000:]}')
+        raise NodeError(f'sim_node failed ({proc.returncode}):\n{text[-3000:]}')
     figures = _parse(text)
     rtf = float(params.get('real_time_factor', 1.0)) and figures.get('real_time_factor', 1.0)
     simulated = (t1 - t0) * rtf  # what the node achieved (it may have fallen behind)
@@ -336,7 +337,7 @@ def lockstep(*, preset: str, rpm: float, executable: Optional[str] = None) -> di
         parameters = session.node.create_client(SetParameters, '/rattle_sim/set_parameters')
         if not (step.wait_for_service(timeout_sec=300.0) and
                 parameters.wait_for_service(timeout_sec=30.0)):
-            raise RuntimeError('the node did not offer ~/step')
+            raise NodeError('the node did not offer ~/step')
 
         def call(client, request):
             future = client.call_async(request)

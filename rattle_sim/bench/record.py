@@ -32,6 +32,7 @@ import numpy as np
 import yaml
 
 from rattle_sim.bench.peak_memory import run_measuring_peak
+from rattle_sim.errors import NodeError
 
 __all__ = ['LONG_S', 'run_record_bench', 'writer_headroom']
 
@@ -61,7 +62,7 @@ def _node_run(params: dict, domain: int) -> dict:
         text = log.read().decode(errors='replace')
     if proc.returncode != 0:
         msg = f'sim_node failed ({proc.returncode}):\n{text}'
-        raise RuntimeError(msg)
+        raise NodeError(msg)
     factor = _FACTOR.search(text)
     return {'cpu_s': usage.ru_utime + usage.ru_stime, 'wall_s': time.monotonic() - start,
             'real_time_factor': float(factor.group(1)) if factor else None, 'log': text}

@@ -36,7 +36,7 @@ from typing import Annotated, Any, Dict, List, Literal, Optional, Tuple, Union
 import pydantic
 from pydantic import BeforeValidator, ConfigDict, Field
 
-from rattle_sim.errors import ConfigError, ParameterError
+from rattle_sim.errors import ConfigError, InputError, ParameterError
 from rattle_sim.model import schema
 from rattle_sim.model.conditions import CONDITIONS
 from rattle_sim.model.paths import parse_path, PathError
@@ -108,9 +108,9 @@ class _Parameter(pydantic.BaseModel):
     def _ordered(self) -> '_Parameter':
         lo, hi = self.bounds
         if not lo < hi:
-            raise ValueError(f'bounds must rise: [{lo:g}, {hi:g}]')
+            raise InputError(f'bounds must rise: [{lo:g}, {hi:g}]')
         if self.initial is not None and not lo <= self.initial <= hi:
-            raise ValueError(f'initial {self.initial:g} lies outside the bounds '
+            raise InputError(f'initial {self.initial:g} lies outside the bounds '
                              f'[{lo:g}, {hi:g}]')
         return self
 

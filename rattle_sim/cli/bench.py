@@ -117,14 +117,9 @@ def run(args: argparse.Namespace) -> int:
     if args.repeat < 1:
         raise ParameterError('repeat', args.repeat, 'must be at least 1')
     cells = [c.strip() for c in args.cells.split(',')] if args.cells else None
-    try:
-        report = run_bench(duration_s=args.duration, repeat=args.repeat,
-                           reference=not args.no_reference, cells=cells,
-                           progress=None if args.json else print)
-    except ParameterError:
-        raise
-    except ValueError as exc:
-        raise ParameterError('cells', args.cells, str(exc)) from None
+    report = run_bench(duration_s=args.duration, repeat=args.repeat,
+                       reference=not args.no_reference, cells=cells,
+                       progress=None if args.json else print)
     if args.sample_rates:
         report['sample_rate_study'] = sample_rate_study(engine=args.engine)
     if args.json:

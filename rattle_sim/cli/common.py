@@ -12,6 +12,7 @@ import numpy as np
 
 from rattle_sim.cli.args import bounded_int, cpu_cores, output_folder
 from rattle_sim.cli.args import schema_value as value
+from rattle_sim.errors import OutputError
 from rattle_sim.model import schema
 from rattle_sim.model.conditions import CONDITIONS, DEFAULT_RPM
 from rattle_sim.model.presets import INERTIA_READINGS, PRESET_NAMES
@@ -35,7 +36,7 @@ def _json_default(item):
         return item.item()
     if isinstance(item, np.ndarray):
         return item.tolist()
-    raise TypeError(f'not JSON serializable: {type(item).__name__}')
+    raise OutputError(f'not JSON serializable: {type(item).__name__}')
 
 
 def print_json(data) -> None:

@@ -153,7 +153,8 @@ class Driveline:
         for c in self.couplings:
             if c.name == name:
                 return c
-        raise KeyError(name)
+        raise ParameterError('coupling', name, f'the {self.name} driveline has no such '
+                             f'coupling (it has {list(self.coupling_names)})')
 
     def index(self, name: str) -> int:
         """Return the relative-coordinate index of coupling ``name``."""
@@ -161,11 +162,10 @@ class Driveline:
 
     def role(self, role: str) -> Coupling:
         """Return the coupling that plays ``role`` (one of :data:`ROLES`)."""
-        try:
-            return self.coupling(self.roles[role])
-        except KeyError:
+        if role not in self.roles:
             raise ParameterError('roles', role, f'the {self.name} driveline names no such '
-                                                f'coupling (it has {dict(self.roles)})') from None
+                                                f'coupling (it has {dict(self.roles)})')
+        return self.coupling(self.roles[role])
 
     def mass_matrix(self) -> np.ndarray:
         """Return M = diag(I), shape (n_dof, n_dof) [kg·m²]."""

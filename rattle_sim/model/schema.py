@@ -39,7 +39,7 @@ from typing import Annotated, Any, Dict, List, Literal, Mapping, Optional, Seque
 import pydantic
 from pydantic import AfterValidator, BeforeValidator, ConfigDict, Field
 
-from rattle_sim.errors import ParameterError
+from rattle_sim.errors import InputError, ParameterError
 from rattle_sim.validation import field_path, validate
 
 __all__ = [
@@ -210,12 +210,12 @@ def number(value: Any) -> float:
     :raises ValueError: for a bool, a string or any other type, NaN and inf
     """
     if isinstance(value, bool):
-        raise ValueError('must be a number, not a boolean')
+        raise InputError('must be a number, not a boolean')
     if not isinstance(value, (int, float)):
-        raise ValueError('must be a number')
+        raise InputError('must be a number')
     value = float(value)
     if not math.isfinite(value):
-        raise ValueError('must be finite')
+        raise InputError('must be finite')
     return value
 
 
@@ -225,15 +225,15 @@ def integer(value: Any) -> int:
     :raises ValueError: for a bool, a fractional number or anything else
     """
     if isinstance(value, bool):
-        raise ValueError('must be an integer, not a boolean')
+        raise InputError('must be an integer, not a boolean')
     if isinstance(value, int):
         return value
     try:
         x = number(value)
     except ValueError:
-        raise ValueError('must be an integer') from None
+        raise InputError('must be an integer') from None
     if x != math.floor(x):
-        raise ValueError('must be an integer')
+        raise InputError('must be an integer')
     return int(x)
 
 
@@ -257,7 +257,7 @@ def quantity(lo: float, hi: float, unit: str = '', *, lo_open: bool = False,
 
     def check(value):
         if (value <= lo if lo_open else value < lo) or (value >= hi if hi_open else value > hi):
-            raise ValueError(f'must lie in {where}')
+            raise InputError(f'must lie in {where}')
         return value
     return Annotated[int if parse is integer else float, BeforeValidator(parse),
                      AfterValidator(check)]
@@ -266,17 +266,17 @@ def quantity(lo: float, hi: float, unit: str = '', *, lo_open: bool = False,
 def _magnitude(limit: float, unit: str, symbol: str) -> Any:
     def check(value: float) -> float:
         if abs(value) > limit:
-            raise ValueError(f'|{symbol}| must not exceed {limit:g} {unit}')
+            raise InputError(f'|{symbol}| must not exceed {limit:g} {unit}')
         return value
     return Annotated[float, BeforeValidator(number), AfterValidator(check)]
 
 
 def _negative_angle(value: float) -> float:
     if value > 0.0:
-        raise ValueError('negative-side angles are written as negative degrees (Table 1), '
+        raise InputError('negative-side angles are written as negative degrees (Table 1), '
                          'e.g. -8.5')
     if value < -ANGLE_MAX_DEG:
-        raise ValueError(f'must lie in [{-ANGLE_MAX_DEG:g}, 0] deg')
+        raise InputError(f'must lie in [{-ANGLE_MAX_DEG:g}, 0] deg')
     return value
 
 
@@ -348,14 +348,14 @@ Repeat = quantity(1, REPEAT_MAX, parse=integer)
 def _strokes(value: Any) -> int:
     value = integer(value)
     if value not in STROKES:
-        raise ValueError(f'must be one of {list(STROKES)}')
+        raise InputError(f'must be one of {list(STROKES)}')
     return value
 
 
 def _drag_sign(value: Any) -> float:
     value = number(value)
     if value not in (-1.0, 1.0):
-        raise ValueError('must be +1 or -1 (the direction the drag acts in)')
+        raise InputError('must be +1 or -1 (the direction the drag acts in)')
     return value
 
 

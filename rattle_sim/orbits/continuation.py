@@ -93,11 +93,12 @@ class ContinuationOptions:
     def __post_init__(self) -> None:
         """Validate the settings."""
         if not MIN_STEP <= self.step <= 1.0 or not MIN_STEP <= self.max_step <= 1.0:
-            raise ValueError(f'step and max_step must lie in [{MIN_STEP:g}, 1]')
+            raise ParameterError('step', (self.step, self.max_step),
+                                 f'step and max_step must lie in [{MIN_STEP:g}, 1]')
         if int(self.max_points) != self.max_points or self.max_points < 2:
-            raise ValueError(f'max_points must be a whole number >= 2, got {self.max_points!r}')
+            raise ParameterError('max_points', self.max_points, 'must be a whole number >= 2')
         if not 0.0 < self.tolerance < 1e-3:
-            raise ValueError(f'tolerance must lie in (0, 1e-3), got {self.tolerance!r}')
+            raise ParameterError('tolerance', self.tolerance, 'must lie in (0, 1e-3)')
 
 
 @dataclass
@@ -389,7 +390,7 @@ def continue_orbit(family: Callable[[float], object], start: float, stop: float,
     clock = time.perf_counter()
     start, stop = float(start), float(stop)
     if start == stop:
-        raise ValueError('the parameter range is empty (from = to)')
+        raise ParameterError('--to', stop, 'the parameter range is empty (from = to)')
     span = abs(stop - start)
     direction = 1.0 if stop > start else -1.0
     follower = _Follower(family, options, shooting, settings, span, cycles)

@@ -47,7 +47,7 @@ from typing import Union
 
 import numpy as np
 
-from rattle_sim.errors import SimulationError
+from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.orbits.monodromy import Monodromy
 from rattle_sim.solve import events as ev
 from rattle_sim.solve.engines import EngineOptions
@@ -96,13 +96,13 @@ class ShootingOptions:
     def __post_init__(self) -> None:
         """Validate the settings."""
         if not 0.0 < self.tolerance < 1.0:
-            raise ValueError(f'tolerance must lie in (0, 1), got {self.tolerance!r}')
+            raise ParameterError('tolerance', self.tolerance, 'must lie in (0, 1)')
         if int(self.max_iterations) != self.max_iterations or self.max_iterations < 1:
-            raise ValueError(f'max_iterations must be a whole number >= 1, got '
-                             f'{self.max_iterations!r}')
+            raise ParameterError('max_iterations', self.max_iterations,
+                                 'must be a whole number >= 1')
         if int(self.run_in_periods) != self.run_in_periods or self.run_in_periods < 1:
-            raise ValueError(f'run_in_periods must be a whole number >= 1, got '
-                             f'{self.run_in_periods!r}')
+            raise ParameterError('run_in_periods', self.run_in_periods,
+                                 'must be a whole number >= 1')
 
 
 def window_periods(period_s: float, sample_dt: float, most: int = MAX_WINDOW_PERIODS) -> int:
@@ -195,7 +195,8 @@ class PeriodMap:
         :raises ValueError: if the scenario's model differs (build a new map for it)
         """
         if not same_model(scenario, self.scenario):
-            raise ValueError('the scenario changes the driveline model: build a new PeriodMap')
+            raise ParameterError('scenario', scenario.preset.name,
+                                 'changes the driveline model: build a new PeriodMap')
         t = self.stepper.t
         self.scenario = scenario
         self.static = static_point(scenario)

@@ -22,6 +22,8 @@ import time
 
 import numpy as np
 
+from rattle_sim.errors import NodeError
+
 __all__ = ['COAST_S', 'PRESETS', 'run_demo', 'RPM', 'WOT_S']
 
 #: The clutches compared: the paper's rattling and quiet ones.
@@ -66,7 +68,7 @@ def _live_run(preset: str, rpm: float, bag: Path) -> None:
     finally:
         code = sim.stop()
     if code != 0:
-        raise RuntimeError(f'sim_node exited with code {code}:\n{sim.log()}')
+        raise NodeError(f'sim_node exited with code {code}:\n{sim.log()}')
 
 
 def _around(bag: Path, t_tip: float) -> tuple:

@@ -41,6 +41,8 @@ import threading
 import time
 from typing import Callable, Mapping, Optional, Sequence, Union
 
+from rattle_sim.errors import InputError, NodeError
+
 __all__ = ['find_sim_node', 'SimHandle', 'SimNodeError']
 
 #: Fast DDS profile of the handle's participant (package data).
@@ -55,7 +57,7 @@ KEEP = 200_000
 _domains = itertools.count((os.getpid() * 13) % 97)
 
 
-class SimNodeError(RuntimeError):
+class SimNodeError(NodeError):
     """The node did not start, did not answer, or ended badly (the message holds its log)."""
 
 
@@ -326,7 +328,7 @@ class SimHandle:
         from std_msgs.msg import Float64, Float64MultiArray
 
         if topic not in self._publishers:
-            raise ValueError(f'unknown input {topic!r}; one of {", ".join(self._publishers)}')
+            raise InputError(f'unknown input {topic!r}; one of {", ".join(self._publishers)}')
         if topic == 'engine_torque_profile':
             msg = Float64MultiArray(data=[float(v) for v in value])
         else:

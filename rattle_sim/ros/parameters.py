@@ -17,7 +17,7 @@ import annotated_types
 import pydantic
 from pydantic import ConfigDict, Field, field_validator
 
-from rattle_sim.errors import ParameterError
+from rattle_sim.errors import InputError, ParameterError
 from rattle_sim.live.pacing import DEFAULT_MAX_CATCH_UP_S
 from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.schema import DAMPING_RATIO_MAX, WINDOW_CYCLES_MAX, WINDOW_CYCLES_MIN
@@ -115,7 +115,7 @@ class NodeParameters(pydantic.BaseModel):
     @classmethod
     def _known_preset(cls, value: str) -> str:
         if value not in PRESET_NAMES and not value.endswith(('.yaml', '.yml')):
-            raise ValueError(f'unknown; choose one of {", ".join(PRESET_NAMES)} or a YAML '
+            raise InputError(f'unknown; choose one of {", ".join(PRESET_NAMES)} or a YAML '
                              'file path')
         return value
 
@@ -123,14 +123,14 @@ class NodeParameters(pydantic.BaseModel):
     @classmethod
     def _known_engine(cls, value: str) -> str:
         if value not in ENGINE_NAMES:
-            raise ValueError(f'unknown engine; choose one of {", ".join(ENGINE_NAMES)}')
+            raise InputError(f'unknown engine; choose one of {", ".join(ENGINE_NAMES)}')
         return value
 
     @field_validator('record_profile')
     @classmethod
     def _known_profile(cls, value: str) -> str:
         if value not in PROFILES:
-            raise ValueError(f'must be one of {", ".join(PROFILES)}')
+            raise InputError(f'must be one of {", ".join(PROFILES)}')
         return value
 
     @field_validator('record_rate_hz')
@@ -138,7 +138,7 @@ class NodeParameters(pydantic.BaseModel):
     def _divides_sample_rate(cls, value: float) -> float:
         ratio = DEFAULT_SAMPLE_RATE_HZ / value
         if abs(ratio - round(ratio)) > _DIVIDES_TOLERANCE:
-            raise ValueError(f'must divide the internal sample rate {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
+            raise InputError(f'must divide the internal sample rate {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
         return value
 
 

@@ -40,7 +40,7 @@ from typing import Sequence, Union
 import numpy as np
 from rosbags.typesys import get_typestore, Stores
 
-from rattle_sim.errors import ParameterError
+from rattle_sim.errors import BagError, ParameterError
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
 from rattle_sim.solve.trace import FIELDS, SampleLayout
 
@@ -157,7 +157,7 @@ def _parse_label(label: str) -> dict:
     words = label.split()
     if not words or words[0] != SAMPLE_LABEL:
         msg = f'unexpected sample dimension label {label[:60]!r}'
-        raise ValueError(msg)
+        raise BagError(msg)
     return dict(w.split('=', 1) for w in words[1:])
 
 
@@ -165,19 +165,19 @@ def decode_state(msg) -> StateBatch:
     """Return the samples of a decoded ``/driveline/state`` message (either profile).
 
     :param msg: the message, deserialized by rosbags
-    :raises ValueError: if its layout is not a state batch's
+    :raises BagError: if its layout is not a state batch's
     """
     dims = msg.layout.dim
     if len(dims) != 2:
         msg_ = f'a state batch has two dimensions, not {len(dims)}'
-        raise ValueError(msg_)
+        raise BagError(msg_)
     m, width = int(dims[0].size), int(dims[1].size)
     columns = tuple(dims[1].label.split(','))
     data = np.asarray(msg.data)
     if len(columns) != width or data.size != m * width:
         msg_ = f'state batch of {data.size} values does not fill {m} x {width} ({len(columns)} ' \
                'labelled columns)'
-        raise ValueError(msg_)
+        raise BagError(msg_)
     data = data.reshape(m, width)
     meta = _parse_label(dims[0].label)
     run = int(meta.get('run', 0))
@@ -185,7 +185,7 @@ def decode_state(msg) -> StateBatch:
         if columns[0] != 't' or tuple(columns[-3:]) != INPUT_COLUMNS:
             msg_ = f'full state columns {list(columns[:3])}... do not begin with t and end ' \
                    f'with {list(INPUT_COLUMNS)}'
-            raise ValueError(msg_)
+            raise BagError(msg_)
         return StateBatch(data[:, 0], columns[1:-3], data[:, 1:-3], data[:, -3], data[:, -2],
                           data[:, -1], run=run)
     k0, dk, rate = int(meta['k0']), int(meta['dk']), float(meta['rate_hz'])

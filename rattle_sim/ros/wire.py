@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from rattle_sim.errors import InputError
+from rattle_sim.errors import InputError, NodeError
 from rattle_sim.ros.topics import MESH_ACCELERATION_LABEL, split_stamp
 
 __all__ = ['ClockWire', 'float64_value', 'JointStateWire', 'MeshAccelerationWire',
@@ -54,7 +54,7 @@ class WireTemplate:
         rewritten array filled with :func:`_sentinels` (arrays in the order given)
     :param arrays: the length of each rewritten float64 array, in sentinel order
     :param stamped: whether the message has a ``builtin_interfaces/Time`` to rewrite
-    :raises RuntimeError: if a sentinel is not found exactly once (a changed message
+    :raises NodeError: if a sentinel is not found exactly once (a changed message
         definition), so that a template is never silently wrong
     """
 
@@ -62,7 +62,7 @@ class WireTemplate:
         template = serialize_message(msg)
         self._order = _ENCAPSULATIONS.get(int.from_bytes(template[:2], 'big'))
         if self._order is None:
-            raise RuntimeError(f'unknown CDR encapsulation {template[:2].hex()}')
+            raise NodeError(f'unknown CDR encapsulation {template[:2].hex()}')
         self._template = np.frombuffer(template, dtype=np.uint8)
         self._pack_stamp = struct.Struct(f'{self._order}iI').pack_into
         self._stamp_at = _find(template, struct.pack(f'{self._order}iI', _SENTINEL_SEC,
@@ -112,7 +112,7 @@ class WireTemplate:
 def _find(template: bytes, pattern: bytes) -> int:
     at = template.find(pattern)
     if at < 0 or template.find(pattern, at + 1) >= 0:
-        raise RuntimeError('a message template sentinel is not found exactly once')
+        raise NodeError('a message template sentinel is not found exactly once')
     return at
 
 

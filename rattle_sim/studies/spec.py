@@ -28,7 +28,7 @@ from typing import Any, Dict, List, Literal, Optional, Union
 import pydantic
 from pydantic import ConfigDict, Field
 
-from rattle_sim.errors import ConfigError, ParameterError
+from rattle_sim.errors import ConfigError, InputError, ParameterError
 from rattle_sim.model import schema
 from rattle_sim.model.conditions import CONDITIONS
 from rattle_sim.model.paths import parse_path, PathError
@@ -66,9 +66,9 @@ class Range(pydantic.BaseModel):
     @pydantic.model_validator(mode='after')
     def _ordered(self) -> 'Range':
         if self.stop < self.start:
-            raise ValueError(f'to ({self.stop:g}) must not be below from ({self.start:g})')
+            raise InputError(f'to ({self.stop:g}) must not be below from ({self.start:g})')
         if (self.stop - self.start) / self.step >= MAX_CELLS:
-            raise ValueError(f'more than {MAX_CELLS} values')
+            raise InputError(f'more than {MAX_CELLS} values')
         return self
 
     def values(self) -> List[float]:
@@ -99,7 +99,7 @@ class _AxisForm(pydantic.BaseModel):
     @pydantic.model_validator(mode='after')
     def _one(self) -> '_AxisForm':
         if (self.values is None) == (self.scale is None):
-            raise ValueError('give exactly one of values: [...], scale: [...] or '
+            raise InputError('give exactly one of values: [...], scale: [...] or '
                              'from/to/step')
         return self
 
@@ -174,7 +174,7 @@ class Options(pydantic.BaseModel):
     def _known_engine(cls, value: Optional[str]) -> Optional[str]:
         from rattle_sim.solve.engines import ENGINE_NAMES
         if value is not None and value not in ENGINE_NAMES:
-            raise ValueError(f'must be one of {list(ENGINE_NAMES)}')
+            raise InputError(f'must be one of {list(ENGINE_NAMES)}')
         return value
 
     @pydantic.field_validator('method')
@@ -182,7 +182,7 @@ class Options(pydantic.BaseModel):
     def _known_method(cls, value: Optional[str]) -> Optional[str]:
         from rattle_sim.orbits.steady import METHODS
         if value is not None and value not in METHODS:
-            raise ValueError(f'must be one of {list(METHODS)}')
+            raise InputError(f'must be one of {list(METHODS)}')
         return value
 
     @pydantic.field_validator('band_hz')
@@ -191,7 +191,7 @@ class Options(pydantic.BaseModel):
         from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
         rate = info.data.get('sample_rate_hz') or DEFAULT_SAMPLE_RATE_HZ
         if value is not None and not value < 0.5 * rate:
-            raise ValueError(f'must lie below the Nyquist frequency {0.5 * rate:g} Hz of the '
+            raise InputError(f'must lie below the Nyquist frequency {0.5 * rate:g} Hz of the '
                              'sample rate')
         return value
 

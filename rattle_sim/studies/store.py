@@ -23,6 +23,8 @@ from pathlib import Path
 import time
 from typing import Any, Dict, Iterable, List, Union
 
+from rattle_sim.errors import ConfigError, OutputError
+
 __all__ = ['CSV_FILE', 'JOURNAL_FILE', 'ResultStore', 'STUDY_FILE', 'TABLE_FILE',
            'flatten', 'to_frame']
 
@@ -44,7 +46,7 @@ def _json_default(value: Any) -> Any:
         return value.item()
     if hasattr(value, 'tolist'):
         return value.tolist()
-    raise TypeError(f'not JSON serializable: {type(value).__name__}')
+    raise OutputError(f'not JSON serializable: {type(value).__name__}')
 
 
 def dumps(record: dict) -> str:
@@ -149,7 +151,6 @@ class ResultStore:
             try:
                 frame = pd.read_parquet(self.table_path, columns=['record'])
             except Exception as exc:  # noqa: B902 - pyarrow raises many types
-                from rattle_sim.errors import ConfigError
                 raise ConfigError(f'{self.table_path}: cannot read the stored results: '
                                   f'{exc}') from None
             records.extend(json.loads(text) for text in frame['record'])

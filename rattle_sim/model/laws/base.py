@@ -80,9 +80,9 @@ class PiecewiseLinear:
         for name in ('stiffness', 'offset', 'friction', 'gated'):
             if len(getattr(self, name)) != m + 1:
                 msg = f'{name} needs {m + 1} entries (one per piece)'
-                raise ValueError(msg)
+                raise ParameterError(name, len(getattr(self, name)), msg)
         if any(b <= a for a, b in zip(self.breakpoints, self.breakpoints[1:])):
-            raise ValueError(f'breakpoints must increase strictly: {self.breakpoints}')
+            raise ParameterError('breakpoints', self.breakpoints, 'must increase strictly')
 
     @classmethod
     def from_slopes(cls, origin_slope: float, events: Sequence[tuple], *,
