@@ -34,7 +34,7 @@ def build_parser() -> OneLineParser:
                     '(7-DOF with a dual-mass flywheel) torsional model with a multi-staged '
                     'clutch damper, gear backlash and drag torques, under WOT and coast.',
         epilog="Units are SI inside; presets are in the paper's units (kgf m, deg). "
-               'See the README for the model notes.')
+               'The guides, the reference and the model notes are in docs/.')
     parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for verb in VERBS:

@@ -14,7 +14,7 @@ from rattle_sim.model.schema import BandHz, WindowCycles
 from rattle_sim.ros.analysis import analyze_bag, DEFAULT_CYCLES, format_table, MAX_CYCLES
 from rattle_sim.ros.analysis import state_line
 
-__all__ = ['main']
+__all__ = ['build_parser', 'main']
 
 
 def _print(text: str) -> bool:
@@ -30,8 +30,8 @@ def _print(text: str) -> bool:
         return False
 
 
-def main(argv: Union[Sequence[str], None] = None) -> int:
-    """Run ``rattle-analyze``; return the exit code."""
+def build_parser() -> OneLineParser:
+    """Return the argument parser of ``rattle-analyze``."""
     parser = OneLineParser(
         prog='rattle-analyze',
         description='Offline rattle analysis of a rattle_sim bag: split it by condition '
@@ -55,7 +55,12 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
                         help='also report P-P after a zero-phase low-pass at HZ, below the '
                              'Nyquist frequency of the recorded samples (a measurement band, '
                              'e.g. 1000), as rattle-sim run --band-hz')
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: Union[Sequence[str], None] = None) -> int:
+    """Run ``rattle-analyze``; return the exit code."""
+    args = build_parser().parse_args(argv)
     try:
         report = analyze_bag(args.bag, cycles=args.cycles, plot_dir=args.plot,
                              band_hz=args.band_hz)

@@ -103,7 +103,7 @@ def add_steady(p: argparse.ArgumentParser) -> None:
                    help='firing cycles per steady-state window (default: 20)')
     p.add_argument('--tolerance', type=value(schema.Tolerance), default=SteadyState.tolerance,
                    help='largest drift of a quiet trace still to come, relative '
-                        f'(default: {SteadyState.tolerance:g}); see the README')
+                        f'(default: {SteadyState.tolerance:g}); see docs/design/steady-state.md')
     p.add_argument('--max-duration', type=value(schema.SimulatedDuration),
                    default=SteadyState.max_duration_s, metavar='S',
                    help='stop unconverged after S simulated seconds '
@@ -152,11 +152,12 @@ def add_cluster_arguments(p: argparse.ArgumentParser) -> None:
     """Add --workers (bounded by the cores) and --scheduler."""
     most = WORKERS_PER_CORE * cpu_cores()
     p.add_argument('--workers', type=bounded_int(1, most), default=None, metavar='N',
-                   help=f'worker processes of the local Dask cluster, 1..{most} '
-                        f'({WORKERS_PER_CORE} per core here; default: one per core; never '
-                        'more than the cells to compute)')
+                   help='worker processes of the local Dask cluster, from 1 to '
+                        f'{WORKERS_PER_CORE} per core (default: one per core; never more than '
+                        'the cells to compute)')
     p.add_argument('--scheduler', metavar='ADDRESS', default=None,
-                   help='use an existing Dask cluster, e.g. tcp://host:8786 (see the README)')
+                   help='use an existing Dask cluster, e.g. tcp://host:8786 (see '
+                        'docs/guides/studies.md)')
 
 
 def add_study_arguments(p: argparse.ArgumentParser) -> None:

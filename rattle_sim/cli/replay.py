@@ -13,11 +13,11 @@ from rattle_sim.ros.bag_reader import BagReader
 from rattle_sim.ros.replay import coverage, in_time_order, make_publishers, RATE_RANGE, replay
 from rattle_sim.ros.replay import selected_topics
 
-__all__ = ['main']
+__all__ = ['build_parser', 'main']
 
 
-def main(argv: Union[Sequence[str], None] = None) -> int:
-    """Run ``rattle-replay``; return the exit code."""
+def build_parser() -> OneLineParser:
+    """Return the argument parser of ``rattle-replay`` (ROS arguments pass through)."""
     parser = OneLineParser(
         prog='rattle-replay',
         description='Republish the topics of a rattle_sim bag with their original timing '
@@ -36,7 +36,12 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     parser.add_argument('--delay', type=bounded_float(0.0, 60.0), default=1.0, metavar='S',
                         help='seconds to wait after creating the publishers, for discovery '
                              '(default: 1)')
-    args, ros_args = parser.parse_known_args(argv)
+    return parser
+
+
+def main(argv: Union[Sequence[str], None] = None) -> int:
+    """Run ``rattle-replay``; return the exit code."""
+    args, ros_args = build_parser().parse_known_args(argv)
     try:
         reader = BagReader(args.bag)
         status = reader.status()  # the first pass: topics, span, completeness

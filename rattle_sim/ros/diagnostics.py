@@ -139,7 +139,7 @@ def graph_warnings(*, clock_publishers: int, same_name: int, node_name: str) -> 
     if clock_publishers > 1:
         warnings['clock'] = (f'{clock_publishers} publishers on /clock: use_sim_time clients '
                              'see their times interleaved (one simulator per ROS domain, or '
-                             'remap /clock; see the README)')
+                             'remap /clock; see docs/guides/node.md)')
     if same_name > 1:
         warnings['name'] = f'{same_name} nodes are named {node_name}'
     return warnings

@@ -48,7 +48,7 @@ PARAMETER_SYNC_S = 0.1
 #: Parameters of the node itself (not of the simulation's run-time settings).
 NODE_SETTINGS = ('step_s',)
 #: The simulation-control services (std_srvs/srv/Trigger), private names: ``~/pause`` ...
-CONTROL_SERVICES = ('pause', 'resume', 'step', 'reset')
+CONTROL_SERVICES = tuple(s.name[len('~/'):] for s in tp.SERVICES)
 
 
 class SimNode(Node):

@@ -5,7 +5,7 @@ Names are *relative* (``driveline/joint_states``, ``throttle``) or private
 file's ``namespace`` moves them.  ``/clock`` and ``/diagnostics`` stay global,
 as ROS convention has it: ``use_sim_time`` clients listen to ``/clock``, and
 diagnostic tools to ``/diagnostics``.  Two simulators on one ROS domain
-therefore share those two topics: the README says how to set them up.
+therefore share those two topics: ``docs/guides/node.md`` says how to set them up.
 
 A bag records every topic under its *canonical* name, the name it resolves to
 in the root namespace with the default node name (``/driveline/joint_states``,
@@ -20,6 +20,11 @@ newest samples, a slow one is never waited for); the description is latched
 1 ms chunk applies the newest value, so a queue absorbs a burst, and under a
 flood the oldest queued values are overwritten by newer ones; the node counts
 what it received and what it lost in ``/diagnostics``.
+
+The simulation-control services (:data:`SERVICES`) are private (``~/pause``
+resolves to ``/rattle_sim/pause``, under the namespace if there is one) and of
+type ``std_srvs/srv/Trigger``: each replies with success and the simulated time
+afterwards in ``message``, or with the reason it refused.
 """
 
 from dataclasses import dataclass
@@ -31,7 +36,8 @@ __all__ = [
     'CLOCK', 'DESCRIPTION', 'DIAGNOSTICS', 'ENGINE_SPEED', 'ENGINE_TORQUE_PROFILE', 'help_text',
     'INPUT_DEPTH', 'INPUTS', 'JOINT_STATES', 'MESH_ACCELERATION_LABEL',
     'MESH_ACCELERATIONS', 'message_class', 'NODE_NAME', 'OUTPUTS', 'PUBLISHED_STATE', 'Qos',
-    'RECORDED_TYPES', 'replay_name', 'split_stamp', 'STATE', 'THROTTLE', 'Topic', 'TOPICS',
+    'RECORDED_TYPES', 'replay_name', 'Service', 'SERVICES', 'split_stamp', 'STATE', 'THROTTLE',
+    'Topic', 'TOPICS',
 ]
 
 #: The node's default name.
@@ -124,6 +130,37 @@ OUTPUTS = tuple(t for t in TOPICS if t.role == 'published')
 RECORDED_TYPES = {t.recorded_name: t.msgtype for t in TOPICS}
 
 
+@dataclass(frozen=True)
+class Service:
+    """One simulation-control service of the node.
+
+    :param name: the name as the node creates it (``~/`` private)
+    :param srvtype: ROS service type, ``pkg/srv/Name``
+    :param summary: what a call does and what the reply says
+    """
+
+    name: str
+    srvtype: str
+    summary: str
+
+
+#: The simulation-control services, in the order the node creates them.
+SERVICES = (
+    Service('~/pause', 'std_srvs/srv/Trigger',
+            'stop the simulation and /clock at the next chunk boundary (inputs are still '
+            'taken); reply: the simulated time there'),
+    Service('~/resume', 'std_srvs/srv/Trigger',
+            'run on, paced by real_time_factor from the present on; reply: the simulated time'),
+    Service('~/step', 'std_srvs/srv/Trigger',
+            'advance a paused simulation by step_s (whole publish periods, at least one), '
+            'publishing every period; reply: the simulated time after it; refused while '
+            'running'),
+    Service('~/reset', 'std_srvs/srv/Trigger',
+            'start again at t = 0 from the static point of the current inputs (a recording '
+            'goes on as a new run); reply: the simulated time, 0'),
+)
+
+
 def message_class(msgtype: str):
     """Return the rclpy message class of ``pkg/msg/Name`` (imported on first use)."""
     package, kind, name = msgtype.split('/')
@@ -148,7 +185,7 @@ def split_stamp(t: float) -> tuple:
 
 
 def help_text(parameters: Sequence) -> str:
-    """Return the ``sim_node --help`` text: what it does, its parameters and topics.
+    """Return the ``sim_node --help`` text: what it does, its parameters, topics and services.
 
     :param parameters: parameter specs (name, default, description, range, read-only,
         choices), :data:`rattle_sim.ros.parameters.PARAMETER_SPECS`
@@ -158,8 +195,8 @@ def help_text(parameters: Sequence) -> str:
              'Run the rattle_sim driveline (Yoon & Kim 2015) in soft real time as the ROS 2 '
              f'node "{NODE_NAME}".', '',
              '--warm-up [ENGINE ...]: compile the engines (default: all) into the JIT cache '
-             'and exit; a first start after an install or upgrade compiles otherwise (about '
-             'a minute)', '', 'parameters:']
+             'and exit; a first start after an install or upgrade compiles otherwise (one '
+             'to two minutes)', '', 'parameters:']
     for spec in parameters:
         bounds = f' [{spec.range[0]:g}, {spec.range[1]:g}]' if spec.range else ''
         choices = f' one of {", ".join(spec.choices)}' if spec.choices else ''
@@ -168,8 +205,13 @@ def help_text(parameters: Sequence) -> str:
         lines.append(f'      {spec.description}')
     lines += ['', 'topics (relative names move with the namespace, -r __ns:=/car1):']
     lines += [f'  {t.name} ({t.msgtype}, {t.role}): {t.summary}' for t in TOPICS]
-    lines += ['', 'signals: SIGINT, SIGTERM and SIGHUP stop the node cleanly (exit 0); more '
-              'signals during shutdown are ignored; so does the end of the process that '
-              'started it (stop_with_parent)', '',
+    lines += ['', 'services (simulation control; reply: success, and the simulated time in '
+              'message):']
+    lines += [f'  {s.name} ({s.srvtype}): {s.summary}' for s in SERVICES]
+    lines += ['', 'stopping: SIGINT, SIGTERM and SIGHUP stop the node cleanly and finalise its '
+              'bag, and so does the end of the process that started it (stop_with_parent); '
+              'further signals during shutdown are ignored', '',
+              'exit codes: 0 after a clean stop, 1 when the simulation or the recording '
+              'failed, 2 for a bad start-up value', '',
               'example: sim_node --ros-args -p preset:=clutch_c -p engine_rpm:=3000']
     return '\n'.join(lines)

@@ -48,7 +48,7 @@ def test_workers_is_bounded_by_the_cores(tmp_path, value):
 def test_workers_help_states_the_bound():
     result = subprocess.run([executable('rattle-sim'), 'study', '--help'], capture_output=True,
                             text=True, timeout=60)
-    assert f'1..{WORKERS_PER_CORE * cpu_cores()}' in ' '.join(result.stdout.split())
+    assert f'from 1 to {WORKERS_PER_CORE} per core' in ' '.join(result.stdout.split())
 
 
 def test_design_check_of_a_folder_or_a_path_without_suffix_is_one_line(tmp_path):

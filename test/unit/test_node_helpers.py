@@ -180,12 +180,14 @@ def test_split_stamp(t, expected):
     assert topics.split_stamp(t) == expected
 
 
-def test_help_text_lists_every_parameter_and_topic():
+def test_help_text_lists_every_parameter_topic_and_service():
     text = topics.help_text(PARAMETER_SPECS)
     for spec in PARAMETER_SPECS:
         assert f'  {spec.name} (default ' in text
     for topic in topics.TOPICS:
         assert f'  {topic.name} ({topic.msgtype}, {topic.role})' in text
+    for service in topics.SERVICES:
+        assert f'  {service.name} (std_srvs/srv/Trigger): ' in text
     assert '[1800, 3000]' in text and f'one of {", ".join(ENGINE_NAMES)}' in text
 
 
