@@ -35,8 +35,9 @@ from rattle_sim.solve.simulate import simulate
 from rattle_sim.solve.trace import Impact, relative_change, TraceSpec, window_metrics
 from rattle_sim.solve.warming import warm_up
 
-__all__ = ['ACCURACY_GOAL', 'bench_cell', 'events_line', 'REFERENCE_RTOL', 'run_bench',
-           'RTF_GOAL', 'sample_rate_study', 'sharper_clutch', 'SPEEDUP_GOAL', 'timed_run']
+__all__ = ['ACCURACY_GOAL', 'bench_cell', 'events_line', 'page_lines', 'REFERENCE_RTOL',
+           'run_bench', 'RTF_GOAL', 'sample_rate_study', 'sharper_clutch', 'SPEEDUP_GOAL',
+           'summary_lines', 'timed_run']
 
 #: Tolerance of the DOPRI5 accuracy reference.
 REFERENCE_RTOL = 1e-9
@@ -363,3 +364,101 @@ def sample_rate_study(preset: str = 'clutch_a', condition: str = 'wot', rpm: flo
                      'engaged_pp_m_s2': r.engaged.pp_acceleration_m_s2,
                      'unloaded_pp_m_s2': r.unloaded.pp_acceleration_m_s2})
     return rows
+
+
+def summary_lines(report: dict) -> list:
+    """Return the bench's closing lines: the worst cells against the goals, then each cell's work.
+
+    :param report: :func:`run_bench`'s report (with ``sample_rate_study`` if it was run)
+    """
+    lines = [
+        f"worst real-time factor of the exact engine at {report['sample_rate_hz']:g} Hz "
+        f"output over the whole run: {report['worst_real_time_factor']:.1f} "
+        f"({report['worst_cell']}; CPU time {report['worst_cpu_real_time_factor']:.1f}); "
+        f"goal >= {report['rtf_goal']:g}: {'met' if report['rtf_goal_met'] else 'NOT met'}",
+        f"worst speedup over dopri5 in the same run {report['worst_speedup']:.1f} "
+        f"({report['worst_speedup_cell']}); goal >= {report['speedup_goal']:g}: "
+        f"{'met' if report['speedup_goal_met'] else 'NOT met'}",
+        'coarse outside the analysed windows: worst real-time factor '
+        f"{report['worst_coarse_real_time_factor']:.1f}"]
+    if 'worst_accuracy_error' in report:
+        worst = report['worst_accuracy_error']
+        lines.append(
+            'accuracy vs dopri5 rtol 1e-9: worst P-P error on no-impact cells '
+            f"{'-' if worst is None else f'{100 * worst:.3f} %'} (goal <= "
+            f"{100 * report['accuracy_goal']:g} %: "
+            f"{'met' if report['accuracy_goal_met'] else 'NOT met'}); impact types "
+            f"{'identical' if report['impact_types_agree'] else 'DIFFER'}; rattling means "
+            f"{'within' if report['rattling_means_within_spread'] else 'NOT within'} "
+            "dopri5's spread over rtol 1e-6..1e-9")
+    check = report.get('smoothing_check')
+    if check:
+        lines.append(
+            f"smoothing check on rattling cells: dopri5 with sigma_c x {check['factor']:g} "
+            f"(rtol {check['rtol']:g}) lies within {100 * check['worst_gap']:.3f} % of the "
+            f"exact means ({100 * check['worst_gap_at_preset_smoothing']:.3f} % at the "
+            "preset's sigma_c), "
+            + ('all within 2 standard errors: the gap is the smoothing'
+               if check['within_two_standard_errors'] else 'NOT all within 2 standard errors'))
+    lines += [events_line(cell) for cell in report['cells']]
+    lines += [f"  sample rate {row['sample_rate_hz']:8.0f} Hz: P-P engaged "
+              f"{row['engaged_pp_m_s2']:.5g}, unloaded {row['unloaded_pp_m_s2']:.5g} m/s^2"
+              for row in report.get('sample_rate_study', [])]
+    return lines
+
+
+def _spread(values: Sequence[float]) -> str:
+    """Return the range of a figure over the rounds, ``lo-hi`` (one value: itself)."""
+    lo, hi = min(values), max(values)
+    return f'{lo:.1f}' if len(values) == 1 else f'{lo:.1f}-{hi:.1f}'
+
+
+def page_lines(report: dict) -> list:
+    """Return the Markdown body of the engine bench's dated page.
+
+    :param report: :func:`run_bench`'s report
+    """
+    from rattle_sim.bench.page import markdown_table
+
+    rounds = report['repeat']
+    lines = [f"Each cell runs {report['duration_s']:g} s simulated from the static point, every "
+             f"sample recorded at {report['sample_rate_hz']:g} Hz, in {rounds} round"
+             f"{'s' if rounds != 1 else ''}: the exact engine and dopri5 (rtol 1e-6) "
+             'alternately, then the exact engine recording only the last '
+             f'{STATISTICS_WINDOWS} windows ("coarse"). A real-time factor is simulated '
+             "seconds per second of the engine's own work; the best round counts, and the "
+             'spread is the range over the rounds.', '', '## Real-time factors', '']
+    rows = []
+    for cell in report['cells']:
+        e, d, c = cell['exact'], cell['dopri5'], cell['coarse']
+        rows.append([f"{cell['preset']} {cell['condition']} {cell['rpm']:.0f}",
+                     f"{e['real_time_factor']:.1f}", _spread(e['real_time_factors']),
+                     f"{e['cpu_real_time_factor']:.1f}", f"{d['real_time_factor']:.1f}",
+                     _spread(d['real_time_factors']), f"{cell['speedup']:.1f}",
+                     f"{c['real_time_factor']:.1f}", _spread(c['real_time_factors']),
+                     e['impact']])
+    lines += markdown_table(['cell', 'exact', 'exact, spread', 'exact, CPU time', 'dopri5',
+                             'dopri5, spread', 'speedup', 'coarse', 'coarse, spread',
+                             'impact'], rows)
+    if any('accuracy' in cell for cell in report['cells']):
+        lines += ['', '## Accuracy against dopri5 at rtol 1e-9', '']
+        rows = []
+        for cell in report['cells']:
+            accuracy = cell['accuracy']
+            same = 'same' if accuracy['exact']['impact_agrees'] else 'DIFFERS'
+            if accuracy['no_impact']:
+                error = max(accuracy['exact']['engaged_rel_error'],
+                            accuracy['exact']['unloaded_rel_error'])
+                figure = f'P-P error {100 * error:.3f} %'
+            else:
+                spread = accuracy['rattling_spread']['unloaded']
+                near = accuracy['smoothing_check']['unloaded']
+                figure = (f"mean P-P {spread['exact_mean']:.0f}, dopri5's spread over rtol "
+                          f"1e-6..1e-9 [{spread['low']:.0f}, {spread['high']:.0f}]; at sigma_c "
+                          f"x {SHARPER_SMOOTHING:g}: {near['dopri5_mean']:.0f} (gap "
+                          f"{100 * near['gap']:.3f} %)")
+            rows.append([f"{cell['preset']} {cell['condition']} {cell['rpm']:.0f}",
+                         f"{cell['exact']['impact']} ({same})", figure])
+        lines += markdown_table(['cell', 'impact type', 'unloaded pair'], rows)
+    lines += ['', '## Summary', '', '```text'] + summary_lines(report) + ['```']
+    return lines

@@ -33,7 +33,7 @@ import yaml
 
 from rattle_sim.bench.peak_memory import run_measuring_peak
 
-__all__ = ['LONG_S', 'run_record_bench', 'writer_headroom']
+__all__ = ['LONG_S', 'page_lines', 'run_record_bench', 'writer_headroom']
 
 #: Simulated seconds of the short and the long node run (their difference gives the rates).
 SHORT_S, LONG_RUN_S = 3.0, 13.0
@@ -241,3 +241,49 @@ def run_record_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0,
                  f'RSS {memory["analyze_peak_rss_mb"]:.0f} MB in {memory["analyze_wall_s"]:.1f} '
                  f's (exit code {memory["analyze_exit_code"]})')
     return report
+
+
+def page_lines(report: dict) -> list:
+    """Return the Markdown body of the record bench's dated page.
+
+    :param report: :func:`run_record_bench`'s report
+    """
+    from rattle_sim.bench.page import markdown_table
+
+    node = report['node']
+    lines = [f"Preset {report['preset']} at {report['rpm']:g} rpm. The installed `sim_node` "
+             f"runs free (`real_time_factor` 0) for {node['short_s']:g} s and "
+             f"{node['long_s']:g} s simulated, without recording and with each profile, "
+             f"{node['repeat']} times; each figure is the median, and the spread is the range "
+             "of the node's CPU over the repeats. CPU seconds per simulated second are the "
+             "difference between the long and the short run (start-up cancels): the node's "
+             "own (its rusage less the writer's) and the writer's (which it records in "
+             '`metadata.yaml`).', '', "## The node's recordings", '']
+    rows = []
+    for label in ('none', 'analysis', 'full'):
+        entry = node[label]
+        lo, hi = entry['node_cpu_s_per_s_range']
+        rows.append([label if label != 'none' else 'no recording',
+                     '-' if label == 'none' else f"{entry['mb_per_s']:.2f}",
+                     f"{entry['node_cpu_s_per_s']:.3f}", f'{lo:.3f}-{hi:.3f}',
+                     f"{entry['writer_cpu_s_per_s']:.3f}", f"{entry['real_time_factor']:.2f}",
+                     entry['dropped']])
+    lines += markdown_table(['profile', 'MB per simulated s', 'node CPU s per simulated s',
+                             'node, spread', 'writer CPU s per simulated s',
+                             'free-running real-time factor', 'dropped'], rows)
+    lines += ['', "## The writer's headroom", '',
+              "Real samples and the node's messages fed to a recorder as fast as its writer "
+              'takes them: the sustained simulated seconds per wall second is the largest '
+              'real-time factor at which it drops nothing (one run per profile).', '']
+    rows = [[profile, f"{head['simulated_s']:g}", f"{head['real_time_factor']:.1f}",
+             f"{head['producer_cpu_s_per_s']:.3f}", head['dropped']]
+            for profile, head in report['writer'].items()]
+    lines += markdown_table(['profile', 'simulated s fed', 'sustained real-time factor',
+                             "the node's CPU s per simulated s", 'dropped'], rows)
+    memory = report['analysis']
+    lines += ['', '## Streaming analysis', '',
+              f"`rattle-analyze` on a {memory['simulated_s']:g}-s free-running recording "
+              f"({memory['bag_mb']:.0f} MB): peak resident memory "
+              f"{memory['analyze_peak_rss_mb']:.0f} MB in {memory['analyze_wall_s']:.1f} s "
+              f"(exit code {memory['analyze_exit_code']}; one run)."]
+    return lines

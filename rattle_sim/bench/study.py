@@ -24,7 +24,7 @@ from rattle_sim.studies.store import ResultStore
 
 __all__ = ['BENCH_STUDY', 'MAP_CELLS', 'MAP_GOAL_S', 'MAP_METHODS', 'MAP_STUDY', 'QUIET_CELLS',
            'SHOT_CELL_GOAL_S', 'SHOT_SPEEDUP_GOAL', 'format_map_bench', 'format_study_bench',
-           'quiet_cells_bench', 'run_map_bench', 'run_study_bench', 'warm_orbits']
+           'page_lines', 'quiet_cells_bench', 'run_map_bench', 'run_study_bench', 'warm_orbits']
 
 #: The fixed study of the benchmark.
 BENCH_STUDY = 'bench_24'
@@ -260,3 +260,51 @@ def format_map_bench(report: dict, quiet: list) -> str:
     if 'speedup' in report:
         lines.append(f"shooting speeds the map up {report['speedup']:.1f}x")
     return '\n'.join(lines)
+
+
+def page_lines(report: dict) -> list:
+    """Return the Markdown body of the study bench's dated page.
+
+    :param report: :func:`run_study_bench`'s report, with ``quiet_cells``
+        (:func:`quiet_cells_bench`) and ``map`` (:func:`run_map_bench`) added
+    """
+    from rattle_sim.bench.page import markdown_table
+
+    lines = [f"## Throughput: the study {report['study']} ({report['cells']} cells, engine "
+             f"{report['engine']})", '',
+             f"Each worker count gets a fresh LocalCluster; the study runs {report['repeat']} "
+             'times on it, and the rate is that of the median run (the spread: the fastest and '
+             'the slowest run).', '']
+    rows = [[run['workers'], f"{run['wall_s']:.2f}",
+             f"{min(run['walls_s']):.2f}-{max(run['walls_s']):.2f}",
+             f"{run['cells_per_min']:.0f}", f"{run['best_cells_per_min']:.0f}",
+             f"{run['cluster_start_s']:.1f}",
+             '-' if run['cell_wall_s_median'] is None else f"{run['cell_wall_s_median']:.3f}",
+             f"{run['load_average_1min']:.1f}"] for run in report['runs']]
+    lines += markdown_table(['workers', 'median wall [s]', 'spread [s]', 'cells/min',
+                             'best cells/min', 'cluster start [s]', 'median cell wall [s]',
+                             'load average'], rows)
+    lines += ['', '```text', format_study_bench(report), '```']
+    quiet = report.get('quiet_cells') or []
+    if quiet:
+        lines += ['', '## No-impact cells: shooting against a 10-s exact run', '',
+                  'In one process, in rounds (each shoots every cell once, then runs every cell '
+                  'once); a cell keeps its best round.', '']
+        lines += markdown_table(
+            ['cell', 'shooting [ms]', '10-s run [ms]', 'speed-up', 'auto chose'],
+            [[row['cell'], f"{1e3 * row['shooting_s']:.1f}",
+              f"{1e3 * row['simulate_10s_s']:.1f}", f"{row['speedup']:.1f}",
+              row['auto_method']] for row in quiet])
+    study_map = report.get('map')
+    if study_map:
+        lines += ['', f"## The map {study_map['study']}: each method on one warm cluster of "
+                      f"{study_map['workers']} workers (one run each)", '']
+        lines += markdown_table(
+            ['method', 'cells', 'wall [s]', 'solved by', f"{study_map['map_cells']} cells [s]",
+             'load average'],
+            [[run['method'], run['cells'], f"{run['wall_s']:.2f}",
+              ', '.join(f'{k} {n}' for k, n in run['solved_by'].items()),
+              f"{run['map_s']:.1f}", f"{run['load_average_1min']:.1f}"]
+             for run in study_map['runs']])
+        lines += ['', '```text', format_map_bench(study_map, quiet), '```']
+    return lines

@@ -45,6 +45,7 @@ def build_parser() -> OneLineParser:
 def main(argv: Union[Sequence[str], None] = None) -> int:
     """Run ``rattle-sim``; return the exit code."""
     args = build_parser().parse_args(argv)
+    args.argv = ['rattle-sim', *(sys.argv[1:] if argv is None else argv)]  # as typed
     try:
         return args.func(args)
     except RattleSimError as exc:

@@ -1,10 +1,11 @@
 """``rattle-sim bench``: the engines side by side, or the node, recording or studies."""
 
 import argparse
+import os
 from pathlib import Path
 
 from rattle_sim.cli import common
-from rattle_sim.cli.args import schema_value as value
+from rattle_sim.cli.args import output_folder, schema_value as value
 from rattle_sim.errors import EXIT_OK, ParameterError
 from rattle_sim.model import schema
 
@@ -47,9 +48,10 @@ def add_parser(sub) -> None:
     p.add_argument('--baseline', metavar='SIM_NODE',
                    help='with --node: also run every case with this sim_node executable '
                         '(another install) first, and show both')
-    p.add_argument('--markdown', metavar='DIR',
-                   help='with --node: write the dated benchmark page DIR/node-<date>.md '
-                        '(docs/benchmarks)')
+    p.add_argument('--markdown', metavar='DIR', type=output_folder,
+                   help='also write the dated benchmark page DIR/<bench>-<date>.md (bench: '
+                        'engines, node, record or study), with the machine, the command and '
+                        'the spread (DIR: docs/benchmarks)')
     p.add_argument('--study', action='store_true',
                    help='benchmark studies instead: cells per minute of the fixed 24-cell '
                         'study with 1 and 2 Dask workers, and the scaling; no-impact cells '
@@ -64,7 +66,6 @@ def add_parser(sub) -> None:
 
 
 def _node(args: argparse.Namespace) -> int:
-    from rattle_sim.bench.page import write_page
     from rattle_sim.bench.node import CASES, page_lines, run_node_bench
     cases = [c.strip() for c in args.cases.split(',')] if args.cases else list(CASES)
     unknown = [c for c in cases if c not in CASES]
@@ -79,44 +80,69 @@ def _node(args: argparse.Namespace) -> int:
         say('this install:')
     report = run_node_bench(cases=cases, progress=say)
     if args.markdown:
-        path = write_page(Path(args.markdown), 'node', 'Node bench: sim_node as users run it',
-                          page_lines(report, baseline),
-                          load_start=(baseline or report)['load_average_start'],
-                          load_end=report['load_average_end'])
-        say(f'page: {path}')
+        _page(args, 'node', 'Node bench: sim_node as users run it', page_lines(report, baseline),
+              (baseline or report)['load_average_start'])
     if args.json:
         common.print_json({'report': report, 'baseline': baseline} if baseline else report)
+    return EXIT_OK
+
+
+def _page(args: argparse.Namespace, bench: str, title: str, body: list,
+          load_start) -> None:
+    """Write the dated page ``<--markdown>/<bench>-<date>.md`` and say where it is."""
+    from rattle_sim.bench.page import write_page
+    path = write_page(Path(args.markdown), bench, title, body, load_start=load_start,
+                      load_end=os.getloadavg(), argv=getattr(args, 'argv', None))
+    if not args.json:
+        print(f'page: {path}')
+
+
+def _record(args: argparse.Namespace) -> int:
+    from rattle_sim.bench.record import page_lines, run_record_bench
+    load_start = os.getloadavg()
+    report = run_record_bench(progress=(lambda m: None) if args.json else print)
+    if args.markdown:
+        _page(args, 'record', 'Record bench: what recording costs', page_lines(report),
+              load_start)
+    if args.json:
+        common.print_json(report)
+    return EXIT_OK
+
+
+def _study(args: argparse.Namespace) -> int:
+    from rattle_sim.bench.study import format_map_bench, format_study_bench, page_lines
+    from rattle_sim.bench.study import quiet_cells_bench, run_map_bench, run_study_bench
+    load_start = os.getloadavg()
+    say = None if args.json else print
+    report = run_study_bench(progress=say)
+    if not args.json:
+        print(format_study_bench(report))
+    report['quiet_cells'] = quiet_cells_bench()
+    report['map'] = run_map_bench(progress=say)
+    if not args.json:
+        print(format_map_bench(report['map'], report['quiet_cells']))
+    if args.markdown:
+        _page(args, 'study', 'Study bench: cells per minute, shooting and the map',
+              page_lines(report), load_start)
+    if args.json:
+        common.print_json(report)
     return EXIT_OK
 
 
 def run(args: argparse.Namespace) -> int:
     """Benchmark both engines on every paper cell (or the node, recording or studies)."""
     if args.record:
-        from rattle_sim.bench.record import run_record_bench
-        report = run_record_bench(progress=(lambda m: None) if args.json else print)
-        if args.json:
-            common.print_json(report)
-        return EXIT_OK
-    from rattle_sim.bench.engines import events_line, run_bench, sample_rate_study
+        return _record(args)
     if args.study:
-        from rattle_sim.bench.study import format_map_bench, format_study_bench
-        from rattle_sim.bench.study import quiet_cells_bench, run_map_bench, run_study_bench
-        say = None if args.json else print
-        report = run_study_bench(progress=say)
-        if not args.json:
-            print(format_study_bench(report))
-        report['quiet_cells'] = quiet_cells_bench()
-        report['map'] = run_map_bench(progress=say)
-        if args.json:
-            common.print_json(report)
-        else:
-            print(format_map_bench(report['map'], report['quiet_cells']))
-        return EXIT_OK
+        return _study(args)
     if args.node:
         return _node(args)
+    from rattle_sim.bench.engines import page_lines, run_bench, sample_rate_study
+    from rattle_sim.bench.engines import summary_lines
     if args.repeat < 1:
         raise ParameterError('repeat', args.repeat, 'must be at least 1')
     cells = [c.strip() for c in args.cells.split(',')] if args.cells else None
+    load_start = os.getloadavg()
     try:
         report = run_bench(duration_s=args.duration, repeat=args.repeat,
                            reference=not args.no_reference, cells=cells,
@@ -127,38 +153,12 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError('cells', args.cells, str(exc)) from None
     if args.sample_rates:
         report['sample_rate_study'] = sample_rate_study(engine=args.engine)
+    if not args.json:
+        for line in summary_lines(report):
+            print(line)
+    if args.markdown:
+        _page(args, 'engines', "Engine bench: the exact engine and dopri5 on the paper's cells",
+              page_lines(report), load_start)
     if args.json:
         common.print_json(report)
-        return EXIT_OK
-    print(f"worst real-time factor of the exact engine at {report['sample_rate_hz']:g} Hz "
-          f"output over the whole run: {report['worst_real_time_factor']:.1f} "
-          f"({report['worst_cell']}; CPU time {report['worst_cpu_real_time_factor']:.1f}); "
-          f"goal >= {report['rtf_goal']:g}: {'met' if report['rtf_goal_met'] else 'NOT met'}")
-    print(f"worst speedup over dopri5 in the same run {report['worst_speedup']:.1f} "
-          f"({report['worst_speedup_cell']}); goal >= {report['speedup_goal']:g}: "
-          f"{'met' if report['speedup_goal_met'] else 'NOT met'}")
-    print('coarse outside the analysed windows: worst real-time factor '
-          f"{report['worst_coarse_real_time_factor']:.1f}")
-    if 'worst_accuracy_error' in report:
-        worst = report['worst_accuracy_error']
-        print(f'accuracy vs dopri5 rtol 1e-9: worst P-P error on no-impact cells '
-              f"{'-' if worst is None else f'{100 * worst:.3f} %'} (goal <= "
-              f"{100 * report['accuracy_goal']:g} %: "
-              f"{'met' if report['accuracy_goal_met'] else 'NOT met'}); impact types "
-              f"{'identical' if report['impact_types_agree'] else 'DIFFER'}; rattling means "
-              f"{'within' if report['rattling_means_within_spread'] else 'NOT within'} "
-              "dopri5's spread over rtol 1e-6..1e-9")
-    check = report.get('smoothing_check')
-    if check:
-        print(f"smoothing check on rattling cells: dopri5 with sigma_c x {check['factor']:g} "
-              f"(rtol {check['rtol']:g}) lies within {100 * check['worst_gap']:.3f} % of the "
-              f"exact means ({100 * check['worst_gap_at_preset_smoothing']:.3f} % at the "
-              "preset's sigma_c), "
-              + ('all within 2 standard errors: the gap is the smoothing'
-                 if check['within_two_standard_errors'] else 'NOT all within 2 standard errors'))
-    for cell in report['cells']:
-        print(events_line(cell))
-    for row in report.get('sample_rate_study', []):
-        print(f"  sample rate {row['sample_rate_hz']:8.0f} Hz: P-P engaged "
-              f"{row['engaged_pp_m_s2']:.5g}, unloaded {row['unloaded_pp_m_s2']:.5g} m/s^2")
     return EXIT_OK

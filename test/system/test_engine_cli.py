@@ -103,6 +103,26 @@ def test_bench_repeats_report_the_fastest_run_of_each_kind(
         assert cell[kind]['real_time_factor'] == max(factors)
 
 
+def test_bench_writes_a_dated_page_with_the_machine_the_command_and_the_spread(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """`bench --markdown DIR`: DIR/engines-<date>.md holds what the bench printed, and more."""
+    import datetime
+    assert main(['bench', '--cells', 'clutch_c:wot:3000', '--duration', '0.2', '--repeat', '2',
+                 '--no-reference', '--markdown', str(tmp_path / 'pages')]) == 0
+    printed = capsys.readouterr().out
+    page = tmp_path / 'pages' / f'engines-{datetime.date.today().isoformat()}.md'
+    assert f'page: {page}' in printed
+    text = page.read_text()
+    assert text.startswith('# Engine bench')
+    assert 'Command: `rattle-sim bench --cells clutch_c:wot:3000 --duration 0.2 --repeat 2 ' \
+        in text
+    assert '- Processor: ' in text and 'Load average (1, 5, 15 min) at the start: ' in text
+    (row,) = [line for line in text.splitlines() if line.startswith('| clutch_c wot 3000 |')]
+    assert row.count('-') >= 3  # the exact, dopri5 and coarse spreads over the two rounds
+    summary = [line for line in printed.splitlines() if line.startswith('worst ')]
+    assert summary and all(line in text for line in summary)
+
+
 def test_bench_shorter_than_one_analysis_window_is_a_usage_error() -> None:
     """`bench --duration 0.2` at 1800 rpm (a window is 20 cycles, 0.333 s): one line, exit 2."""
     result = _cli('bench', '--cells', 'clutch_c:wot:1800', '--duration', '0.2',

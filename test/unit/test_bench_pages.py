@@ -1,0 +1,81 @@
+"""The dated benchmark pages: each holds the machine, the command, its bench's figures and spread.
+
+The record and study benches take minutes, so their pages are built here from reports of
+the benches' own shape (the engine bench's page is written by a real short run in
+``test/system/test_engine_cli.py``).
+"""
+
+import datetime
+
+from rattle_sim.bench import page, record, study
+
+
+def _record_report() -> dict:
+    def profile(mb, cpu, lo, hi):
+        return {'mb_per_s': mb, 'node_cpu_s_per_s': cpu, 'writer_cpu_s_per_s': 0.044,
+                'real_time_factor': 7.25, 'dropped': 0, 'node_cpu_s_per_s_range': [lo, hi]}
+    return {'preset': 'clutch_a', 'rpm': 1800.0,
+            'node': {'short_s': 3.0, 'long_s': 13.0, 'repeat': 3,
+                     'none': profile(0.0, 0.101, 0.097, 0.125),
+                     'analysis': profile(2.45, 0.152, 0.149, 0.171),
+                     'full': profile(15.75, 0.183, 0.180, 0.2)},
+            'writer': {p: {'profile': p, 'simulated_s': 20.0, 'real_time_factor': 17.4,
+                           'producer_cpu_s_per_s': 0.021, 'dropped': 0, 'writer_cpu_s': 0.9,
+                           'error': None} for p in ('analysis', 'full')},
+            'analysis': {'simulated_s': 120.0, 'bag_mb': 294.2, 'record_real_time_factor': 3.1,
+                         'analyze_exit_code': 0, 'analyze_peak_rss_mb': 218.4,
+                         'analyze_wall_s': 5.93, 'unloaded_pp_m_s2': 5232.0}}
+
+
+def _study_report() -> dict:
+    runs = [{'workers': n, 'cells': 24, 'failed': 0, 'wall_s': 1.8 / n,
+             'walls_s': [1.7 / n, 1.8 / n, 2.1 / n], 'cells_per_min': 800.0 * n,
+             'best_cells_per_min': 840.0 * n, 'cluster_start_s': 2.1, 'load_average_1min': 0.3,
+             'simulated_s_per_cell': 1.0, 'cell_wall_s_median': 0.048} for n in (1, 2)]
+    report = {'study': 'bench_24', 'engine': 'exact', 'cells': 24, 'repeat': 3, 'runs': runs,
+              'scaling': 2.0, 'ideal_scaling': 2.0, 'efficiency': 1.0, 'map_cells': 1000,
+              'map_minutes': 0.6, 'map_workers': 2}
+    report['quiet_cells'] = [{'cell': 'clutch_c wot 1800', 'auto_method': 'shooting',
+                              'shooting_s': 0.0063, 'simulate_10s_s': 0.162, 'speedup': 25.7}]
+    report['map'] = {'study': 'bench_map', 'workers': 2, 'map_cells': 1000, 'map_goal_s': 30.0,
+                     'speedup': 6.5, 'runs': [
+                         {'method': m, 'cells': 150, 'failed': 0, 'wall_s': w,
+                          'load_average_1min': 1.0, 'map_s': w * 1000 / 150,
+                          'solved_by': by, 'cell_wall_s_median': {}, 'simulated_s_per_cell': {}}
+                         for m, w, by in (('simulate', 12.07, {'simulate': 150}),
+                                          ('auto', 1.85, {'shooting': 148, 'simulate': 2}))]}
+    return report
+
+
+def test_a_page_names_the_date_the_command_and_the_machine(tmp_path):
+    path = page.write_page(tmp_path / 'pages', 'record', 'Record bench', ['body'],
+                           load_start=(1.0, 2.0, 3.0), load_end=(0.5, 0.25, 0.125),
+                           argv=['rattle-sim', 'bench', '--record', '--markdown', 'docs/x y'])
+    assert path == tmp_path / 'pages' / f'record-{datetime.date.today().isoformat()}.md'
+    lines = path.read_text().splitlines()
+    assert lines[0] == f'# Record bench ({datetime.date.today().isoformat()})'
+    assert "Command: `rattle-sim bench --record --markdown 'docs/x y'`" in lines
+    assert '- Load average (1, 5, 15 min) at the start: 1.00, 2.00, 3.00; at the end: 0.50, '\
+        '0.25, 0.12' in lines
+    assert any(line.startswith('- Processor: ') and 'logical cores' in line for line in lines)
+    assert lines[-1] == 'body'
+
+
+def test_the_record_page_holds_every_figure_with_the_node_cpu_spread():
+    text = '\n'.join(record.page_lines(_record_report()))
+    assert '| analysis | 2.45 | 0.152 | 0.149-0.171 | 0.044 | 7.25 | 0 |' in text
+    assert '| no recording | - | 0.101 | 0.097-0.125 |' in text
+    assert '| full | 20 | 17.4 | 0.021 | 0 |' in text
+    assert 'a 120-s free-running recording (294 MB): peak resident memory 218 MB in 5.9 s' in text
+    assert 'the median' in text and '3 times' in text
+
+
+def test_the_study_page_holds_the_rates_their_spread_and_the_printed_summary():
+    report = _study_report()
+    text = '\n'.join(study.page_lines(report))
+    assert '| 1 | 1.80 | 1.70-2.10 | 800 | 840 | 2.1 | 0.048 | 0.3 |' in text
+    assert '| 2 | 0.90 | 0.85-1.05 | 1600 | 1680 |' in text
+    assert study.format_study_bench(report) in text
+    assert '| clutch_c wot 1800 | 6.3 | 162.0 | 25.7 | shooting |' in text
+    assert '| auto | 150 | 1.85 | shooting 148, simulate 2 | 12.3 | 1.0 |' in text
+    assert study.format_map_bench(report['map'], report['quiet_cells']) in text
