@@ -40,11 +40,12 @@ def add_parser(sub) -> None:
                    help='benchmark the ROS node instead, case by case against its targets: '
                         'CPU per thread at real time (recording off and on), free-running '
                         'speed, a /throttle stream at 1 and 10 kHz, a 1000-harmonic profile, '
-                        'start-up, both engines (about 6 minutes; --cases picks some)')
+                        'start-up, lock-step stepping, both engines (about 6 minutes; --cases '
+                        'picks some)')
     p.add_argument('--cases', metavar='LIST',
                    help='with --node: comma-separated cases (start_up, real_time, '
                         'real_time_recording, free_running, free_running_recording, '
-                        'throttle_1khz, throttle_10khz, profile_1000, engines)')
+                        'throttle_1khz, throttle_10khz, profile_1000, lockstep, engines)')
     p.add_argument('--baseline', metavar='SIM_NODE',
                    help='with --node: also run every case with this sim_node executable '
                         '(another install) first, and show both')
@@ -61,7 +62,8 @@ def add_parser(sub) -> None:
                    help='benchmark recording instead: MB and CPU s per simulated s of the node '
                         'and its bag writer, the real-time factor the writer sustains, and '
                         "rattle-analyze's peak memory on a 120-s recording")
-    common.add_engine(p, coarse=False)
+    common.add_engine(p, coarse=False, purpose='with --sample-rates: the engine of the sample-'
+                                               'rate study (the bench itself runs both)')
     p.set_defaults(func=run)
 
 

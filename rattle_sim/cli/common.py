@@ -118,11 +118,12 @@ def steady(args: argparse.Namespace):
                        max_duration_s=args.max_duration)
 
 
-def add_engine(p: argparse.ArgumentParser, *, coarse: bool = True) -> None:
-    """Add --engine (and --coarse)."""
+def add_engine(p: argparse.ArgumentParser, *, coarse: bool = True,
+               purpose: str = 'integration engine') -> None:
+    """Add --engine (and --coarse); ``purpose`` says what the engine is used for."""
     from rattle_sim.solve.engines import DEFAULT_ENGINE, ENGINE_NAMES
     p.add_argument('--engine', choices=ENGINE_NAMES, default=DEFAULT_ENGINE,
-                   help=f'integration engine (default: {DEFAULT_ENGINE}, the exact '
+                   help=f'{purpose} (default: {DEFAULT_ENGINE}, the exact '
                         'event-driven sigma -> infinity limit); dopri5 integrates the '
                         "paper's smoothed laws (the reference)")
     if coarse:
