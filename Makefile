@@ -11,7 +11,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 # Keep DDS discovery on the loopback interface (tests and the demo talk only to localhost).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: venv demo test lint docs clean
+.PHONY: venv demo test check lint docs clean
 
 venv: $(STAMP)
 
@@ -29,9 +29,11 @@ $(STAMP): $(VPY) requirements.txt setup.py setup.cfg
 demo: $(STAMP)
 	$(VENV)/bin/rattle-sim demo
 
-# Regenerate the blocks of real output (<!-- real-output --> in the Markdown files).
+# Regenerate the docs: the reference pages from the code (docs/reference), then the blocks
+# of real output (<!-- real-output --> in README.md and docs/**/*.md) by running them.
 docs: $(STAMP)
-	$(VPY) -m rattle_sim.docs.real_output README.md $(wildcard docs/*.md)
+	$(VPY) -m rattle_sim.docs.reference
+	$(VPY) -m rattle_sim.docs.real_output README.md $(sort $(shell find docs -name '*.md'))
 
 lint: $(STAMP)
 	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples

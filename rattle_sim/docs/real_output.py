@@ -14,7 +14,10 @@ Every line of the block that starts with ``$`` and a space is a command; the lin
 the next command are its output, standard output and standard error together as a
 terminal shows them.  The marker may carry a shell snippet, not shown, that prepares the
 block's files: ``<!-- real-output: cp "$REPO/config/dmf.yaml" . -->`` (``$REPO`` names
-the repository).
+the repository).  A block marked ``<!-- real-output unchecked -->`` (or
+``<!-- real-output unchecked: SETUP -->``) is regenerated like the others but not
+checked: for a command that takes long or whose output varies in more than its numbers
+(the live demo's progress lines); the page says how it was produced.
 
 Each block runs in a new temporary folder, its commands one after the other with bash,
 with the executables of this Python first on ``PATH``, ``ros2 run rattle_sim TOOL``
@@ -24,7 +27,8 @@ every run of blanks, so that a check compares the wording and the layout, not th
 counts and measured values.
 
 ``python -m rattle_sim.docs.real_output FILE.md ...`` regenerates the marked blocks of
-the files (``make docs``); ``--check`` only says which blocks differ (exit 1).
+the files (``make docs``); ``--check`` only says which checked blocks differ (exit 1);
+``--checked-only`` regenerates the checked blocks alone (the quick ones).
 """
 
 import argparse
@@ -44,8 +48,10 @@ __all__ = ['Block', 'check_file', 'find_blocks', 'main', 'masked', 'regenerate_f
 #: The repository this module belongs to (the folder above the package).
 REPO = Path(__file__).resolve().parents[2]
 
-#: The marker: ``<!-- real-output -->`` or ``<!-- real-output: SETUP -->``.
-MARKER = re.compile(r'^<!--\s*real-output(?::\s*(?P<setup>.*?))?\s*-->\s*$')
+#: The marker: ``<!-- real-output -->``, ``<!-- real-output: SETUP -->``, and either with
+#: ``unchecked`` after ``real-output``.
+MARKER = re.compile(r'^<!--\s*real-output(?P<unchecked>\s+unchecked)?(?::\s*(?P<setup>.*?))?'
+                    r'\s*-->\s*$')
 
 #: The prompt of a command line in a block.
 PROMPT = '$ '
@@ -69,6 +75,7 @@ class Block:
     :param end: index of the closing fence's line
     :param setup: shell snippet run first in the block's folder, or None
     :param commands: ``(command, output lines)`` in order, as the file has them
+    :param checked: whether the check compares it (not for a block marked ``unchecked``)
     """
 
     path: Path
@@ -76,6 +83,7 @@ class Block:
     end: int
     setup: Union[str, None]
     commands: List[Tuple[str, List[str]]] = field(default_factory=list)
+    checked: bool = True
 
     @property
     def where(self) -> str:
@@ -109,7 +117,8 @@ def find_blocks(path: Union[str, Path], text: Union[str, None] = None) -> List[B
         if end is None:
             msg = f'{path}:{k + 2}: the block under the real-output marker is not closed'
             raise ValueError(msg)
-        block = Block(path, k + 1, end, found.group('setup'))
+        block = Block(path, k + 1, end, found.group('setup'),
+                      checked=not found.group('unchecked'))
         for body in lines[k + 2:end]:
             if body.startswith(PROMPT):
                 block.commands.append((body[len(PROMPT):], []))
@@ -171,9 +180,11 @@ def run_block(block: Block) -> List[Tuple[str, List[str]]]:
 
 
 def check_file(path: Union[str, Path]) -> List[str]:
-    """Run every marked block of a file; return one report per command whose output differs."""
+    """Run every checked block of a file; return one report per command whose output differs."""
     reports = []
     for block in find_blocks(path):
+        if not block.checked:
+            continue
         for (command, want), (_, got) in zip(block.commands, run_block(block)):
             expected, actual = masked('\n'.join(want)), masked('\n'.join(got))
             if expected != actual:
@@ -184,11 +195,14 @@ def check_file(path: Union[str, Path]) -> List[str]:
     return reports
 
 
-def regenerate_file(path: Union[str, Path]) -> int:
-    """Rewrite every marked block of a file with its commands' output; return how many."""
+def regenerate_file(path: Union[str, Path], *, checked_only: bool = False) -> int:
+    """Rewrite the marked blocks of a file with their commands' output; return how many.
+
+    :param checked_only: leave the blocks marked ``unchecked`` as they are
+    """
     path = Path(path)
     lines = path.read_text(encoding='utf-8').splitlines()
-    blocks = find_blocks(path)
+    blocks = [b for b in find_blocks(path) if b.checked or not checked_only]
     for block in reversed(blocks):  # from the end, so that earlier indices stay valid
         body = []
         for command, output in run_block(block):
@@ -207,7 +221,10 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
                     'aside).')
     parser.add_argument('files', nargs='+', metavar='FILE.md')
     parser.add_argument('--check', action='store_true',
-                        help='only compare; exit 1 if a block no longer matches its output')
+                        help='only compare; exit 1 if a checked block no longer matches its '
+                             'output')
+    parser.add_argument('--checked-only', action='store_true',
+                        help='regenerate only the checked blocks (not those marked unchecked)')
     args = parser.parse_args(argv)
     failed = False
     for path in args.files:
@@ -218,7 +235,8 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
                     print(report)
                 failed |= bool(reports)
             else:
-                print(f'{path}: {regenerate_file(path)} block(s) regenerated')
+                count = regenerate_file(path, checked_only=args.checked_only)
+                print(f'{path}: {count} block(s) regenerated')
         except (OSError, ValueError, RuntimeError) as exc:
             print(f'real_output: error: {exc}', file=sys.stderr)
             failed = True

@@ -1,8 +1,9 @@
 """The blocks of real output in the Markdown files still match what their commands print.
 
 ``rattle_sim.docs.real_output`` runs each marked block's commands (``make docs`` rewrites
-the blocks); here every marked block of every Markdown file of the repository is run and
-compared, numbers aside.  The mechanism itself is tested on small files first.
+the blocks); here every checked block of every Markdown file of the repository (the
+README and ``docs/**``) is run and compared, numbers aside.  The mechanism itself is
+tested on small files first.
 """
 
 from pathlib import Path
@@ -45,6 +46,18 @@ def test_a_marked_block_is_regenerated_and_then_checks_clean(tmp_path):
     assert check_file(doc) == []
 
 
+def test_an_unchecked_block_is_regenerated_but_not_checked(tmp_path):
+    doc = tmp_path / 'doc.md'
+    doc.write_text('<!-- real-output unchecked: echo live > out.txt -->\n```text\n'
+                   '$ cat out.txt\nstale\n```\n<!-- real-output -->\n```text\n$ echo 1\n2\n```\n')
+    first, second = find_blocks(doc)
+    assert (first.checked, first.setup, second.checked) == (False, 'echo live > out.txt', True)
+    assert check_file(doc) == []  # numbers aside, 1 is 2; the stale block is not compared
+    assert regenerate_file(doc, checked_only=True) == 1 and 'stale' in doc.read_text()
+    assert regenerate_file(doc) == 2
+    assert '$ cat out.txt\nlive\n' in doc.read_text()
+
+
 def test_a_marker_must_stand_on_a_block_of_commands(tmp_path):
     doc = tmp_path / 'doc.md'
     doc.write_text('<!-- real-output -->\nnot a fence\n')
@@ -58,9 +71,12 @@ def test_a_marker_must_stand_on_a_block_of_commands(tmp_path):
 @pytest.mark.ros
 @pytest.mark.slow
 def test_every_real_output_block_of_the_docs_matches_its_commands():
-    """README.md (and any docs/*.md) blocks marked real-output are what the code prints."""
+    """The checked real-output blocks of README.md and docs/** are what the code prints."""
     files = _markdown_files()
-    assert REPO / 'README.md' in files
-    assert sum(len(find_blocks(f)) for f in files) >= 6
+    assert REPO / 'README.md' in files and REPO / 'docs' / 'guides' / 'node.md' in files
+    blocks = [b for f in files for b in find_blocks(f)]
+    assert sum(b.checked for b in blocks) >= 10
+    assert {b.path.relative_to(REPO).as_posix() for b in blocks if not b.checked} == \
+        {'README.md'}  # the live demo only
     reports = [r for f in files for r in check_file(f)]
     assert not reports, '\n\n'.join(reports) + '\n\n(run `make docs` to regenerate them)'
