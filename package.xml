@@ -34,7 +34,7 @@
   <exec_depend>python3-pytest</exec_depend>
   <!--
     mcap, dask, distributed and pyarrow have no rosdep key: install them with pip, at the
-    versions pinned in requirements.txt (the README's "real ROS 2 Jazzy install" recipe
+    versions pinned in requirements.txt (the recipe of docs/guides/install-ros.md
     does). The system packages rosdep installs may be older than the pinned versions the
     package is tested with; the recipe's pip line installs those over them.
   -->

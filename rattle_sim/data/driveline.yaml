@@ -1,6 +1,6 @@
 # Common driveline data of Yoon & Kim (2015), §2 and Tables 2-3, in the paper's units.
 # Every preset starts from this file; a preset overrides only what differs.
-# See ../../README.md and MODEL_NOTES for the errata resolved here.
+# See docs/design/model.md for the errata resolved here.
 
 inertias_kg_m2:
   flywheel: 0.138          # I_f
@@ -35,7 +35,7 @@ clutch_smoothing: 1.0e3  # sigma_c, per rad and per rad/s (MODEL_NOTES §8)
 damping:
   # zeta per coupling (MODEL_NOTES §7; the paper gives none): rattle-sim calibrate paper
   # fits 0.124 +- 0.008 to Tables 4, 6 and 8 (engine dopri5), every impact type matching
-  # from 0.0975 to 0.15 (see the README model notes).
+  # from 0.0975 to 0.15 (see docs/design/model.md).
   ratio: 0.124
   unloaded_mesh_scale: 0.2  # the unloaded mesh uses 0.2 zeta
   # coupling_ratios: {clutch_damper: 0.1}  # a coupling's own zeta_j, instead of the above

@@ -215,6 +215,23 @@ def _tool(parser: argparse.ArgumentParser, level: str = '##') -> List[str]:
     return lines + ['']
 
 
+def _launch_arguments() -> List[str]:
+    """Return the section on the launch file's arguments (``launch/sim.launch.py``)."""
+    import importlib.util
+
+    path = REPO / 'launch' / 'sim.launch.py'
+    spec = importlib.util.spec_from_file_location('rattle_sim_launch_file', path)
+    launch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(launch)  # it imports launch itself only when launched
+    rows = [[f'`{name}`', f'`{default}`' if default else '', text]
+            for name, (default, text) in launch.ARGUMENTS.items()]
+    return ['## `ros2 launch rattle_sim sim.launch.py`', '',
+            'The launch file (installed to `share/rattle_sim/launch`): arguments as '
+            '`name:=value`. On Ctrl-C launch forwards SIGINT to the node and waits '
+            f'{launch.SHUTDOWN_TIMEOUT_S} s, then sends SIGTERM and waits as long again, '
+            'before it kills it.', ''] + _table(['argument', 'default', 'meaning'], rows)
+
+
 def command_line_page() -> str:
     """Return ``command-line.md``."""
     from rattle_sim.cli import build_parser
@@ -246,10 +263,11 @@ def command_line_page() -> str:
                       '`--ros-args -r __ns:=/car1`.')
     body += replay
     body += ['## `sim_node`', '', 'The node. `sim_node --help` prints:', '', '```text',
-             help_text(PARAMETER_SPECS), '```']
+             help_text(PARAMETER_SPECS), '```', '']
+    body += _launch_arguments()
     return _page('The command line', '`rattle_sim.cli.build_parser()`, '
-                 '`rattle_sim/cli/analyze.py`, `rattle_sim/cli/replay.py` and '
-                 '`rattle_sim/ros/topics.py`', body)
+                 '`rattle_sim/cli/analyze.py`, `rattle_sim/cli/replay.py`, '
+                 '`rattle_sim/ros/topics.py` and `launch/sim.launch.py`', body)
 
 
 # The preset file ------------------------------------------------------------------------------

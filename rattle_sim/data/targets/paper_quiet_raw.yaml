@@ -1,4 +1,4 @@
-# The band finding (README, model notes): the paper's no-impact cells (Tables 4 and 6) with
+# The band finding (docs/design/model.md): the paper's no-impact cells (Tables 4 and 6) with
 # their P-P compared raw, mesh ringing included, fitting each mesh's own damping ratio up to
 # critical.  Both go to critical damping and the unloaded pair's P-P still lies well above
 # the paper's: the paper's quiet-cell P-P hold no mesh-mode ringing, whatever the damping.
