@@ -22,18 +22,22 @@ checked: for a command that takes long or whose output varies in more than its n
 Each block runs in a new temporary folder, its commands one after the other with bash,
 with the executables of this Python first on ``PATH``, ``ros2 run rattle_sim TOOL``
 running that TOOL (as ``ros2 run`` does after a colcon build), discovery on localhost and
-a ROS domain of its own.  :func:`masked` writes ``#`` for every number and one space for
-every run of blanks, so that a check compares the wording and the layout, not the times,
-counts and measured values.
+a ROS domain of its own, so that blocks may run side by side (:func:`check_files`).
+:func:`masked` writes ``#`` for every number and one space for every run of blanks, so
+that a check compares the wording and the layout, not the times, counts and measured
+values.
 
 ``python -m rattle_sim.docs.real_output FILE.md ...`` regenerates the marked blocks of
-the files (``make docs``); ``--check`` only says which checked blocks differ (exit 1);
-``--checked-only`` regenerates the checked blocks alone (the quick ones).
+the files (``make docs``); ``--check`` only says which checked blocks differ (exit 1),
+``--jobs N`` running N blocks at a time; ``--checked-only`` regenerates the checked
+blocks alone (the quick ones).
 """
 
 import argparse
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 import difflib
+import itertools
 import os
 from pathlib import Path
 import re
@@ -42,8 +46,8 @@ import sys
 import tempfile
 from typing import List, Sequence, Tuple, Union
 
-__all__ = ['Block', 'check_file', 'find_blocks', 'main', 'masked', 'regenerate_file',
-           'run_block']
+__all__ = ['Block', 'check_file', 'check_files', 'find_blocks', 'main', 'masked',
+           'regenerate_file', 'run_block']
 
 #: The repository this module belongs to (the folder above the package).
 REPO = Path(__file__).resolve().parents[2]
@@ -62,6 +66,9 @@ COMMAND_TIMEOUT_S = 180.0
 #: Run before every command: ``ros2 run rattle_sim TOOL ...`` runs TOOL.
 PRELUDE = ('ros2() { if [ "$1" = run ] && [ "$2" = rattle_sim ]; then shift 2; "$@"; '
            'else command ros2 "$@"; fi; }\n')
+
+#: Counts the blocks run by this process: each gets a ROS domain of its own.
+_BLOCKS = itertools.count()
 
 _NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?')
 
@@ -140,7 +147,7 @@ def _environment(folder: Path) -> dict:
         'PATH': str(Path(sys.executable).parent) + os.pathsep + env.get('PATH', ''),
         'REPO': str(REPO), 'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0',
         'RCUTILS_LOGGING_BUFFERED_STREAM': '0', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-        'ROS_DOMAIN_ID': str(1 + (os.getpid() + len(str(folder))) % 100),
+        'ROS_DOMAIN_ID': str(1 + (os.getpid() + next(_BLOCKS)) % 100),
         'HOME': env.get('HOME', str(folder)),
     })
     env.setdefault('NUMBA_CACHE_DIR', str(REPO / '.numba_cache'))
@@ -179,20 +186,33 @@ def run_block(block: Block) -> List[Tuple[str, List[str]]]:
                 for command, _ in block.commands]
 
 
+def _compare(block: Block, output: List[Tuple[str, List[str]]]) -> List[str]:
+    """Return one report per command of ``block`` whose ``output`` differs from the file's."""
+    reports = []
+    for (command, want), (_, got) in zip(block.commands, output):
+        expected, actual = masked('\n'.join(want)), masked('\n'.join(got))
+        if expected != actual:
+            diff = '\n'.join(difflib.unified_diff(expected.splitlines(), actual.splitlines(),
+                                                  'in the file', 'the output now', lineterm=''))
+            reports.append(f'{block.where}: $ {command}\n{diff}')
+    return reports
+
+
 def check_file(path: Union[str, Path]) -> List[str]:
     """Run every checked block of a file; return one report per command whose output differs."""
-    reports = []
-    for block in find_blocks(path):
-        if not block.checked:
-            continue
-        for (command, want), (_, got) in zip(block.commands, run_block(block)):
-            expected, actual = masked('\n'.join(want)), masked('\n'.join(got))
-            if expected != actual:
-                diff = '\n'.join(difflib.unified_diff(expected.splitlines(),
-                                                      actual.splitlines(), 'in the file',
-                                                      'the output now', lineterm=''))
-                reports.append(f'{block.where}: $ {command}\n{diff}')
-    return reports
+    return check_files([path])
+
+
+def check_files(paths: Sequence[Union[str, Path]], *, jobs: int = 1) -> List[str]:
+    """Run the checked blocks of several files, ``jobs`` at a time; return the reports.
+
+    Each block runs in a folder and a ROS domain of its own, so blocks side by side do
+    not meet.  The reports come in the files' order.
+    """
+    blocks = [b for path in paths for b in find_blocks(path) if b.checked]
+    with ThreadPoolExecutor(max_workers=max(1, int(jobs))) as pool:
+        outputs = list(pool.map(run_block, blocks))
+    return [r for block, output in zip(blocks, outputs) for r in _compare(block, output)]
 
 
 def regenerate_file(path: Union[str, Path], *, checked_only: bool = False) -> int:
@@ -223,20 +243,25 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     parser.add_argument('--check', action='store_true',
                         help='only compare; exit 1 if a checked block no longer matches its '
                              'output')
+    parser.add_argument('--jobs', type=int, default=1, metavar='N',
+                        help='with --check: run N blocks at a time (default: 1)')
     parser.add_argument('--checked-only', action='store_true',
                         help='regenerate only the checked blocks (not those marked unchecked)')
     args = parser.parse_args(argv)
+    if args.check:
+        try:
+            reports = check_files(args.files, jobs=args.jobs)
+        except (OSError, ValueError, RuntimeError) as exc:
+            print(f'real_output: error: {exc}', file=sys.stderr)
+            return 1
+        for report in reports:
+            print(report)
+        return 1 if reports else 0
     failed = False
     for path in args.files:
         try:
-            if args.check:
-                reports = check_file(path)
-                for report in reports:
-                    print(report)
-                failed |= bool(reports)
-            else:
-                count = regenerate_file(path, checked_only=args.checked_only)
-                print(f'{path}: {count} block(s) regenerated')
+            count = regenerate_file(path, checked_only=args.checked_only)
+            print(f'{path}: {count} block(s) regenerated')
         except (OSError, ValueError, RuntimeError) as exc:
             print(f'real_output: error: {exc}', file=sys.stderr)
             failed = True

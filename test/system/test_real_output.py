@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from rattle_sim.docs.real_output import check_file, find_blocks, masked, regenerate_file
+from rattle_sim.docs.real_output import check_file, check_files, find_blocks, masked
+from rattle_sim.docs.real_output import regenerate_file
 
 REPO = Path(__file__).resolve().parents[2]
 #: Folders that hold no documentation of this repository.
@@ -78,5 +79,5 @@ def test_every_real_output_block_of_the_docs_matches_its_commands():
     assert sum(b.checked for b in blocks) >= 10
     assert {b.path.relative_to(REPO).as_posix() for b in blocks if not b.checked} == \
         {'README.md'}  # the live demo only
-    reports = [r for f in files for r in check_file(f)]
+    reports = check_files(files, jobs=2)  # each block in a folder and a ROS domain of its own
     assert not reports, '\n\n'.join(reports) + '\n\n(run `make docs` to regenerate them)'
