@@ -30,8 +30,8 @@ cells:
       firing cycle, out of contact 45 % of the time) and never reaches its coast flank,
       while the clutch rides its stopper 43 % of the time. It gets there through a
       double-sided transient of about 3 s (5 s at a ratio of 0.1), which the steady state
-      waits out (its windows must show no trend). At 0.095 and below, the former default
-      0.05 included, it stays double-sided.
+      waits out (its windows must show no trend). At 0.095 and below (0.05 among them) it
+      stays double-sided.
   - {table: 6, preset: clutch_c, condition: coast, rpm: 3000,
      pp_engaged: 4.67, pp_unloaded: 0.73, impact: no-impact}
   - {table: 6, preset: dmf, condition: coast, rpm: 3000,
