@@ -86,8 +86,9 @@ def test_package_xml_declares_format3_ament_python_and_dependencies() -> None:
 def test_every_import_is_declared_with_its_rosdep_key_or_pinned_for_pip() -> None:
     """Each third-party module imported is in package.xml, or has no key and is pinned.
 
-    A module without a rosdep key is named in package.xml and the README, and pinned in
-    requirements-ros.txt at the version of requirements.txt (as every pin there is).
+    A module without a rosdep key is named in package.xml and in the install guide
+    (docs/guides/install-ros.md), and pinned in requirements-ros.txt at the version of
+    requirements.txt (as every pin there is).
     """
     assert _third_party_imports() | NAMED_ONLY == set(IMPORTS)
     pins = dict(re.findall(r'^([A-Za-z0-9_.-]+)==(\S+)', (REPO / 'requirements.txt').read_text(),
@@ -98,12 +99,12 @@ def test_every_import_is_declared_with_its_rosdep_key_or_pinned_for_pip() -> Non
     comment = ' '.join(c.text for c in ElementTree.parse(
         REPO / 'package.xml', ElementTree.XMLParser(target=ElementTree.TreeBuilder(
             insert_comments=True))).getroot().iter(ElementTree.Comment))
-    readme = (REPO / 'README.md').read_text()
+    guide = (REPO / 'docs' / 'guides' / 'install-ros.md').read_text()
     for module, key in IMPORTS.items():
         if key is None:
             assert PIP_NAMES[module] in ros_pins, module
             assert PIP_NAMES[module] in comment, module
-            assert f'`{PIP_NAMES[module]}`' in readme, module
+            assert f'`{PIP_NAMES[module]}`' in guide, module
 
 
 @pytest.mark.slow

@@ -11,7 +11,7 @@ from rattle_sim.model.schema import DAMPING_RATIO_MAX, WINDOW_CYCLES_MAX, WINDOW
 from rattle_sim.ros.parameters import (
     check_parameters, NodeParameters, PARAMETER_SPECS, validate_parameters)
 
-#: The node's parameters and their types, as the README documents them.
+#: The node's parameters and their types, as docs/reference/parameters.md lists them.
 DOCUMENTED = {
     'preset': str, 'engine': str, 'engine_rpm': float, 'throttle': float,
     'throttle_ramp_s': float, 'damping_ratio': float, 'real_time_factor': float,
