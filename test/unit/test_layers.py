@@ -23,8 +23,9 @@ LAYERS = (
     ('rattle_sim.paper', 'rattle_sim.studies'),
     ('rattle_sim.calibration',),
     ('rattle_sim.ros',),
-    ('rattle_sim.bench', 'rattle_sim.docs', 'rattle_sim.testing'),
+    ('rattle_sim.bench', 'rattle_sim.testing'),
     ('rattle_sim.cli',),
+    ('rattle_sim.docs',),  # the docs machinery reads everything, the parsers included
 )
 RANK = {part: rank for rank, parts in enumerate(LAYERS) for part in parts}
 
