@@ -14,7 +14,9 @@ def add_parser(sub) -> None:
                        description='Simulate every cell of Tables 4, 6 and 8 to steady state '
                                    "and print the paper's and the simulated values.")
     p.add_argument('--json', action='store_true', help='print the cells as JSON')
-    p.add_argument('--markdown', action='store_true', help='print a markdown table')
+    p.add_argument('--markdown', action='store_true',
+                   help='with --json: print the markdown table too (without --json it is '
+                        'what reproduce prints)')
     common.add_steady(p)
     common.add_engine(p)
     common.add_method(p)
