@@ -64,8 +64,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required: 
                         help="damping ratio per coupling (default: the preset's, 0.124; the "
                              'unloaded mesh uses 0.2 Z)')
     parser.add_argument('--inertia-reading', choices=INERTIA_READINGS, default='corrected',
-                        help='corrected: swap the two mislabelled inertias (MODEL_NOTES §2); '
-                             'as_printed: use the labels as printed')
+                        help='corrected: swap the two mislabelled inertias (see '
+                             'docs/design/model.md); as_printed: use the labels as printed')
 
 
 def scenario(args: argparse.Namespace):
