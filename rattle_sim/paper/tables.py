@@ -2,8 +2,9 @@
 
 Each cell reports the model's raw P-P and its P-P below :data:`PAPER_BAND_HZ` (the
 zero-phase low-pass of :func:`rattle_sim.solve.trace.band_limited`): the paper's P-P of
-a cell without impacts holds no mesh-mode ringing (MODEL_NOTES §7), so those compare
-with the band-limited P-P, the rattling cells with the raw one.
+a cell without impacts holds no mesh-mode ringing (the band finding of
+docs/design/model.md), so those compare with the band-limited P-P, the rattling cells
+with the raw one.
 """
 
 from dataclasses import dataclass

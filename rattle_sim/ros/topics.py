@@ -16,9 +16,9 @@ as well.
 
 QoS: outputs are reliable with a short history (a late subscriber gets the
 newest samples, a slow one is never waited for); the description is latched
-(transient local).  Inputs are reliable, keep-last :data:`INPUT_DEPTH`: each
-1 ms chunk applies the newest value, so a queue absorbs a burst, and under a
-flood the oldest queued values are overwritten by newer ones; the node counts
+(transient local).  Inputs are reliable, keep-last :data:`INPUT_DEPTH` (the torque
+profile 10): each chunk applies the newest value, so a queue absorbs a burst, and
+under a flood the oldest queued values are overwritten by newer ones; the node counts
 what it received and what it lost in ``/diagnostics``.
 
 The simulation-control services (:data:`SERVICES`) are private (``~/pause``

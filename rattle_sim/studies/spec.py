@@ -156,7 +156,7 @@ class Options(pydantic.BaseModel):
     :param sample_rate_hz: output sample rate [Hz]
     :param band_hz: measurement band [Hz]: also report each pair's P-P after a zero-phase
         low-pass there; below the Nyquist frequency of the sample rate
-    :param inertia_reading: ``corrected`` or ``as_printed`` (MODEL_NOTES §2)
+    :param inertia_reading: ``corrected`` or ``as_printed`` (docs/design/model.md)
     """
 
     model_config = _STRICT
