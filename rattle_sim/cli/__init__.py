@@ -34,7 +34,7 @@ def build_parser() -> OneLineParser:
                     '(7-DOF with a dual-mass flywheel) torsional model with a multi-staged '
                     'clutch damper, gear backlash and drag torques, under WOT and coast.',
         epilog="Units are SI inside; presets are in the paper's units (kgf m, deg). "
-               'See the README for the model notes.')
+               'The guides, the reference and the model notes are in docs/.')
     parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for verb in VERBS:
@@ -45,6 +45,7 @@ def build_parser() -> OneLineParser:
 def main(argv: Union[Sequence[str], None] = None) -> int:
     """Run ``rattle-sim``; return the exit code."""
     args = build_parser().parse_args(argv)
+    args.argv = ['rattle-sim', *(sys.argv[1:] if argv is None else argv)]  # as typed
     try:
         return args.func(args)
     except RattleSimError as exc:

@@ -65,8 +65,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser, *, preset_required: 
                         help="damping ratio per coupling (default: the preset's, 0.124; the "
                              'unloaded mesh uses 0.2 Z)')
     parser.add_argument('--inertia-reading', choices=INERTIA_READINGS, default='corrected',
-                        help='corrected: swap the two mislabelled inertias (MODEL_NOTES §2); '
-                             'as_printed: use the labels as printed')
+                        help='corrected: swap the two mislabelled inertias (see '
+                             'docs/design/model.md); as_printed: use the labels as printed')
 
 
 def scenario(args: argparse.Namespace):
@@ -104,7 +104,7 @@ def add_steady(p: argparse.ArgumentParser) -> None:
                    help='firing cycles per steady-state window (default: 20)')
     p.add_argument('--tolerance', type=value(schema.Tolerance), default=SteadyState.tolerance,
                    help='largest drift of a quiet trace still to come, relative '
-                        f'(default: {SteadyState.tolerance:g}); see the README')
+                        f'(default: {SteadyState.tolerance:g}); see docs/design/steady-state.md')
     p.add_argument('--max-duration', type=value(schema.SimulatedDuration),
                    default=SteadyState.max_duration_s, metavar='S',
                    help='stop unconverged after S simulated seconds '
@@ -119,11 +119,12 @@ def steady(args: argparse.Namespace):
                        max_duration_s=args.max_duration)
 
 
-def add_engine(p: argparse.ArgumentParser, *, coarse: bool = True) -> None:
-    """Add --engine (and --coarse)."""
+def add_engine(p: argparse.ArgumentParser, *, coarse: bool = True,
+               purpose: str = 'integration engine') -> None:
+    """Add --engine (and --coarse); ``purpose`` says what the engine is used for."""
     from rattle_sim.solve.engines import DEFAULT_ENGINE, ENGINE_NAMES
     p.add_argument('--engine', choices=ENGINE_NAMES, default=DEFAULT_ENGINE,
-                   help=f'integration engine (default: {DEFAULT_ENGINE}, the exact '
+                   help=f'{purpose} (default: {DEFAULT_ENGINE}, the exact '
                         'event-driven sigma -> infinity limit); dopri5 integrates the '
                         "paper's smoothed laws (the reference)")
     if coarse:
@@ -153,11 +154,12 @@ def add_cluster_arguments(p: argparse.ArgumentParser) -> None:
     """Add --workers (bounded by the cores) and --scheduler."""
     most = WORKERS_PER_CORE * cpu_cores()
     p.add_argument('--workers', type=bounded_int(1, most), default=None, metavar='N',
-                   help=f'worker processes of the local Dask cluster, 1..{most} '
-                        f'({WORKERS_PER_CORE} per core here; default: one per core; never '
-                        'more than the cells to compute)')
+                   help='worker processes of the local Dask cluster, from 1 to '
+                        f'{WORKERS_PER_CORE} per core (default: one per core; never more than '
+                        'the cells to compute)')
     p.add_argument('--scheduler', metavar='ADDRESS', default=None,
-                   help='use an existing Dask cluster, e.g. tcp://host:8786 (see the README)')
+                   help='use an existing Dask cluster, e.g. tcp://host:8786 (see '
+                        'docs/guides/studies.md)')
 
 
 def add_study_arguments(p: argparse.ArgumentParser) -> None:
