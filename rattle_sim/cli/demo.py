@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
     """Register the verb and its options."""
     p = sub.add_parser('demo', help="the main job: the paper's tip-out (Fig. 13) live on the "
                                     'node, clutch A against clutch C, recorded and analysed',
-                       description='For each clutch: start sim_node in real time at WOT, tip '
+                       description='For each clutch: start sim_node in lock-step at WOT, tip '
                                    'out to coast on /throttle after 2 s, stop after 3 s of '
                                    'coast, record a bag under runs/ and analyse it; then '
                                    "print the clutches' segments side by side with the "

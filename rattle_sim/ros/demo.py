@@ -2,12 +2,13 @@
 
 For clutch A and then clutch C (Yoon & Kim 2015, Table 1), at 3000 rpm:
 
-1. start ``sim_node`` in real time, recording to a new bag under ``runs/``
-   (:class:`rattle_sim.testing.SimHandle`: a private ROS domain, discovery on
-   localhost, stopped as a terminal would);
-2. after :data:`WOT_S` of wide-open throttle, tip out to coast on ``/throttle``;
-3. the node stops after :data:`COAST_S` of coast (its ``duration_s``), which
-   finalises the bag;
+1. start ``sim_node`` in lock-step, recording to a new bag under ``runs/``
+   (:class:`rattle_sim.ros.handle.SimHandle`: a private ROS domain, discovery on
+   localhost);
+2. step it through :data:`WOT_S` of wide-open throttle, tip out to coast on
+   ``/throttle`` (it applies from the next step, at exactly that time), step it
+   through :data:`COAST_S` of coast;
+3. stop it as a terminal's Ctrl-C does, which finalises the bag;
 4. analyse the bag offline.
 
 Then print both clutches' segments side by side with the paper's impact types
@@ -18,7 +19,6 @@ clutch A's rattle sets in.
 
 from datetime import datetime
 from pathlib import Path
-import time
 
 import numpy as np
 
@@ -32,6 +32,8 @@ PRESETS = ('clutch_a', 'clutch_c')
 RPM = 3000.0
 #: Simulated seconds of WOT before the tip-out, and of coast after it.
 WOT_S, COAST_S = 2.0, 3.0
+#: Simulated time of one step of the demo's lock-step session [s].
+STEP_S = 1.0
 #: The span drawn around the tip-out [s before, s after].
 AROUND_S = (0.1, 0.4)
 
@@ -40,31 +42,22 @@ def _say(message: str) -> None:
     print(message, flush=True)
 
 
-def _live_run(preset: str, rpm: float, bag: Path) -> None:
-    """Run one clutch live: WOT, the tip-out, coast, recorded into ``bag``."""
+def _run(preset: str, rpm: float, bag: Path) -> None:
+    """Run one clutch in lock-step: WOT, the tip-out at exactly :data:`WOT_S`, coast."""
     from rattle_sim.ros.handle import SimHandle
 
     duration = WOT_S + COAST_S
-    _say(f'[demo] starting sim_node ({preset}, {rpm:g} rpm, WOT) in real time, recording to '
+    _say(f'[demo] starting sim_node ({preset}, {rpm:g} rpm, WOT) in lock-step, recording to '
          f'{bag}')
-    sim = SimHandle(preset, lockstep=False, record=bag,
-                    parameters={'engine_rpm': rpm, 'duration_s': duration})
-    tipped, shown = None, 0
+    sim = SimHandle(preset, record=bag, parameters={'engine_rpm': rpm})
     try:
-        while sim.process.poll() is None:
-            time.sleep(0.002)
-            clock = sim.latest('clock')
-            t = clock.clock.sec + 1e-9 * clock.clock.nanosec if clock else 0.0
-            if tipped is None and t >= WOT_S:
+        while sim.t < duration - 1e-9:
+            if abs(sim.t - WOT_S) < 1e-9:
                 sim.publish('throttle', 0.0)
-                tipped = t
-                _say(f'[demo] tip-out at t = {t:.3f} s: /throttle <- 0.0')
-            if len(sim.diagnostics) > shown:
-                shown = len(sim.diagnostics)
-                values = sim.diagnostics_values()
-                _say(f"[demo] simulated {float(values['sim_time_s']):.1f} s of {duration:g} s "
-                     f"({values['condition']}): unloaded mesh "
-                     f"{values.get('unloaded_impact', '...')}")
+                _say(f'[demo] tip-out at t = {sim.t:.3f} s: /throttle <- 0.0')
+            t = sim.step(min(STEP_S, duration - sim.t))
+            _say(f'[demo] simulated {t:.1f} s of {duration:g} s '
+                 f'({"wot" if t <= WOT_S + 1e-9 else "coast"})')
     finally:
         code = sim.stop()
     if code != 0:
@@ -122,7 +115,7 @@ def run_demo(*, presets=PRESETS, rpm: float = RPM, runs_dir: Path = Path('runs')
     for preset in presets:
         bag = runs_dir / f'demo_{preset}_{stamp}'
         runs_dir.mkdir(parents=True, exist_ok=True)
-        _live_run(preset, rpm, bag)
+        _run(preset, rpm, bag)
         _say(f'[demo] analysing {bag}')
         report = analyze_bag(bag, plot_dir=runs_dir / f'{bag.name}_plots')
         # where the recorded throttle changed: the node applies the tip-out at a chunk
