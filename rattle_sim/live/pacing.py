@@ -12,6 +12,7 @@ Every tick's lateness is kept, so that its median and 99th percentile can be
 reported.
 """
 
+import bisect
 from collections import deque
 import math
 import os
@@ -36,6 +37,10 @@ LATENESS_TICKS = 2000
 
 #: Environment variable of the test-only delays (see :func:`injected_delays`).
 TEST_DELAYS_ENV = 'RATTLE_SIM_TEST_DELAYS'
+
+
+def _wall_of(entry: tuple) -> float:
+    return entry[0]
 
 
 class Pacer:
@@ -129,9 +134,8 @@ class Pacer:
         if len(history) < 2:
             return 0.0
         wall_end, sim_end = history[-1]
-        for wall, sim in history:
-            if wall_end - wall <= span_s:
-                break
+        first = bisect.bisect_left(history, wall_end - span_s, key=_wall_of)
+        wall, sim = history[min(first, len(history) - 1)]
         if wall_end - wall <= 0.0:
             return 0.0
         return (sim_end - sim) / (wall_end - wall)

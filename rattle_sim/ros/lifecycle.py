@@ -29,20 +29,29 @@ from rattle_sim.ros.shutdown import StopRequest
 
 __all__ = ['run', 'spin_until_stopped']
 
-#: Longest wait of the executor before the stop request is looked at again [s].
-SPIN_PERIOD_S = 0.1
+#: Longest wait of the executor before the stop request is looked at again [s]; a stop
+#: request or signal ends the wait at once (a guard condition), so this is a safety net.
+SPIN_PERIOD_S = 1.0
 
 
 def spin_until_stopped(node, stop: StopRequest) -> None:
-    """Serve the node's callbacks until ``stop`` is set (or the context is shut down)."""
+    """Serve the node's callbacks until ``stop`` is set (or the context is shut down).
+
+    Each turn of the executor costs about 0.7 ms of CPU in rclpy (its wait set is built
+    in Python), so it waits for work, not on a poll: the stop request wakes it.
+    """
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
+    wake = node.create_guard_condition(lambda: None)
+    stop.add_waker(wake.trigger)
     try:
         while not stop.is_set():
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except ExternalShutdownException:
         pass
     finally:
+        stop.remove_waker(wake.trigger)
+        node.destroy_guard_condition(wake)
         executor.remove_node(node)
 
 

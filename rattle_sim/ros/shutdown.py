@@ -23,10 +23,19 @@ node's imports (numpy, numba, rclpy: about a second), so that a signal during
 start-up is a stop request too (from about 0.1 s after the process starts, once
 the interpreter runs this module).  rclpy's own signal handlers are not
 installed (the node initialises rclpy without them).
+
+A thread blocked in C (the executor waiting for work) would see a signal only when its
+wait ends, since Python runs signal handlers between bytecodes of the main thread.  So
+:meth:`StopRequest.install` also has the signals written to a socket
+(:func:`signal.set_wakeup_fd`) that a daemon thread reads, and :meth:`StopRequest.add_waker`
+names what that thread, and every request, calls to end such a wait at once (the node's
+executor: a guard condition's ``trigger``).  The executor then waits without a timeout to
+poll at.
 """
 
 import os
 import signal
+import socket
 import threading  # and nothing heavier: this module is imported before the handlers exist
 
 __all__ = ['PARENT_POLL_S', 'STOP_SIGNALS', 'StopRequest']
@@ -58,18 +67,62 @@ class StopRequest:
         #: The process that started this one (its parent when this request was made).
         self.parent_pid = os.getppid()
         self._watcher = None
+        self._wakers = []
+        self._wakeup = None  # the socket pair that the signals are written to, once installed
 
     def install(self) -> 'StopRequest':
         """Handle the stop signals from now on (main thread only); return self."""
         for signum in self._signals:
             self._previous[signum] = signal.signal(signum, self._on_signal)
+        if self._wakeup is None:
+            self._wakeup = socket.socketpair()
+            for end in self._wakeup:
+                end.setblocking(False)
+            self._wakeup[0].setblocking(True)
+            signal.set_wakeup_fd(self._wakeup[1].fileno(), warn_on_full_buffer=False)
+            threading.Thread(target=self._wake_on_signals, args=(self._wakeup[0],),
+                             name='rattle_sim_signal_wake', daemon=True).start()
         return self
+
+    def add_waker(self, waker) -> None:
+        """Call ``waker()`` on every stop request and stop signal, from then on (any thread).
+
+        :param waker: ends a wait that should notice the stop at once (it must not raise)
+        """
+        self._wakers.append(waker)
+
+    def remove_waker(self, waker) -> None:
+        """Stop calling ``waker`` (given to :meth:`add_waker`)."""
+        if waker in self._wakers:
+            self._wakers.remove(waker)
+
+    def _wake(self) -> None:
+        for waker in list(self._wakers):
+            waker()
+
+    def _wake_on_signals(self, reader: socket.socket) -> None:
+        while True:
+            try:
+                if not reader.recv(64):
+                    return
+            except OSError:
+                return
+            self._wake()
 
     def restore(self) -> None:
         """Put back the handlers that were installed before :meth:`install`."""
         for signum, handler in self._previous.items():
             signal.signal(signum, handler)
         self._previous.clear()
+        self._close_wakeup()
+
+    def _close_wakeup(self) -> None:
+        if self._wakeup is not None:
+            signal.set_wakeup_fd(-1)
+            reader, writer = self._wakeup
+            writer.close()  # the reading thread sees the end of its input and returns
+            reader.close()
+            self._wakeup = None
 
     def ignore(self) -> None:
         """Ignore the stop signals from now on, for a process that is ending.
@@ -115,6 +168,7 @@ class StopRequest:
         if self.reason is None:
             self.reason = reason
         self._event.set()
+        self._wake()
 
     def is_set(self) -> bool:
         """Return True once a stop was requested."""

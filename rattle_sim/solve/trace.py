@@ -391,10 +391,11 @@ class WindowMetrics:
 
 
 def last_window(rows: np.ndarray, length_s: float) -> np.ndarray:
-    """Return the rows of the last ``length_s`` seconds of a trace (times ascending)."""
+    """Return the rows of the last ``length_s`` seconds of a trace (times ascending; a view)."""
     if not len(rows):
         return rows
-    return rows[rows[:, 0] > rows[-1, 0] - length_s * (1.0 + _EDGE)]
+    start = np.searchsorted(rows[:, 0], rows[-1, 0] - length_s * (1.0 + _EDGE), side='right')
+    return rows[start:]
 
 
 def sample_rate(rows: np.ndarray) -> Union[float, None]:
