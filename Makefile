@@ -11,7 +11,7 @@ export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
 # Keep DDS discovery on the loopback interface (tests and the demo talk only to localhost).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: venv demo test lint clean
+.PHONY: venv demo test check lint docs clean
 
 venv: $(STAMP)
 
@@ -23,17 +23,30 @@ $(VPY):
 $(STAMP): $(VPY) requirements.txt setup.py setup.cfg
 	$(VPY) -m pip install -r requirements.txt
 	$(VPY) -m pip install -e .
+	$(VENV)/bin/sim_node --warm-up
 	touch $@
 
 demo: $(STAMP)
 	$(VENV)/bin/rattle-sim demo
 
-lint: $(STAMP)
-	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node
+# Regenerate the docs: the reference pages from the code (docs/reference), then the blocks
+# of real output (<!-- real-output --> in README.md and docs/**/*.md) by running them.
+docs: $(STAMP)
+	$(VPY) -m rattle_sim.docs.reference
+	$(VPY) -m rattle_sim.docs.real_output README.md $(sort $(shell find docs -name '*.md'))
 
+lint: $(STAMP)
+	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
+
+# The fast lane while working: lint and the unit tier (about a minute).
+check: $(STAMP)
+	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
+	$(VPY) -m pytest -q test/unit
+
+# Everything: lint, the unit, node and system tiers, and the example package's tests.
 test: $(STAMP)
-	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node
-	$(VPY) -m pytest -q test
+	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
+	$(VPY) -m pytest -q --durations=15 test examples/tip_out_shaper/test
 
 clean:
 	rm -rf build install log $(VENV) .numba_cache .pytest_cache .ruff_cache *.egg-info

@@ -10,7 +10,8 @@ another reason is a :class:`SimulationError`, a :class:`RecordingError` or an
 
 __all__ = [
     'EXIT_FAILURE', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_RATTLE', 'EXIT_TRUNCATED',
-    'EXIT_USAGE', 'BagError', 'ConfigError', 'InputError', 'OutputError', 'ParameterError',
+    'EXIT_USAGE', 'BagError', 'ConfigError', 'ControlError', 'InputError', 'NodeError',
+    'OutputError', 'ParameterError',
     'RattleSimError', 'RecordingError', 'SimulationError', 'UnknownPresetError', 'exit_code',
 ]
 
@@ -22,7 +23,9 @@ EXIT_FAILURE = 1
 EXIT_USAGE = 2
 #: ``design-check``: the clutch rattles somewhere in the operating range.
 EXIT_RATTLE = 3
-#: ``rattle-analyze`` / ``rattle-replay``: the bag is truncated (analysed up to its end).
+#: ``rattle-analyze`` / ``rattle-replay``: the recording is incomplete (the bag is truncated or
+#: not finalised, or its session ended in the node's death or a recording failure); the tool
+#: read it up to its end.
 EXIT_TRUNCATED = 4
 #: Interrupted by SIGINT (128 + 2, as a shell reports it).
 EXIT_INTERRUPTED = 130
@@ -79,6 +82,14 @@ class BagError(InputError):
 
 class SimulationError(RattleSimError):
     """A simulation failed: step underflow, a step budget, non-finite values, a bad mode."""
+
+
+class ControlError(RattleSimError):
+    """A request to pause, resume, step or reset the simulation that cannot be served."""
+
+
+class NodeError(RattleSimError):
+    """The ROS node failed, did not answer, or a message of its could not be built."""
 
 
 class RecordingError(RattleSimError):

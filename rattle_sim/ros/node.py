@@ -17,9 +17,10 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
+from std_srvs.srv import Trigger
 
-from rattle_sim.errors import EXIT_FAILURE, EXIT_OK, RattleSimError
+from rattle_sim.errors import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, RattleSimError
 from rattle_sim.live.pacing import injected_delays, Pacer, process_age_s
 from rattle_sim.live.runner import JOIN_TIMEOUT_S, LiveRunner
 from rattle_sim.live.simulation import LiveSimulation, parse_torque_profile
@@ -27,12 +28,14 @@ from rattle_sim.live.window import CycleWindow
 from rattle_sim.model.scenario import describe
 from rattle_sim.ros import diagnostics, lifecycle, messages as ros
 from rattle_sim.ros import topics as tp
+from rattle_sim.ros.inputs import TakenInput
 from rattle_sim.ros.parameters import PARAMETER_SPECS, validate_parameters
 from rattle_sim.ros.recording import BagRecorder
 from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.ros.state_recorder import StateRecorder
-from rattle_sim.solve.simulate import warm_up
+from rattle_sim.ros.wire import ClockWire, float64_value, JointStateWire, MeshAccelerationWire
 from rattle_sim.solve.trace import TraceSpec
+from rattle_sim.solve.warming import warm_up
 
 #: The parameters, by name.
 SPECS = {spec.name: spec for spec in PARAMETER_SPECS}
@@ -40,6 +43,12 @@ SPECS = {spec.name: spec for spec in PARAMETER_SPECS}
 RCLPY_OWNED = ('use_sim_time', 'start_type_description_service', 'qos_overrides.')
 #: Seconds between two repeats of the same warning.
 WARN_THROTTLE_S = 2.0
+#: Seconds between two updates of the parameters that the input topics set.
+PARAMETER_SYNC_S = 0.1
+#: Parameters of the node itself (not of the simulation's run-time settings).
+NODE_SETTINGS = ('step_s',)
+#: The simulation-control services (std_srvs/srv/Trigger), private names: ``~/pause`` ...
+CONTROL_SERVICES = tuple(s.name[len('~/'):] for s in tp.SERVICES)
 
 
 class SimNode(Node):
@@ -53,7 +62,24 @@ class SimNode(Node):
         self.stop_request = stop if stop is not None else StopRequest()
         self._code = self.runner = self.recorder = self.record_error = None
         self._last_warning, self._warnings, self._drops = {}, {}, 0
+        self._taken, self._parameter_updates, self._syncing = [], {}, False
+        self._sync_due, self._published = None, False
+        # the recording's time: the simulated time, continued across resets
+        self._record_offset, self._t_published = 0.0, 0.0
         p = self._declare_parameters()
+        # The topics first: DDS discovers them while the engine loads (or compiles).
+        self.inputs = {t.name: diagnostics.InputCounter() for t in tp.INPUTS}
+        # in lock-step the state keeps every message until each reliable subscriber has it:
+        # a step's burst of messages never overruns the history (a slow reader slows steps)
+        self.pubs = {t.name: self.create_publisher(
+            ros.MSG[t.name], t.name, ros.qos_profile(
+                t.qos, keep_all=p.start_paused and t in tp.PUBLISHED_STATE))
+            for t in tp.OUTPUTS}
+        # rclpy's publish(bytes) without its per-call guard (the publishers outlive the loop)
+        self._publish_raw = [self.pubs[t.name].handle.publish_raw for t in tp.PUBLISHED_STATE]
+        self._taken = [(t, TakenInput(self, t.name, ros.MSG[t.name], ros.qos_profile(t.qos)))
+                       for t in tp.INPUTS]
+        jit_s = warm_up(p.engine, log=self.get_logger().info)  # said first, if it compiles
         self.sim = LiveSimulation(p.preset, rpm=p.engine_rpm, throttle=p.throttle,
                                   damping_ratio=p.damping_ratio, ramp_s=p.throttle_ramp_s,
                                   engine=p.engine)
@@ -61,26 +87,31 @@ class SimNode(Node):
         self.names, self.layout = list(driveline.coupling_names), self.sim.stepper.layout
         self.window = CycleWindow(TraceSpec.from_driveline(driveline),
                                   p.diagnostics_window_cycles, self.sim.lowest_firing_hz,
+                                  sample_rate_hz=1.0 / self.sim.sample_dt,
                                   band_hz=p.diagnostics_band_hz or None)
+        self.wires = {tp.JOINT_STATES.name: JointStateWire(self.names),
+                      tp.MESH_ACCELERATIONS.name: MeshAccelerationWire(),
+                      tp.CLOCK.name: ClockWire()}
         self.pacer = Pacer(1.0 / p.publish_rate_hz, p.real_time_factor,
                            max_catch_up_s=p.max_catch_up_s)
-        self.delays, jit_s = injected_delays(), warm_up(p.engine)
+        self.delays = injected_delays()
+        if p.stop_with_parent:
+            self.stop_request.watch_parent()
         self.runner = LiveRunner(self.sim, self.pacer, self.window, on_chunk=self._publish,
-                                 stop=self.stop_request, duration_s=p.duration_s,
-                                 log=self.get_logger().info,
-                                 chunk_delay_s=self.delays.get('chunk', 0.0))
-        self.inputs = {t.name: diagnostics.InputCounter() for t in tp.INPUTS}
-        self.pubs = {t.name: self.create_publisher(ros.MSG[t.name], t.name,
-                                                   ros.qos_profile(t.qos)) for t in tp.OUTPUTS}
-        for t in tp.INPUTS:
-            self.create_subscription(ros.MSG[t.name], t.name, partial(self._on_input, t),
-                                     ros.qos_profile(t.qos))
+                                 take_inputs=self._take_inputs, stop=self.stop_request,
+                                 duration_s=p.duration_s, log=self.get_logger().info,
+                                 chunk_delay_s=self.delays.get('chunk', 0.0),
+                                 on_reset=self._on_reset, paused=p.start_paused)
+        for name in CONTROL_SERVICES:
+            self.create_service(Trigger, f'~/{name}', partial(self._on_control, name))
         self.create_timer(1.0, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # the integration loop wakes the executor to sync parameters (at most every 0.1 s)
+        self._sync_due, self._last_sync = self.create_guard_condition(self._sync_parameters), 0.0
         self._start_recording(p)
         description = ros.MSG[tp.DESCRIPTION.name](
             data=json.dumps(describe(self.sim.scenario), default=float))
         self.pubs[tp.DESCRIPTION.name].publish(description)
-        self._record(tp.DESCRIPTION, description)
+        self._record(tp.DESCRIPTION, serialize_message(description))
         self.get_logger().info(f'{self.sim.headline()}; JIT ready in {jit_s:.2f} s' + (
             f'; recording to {self.recorder.path}' if self.recorder else ''))
         self.runner.start()
@@ -104,13 +135,15 @@ class SimNode(Node):
         changed = {p.name: p.value for p in params if p.name in SPECS}
         try:
             values = validate_parameters(changed, base=self.params)
-            self.runner.configure(**{n: v for n, v in changed.items() if not SPECS[n].read_only})
+            if not self._syncing:  # a synced value is the simulation's already
+                self.runner.configure(**{n: v for n, v in changed.items()
+                                         if not SPECS[n].read_only and n not in NODE_SETTINGS})
         except RattleSimError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.params = values
         return SetParametersResult(successful=True)
 
-    # Inputs: a topic that sets what a parameter sets updates the parameter too --------------
+    # Inputs, taken on the integration thread at each chunk boundary ------------------------
 
     def _warn(self, key: str, message: str) -> None:
         now = time.monotonic()
@@ -118,12 +151,21 @@ class SimNode(Node):
             self._last_warning[key] = now
             self.get_logger().warning(message)
 
-    def _on_input(self, topic: tp.Topic, msg, info: dict) -> None:
+    def _take_inputs(self) -> None:
+        """Apply every input message that has arrived since the last chunk, in order."""
+        for topic, taken in self._taken:
+            message = taken.take_one()
+            while message is not None:
+                self._apply_input(topic, *message)
+                message = taken.take_one()
+
+    def _apply_input(self, topic: tp.Topic, data: bytes, info: dict) -> None:
+        """Count, record and apply one input message (its CDR bytes); warn if rejected."""
         counter = self.inputs[topic.name]
         counter.receive(info.get('publication_sequence_number'))
-        self._record(topic, msg)
+        self._record(topic, data)
         try:
-            note = getattr(self, f'_set_{topic.name}')(msg)
+            note = getattr(self, f'_set_{topic.name}')(data)
         except RattleSimError as exc:
             counter.reject()
             self._warn(topic.name, f'{topic.name}: rejected {exc}; keeping the last good input')
@@ -131,44 +173,104 @@ class SimNode(Node):
         if note:
             self._warn(topic.name, f'{topic.name}: {note}')
 
-    def _sync(self, name: str, value: float) -> None:
-        if self.get_parameter(name).value != value:
-            self.set_parameters([Parameter(name, value=float(value))])
+    def _set_throttle(self, data: bytes) -> None:
+        self.sim.set_throttle(float64_value(data))
+        self._update_parameter('throttle', self.sim.inputs.throttle)
 
-    def _set_throttle(self, msg) -> None:
-        self.sim.set_throttle(msg.data)
-        self._sync('throttle', msg.data)
-
-    def _set_engine_speed(self, msg) -> str:
-        clamped = self.sim.set_engine_speed(msg.data)
-        self._sync('engine_rpm', self.sim.inputs.rpm)
+    def _set_engine_speed(self, data: bytes) -> str:
+        rpm = float64_value(data)
+        clamped = self.sim.set_engine_speed(rpm)
+        self._update_parameter('engine_rpm', self.sim.inputs.rpm)
         lo, hi = self.sim.speed_range
-        return (f'{msg.data:g} rpm is outside the tables [{lo:g}, {hi:g}] rpm: applying '
+        return (f'{rpm:g} rpm is outside the tables [{lo:g}, {hi:g}] rpm: applying '
                 f'{self.sim.inputs.rpm:g} rpm') if clamped else ''
 
-    def _set_engine_torque_profile(self, msg) -> None:
-        self.sim.set_wot_profile(parse_torque_profile(msg.data) if len(msg.data) else None)
+    def _set_engine_torque_profile(self, data: bytes) -> None:
+        values = deserialize_message(data, ros.MSG[tp.ENGINE_TORQUE_PROFILE.name]).data
+        self.sim.set_wot_profile(parse_torque_profile(values) if len(values) else None)
+
+    def _update_parameter(self, name: str, value: float) -> None:
+        """Have the executor set parameter ``name`` to what an input topic set (soon)."""
+        self._parameter_updates[name] = value
+        now = time.monotonic()
+        if self._sync_due is not None and now - self._last_sync >= PARAMETER_SYNC_S:
+            self._last_sync = now
+            self._sync_due.trigger()
+
+    def _sync_parameters(self) -> None:
+        """Set the parameters that input topics changed (on the executor; at most 10 Hz).
+
+        So ``ros2 param get`` and a parameter dump show what the topics set, without a
+        parameter update (and its /parameter_events message) per input message.  The
+        1 Hz tick syncs what arrived after the last wake-up.
+        """
+        updates, self._parameter_updates = self._parameter_updates, {}
+        changed = [Parameter(name, value=float(value)) for name, value in updates.items()
+                   if self.get_parameter(name).value != value]
+        if changed:
+            self._syncing = True
+            try:
+                self.set_parameters(changed)
+            finally:
+                self._syncing = False
 
     # Outputs, on the integration thread -----------------------------------------------------
 
-    def _publish(self, rows) -> None:
-        t = self.sim.t
-        position, velocity, effort, accel = self.sim.outputs(rows)
-        messages = ((tp.JOINT_STATES, ros.joint_state(t, self.names, position, velocity, effort)),
-                    (tp.MESH_ACCELERATIONS, ros.mesh_accelerations(accel)),
-                    (tp.CLOCK, ros.MSG[tp.CLOCK.name](clock=ros.to_time(t))))
+    def _publish(self, rows, stamps, index) -> None:
+        """Publish (and record) one message set per stamp of a chunk."""
+        position, velocity, effort, accel = self.sim.outputs(rows, index)
+        self._t_published = stamps[-1]
+        joint_states, accelerations, clock = (self.wires[t.name] for t in tp.PUBLISHED_STATE)
+        split = [tp.split_stamp(t) for t in stamps]
+        sets = list(zip(joint_states.batch(split, position, velocity, effort),
+                        accelerations.batch(split, accel), clock.batch(split)))
         self._record_state(rows)  # recorded before published: what a subscriber saw is in the bag
-        for topic, msg in messages:
-            self._record(topic, msg)
-        for topic, msg in messages:
-            self.pubs[topic.name].publish(msg)
-        if rows is None:
+        if self.recorder is not None:
+            for t, payloads in zip(stamps, sets):
+                for topic, data in zip(tp.PUBLISHED_STATE, payloads):
+                    self._record(topic, data, t)
+        for payloads in sets:
+            for publish, data in zip(self._publish_raw, payloads):
+                publish(data)
+        if rows is None and not self._published:
+            self._published = True
             self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
                                    'process started')
+
+    # Simulation control: ~/pause, ~/resume, ~/step, ~/reset (std_srvs/srv/Trigger) ---------
+
+    def _on_control(self, name: str, request, response):
+        """Serve a control service: success and the simulated time after it, or the reason."""
+        try:
+            if name == 'step':
+                t = self.runner.step(self._step_periods())
+            else:
+                t = getattr(self.runner, name)()
+        except RattleSimError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        response.success, response.message = True, f'{t:.9f}'
+        return response
+
+    def _step_periods(self) -> int:
+        """Return the publish periods of one ~/step: step_s in whole periods, at least one."""
+        step_s = self.params.step_s
+        return max(1, round(step_s / self.pacer.period_s)) if step_s > 0.0 else 1
+
+    def _on_reset(self) -> None:
+        """Log a reset; a recording goes on after the run that ended, as a new run."""
+        if self._t_published > 0.0:  # a reset before any step starts no new run
+            self._record_offset += self._t_published + self.sim.sample_dt
+            self._t_published = 0.0
+            if self.state_recorder is not None:
+                self.state_recorder.reset(self._record_offset)
+        self.get_logger().info('reset: t = 0 from the static point of the current inputs' + (
+            f'; recorded from {self._record_offset:.6f} s on' if self.recorder else ''))
 
     # Every second: the ROS graph, the pacing, the recording's health, /diagnostics ---------
 
     def _tick(self) -> None:
+        self._sync_parameters()
         try:
             for topic in tp.INPUTS:
                 self.inputs[topic.name].set_publishers(self.count_publishers(topic.name))
@@ -197,7 +299,7 @@ class SimNode(Node):
             warnings=list(self._warnings.values()))
         array = ros.diagnostic_array(status, self.sim.t, self.get_fully_qualified_name())
         self.pubs[tp.DIAGNOSTICS.name].publish(array)
-        self._record(tp.DIAGNOSTICS, array)
+        self._record(tp.DIAGNOSTICS, serialize_message(array))
 
     # Recording: every call of the recorder is in this block ---------------------------------
 
@@ -206,16 +308,20 @@ class SimNode(Node):
         self.state_recorder = StateRecorder(self.recorder, self.layout, profile=p.record_profile,
                                             rate_hz=p.record_rate_hz) if self.recorder else None
 
-    def _record(self, topic: tp.Topic, msg) -> None:
-        if self.recorder is not None and self.record_error is None:
-            self.recorder.write(topic.recorded_name, topic.msgtype, int(round(self.sim.t * 1e9)),
-                                serialize_message(msg))
+    def _record(self, topic: tp.Topic, data: bytes, t: float = None) -> None:
+        """Hand a message's CDR bytes to the bag, logged at ``t`` (default: now) [s].
+
+        After a failure too: the recorder counts what it can no longer write as dropped.
+        """
+        if self.recorder is not None:
+            stamp = self._record_offset + (self.sim.t if t is None else t)
+            self.recorder.write(topic.recorded_name, topic.msgtype, int(round(stamp * 1e9)), data)
             if topic is tp.DIAGNOSTICS:
                 self.recorder.flush()
 
     def _record_state(self, rows, *, flush: bool = False) -> None:
         """Hand the chunk's samples (with throttle and speed) to /driveline/state."""
-        if self.recorder is not None and self.record_error is None:
+        if self.recorder is not None:
             if rows is not None and len(rows):
                 self.state_recorder.add(rows, self.sim.throttle, self.sim.inputs.rpm,
                                         self.sim.firing_hz)
@@ -234,10 +340,15 @@ class SimNode(Node):
         if self.recorder is None:
             return ''
         self._record_state(None, flush=True)
-        self.recorder.close()
+        self.recorder.close(reason=self.stop_request.reason or 'shutdown')
         self._check_recording()
         return (f', recorded {self.recorder.written} messages to {self.recorder.path}'
                 f' ({self.recorder.dropped} dropped)')
+
+    def _input_summary(self) -> str:
+        counts = [f'{name} {c.received} received, {c.values(name)[f"{name}_lost"]} lost, '
+                  f'{c.rejected} rejected' for name, c in self.inputs.items() if c.received]
+        return f'; inputs: {"; ".join(counts)}' if counts else ''
 
     # Shutdown -------------------------------------------------------------------------------
 
@@ -257,7 +368,7 @@ class SimNode(Node):
                 log.error(f'simulation stopped: {self.runner.failure}')
             self._check_recording()
             self._publish_diagnostics()
-            summary = self.runner.summary() + self._finish_recording()
+            summary = self.runner.summary() + self._input_summary() + self._finish_recording()
             for name in self.stop_request.unreported():
                 log.warning(f'{name} during shutdown: ignored, finished first')
             failed = self.runner.failure or self.record_error or self.runner.wall_end is None
@@ -268,16 +379,37 @@ class SimNode(Node):
     def destroy_node(self) -> None:
         """Shut down (see :meth:`finish`), then destroy the node."""
         self.finish()
+        for _, taken in self._taken:
+            taken.destroy()
+        self._taken = []
         super().destroy_node()
 
 
 def main(args=None, *, stop=None) -> int:
     """Run the node until a stop request (a signal, ``duration_s``); return the exit code."""
     argv = sys.argv[1:] if args is None else list(args)
-    if {'-h', '--help'} & set(argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv):
+    own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
+    if {'-h', '--help'} & set(own):
         print(tp.help_text(PARAMETER_SPECS))
         return EXIT_OK
+    if '--warm-up' in own:
+        return warm_up_engines(own[own.index('--warm-up') + 1:])
     return lifecycle.run(SimNode, tp.NODE_NAME, args=args, stop=stop)
+
+
+def warm_up_engines(engines) -> int:
+    """``sim_node --warm-up [ENGINE ...]``: compile the engines (default: all); exit code."""
+    from rattle_sim.solve.engines import ENGINE_NAMES
+
+    unknown = [e for e in engines if e not in ENGINE_NAMES]
+    if unknown:
+        print(f'sim_node: error: --warm-up {unknown[0]}: unknown engine; choose from '
+              f'{", ".join(ENGINE_NAMES)}', file=sys.stderr)
+        return EXIT_USAGE
+    for engine in engines or ENGINE_NAMES:
+        seconds = warm_up(engine, log=lambda line: print(f'sim_node: {line}', flush=True))
+        print(f'sim_node: the {engine} engine is ready ({seconds:.1f} s)', flush=True)
+    return EXIT_OK
 
 
 if __name__ == '__main__':

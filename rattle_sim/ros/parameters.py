@@ -17,7 +17,7 @@ import annotated_types
 import pydantic
 from pydantic import ConfigDict, Field, field_validator
 
-from rattle_sim.errors import ParameterError
+from rattle_sim.errors import InputError, ParameterError
 from rattle_sim.live.pacing import DEFAULT_MAX_CATCH_UP_S
 from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.schema import DAMPING_RATIO_MAX, WINDOW_CYCLES_MAX, WINDOW_CYCLES_MIN
@@ -27,6 +27,9 @@ from rattle_sim.validation import validate
 
 __all__ = ['NodeParameters', 'PARAMETER_SPECS', 'ParameterSpec', 'check_parameters',
            'validate_parameters']
+
+#: The longest step of one ~/step call [s of simulated time].
+STEP_S_MAX = 3600.0
 
 #: Tolerance of "divides the internal sample rate" for record_rate_hz.
 _DIVIDES_TOLERANCE = 1e-9
@@ -95,12 +98,24 @@ class NodeParameters(pydantic.BaseModel):
         description='what /driveline/state records: analysis (mesh displacements and '
                     'accelerations, clutch twist and torque, float32) or full (every column, '
                     'float64)')
+    stop_with_parent: bool = Field(
+        True, json_schema_extra=_read_only(),
+        description='stop cleanly (finalising the bag) when the process that started the node '
+                    'ends, e.g. a killed ros2 launch; false lets the node run on without it')
+    start_paused: bool = Field(
+        False, json_schema_extra=_read_only(),
+        description='start paused, in lock-step: the simulation advances only on ~/step '
+                    '(and ~/resume runs it in real time)')
+    step_s: float = Field(
+        0.0, ge=0.0, le=STEP_S_MAX,
+        description='simulated time one ~/step call advances [s], rounded to whole publish '
+                    'periods; 0 is one publish period')
 
     @field_validator('preset')
     @classmethod
     def _known_preset(cls, value: str) -> str:
         if value not in PRESET_NAMES and not value.endswith(('.yaml', '.yml')):
-            raise ValueError(f'unknown; choose one of {", ".join(PRESET_NAMES)} or a YAML '
+            raise InputError(f'unknown; choose one of {", ".join(PRESET_NAMES)} or a YAML '
                              'file path')
         return value
 
@@ -108,14 +123,14 @@ class NodeParameters(pydantic.BaseModel):
     @classmethod
     def _known_engine(cls, value: str) -> str:
         if value not in ENGINE_NAMES:
-            raise ValueError(f'unknown engine; choose one of {", ".join(ENGINE_NAMES)}')
+            raise InputError(f'unknown engine; choose one of {", ".join(ENGINE_NAMES)}')
         return value
 
     @field_validator('record_profile')
     @classmethod
     def _known_profile(cls, value: str) -> str:
         if value not in PROFILES:
-            raise ValueError(f'must be one of {", ".join(PROFILES)}')
+            raise InputError(f'must be one of {", ".join(PROFILES)}')
         return value
 
     @field_validator('record_rate_hz')
@@ -123,7 +138,7 @@ class NodeParameters(pydantic.BaseModel):
     def _divides_sample_rate(cls, value: float) -> float:
         ratio = DEFAULT_SAMPLE_RATE_HZ / value
         if abs(ratio - round(ratio)) > _DIVIDES_TOLERANCE:
-            raise ValueError(f'must divide the internal sample rate {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
+            raise InputError(f'must divide the internal sample rate {DEFAULT_SAMPLE_RATE_HZ:g} Hz')
         return value
 
 
@@ -132,7 +147,7 @@ class ParameterSpec:
     """What the node needs to declare one ROS parameter.
 
     :param name: parameter name
-    :param default: default value; its type is the parameter's type (str, float or int)
+    :param default: default value; its type is the parameter's type (str, float, int or bool)
     :param description: one-line description, with units
     :param range: inclusive ``(from, to)``, or None
     :param read_only: whether it may change after start-up
@@ -148,7 +163,7 @@ class ParameterSpec:
 
     @property
     def kind(self) -> type:
-        """Return the parameter's type: str, float or int."""
+        """Return the parameter's type: str, float, int or bool."""
         return type(self.default)
 
 
