@@ -10,8 +10,8 @@ another reason is a :class:`SimulationError`, a :class:`RecordingError` or an
 
 __all__ = [
     'EXIT_FAILURE', 'EXIT_INTERRUPTED', 'EXIT_OK', 'EXIT_RATTLE', 'EXIT_TRUNCATED',
-    'EXIT_USAGE', 'BagError', 'ConfigError', 'ControlError', 'InputError', 'NodeError',
-    'OutputError', 'ParameterError',
+    'EXIT_USAGE', 'BagError', 'ConfigError', 'ControlError', 'DocsError', 'InputError',
+    'NodeError', 'OutputError', 'ParameterError',
     'RattleSimError', 'RecordingError', 'SimulationError', 'UnknownPresetError', 'exit_code',
 ]
 
@@ -98,6 +98,10 @@ class RecordingError(RattleSimError):
 
 class OutputError(RattleSimError):
     """An output file (a figure) could not be written: a missing or read-only folder, full disk."""
+
+
+class DocsError(RattleSimError):
+    """A docs page could not be generated: a block's command failed, a check is undescribed."""
 
 
 def _short(value: object, limit: int = 80) -> str:

@@ -46,6 +46,8 @@ import sys
 import tempfile
 from typing import List, Sequence, Tuple, Union
 
+from rattle_sim.errors import DocsError, InputError
+
 __all__ = ['Block', 'check_file', 'check_files', 'find_blocks', 'main', 'masked',
            'regenerate_file', 'run_block']
 
@@ -107,7 +109,7 @@ def masked(text: str) -> str:
 def find_blocks(path: Union[str, Path], text: Union[str, None] = None) -> List[Block]:
     """Return the marked blocks of a Markdown file.
 
-    :raises ValueError: on a marker without a fenced block under it, or a block without a
+    :raises InputError: on a marker without a fenced block under it, or a block without a
         command
     """
     path = Path(path)
@@ -119,11 +121,11 @@ def find_blocks(path: Union[str, Path], text: Union[str, None] = None) -> List[B
             continue
         if k + 1 >= len(lines) or not lines[k + 1].startswith('```'):
             msg = f'{path}:{k + 1}: a real-output marker must stand right above a fence'
-            raise ValueError(msg)
+            raise InputError(msg)
         end = next((j for j in range(k + 2, len(lines)) if lines[j].startswith('```')), None)
         if end is None:
             msg = f'{path}:{k + 2}: the block under the real-output marker is not closed'
-            raise ValueError(msg)
+            raise InputError(msg)
         block = Block(path, k + 1, end, found.group('setup'),
                       checked=not found.group('unchecked'))
         for body in lines[k + 2:end]:
@@ -133,10 +135,10 @@ def find_blocks(path: Union[str, Path], text: Union[str, None] = None) -> List[B
                 block.commands[-1][1].append(body)
             elif body.strip():
                 msg = f'{path}:{k + 3}: a real-output block begins with a {PROMPT!r} command'
-                raise ValueError(msg)
+                raise InputError(msg)
         if not block.commands:
             msg = f'{block.where}: a real-output block holds no {PROMPT!r} command'
-            raise ValueError(msg)
+            raise InputError(msg)
         blocks.append(block)
     return blocks
 
@@ -181,7 +183,7 @@ def run_block(block: Block) -> List[Tuple[str, List[str]]]:
                                     timeout=COMMAND_TIMEOUT_S, stdin=subprocess.DEVNULL)
             if result.returncode != 0:
                 msg = f'{block.where}: the setup failed: {result.stderr.strip()[-500:]}'
-                raise RuntimeError(msg)
+                raise DocsError(msg)
         return [(command, [line.rstrip() for line in _bash(command, folder, env).splitlines()])
                 for command, _ in block.commands]
 

@@ -29,6 +29,8 @@ from typing import Any, Callable, Dict, List, Sequence, Union
 
 import pydantic
 
+from rattle_sim.errors import DocsError
+
 __all__ = ['DIRECTORY', 'main', 'pages', 'stale_pages', 'write_pages']
 
 #: The repository this module belongs to (the folder above the package).
@@ -297,7 +299,7 @@ def _validator_text(validator: Any) -> Union[str, None]:
     if 'limit' in closure:
         return f"with |{closure['symbol']}| at most {closure['limit']:g} {closure['unit']}"
     msg = f'rattle_sim.docs.reference: describe the schema validator {func.__qualname__}'
-    raise RuntimeError(msg)
+    raise DocsError(msg)
 
 
 def _bounds(metadata: Sequence[Any]) -> List[str]:

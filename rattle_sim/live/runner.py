@@ -46,8 +46,10 @@ THREAD_NAME = 'rattle_loop'
 #: Default longest wait for the loop to end [s].
 JOIN_TIMEOUT_S = 10.0
 
-#: Wall time a paced chunk lasts at least, where the publish period allows [s].
-CHUNK_WALL_S = 1e-3
+#: Wall time a paced chunk lasts at least by default, where the publish period allows [s]
+#: (the node's ``loop_period_s``): inputs are taken, and a chunk's messages leave, once per
+#: chunk, and each chunk costs about 0.1 ms of CPU whatever its length.
+CHUNK_WALL_S = 4e-3
 
 #: Simulated time of a chunk while running free or stepping [s].
 FREE_RUNNING_CHUNK_S = 0.02
@@ -56,22 +58,24 @@ FREE_RUNNING_CHUNK_S = 0.02
 PARK_S = 0.02
 
 
-def periods_per_chunk(period_s: float, real_time_factor: float, sample_dt: float) -> int:
+def periods_per_chunk(period_s: float, real_time_factor: float, sample_dt: float,
+                      chunk_wall_s: float = CHUNK_WALL_S) -> int:
     """Return the publish periods one chunk spans.
 
-    One at real time or slower; at a higher factor as many as last about
-    :data:`CHUNK_WALL_S` of wall time, and :data:`FREE_RUNNING_CHUNK_S` worth while
-    running free.  Only a period that is a whole number of samples is batched: the
-    messages of a batched chunk are its sample rows at the stamps.
+    As many as last about ``chunk_wall_s`` of wall time (at least one), and
+    :data:`FREE_RUNNING_CHUNK_S` worth while running free.  Only a period that is a whole
+    number of samples is batched: the messages of a batched chunk are its sample rows at
+    the stamps.
 
     :param period_s: publish period [s of simulated time]
     :param real_time_factor: simulated seconds per wall second; 0 runs free
     :param sample_dt: the integrator's sample interval [s]
+    :param chunk_wall_s: wall time a paced chunk lasts at least [s]
     """
     samples = period_s / sample_dt
     if abs(samples - round(samples)) > 1e-9 * max(samples, 1.0):
         return 1
-    span = FREE_RUNNING_CHUNK_S if real_time_factor <= 0.0 else CHUNK_WALL_S * real_time_factor
+    span = FREE_RUNNING_CHUNK_S if real_time_factor <= 0.0 else chunk_wall_s * real_time_factor
     return max(1, int(span / period_s + 1e-9))
 
 
@@ -95,6 +99,8 @@ class LiveRunner:
     :param duration_s: simulated time after which the loop ends [s]; 0 runs until stopped
     :param log: called with a line of information (the first state, the duration reached)
     :param chunk_delay_s: extra wall time slept after every chunk [s] (tests: a slow loop)
+    :param chunk_wall_s: wall time a paced chunk lasts at least, where the publish period
+        allows [s] (see :func:`periods_per_chunk`)
     """
 
     def __init__(self, sim: LiveSimulation, pacer: Pacer, window: CycleWindow, *,
@@ -102,7 +108,7 @@ class LiveRunner:
                  take_inputs: Callable[[], None] = lambda: None, duration_s: float = 0.0,
                  log: Callable[[str], None] = lambda line: None,
                  chunk_delay_s: float = 0.0, on_reset: Callable[[], None] = lambda: None,
-                 paused: bool = False) -> None:
+                 paused: bool = False, chunk_wall_s: float = CHUNK_WALL_S) -> None:
         self.sim, self.pacer, self.window = sim, pacer, window
         self.on_chunk, self.stop, self.log = on_chunk, stop, log
         self.take_inputs, self.on_reset = take_inputs, on_reset
@@ -112,6 +118,7 @@ class LiveRunner:
         self.control = Control()
         self.duration_s = float(duration_s)
         self.chunk_delay_s = float(chunk_delay_s)
+        self.chunk_wall_s = float(chunk_wall_s)
         #: Why the loop failed (one line), or None.
         self.failure: Union[str, None] = None
         self.wall_start = time.monotonic()
@@ -304,7 +311,7 @@ class LiveRunner:
         if key != self._grid_key:  # the grid of this pace, worked out once
             per_period = period / dt
             on_grid = abs(per_period - round(per_period)) <= 1e-9 * max(per_period, 1.0)
-            self._grid = (periods_per_chunk(period, real_time_factor, dt),
+            self._grid = (periods_per_chunk(period, real_time_factor, dt, self.chunk_wall_s),
                           round(per_period) if on_grid else None)
             self._grid_key = key
         count, per_period = self._grid

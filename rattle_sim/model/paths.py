@@ -17,6 +17,7 @@ import copy
 import re
 from typing import Any, Mapping, Tuple, Union
 
+from rattle_sim.errors import InputError
 from rattle_sim.model.schema import COUPLING_NAMES
 
 __all__ = ['OPTIONAL_BLOCKS', 'PathError', 'format_path', 'get_path', 'parse_path', 'scaled',
@@ -37,7 +38,7 @@ _KEY = re.compile(r'[A-Za-z0-9_]+')
 _INDEX = re.compile(r'\[(\d+)\]')
 
 
-class PathError(ValueError):
+class PathError(InputError):
     """A path is malformed or does not address the data (the message says why)."""
 
 

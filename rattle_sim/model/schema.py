@@ -371,7 +371,7 @@ DragSign = Annotated[float, BeforeValidator(_drag_sign)]
 InertiaName = Literal[INERTIA_NAMES]
 
 
-class _Invalid(Exception):
+class _Invalid(InputError):
     """A rule across values failed: the path parts inside the data, and why.
 
     :param parts: path inside the validated data (str keys, int indices)

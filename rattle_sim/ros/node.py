@@ -101,7 +101,8 @@ class SimNode(Node):
                                  take_inputs=self._take_inputs, stop=self.stop_request,
                                  duration_s=p.duration_s, log=self.get_logger().info,
                                  chunk_delay_s=self.delays.get('chunk', 0.0),
-                                 on_reset=self._on_reset, paused=p.start_paused)
+                                 on_reset=self._on_reset, paused=p.start_paused,
+                                 chunk_wall_s=p.loop_period_s)
         for name in CONTROL_SERVICES:
             self.create_service(Trigger, f'~/{name}', partial(self._on_control, name))
         self.create_timer(1.0, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -226,9 +227,11 @@ class SimNode(Node):
                         accelerations.batch(split, accel), clock.batch(split)))
         self._record_state(rows)  # recorded before published: what a subscriber saw is in the bag
         if self.recorder is not None:
-            for t, payloads in zip(stamps, sets):
-                for topic, data in zip(tp.PUBLISHED_STATE, payloads):
-                    self._record(topic, data, t)
+            offset = self._record_offset
+            self.recorder.write_many([
+                (topic.recorded_name, topic.msgtype, int(round((offset + t) * 1e9)), data)
+                for t, payloads in zip(stamps, sets)
+                for topic, data in zip(tp.PUBLISHED_STATE, payloads)])
         for payloads in sets:
             for publish, data in zip(self._publish_raw, payloads):
                 publish(data)

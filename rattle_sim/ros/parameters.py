@@ -19,6 +19,7 @@ from pydantic import ConfigDict, Field, field_validator
 
 from rattle_sim.errors import InputError, ParameterError
 from rattle_sim.live.pacing import DEFAULT_MAX_CATCH_UP_S
+from rattle_sim.live.runner import CHUNK_WALL_S
 from rattle_sim.model.presets import PRESET_NAMES
 from rattle_sim.model.schema import DAMPING_RATIO_MAX, WINDOW_CYCLES_MAX, WINDOW_CYCLES_MIN
 from rattle_sim.ros.state_recorder import PROFILES
@@ -30,6 +31,9 @@ __all__ = ['NodeParameters', 'PARAMETER_SPECS', 'ParameterSpec', 'check_paramete
 
 #: The longest step of one ~/step call [s of simulated time].
 STEP_S_MAX = 3600.0
+
+#: Bounds of loop_period_s [s].
+LOOP_PERIOD_MIN_S, LOOP_PERIOD_MAX_S = 1e-4, 0.1
 
 #: Tolerance of "divides the internal sample rate" for record_rate_hz.
 _DIVIDES_TOLERANCE = 1e-9
@@ -76,6 +80,11 @@ class NodeParameters(pydantic.BaseModel):
         1000.0, ge=1.0, le=10000.0,
         description='rate of joint states, mesh accelerations and /clock [Hz of simulated '
                     'time]')
+    loop_period_s: float = Field(
+        CHUNK_WALL_S, ge=LOOP_PERIOD_MIN_S, le=LOOP_PERIOD_MAX_S, json_schema_extra=_read_only(),
+        description='wall time of one turn of the simulation loop [s]: inputs are taken and '
+                    "the turn's messages (each with its own stamp) leave once per turn; "
+                    'shorter turns take inputs sooner at more CPU (about 0.1 ms a turn)')
     duration_s: float = Field(
         0.0, ge=0.0, le=1.0e9,
         description='simulated time after which the node stops [s]; 0 runs until shutdown')

@@ -60,7 +60,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Union
+from typing import Sequence, Union
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
 from rosbags.interfaces import QosTime
@@ -518,21 +518,31 @@ class BagRecorder:
         :param timestamp_ns: log time [ns]
         :param payload: CDR bytes (a memoryview is copied to bytes)
         """
+        self.write_many(((topic, msgtype, timestamp_ns, payload),))
+
+    def write_many(self, messages: Sequence[tuple]) -> None:
+        """Queue messages ``(topic, msgtype, timestamp_ns, payload)`` as :meth:`write` does.
+
+        One call per chunk of the simulation instead of one per message: the lock is
+        taken once.
+        """
         with self._lock:
             if self._closed:
                 return
-            self.offered += 1
-            stamp = int(timestamp_ns)
-            if stamp > self._latest:
-                self._latest = stamp
-                self._progress.set(stamp)
+            self.offered += len(messages)
+            latest = max(int(m[2]) for m in messages) if messages else -1
+            if latest > self._latest:
+                self._latest = latest
+                self._progress.set(latest)
             if self.error is not None:
-                self.dropped += 1
+                self.dropped += len(messages)
                 return
-            if isinstance(payload, (memoryview, bytearray)):
-                payload = bytes(payload)
-            self._pending.append((topic, msgtype, stamp, payload))
-            if len(self._pending) >= BATCH_SIZE:
+            pending = self._pending
+            for topic, msgtype, stamp, payload in messages:
+                if isinstance(payload, (memoryview, bytearray)):
+                    payload = bytes(payload)
+                pending.append((topic, msgtype, int(stamp), payload))
+            if len(pending) >= BATCH_SIZE:
                 self._hand_over()
 
     def set_custom_data(self, **values) -> None:

@@ -49,7 +49,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rattle_sim.errors import SimulationError
+from rattle_sim.errors import InputError, SimulationError
 from rattle_sim.jit import borrowed, jitable, njit
 from rattle_sim.model.engine import EXCITATION_COUNT, EXCITATION_OMEGA, unpack_excitation
 from rattle_sim.model.motion import acceleration
@@ -1605,7 +1605,7 @@ class ExactStepper(Stepper):
         y = np.asarray(y, dtype=float)
         if y.shape != self.x.shape or not np.all(np.isfinite(y)):
             msg = f'the state needs {self.x.shape[0]} finite entries'
-            raise ValueError(msg)
+            raise InputError(msg)
         self.x[:] = y
         self.ist[I_CODE] = initialize(self.x, self._torque(), self.couplings, self.drag_accel,
                                       self._state(), self.counts)
@@ -1621,7 +1621,7 @@ class ExactStepper(Stepper):
         drag_accel = np.ascontiguousarray(drag_accel, dtype=float).ravel()
         if drag_accel.shape != (self.data.n,):
             msg = f'drag_accel needs {self.data.n} entries, got {drag_accel.shape}'
-            raise ValueError(msg)
+            raise InputError(msg)
         if not (np.all(np.isfinite(excitation)) and np.all(np.isfinite(drag_accel))):
             raise SimulationError('the engine load is not finite')
         if (not _initial and np.array_equal(excitation, self.excitation)

@@ -53,7 +53,7 @@ import numpy as np
 import scipy.linalg
 from scipy.linalg.lapack import dgebal
 
-from rattle_sim.errors import ParameterError, SimulationError
+from rattle_sim.errors import InputError, ParameterError, SimulationError
 from rattle_sim.jit import njit
 from rattle_sim.model.engine import unpack_excitation
 from rattle_sim.model.motion import acceleration
@@ -435,7 +435,7 @@ def balance(a: np.ndarray) -> tuple:
     """
     a = np.asarray(a, dtype=float)
     if not np.all(np.isfinite(a)):
-        raise ValueError('array must not contain infs or NaNs')
+        raise InputError('array must not contain infs or NaNs')
     balanced, _, _, scale, _ = dgebal(a, scale=1, permute=0)
     return balanced, scale
 

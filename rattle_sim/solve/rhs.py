@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from rattle_sim.errors import InputError
 from rattle_sim.jit import jitable
 from rattle_sim.model.driveline import RelativeModel
 from rattle_sim.model.engine import EXCITATION_OMEGA, torque_at_phase
@@ -57,7 +58,7 @@ def pack_model(model: RelativeModel, excitation: np.ndarray,
     drag_accel = np.asarray(drag_accel, dtype=float).ravel()
     if drag_accel.shape != (n,):
         msg = f'drag_accel needs {n} entries, got {drag_accel.shape}'
-        raise ValueError(msg)
+        raise InputError(msg)
     i_mobility = PACK_HEADER
     i_gain = i_mobility + n * n
     i_drag = i_gain + n

@@ -21,6 +21,7 @@ from typing import Callable, Union
 
 import numpy as np
 
+from rattle_sim.errors import InputError, SimulationError
 from rattle_sim.model.linear import slowest_decay_s
 from rattle_sim.model.scenario import Scenario
 from rattle_sim.solve.engines import DEFAULT_ENGINE, DEFAULT_SAMPLE_RATE_HZ, ENGINE_NAMES
@@ -162,7 +163,7 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
     window = steady.cycles / scenario.firing_hz
     end = duration_s if duration_s is not None else steady.max_duration_s
     if not end > 0.0:
-        raise ValueError(f'duration must be positive, got {end!r}')
+        raise InputError(f'duration must be positive, got {end!r}')
     previous = rows = analysed = np.empty((0, layout.width))
     lag = max(1, math.ceil(steady.decay_s / window - 1e-9)) if math.isfinite(steady.decay_s) \
         else 1
@@ -218,7 +219,7 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
             rows = tail
         if not len(rows):
             msg = f'the run ({stepper.t:.4g} s) produced no sample'
-            raise ValueError(msg)
+            raise SimulationError(msg)
         metrics = window_metrics(rows, spec, scenario.firing_hz, band_hz=band_hz)
     solver = dict(stepper.describe(), **stepper.counters())
     return RunResult(scenario, metrics, bool(steady_now), kind if steady_now or kind == _FIXED

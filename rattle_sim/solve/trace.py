@@ -29,7 +29,7 @@ from typing import Mapping, Sequence, Union
 
 import numpy as np
 
-from rattle_sim.errors import ParameterError
+from rattle_sim.errors import InputError, ParameterError
 from rattle_sim.jit import jitable
 from rattle_sim.solve.simd import copy
 
@@ -118,7 +118,7 @@ class SampleLayout:
         layout = cls(names, dict(roles))
         if list(columns[:layout.width]) != layout.column_names():
             msg = f'columns {list(columns[:8])}... are not a sample layout'
-            raise ValueError(msg)
+            raise InputError(msg)
         return layout
 
     @property
@@ -164,7 +164,7 @@ class SampleLayout:
             shape = getattr(out, 'shape', None)
             msg = (f'out must be a writeable C-contiguous float64 array of at least '
                    f'({count}, {self.width}), got {shape}')
-            raise ValueError(msg)
+            raise InputError(msg)
         return out
 
 
@@ -546,15 +546,15 @@ class SteadyState:
     def __post_init__(self) -> None:
         """Validate the options."""
         if int(self.cycles) != self.cycles or self.cycles < 1:
-            raise ValueError(f'cycles must be a whole number >= 1, got {self.cycles!r}')
+            raise InputError(f'cycles must be a whole number >= 1, got {self.cycles!r}')
         if not 0.0 < self.tolerance < 1.0:
-            raise ValueError(f'tolerance must lie in (0, 1), got {self.tolerance!r}')
+            raise InputError(f'tolerance must lie in (0, 1), got {self.tolerance!r}')
         if self.decay_s is not None and not self.decay_s > 0.0:
-            raise ValueError(f'decay_s must be positive, got {self.decay_s!r}')
+            raise InputError(f'decay_s must be positive, got {self.decay_s!r}')
         if self.statistics_windows < 2:
-            raise ValueError(f'statistics_windows must be >= 2, got {self.statistics_windows!r}')
+            raise InputError(f'statistics_windows must be >= 2, got {self.statistics_windows!r}')
         if not self.max_duration_s > 0.0:
-            raise ValueError(f'max_duration_s must be positive, got {self.max_duration_s!r}')
+            raise InputError(f'max_duration_s must be positive, got {self.max_duration_s!r}')
 
 
 #: Standard errors the two halves of a rattling trace's statistics windows may differ by
@@ -634,7 +634,7 @@ class SteadyStateDetector:
     def __init__(self, criterion: SteadyState,
                  damper_column: Union[int, None] = None) -> None:
         if criterion.decay_s is None:
-            raise ValueError('the criterion needs its decay time')
+            raise InputError('the criterion needs its decay time')
         self.criterion = criterion
         self.damper_column = damper_column
         self.records = []

@@ -188,6 +188,10 @@ class FakeRecorder:
         else:
             self.written += 1
 
+    def write_many(self, messages) -> None:
+        for message in messages:
+            self.write(*message)
+
     def write_state(self, stamp, rows, columns) -> None:
         self.write('/driveline/state', None, stamp, rows)
 

@@ -98,10 +98,13 @@ def test_bag_recorder_round_trip_without_ros(tmp_path):
     bag = tmp_path / 'bag'
     recorder = BagRecorder(bag)
     state = StateRecorder(recorder, LAYOUT, profile=FULL)
-    values = [0.0, 0.25, 1.0]
-    for i, v in enumerate(values):
-        recorder.write('/throttle', 'std_msgs/msg/Float64', i * 1000,
-                       store.serialize_cdr(f64(data=v), 'std_msgs/msg/Float64'))
+    values = [0.0, 0.25, 1.0, 0.5, 0.75]
+    cdr = [store.serialize_cdr(f64(data=v), 'std_msgs/msg/Float64') for v in values]
+    for i in range(2):  # one at a time, then a chunk's worth at once (a memoryview among them)
+        recorder.write('/throttle', 'std_msgs/msg/Float64', i * 1000, cdr[i])
+    recorder.write_many([('/throttle', 'std_msgs/msg/Float64', i * 1000,
+                          memoryview(cdr[i]) if i == 3 else cdr[i]) for i in range(2, 5)])
+    assert recorder.offered == len(values)
     rows = _rows(0, 2500)
     state.add(rows, 0.5, 2000.0, 66.5)
     state.flush()
@@ -110,7 +113,7 @@ def test_bag_recorder_round_trip_without_ros(tmp_path):
     assert recorder.written == len(values) + 3  # 2500 rows in batches of 1000
     status = BagReader(bag).status()
     assert status.finalized and not status.truncated and not status.problems
-    assert status.counts == {'/throttle': 3, STATE_TOPIC: 3}
+    assert status.counts == {'/throttle': len(values), STATE_TOPIC: 3}
     got, columns = read_state(bag)
     assert columns == LAYOUT.column_names() + ['throttle', 'engine_rpm', 'firing_hz']
     assert np.array_equal(got[:, :LAYOUT.width], rows)

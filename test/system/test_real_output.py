@@ -12,6 +12,7 @@ import pytest
 
 from rattle_sim.docs.real_output import check_file, check_files, find_blocks, masked
 from rattle_sim.docs.real_output import regenerate_file
+from rattle_sim.errors import InputError
 
 REPO = Path(__file__).resolve().parents[2]
 #: Folders that hold no documentation of this repository.
@@ -62,10 +63,10 @@ def test_an_unchecked_block_is_regenerated_but_not_checked(tmp_path):
 def test_a_marker_must_stand_on_a_block_of_commands(tmp_path):
     doc = tmp_path / 'doc.md'
     doc.write_text('<!-- real-output -->\nnot a fence\n')
-    with pytest.raises(ValueError, match='right above a fence'):
+    with pytest.raises(InputError, match='right above a fence'):
         find_blocks(doc)
     doc.write_text('<!-- real-output -->\n```text\nno prompt\n```\n')
-    with pytest.raises(ValueError, match='begins with'):
+    with pytest.raises(InputError, match='begins with'):
         find_blocks(doc)
 
 

@@ -31,7 +31,7 @@ def test_core_modules_do_not_import_rclpy():
             "bad = sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy')\n"
             'assert not bad, bad\n')
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                            timeout=120)
+                            timeout=600)  # a cold JIT cache compiles first
     assert result.returncode == 0, result.stderr
 
 

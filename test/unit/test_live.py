@@ -9,9 +9,10 @@ import pytest
 
 from rattle_sim.errors import ControlError, ParameterError
 from rattle_sim.live.pacing import injected_delays, Pacer, process_age_s, TEST_DELAYS_ENV
-from rattle_sim.live.runner import LiveRunner, periods_per_chunk
+from rattle_sim.live.runner import CHUNK_WALL_S, LiveRunner, periods_per_chunk
 from rattle_sim.live.simulation import LiveSimulation
 from rattle_sim.live.window import CycleWindow
+from rattle_sim.ros.parameters import NodeParameters
 from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.solve.engines import DEFAULT_ENGINE
 from rattle_sim.solve.trace import TraceSpec
@@ -307,12 +308,19 @@ def _run(sim: LiveSimulation, pacer: Pacer, **kwargs) -> tuple:
     return runner, chunks, stop
 
 
-@pytest.mark.parametrize('period, rtf, expected', [
-    (1e-3, 1.0, 1), (1e-3, 0.5, 1), (1e-3, 10.0, 10), (1e-4, 1.0, 10), (1e-3, 0.0, 20),
-    (1.0 / 300.0, 10.0, 1),  # 333.3 samples a period: each stamp needs the stepper's state
+@pytest.mark.parametrize('period, rtf, wall, expected', [
+    (1e-3, 1.0, 1e-3, 1), (1e-3, 0.5, 1e-3, 1), (1e-3, 10.0, 1e-3, 10), (1e-4, 1.0, 1e-3, 10),
+    (1e-3, 0.0, 1e-3, 20), (1e-3, 1.0, 4e-3, 4), (1e-3, 0.5, 4e-3, 2), (1e-3, 0.1, 4e-3, 1),
+    (1e-3, 0.0, 4e-3, 20), (2.5e-3, 1.0, 4e-3, 1),
+    (1.0 / 300.0, 10.0, 1e-3, 1),  # 333.3 samples a period: each stamp needs the stepper's state
 ])
-def test_a_chunk_spans_a_wall_millisecond_of_periods_on_the_sample_grid(period, rtf, expected):
-    assert periods_per_chunk(period, rtf, 1e-5) == expected
+def test_a_chunk_spans_its_wall_time_of_periods_on_the_sample_grid(period, rtf, wall, expected):
+    assert periods_per_chunk(period, rtf, 1e-5, wall) == expected
+
+
+def test_the_default_chunk_is_the_loop_period_of_the_node():
+    assert periods_per_chunk(1e-3, 1.0, 1e-5) == round(CHUNK_WALL_S / 1e-3)
+    assert NodeParameters().loop_period_s == CHUNK_WALL_S
 
 
 def test_the_runner_delivers_contiguous_chunks_and_every_stamp_up_to_the_duration():

@@ -15,7 +15,7 @@ from rattle_sim.ros.parameters import (
 DOCUMENTED = {
     'preset': str, 'engine': str, 'engine_rpm': float, 'throttle': float,
     'throttle_ramp_s': float, 'damping_ratio': float, 'real_time_factor': float,
-    'max_catch_up_s': float, 'publish_rate_hz': float,
+    'max_catch_up_s': float, 'publish_rate_hz': float, 'loop_period_s': float,
     'duration_s': float, 'diagnostics_window_cycles': int, 'diagnostics_band_hz': float,
     'record_path': str,
     'record_rate_hz': float, 'record_profile': str, 'stop_with_parent': bool,
@@ -46,7 +46,7 @@ def test_read_only_flags_and_shared_ranges() -> None:
     specs = {s.name: s for s in PARAMETER_SPECS}
     assert {n for n, s in specs.items() if s.read_only} == {
         'preset', 'engine', 'damping_ratio', 'diagnostics_band_hz', 'record_path',
-        'record_rate_hz', 'record_profile', 'stop_with_parent', 'start_paused'}
+        'record_rate_hz', 'record_profile', 'stop_with_parent', 'start_paused', 'loop_period_s'}
     assert specs['damping_ratio'].range == (0.0, DAMPING_RATIO_MAX)
     assert specs['diagnostics_window_cycles'].range == (WINDOW_CYCLES_MIN, WINDOW_CYCLES_MAX)
     assert specs['engine_rpm'].range == (1800.0, 3000.0)
