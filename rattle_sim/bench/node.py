@@ -60,7 +60,7 @@ START_UP_REPEATS = 5
 LOCKSTEP_STEPS, LONG_STEPS = 2000, 3
 
 #: Every case, in the order they run.
-CASES = ('start_up', 'real_time', 'real_time_recording', 'free_running',
+CASES = ('start_up', 'real_time', 'real_time_1ms_loop', 'real_time_recording', 'free_running',
          'free_running_recording', 'throttle_1khz', 'throttle_10khz', 'profile_1000',
          'lockstep', 'engines')
 
@@ -380,6 +380,8 @@ def _case(name: str, *, preset: str, rpm: float, executable: Optional[str],
     counter, during, params = {}, None, {**base, 'duration_s': REAL_TIME_S}
     if name == 'real_time_recording':
         params.update(bag)
+    elif name == 'real_time_1ms_loop':  # inputs every millisecond: the CPU this costs
+        params['loop_period_s'] = 0.001
     elif name.startswith('free_running'):
         params.update(real_time_factor=0.0, duration_s=FREE_RUNNING_S,
                       **(bag if name.endswith('recording') else {}))
