@@ -49,6 +49,8 @@ PARAMETER_SYNC_S = 0.1
 NODE_SETTINGS = ('step_s',)
 #: The simulation-control services (std_srvs/srv/Trigger), private names: ``~/pause`` ...
 CONTROL_SERVICES = tuple(s.name[len('~/'):] for s in tp.SERVICES)
+#: The recorded name and type of each state topic, in the order they are published.
+_RECORDED_STATE = tuple((t.recorded_name, t.msgtype) for t in tp.PUBLISHED_STATE)
 
 
 class SimNode(Node):
@@ -227,11 +229,12 @@ class SimNode(Node):
                         accelerations.batch(split, accel), clock.batch(split)))
         self._record_state(rows)  # recorded before published: what a subscriber saw is in the bag
         if self.recorder is not None:
-            offset = self._record_offset
-            self.recorder.write_many([
-                (topic.recorded_name, topic.msgtype, int(round((offset + t) * 1e9)), data)
-                for t, payloads in zip(stamps, sets)
-                for topic, data in zip(tp.PUBLISHED_STATE, payloads)])
+            offset, messages = self._record_offset, []
+            for t, payloads in zip(stamps, sets):
+                stamp = int(round((offset + t) * 1e9))
+                messages += [(name, msgtype, stamp, data)
+                             for (name, msgtype), data in zip(_RECORDED_STATE, payloads)]
+            self.recorder.write_many(messages)
         for payloads in sets:
             for publish, data in zip(self._publish_raw, payloads):
                 publish(data)

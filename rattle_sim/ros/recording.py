@@ -3,8 +3,8 @@
 :class:`BagRecorder` hands messages to a writer *process*
 (``python -m rattle_sim.ros.recording``), so that writing to disk never
 competes with the integration thread for the interpreter lock.  Producers
-pass a topic, a type, a timestamp and CDR bytes; a feeder thread pickles
-them in batches into the writer's standard input.
+pass a topic, a type, a timestamp and CDR bytes; they are pickled in batches,
+which a feeder thread writes into the writer's standard input.
 
 The MCAP chunks are compressed with zstd (rosbags' ``storage`` compression
 mode; ``metadata.yaml`` then names no file or message compression): the
@@ -364,6 +364,16 @@ def write_bag(path: str, flush_interval_s: float, stream, report,
     return 0 if finalized and end.how != RECORDING_FAILED else 1
 
 
+def _pickled(item) -> bytes:
+    """Return an item for the writer's input, pickled.
+
+    The producer pickles (the integration thread, which holds the interpreter lock
+    anyway), so that the feeder thread only writes bytes, which it does without the lock:
+    pickling on the feeder would hand the lock back and forth with the integration thread.
+    """
+    return pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
+
+
 def _read_items(stream, inbox: queue.Queue) -> None:
     """Unpickle items from ``stream`` into ``inbox``; end with None at EOF or breakage."""
     try:
@@ -403,8 +413,8 @@ def _exit_text(code: Union[int, None]) -> str:
 class BagRecorder:
     """A rosbag2 (v9, MCAP, zstd chunks) writer running in its own process.
 
-    Messages are collected in batches of :data:`BATCH_SIZE`; a feeder thread
-    pickles each batch into the writer process's standard input.
+    Messages are collected in batches of :data:`BATCH_SIZE`, each pickled where it is
+    complete; a feeder thread writes the batches into the writer process's standard input.
 
     :param path: bag directory to create; must not exist
     :param flush_interval_s: how often pending data is forced to disk [s]
@@ -460,7 +470,7 @@ class BagRecorder:
             if item is None:
                 break
             try:
-                pickle.dump(item, stream, protocol=pickle.HIGHEST_PROTOCOL)
+                stream.write(item)  # pickled by the producer: no GIL held while it is written
                 stream.flush()
             except (BrokenPipeError, OSError, ValueError) as exc:
                 # The writer is gone: its report (how it ended) is the error to keep.
@@ -518,31 +528,33 @@ class BagRecorder:
         :param timestamp_ns: log time [ns]
         :param payload: CDR bytes (a memoryview is copied to bytes)
         """
-        self.write_many(((topic, msgtype, timestamp_ns, payload),))
+        if isinstance(payload, (memoryview, bytearray)):
+            payload = bytes(payload)
+        self.write_many(((topic, msgtype, int(timestamp_ns), payload),))
 
     def write_many(self, messages: Sequence[tuple]) -> None:
         """Queue messages ``(topic, msgtype, timestamp_ns, payload)`` as :meth:`write` does.
 
         One call per chunk of the simulation instead of one per message: the lock is
-        taken once.
+        taken once, and the messages are taken as they are (bytes payloads and int
+        timestamps, as the node's wire templates give them, cost nothing more; other
+        buffers are copied to bytes when their batch is handed over).
         """
+        if not messages:
+            return
         with self._lock:
             if self._closed:
                 return
             self.offered += len(messages)
-            latest = max(int(m[2]) for m in messages) if messages else -1
+            latest = max([m[2] for m in messages])
             if latest > self._latest:
                 self._latest = latest
                 self._progress.set(latest)
             if self.error is not None:
                 self.dropped += len(messages)
                 return
-            pending = self._pending
-            for topic, msgtype, stamp, payload in messages:
-                if isinstance(payload, (memoryview, bytearray)):
-                    payload = bytes(payload)
-                pending.append((topic, msgtype, int(stamp), payload))
-            if len(pending) >= BATCH_SIZE:
+            self._pending.extend(messages)
+            if len(self._pending) >= BATCH_SIZE:
                 self._hand_over()
 
     def set_custom_data(self, **values) -> None:
@@ -551,7 +563,7 @@ class BagRecorder:
             if not self._closed:
                 self._hand_over()
                 try:
-                    self._batches.put_nowait(('custom', dict(values)))
+                    self._batches.put_nowait(_pickled(('custom', dict(values))))
                 except queue.Full:
                     pass
 
@@ -569,7 +581,12 @@ class BagRecorder:
             return
         batch, self._pending = self._pending, []
         try:
-            self._batches.put_nowait(('messages', batch))
+            item = _pickled(('messages', batch))
+        except TypeError:  # a memoryview or bytearray payload: as bytes
+            item = _pickled(('messages', [(topic, msgtype, int(stamp), bytes(payload))
+                                          for topic, msgtype, stamp, payload in batch]))
+        try:
+            self._batches.put_nowait(item)
             self.queued += len(batch)
         except queue.Full:
             self.dropped += len(batch)
@@ -607,7 +624,7 @@ class BagRecorder:
         for item in (last_word, None):
             while self._feeder.is_alive() and time.monotonic() < deadline:
                 try:
-                    self._batches.put(item, timeout=0.1)
+                    self._batches.put(item if item is None else _pickled(item), timeout=0.1)
                     break
                 except queue.Full:
                     continue

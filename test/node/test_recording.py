@@ -32,7 +32,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 import yaml
 
 from rattle_sim.bench.peak_memory import run_measuring_peak
-from rattle_sim.errors import EXIT_TRUNCATED, EXIT_USAGE, ParameterError, RecordingError
+from rattle_sim.errors import BagError, EXIT_TRUNCATED, EXIT_USAGE, ParameterError, RecordingError
 from rattle_sim.live.simulation import LiveSimulation
 from rattle_sim.model.scenario import describe
 from rattle_sim.ros.analysis import analyze_bag, format_table
@@ -934,12 +934,23 @@ def test_a_bag_is_recovered_after_a_hard_crash(tmp_path):
     """SIGKILL of the whole group leaves an MCAP without summary that reads, labelled truncated."""
     run = _Recording(tmp_path, 'crashed')
     run.wait_for(2.0)
+    # the writer process opens the bag while the node starts publishing, and flushes every
+    # 0.5 s: under heavy load its start can lag by seconds, so wait until more than 1 s of
+    # samples is on disk (what a kill keeps), then kill
+    durable, deadline = -1.0, time.monotonic() + 60.0
+    while durable <= 1.0 and time.monotonic() < deadline:
+        run.probe.spin_for(0.2)
+        if list(run.bag.glob('*.mcap')):
+            try:
+                durable = read_state(run.bag)[0][-1, 0]
+            except (BagError, IndexError):
+                pass
     run.probe.close()
     assert run.node.kill_group() == -signal.SIGKILL
     status = BagReader(run.bag).status()
     assert status.truncated and not status.finalized
     rows, columns = read_state(run.bag)
-    assert rows[-1, 0] > 1.0 and columns[0] == 't'
+    assert rows[-1, 0] >= durable > 1.0 and columns[0] == 't'
     assert np.all(np.diff(rows[:, 0]) > 0)
     result = _run([executable('rattle-analyze'), str(run.bag), '--json'])
     assert result.returncode == EXIT_TRUNCATED, result.stderr
