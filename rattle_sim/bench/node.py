@@ -38,6 +38,7 @@ import tempfile
 import time
 from typing import Callable, Optional
 
+from rattle_sim.bench.node_loop import loop_pieces, PIECES
 from rattle_sim.errors import NodeError
 from rattle_sim.ros.session import ros_environment, Session, sim_node_command
 
@@ -60,9 +61,9 @@ START_UP_REPEATS = 5
 LOCKSTEP_STEPS, LONG_STEPS = 2000, 3
 
 #: Every case, in the order they run.
-CASES = ('start_up', 'real_time', 'real_time_1ms_loop', 'real_time_recording', 'free_running',
-         'free_running_recording', 'throttle_1khz', 'throttle_10khz', 'profile_1000',
-         'lockstep', 'engines')
+CASES = ('start_up', 'real_time', 'real_time_1ms_loop', 'real_time_recording', 'loop_pieces',
+         'free_running', 'free_running_recording', 'throttle_1khz', 'throttle_10khz',
+         'profile_1000', 'lockstep', 'engines')
 
 #: ``case: (figure, comparison, target, description)``.
 TARGETS = {
@@ -373,6 +374,9 @@ def _case(name: str, *, preset: str, rpm: float, executable: Optional[str],
         return start_up(preset=preset, executable=executable)
     if name == 'lockstep':
         return lockstep(preset=preset, rpm=rpm, executable=executable)
+    if name == 'loop_pieces':  # in this process: this install's code only
+        return {'skipped': 'measured in-process, for this install only'} if executable else (
+            loop_pieces(preset=preset, rpm=rpm))
     if name == 'engines':
         return {engine: _report(run_node({**base, **bag, 'engine': engine,
                                           'duration_s': REAL_TIME_S}, executable=executable))
@@ -464,6 +468,14 @@ def format_case(case: str, figures: dict) -> str:
                 f'(target >= 500: {"met" if _met("lockstep", figures) else "NOT met"}); one '
                 f'step of 1 s in {walls} ms, real-time factor {figures["real_time_factor"]:.1f} '
                 f'(target >= 30: {"met" if _met("lockstep_1s", figures) else "NOT met"})')
+    elif case == 'loop_pieces':
+        if 'skipped' in figures:
+            return figures['skipped']
+        return '; '.join(
+            f'{label}: ' + ', '.join(f'{piece} {f[piece]:.1f}' for piece in PIECES) +
+            f' = {f["total"]:.1f} us per chunk of {f["periods_per_chunk"]} periods, '
+            f'{f["per_simulated_s"]:.3f} CPU s per simulated s'
+            for label, f in figures.items() if isinstance(f, dict))
     elif case == 'engines':
         return '; '.join(f'{engine}: node + writer {f["total_cpu_s_per_s"]:.3f} CPU s per s, '
                          f'lateness p99 {f.get("lateness_p99_ms")} ms'
