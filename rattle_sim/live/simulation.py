@@ -90,8 +90,11 @@ class LiveSimulation:
         self._state_columns = np.array([layout.column(name, quantity)
                                         for quantity in ('delta', 'rate', 'force')
                                         for name in layout.names])
-        self._accel_columns = np.array([layout.role_column(role, 'accel')
-                                        for role in ('engaged_mesh', 'unloaded_mesh')])
+        #: The gear pairs' couplings, in the gearbox's order (the paper's: engaged_mesh,
+        #: unloaded_mesh): the entries of ``driveline/mesh_accelerations``.
+        self.mesh_names = tuple(self.scenario.driveline.gear_pairs.values())
+        self._accel_columns = np.array([layout.column(name, 'accel')
+                                        for name in self.mesh_names])
 
     # Inputs (thread-safe) ------------------------------------------------------------------
 

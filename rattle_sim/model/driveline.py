@@ -91,7 +91,11 @@ class Driveline:
     :param drag_signs: ``{inertia name: +1 or -1}``, the direction in which a
         drag magnitude acts on that inertia (MODEL_NOTES §5)
     :param roles: ``{role: coupling name}`` for the roles of :data:`ROLES` that
-        the driveline has (the analyses find the gear pairs and the clutch here)
+        the driveline has (the analyses find the engaged pair and the clutch here;
+        ``unloaded_mesh`` is the first loose pair, where there is one)
+    :param gear_pairs: ``{label: coupling name}`` of every gear pair, in the gearbox's
+        order (the engaged one is ``roles['engaged_mesh']``, the others are loose); the
+        paper's drivelines have ``engaged`` and ``unloaded``; empty: taken from the roles
     """
 
     name: str
@@ -100,9 +104,18 @@ class Driveline:
     engine_inertia: str
     drag_signs: Mapping[str, float] = field(default_factory=dict)
     roles: Mapping[str, str] = field(default_factory=dict)
+    gear_pairs: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         """Check names and the rank of the projection."""
+        if not self.gear_pairs:
+            pairs = {label: self.roles[f'{label}_mesh'] for label in ('engaged', 'unloaded')
+                     if f'{label}_mesh' in self.roles}
+            object.__setattr__(self, 'gear_pairs', pairs)
+        for label, coupling in self.gear_pairs.items():
+            if coupling not in self.coupling_names:
+                raise ParameterError(f'gear_pairs.{label}', coupling,
+                                     f'not one of the couplings {self.coupling_names}')
         names = [i.name for i in self.inertias]
         if len(set(names)) != len(names):
             raise ParameterError('inertias', names, 'names must be unique')
@@ -166,6 +179,17 @@ class Driveline:
             raise ParameterError('roles', role, f'the {self.name} driveline names no such '
                                                 f'coupling (it has {dict(self.roles)})')
         return self.coupling(self.roles[role])
+
+    @property
+    def engaged_pair(self) -> Union[str, None]:
+        """Return the label of the engaged gear pair (None without one)."""
+        engaged = self.roles.get('engaged_mesh')
+        return next((label for label, c in self.gear_pairs.items() if c == engaged), None)
+
+    @property
+    def loose_pairs(self) -> list:
+        """Return the labels of the loose gear pairs, in the gearbox's order."""
+        return [label for label in self.gear_pairs if label != self.engaged_pair]
 
     def mass_matrix(self) -> np.ndarray:
         """Return M = diag(I), shape (n_dof, n_dof) [kg·m²]."""

@@ -31,9 +31,6 @@ INERTIA_READINGS = ('corrected', 'as_printed')
 
 _COMMON_FILE = 'driveline.yaml'
 
-#: The analysed gear pairs of every preset driveline.
-_GEAR_ROLES = {'engaged_mesh': 'engaged_mesh', 'unloaded_mesh': 'unloaded_mesh'}
-
 
 def available_presets() -> list:
     """Return the names of the shipped presets."""
@@ -195,6 +192,43 @@ def _by_speed(data: Mapping, path: str) -> dict:
 
 
 @dataclass(frozen=True)
+class GearPair:
+    """A gear pair of a preset's gearbox, in SI.
+
+    :param name: the pair's name (its coupling is ``<name>_mesh``, its loose gear
+        ``<name>_gear``)
+    :param driving_radius: pitch radius of the gear on the input shaft [m]
+    :param driven_radius: pitch radius of the gear it drives [m]
+    :param inertia: the driven gear's inertia when the pair is loose [kg·m²] (None: not
+        given; the engaged pair's driven gear is part of the output shaft)
+    :param backlash: total backlash [m]
+    :param stiffness: mesh stiffness [N/m]
+    :param damping_scale: multiplier of zeta while the pair is loose
+    :param drag: ``{engine speed [rpm]: drag [N·m]}`` of the loose gear, or None: the
+        drag table's entry for ``<name>_gear`` (the paper's ``unloaded_gear``)
+    """
+
+    name: str
+    driving_radius: float
+    driven_radius: float
+    inertia: Union[float, None]
+    backlash: float
+    stiffness: float
+    damping_scale: float
+    drag: Union[Mapping, None] = None
+
+    @property
+    def coupling_name(self) -> str:
+        """Return the name of the pair's mesh coupling."""
+        return f'{self.name}_mesh'
+
+    @property
+    def inertia_name(self) -> str:
+        """Return the name of the pair's driven gear as a loose inertia."""
+        return f'{self.name}_gear'
+
+
+@dataclass(frozen=True)
 class Preset:
     """A resolved preset: driveline structure, engine map, drags and damping defaults.
 
@@ -249,39 +283,47 @@ class Preset:
             raise ParameterError('condition', condition, f'must be one of {list(CONDITIONS)}')
         d = self.data
         inertia = self._inertias()
-        r = {k: units.mm_to_m(_number(d, f'gear_radii_mm.{k}'))
-             for k in ('engaged_input', 'engaged_output', 'unloaded_input', 'unloaded_output')}
-        try:
-            mesh = GearMesh(_number(d, 'gear_mesh.stiffness_n_per_m'),
-                            units.mm_to_m(_number(d, 'gear_mesh.backlash_mm')),
-                            _number(d, 'gear_mesh.smoothing_per_m'))
-        except ParameterError as exc:
-            key = {'stiffness': 'stiffness_n_per_m', 'backlash': 'backlash_mm',
-                   'sigma': 'smoothing_per_m'}.get(exc.field, exc.field)
-            raise ParameterError(f'gear_mesh.{key}', _get(d, f'gear_mesh.{key}', exc.value),
-                                 exc.reason) from None
         sigma_c = _number(d, 'clutch_smoothing')
         stopper = _get(d, 'coast_stopper', None) if condition == 'coast' else None
+        pairs, gear = self.gear_pairs()
         drag_signs = {k: float(v) for k, v in _get(d, 'drag_signs').items()}
-        tail = [
-            Coupling('input_shaft', _shaft(d, 'input_shaft_stiffness_n_m_per_rad'),
-                     {'hub': 1.0, 'input_shaft': -1.0}),
-            Coupling('engaged_mesh', mesh,
-                     {'input_shaft': r['engaged_input'], 'output_shaft': r['engaged_output']}),
-            Coupling('unloaded_mesh', mesh,
-                     {'input_shaft': r['unloaded_input'], 'unloaded_gear': r['unloaded_output']},
-                     damping_scale=_number(d, 'damping.unloaded_mesh_scale')),
+        loose = [p for p in pairs if p.name != gear]
+        if self.has_gearbox:  # the loose gears of a gearbox drag as the paper's unloaded gear
+            sign = -drag_signs.get('input_shaft', -1.0)
+            drag_signs = {k: v for k, v in drag_signs.items() if k != 'unloaded_gear'}
+            drag_signs.update({p.inertia_name: sign for p in loose})
+        meshes = []
+        for p in pairs:
+            try:
+                law = GearMesh(p.stiffness, p.backlash, _number(d, 'gear_mesh.smoothing_per_m'))
+            except ParameterError as exc:
+                key = {'stiffness': 'stiffness_n_per_m', 'backlash': 'backlash_mm',
+                       'sigma': 'smoothing_per_m'}.get(exc.field, exc.field)
+                raise ParameterError(f'gear_mesh.{key}', _get(d, f'gear_mesh.{key}', exc.value),
+                                     exc.reason) from None
+            driven = 'output_shaft' if p.name == gear else p.inertia_name
+            meshes.append(Coupling(p.coupling_name, law,
+                                   {'input_shaft': p.driving_radius, driven: p.driven_radius},
+                                   **({} if p.name == gear else
+                                      {'damping_scale': p.damping_scale})))
+        tail = [Coupling('input_shaft', _shaft(d, 'input_shaft_stiffness_n_m_per_rad'),
+                         {'hub': 1.0, 'input_shaft': -1.0})] + meshes + [
             Coupling('drive_shaft', _shaft(d, 'drive_shaft_stiffness_n_m_per_rad'),
-                     {'output_shaft': 1.0, 'vehicle': -1.0}),
-        ]
-        rest = [Inertia(n, inertia[n]) for n in
-                ('hub', 'input_shaft', 'unloaded_gear', 'output_shaft', 'vehicle')]
+                     {'output_shaft': 1.0, 'vehicle': -1.0})]
+        rest = ([Inertia('hub', inertia['hub']), Inertia('input_shaft', inertia['input_shaft'])]
+                + [Inertia(p.inertia_name, p.inertia) for p in loose]
+                + [Inertia(n, inertia[n]) for n in ('output_shaft', 'vehicle')])
+        labels = {p.name: p.coupling_name for p in pairs}
+        roles = {'engaged_mesh': labels[gear]}
+        if loose:
+            roles['unloaded_mesh'] = loose[0].coupling_name
         if self.flywheel == 'single_mass':
             head = [Coupling('clutch_damper', _staged_damper(d, 'clutch', sigma_c, stopper),
                              {'flywheel': 1.0, 'hub': -1.0})]
             return Driveline('smf', tuple([Inertia('flywheel', inertia['flywheel'])] + rest),
                              self._own_ratios(head + tail), 'flywheel', drag_signs,
-                             dict(_GEAR_ROLES, clutch='clutch_damper', damper='clutch_damper'))
+                             dict(roles, clutch='clutch_damper', damper='clutch_damper'),
+                             labels)
         fraction = _number(d, 'dual_mass_flywheel.primary_fraction')
         if not 0.0 < fraction < 1.0:
             raise ParameterError('dual_mass_flywheel.primary_fraction', fraction,
@@ -296,9 +338,51 @@ class Preset:
         masses = [Inertia('flywheel_primary', fraction * flywheel),
                   Inertia('flywheel_secondary', (1.0 - fraction) * flywheel)]
         return Driveline('dmf', tuple(masses + rest), self._own_ratios(head + tail),
-                         'flywheel_primary',
-                         drag_signs,
-                         dict(_GEAR_ROLES, clutch='clutch_damper', damper='dmf_spring'))
+                         'flywheel_primary', drag_signs,
+                         dict(roles, clutch='clutch_damper', damper='dmf_spring'), labels)
+
+    @property
+    def has_gearbox(self) -> bool:
+        """Return True if the preset writes its own ``gearbox`` (not the paper's two pairs)."""
+        return _get(self.data, 'gearbox', None) is not None
+
+    def gear_pairs(self) -> tuple:
+        """Return the gearbox: its pairs (:class:`GearPair`, in order) and the engaged one's name.
+
+        A preset without ``gearbox`` has the paper's two pairs, ``engaged`` (3rd) and
+        ``unloaded`` (5th), from ``gear_radii_mm``, ``gear_mesh`` and the
+        ``unloaded_gear`` inertia.
+        """
+        d = self.data
+        backlash = units.mm_to_m(_number(d, 'gear_mesh.backlash_mm'))
+        stiffness = _number(d, 'gear_mesh.stiffness_n_per_m')
+        loose_scale = _number(d, 'damping.unloaded_mesh_scale')
+        box = _get(d, 'gearbox', None)
+        if not self.has_gearbox:
+            r = {k: units.mm_to_m(_number(d, f'gear_radii_mm.{k}')) for k in
+                 ('engaged_input', 'engaged_output', 'unloaded_input', 'unloaded_output')}
+            return ((GearPair('engaged', r['engaged_input'], r['engaged_output'], None,
+                              backlash, stiffness, 1.0),
+                     GearPair('unloaded', r['unloaded_input'], r['unloaded_output'],
+                              self._inertias()['unloaded_gear'], backlash, stiffness,
+                              loose_scale)), 'engaged')
+        centre = _get(box, 'centre_distance_mm', None)
+        pairs = []
+        for i, p in enumerate(box['pairs']):
+            if 'ratio' in p:
+                ratio = _number(p, 'ratio')
+                radii = (centre / (1.0 + ratio), centre * ratio / (1.0 + ratio))
+            else:
+                radii = (_number(p, 'driving_radius_mm'), _number(p, 'driven_radius_mm'))
+            drag = p.get('drag_nm')
+            pairs.append(GearPair(
+                p['name'], units.mm_to_m(radii[0]), units.mm_to_m(radii[1]),
+                p.get('inertia_kg_m2'),
+                units.mm_to_m(_number(p, 'backlash_mm')) if 'backlash_mm' in p else backlash,
+                _number(p, 'stiffness_n_per_m', stiffness),
+                _number(p, 'damping_scale', loose_scale),
+                None if drag is None else {speed_key(k): float(v) for k, v in drag.items()}))
+        return tuple(pairs), box['gear']
 
     def _own_ratios(self, couplings: list) -> tuple:
         """Return ``couplings`` with their own damping ratios (``damping.coupling_ratios``)."""
@@ -327,6 +411,13 @@ class Preset:
                     raise ParameterError(f'{path}.{name}', value,
                                          'drag magnitudes must not be negative '
                                          '(their directions are in drag_signs)')
+        if self.has_gearbox:
+            pairs, gear = self.gear_pairs()
+            for p in pairs:
+                for speed, row in table.items():
+                    row.pop('unloaded_gear', None)
+                    if p.name != gear:
+                        row[p.inertia_name] = 0.0 if p.drag is None else p.drag[speed]
         return DragTable(table)
 
     def damping_defaults(self) -> float:

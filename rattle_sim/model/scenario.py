@@ -159,7 +159,7 @@ def describe(scenario: Scenario) -> dict:
             f'static_deflection_{unit}': float(scenario.static_deflections[j])})
         couplings[c.name] = entry
     p = scenario.profile
-    return {
+    described = {
         'preset': scenario.preset.name, 'description': scenario.preset.description,
         'inertia_reading': scenario.preset.inertia_reading, 'condition': scenario.condition,
         'rpm': scenario.rpm, 'throttle': scenario.throttle, 'firing_hz': scenario.firing_hz,
@@ -175,3 +175,6 @@ def describe(scenario: Scenario) -> dict:
         'couplings': couplings,
         'notes': list(scenario.notes),
     }
+    if tuple(d.gear_pairs) != ('engaged', 'unloaded'):  # a gearbox of the preset's own
+        described['gear_pairs'] = dict(d.gear_pairs)
+    return described

@@ -32,6 +32,7 @@ annotated types (:data:`EngineSpeedRpm`, :data:`DampingRatio`, ...) that carry
 them into any pydantic model.
 """
 
+import difflib
 import math
 import re
 from typing import Annotated, Any, Dict, List, Literal, Mapping, Optional, Sequence, Tuple, Union
@@ -48,7 +49,8 @@ __all__ = [
     'CLUTCH_STIFFNESS_MAX_KGFM_PER_DEG', 'CLUTCH_TORQUE_MAX_KGFM', 'COUPLING_NAMES',
     'CYLINDERS_MAX',
     'CYLINDERS_MIN', 'DAMPING_RATIO_MAX', 'DAMPING_SCALE_MAX', 'DRAG_MAX_NM',
-    'ENGINE_SPEED_MAX_RPM', 'ENGINE_SPEED_MIN_RPM', 'GEAR_RADIUS_MAX_MM', 'GEAR_RADIUS_MIN_MM',
+    'ENGINE_SPEED_MAX_RPM', 'ENGINE_SPEED_MIN_RPM', 'GEAR_PAIRS_MAX', 'GEAR_RADIUS_MAX_MM',
+    'GEAR_RADIUS_MIN_MM', 'GEAR_RATIO_MAX', 'GEAR_RATIO_MIN',
     'HARMONICS_MAX', 'INERTIA_MAX_KG_M2', 'INERTIA_MIN_KG_M2', 'INERTIA_NAMES',
     'MESH_SMOOTHING_MAX_PER_M', 'MESH_SMOOTHING_MIN_PER_M', 'MESH_STIFFNESS_MAX_N_PER_M',
     'MESH_STIFFNESS_MIN_N_PER_M', 'PHASE_MAX_RAD', 'PRIMARY_FRACTION_MAX',
@@ -56,7 +58,8 @@ __all__ = [
     'SAMPLE_RATE_MIN_HZ', 'SHAFT_STIFFNESS_MAX_N_M_PER_RAD', 'SHAFT_STIFFNESS_MIN_N_M_PER_RAD',
     'SIMULATED_DURATION_MAX_S', 'STROKES', 'TOLERANCE_MAX', 'TORQUE_MAX_NM',
     'WINDOW_CYCLES_MAX', 'WINDOW_CYCLES_MIN', 'WINDOW_SAMPLES_MAX',
-    'Amplitude', 'BandHz', 'DampingRatio', 'EngineSpeedRpm', 'Phase', 'PresetData',
+    'Amplitude', 'BandHz', 'DampingRatio', 'EngineSpeedRpm', 'GearboxData', 'GearPairData',
+    'Phase', 'PresetData',
     'ProfileData', 'RelativeTolerance', 'Repeat', 'SampleRateHz', 'SimulatedDuration',
     'StagedDamperData', 'Throttle', 'Tolerance', 'Torque', 'WindowCycles',
     'integer', 'number', 'quantity', 'speed_key', 'torque_profile_values', 'validate_preset',
@@ -116,6 +119,14 @@ BACKLASH_MAX_MM = 5.0
 GEAR_RADIUS_MIN_MM = 1.0
 #: Largest pitch radius [mm].
 GEAR_RADIUS_MAX_MM = 1000.0
+#: Smallest gear ratio (driven over driving radius) of a pair given by its ratio (the
+#: paper's 5th: 0.78; a real overdrive: about 0.6).
+GEAR_RATIO_MIN = 0.1
+#: Largest gear ratio of a pair (the paper's 3rd: 1.30; a real 1st: about 3.8).
+GEAR_RATIO_MAX = 10.0
+#: Most gear pairs of a gearbox (``gearbox.pairs``): the engaged one and the loose ones
+#: (a six-speed box with a reverse idler has seven).
+GEAR_PAIRS_MAX = 16
 #: Mesh smoothing factor sigma_g [1/m] (the paper: 1e10, §3.3); it must be positive.
 MESH_SMOOTHING_MIN_PER_M = 1.0e3
 #: See :data:`MESH_SMOOTHING_MIN_PER_M`.
@@ -307,6 +318,10 @@ MeshStiffness = quantity(MESH_STIFFNESS_MIN_N_PER_M, MESH_STIFFNESS_MAX_N_PER_M,
 Backlash = quantity(BACKLASH_MIN_MM, BACKLASH_MAX_MM, 'mm')
 #: A pitch radius [mm].
 GearRadius = quantity(GEAR_RADIUS_MIN_MM, GEAR_RADIUS_MAX_MM, 'mm')
+#: A gear ratio: the driven gear's radius over the driving gear's.
+GearRatio = quantity(GEAR_RATIO_MIN, GEAR_RATIO_MAX)
+#: A shaft centre distance [mm]: the sum of a pair's two pitch radii.
+CentreDistance = quantity(2.0 * GEAR_RADIUS_MIN_MM, 2.0 * GEAR_RADIUS_MAX_MM, 'mm')
 #: The mesh smoothing factor sigma_g [1/m].
 MeshSmoothing = quantity(MESH_SMOOTHING_MIN_PER_M, MESH_SMOOTHING_MAX_PER_M, '1/m')
 #: A damping ratio zeta.
@@ -454,6 +469,91 @@ class GearRadiiData(_Section):
     engaged_output: GearRadius
     unloaded_input: GearRadius
     unloaded_output: GearRadius
+
+
+#: A gear pair's name: a lower-case identifier (its coupling is ``<name>_mesh``, its loose
+#: gear ``<name>_gear``).
+_PAIR_NAME = re.compile(r'[a-z][a-z0-9_]*')
+
+
+def _pair_name(value: Any) -> str:
+    if not isinstance(value, str) or not _PAIR_NAME.fullmatch(value):
+        raise InputError('must be a lower-case identifier (letters, digits, _), e.g. third')
+    return value
+
+
+PairName = Annotated[str, BeforeValidator(_pair_name)]
+
+
+class GearPairData(_Section):
+    """A gear pair of ``gearbox.pairs``: a gear on the input shaft and the gear it drives.
+
+    ``driving_radius_mm`` and ``driven_radius_mm`` (each in [1, 1000] mm), or ``ratio``
+    (driven over driving, in [0.1, 10]) with the gearbox's ``centre_distance_mm``.
+    When the pair is loose (not the ``gear`` engaged), its driven gear turns freely on the
+    output shaft: ``inertia_kg_m2`` (needed then, in [1e-7, 1e4]) and ``drag_nm`` (its drag
+    [N·m] keyed by the engine speeds of ``drag_torques``; none: no drag).
+    ``backlash_mm`` and ``stiffness_n_per_m`` default to ``gear_mesh``'s; ``damping_scale``
+    multiplies zeta while the pair is loose (default ``damping.unloaded_mesh_scale``; the
+    engaged pair uses 1).
+    """
+
+    name: PairName
+    driving_radius_mm: Optional[GearRadius] = None
+    driven_radius_mm: Optional[GearRadius] = None
+    ratio: Optional[GearRatio] = None
+    inertia_kg_m2: Optional[Inertia] = None
+    backlash_mm: Optional[Backlash] = None
+    stiffness_n_per_m: Optional[MeshStiffness] = None
+    drag_nm: Optional[Annotated[Dict[str, Drag], BeforeValidator(_string_keys)]] = None
+    damping_scale: Optional[DampingScale] = None
+
+    def check(self, path: tuple, centre: Optional[float], loose: bool) -> None:
+        """Check that the radii are given one way and that a loose pair has its inertia."""
+        radii = (self.driving_radius_mm, self.driven_radius_mm)
+        if self.ratio is None:
+            for key, value in zip(('driving_radius_mm', 'driven_radius_mm'), radii):
+                if value is None:
+                    raise _Invalid(path + (key,), 'is missing (or give ratio with '
+                                   'gearbox.centre_distance_mm)')
+        else:
+            if any(r is not None for r in radii):
+                raise _Invalid(path + ('ratio',), 'give either ratio or the two radii, '
+                               'not both')
+            if centre is None:
+                raise _Invalid(path + ('ratio',), 'needs gearbox.centre_distance_mm (the '
+                               'sum of the two radii)')
+        if loose and self.inertia_kg_m2 is None:
+            raise _Invalid(path + ('inertia_kg_m2',), 'is missing (the pair is loose: its '
+                           'driven gear turns freely)')
+
+
+class GearboxData(_Section):
+    """``gearbox``: the gear pairs (at least 1, at most 16) and the one engaged (``gear``).
+
+    Every pair but the engaged one is a loose gear meshing with its driving gear on the
+    input shaft.  Without a ``gearbox`` the preset is the paper's: the pairs ``engaged``
+    (``gear_radii_mm.engaged_*``, driving the output shaft) and ``unloaded`` (the
+    ``unloaded_gear`` inertia).  ``centre_distance_mm`` (optional) is the distance of
+    the two shafts, in [2, 2000] mm, that a pair given by its ratio divides.
+    """
+
+    gear: PairName
+    pairs: List[GearPairData] = Field(min_length=1, max_length=GEAR_PAIRS_MAX)
+    centre_distance_mm: Optional[CentreDistance] = None
+
+    def check(self, path: tuple) -> None:
+        """Check unique names, the engaged gear among them, and every pair."""
+        names = [p.name for p in self.pairs]
+        for i, name in enumerate(names):
+            if name in names[:i]:
+                raise _Invalid(path + ('pairs', i, 'name'), f'the pair {name!r} is given twice')
+        if self.gear not in names:
+            close = difflib.get_close_matches(self.gear, names, n=1)
+            hint = f'did you mean {close[0]!r}?' if close else f'choose from {", ".join(names)}'
+            raise _Invalid(path + ('gear',), f'not one of the pairs; {hint}')
+        for i, pair in enumerate(self.pairs):
+            pair.check(path + ('pairs', i), self.centre_distance_mm, pair.name != self.gear)
 
 
 class DampingData(_Section):
@@ -614,6 +714,7 @@ class PresetData(_Section):
     clutch_stiffness_n_m_per_rad: Optional[ShaftStiffness] = None
     gear_mesh: GearMeshData
     gear_radii_mm: GearRadiiData
+    gearbox: Optional[GearboxData] = None
     clutch_smoothing: ClutchSmoothing
     damping: DampingData
     engine: EngineData
@@ -649,15 +750,18 @@ class PresetData(_Section):
         if self.coast_stopper is not None:
             self.coast_stopper.check(('coast_stopper',), damper, self.damper_key)
         self.engine.check(('engine',))
+        if self.gearbox is not None:
+            self.gearbox.check(('gearbox',))
         inertias = _CONFIGURATION_INERTIAS[self.flywheel]
         for name in self.drag_signs:
             if name not in inertias:
                 raise _Invalid(('drag_signs', name), f'unknown inertia; choose from '
                                f'{", ".join(inertias)}', key=True)
+        couplings = self.coupling_names
         for name in self.damping.coupling_ratios or {}:
-            if name not in COUPLING_NAMES[self.flywheel]:
+            if name not in couplings:
                 raise _Invalid(('damping', 'coupling_ratios', name), 'unknown coupling; choose '
-                               f'from {", ".join(COUPLING_NAMES[self.flywheel])}', key=True)
+                               f'from {", ".join(couplings)}', key=True)
         _speed_keys(self.drag_torques, ('drag_torques',))
         first = None
         for speed, row in self.drag_torques.items():
@@ -672,6 +776,20 @@ class PresetData(_Section):
                 raise _Invalid(('drag_torques', speed), 'every speed must list the same '
                                f'inertias as drag_torques.{first[0]} '
                                f'({", ".join(sorted(first[1]))})')
+        speeds = set(self.drag_torques)
+        for i, pair in enumerate(self.gearbox.pairs if self.gearbox else ()):
+            if pair.drag_nm is not None and set(pair.drag_nm) != speeds:
+                raise _Invalid(('gearbox', 'pairs', i, 'drag_nm'), 'must give the engine '
+                               f'speeds of drag_torques ({", ".join(sorted(speeds))})')
+
+    @property
+    def coupling_names(self) -> tuple:
+        """Return the couplings of the preset's driveline (what ``coupling_ratios`` names)."""
+        names = COUPLING_NAMES[self.flywheel]
+        if self.gearbox is None:
+            return names
+        head = names[:names.index('engaged_mesh')]
+        return head + tuple(f'{p.name}_mesh' for p in self.gearbox.pairs) + ('drive_shaft',)
 
 
 # Entry points ---------------------------------------------------------------------------------

@@ -40,7 +40,7 @@ from rattle_sim.errors import ParameterError, SimulationError
 from rattle_sim.orbits.shooting import contact_margins, find_orbit, MapValue, PeriodicOrbit
 from rattle_sim.orbits.shooting import PeriodMap, same_model, ShootingOptions, window_periods
 from rattle_sim.solve.engines import EngineOptions
-from rattle_sim.solve.trace import TraceSpec, window_metrics
+from rattle_sim.solve.trace import PAPER_PAIRS, TraceSpec, window_metrics
 
 __all__ = ['Branch', 'BranchEvent', 'BranchPoint', 'continue_orbit', 'ContinuationOptions',
            'EVENT_NAMES']
@@ -108,10 +108,12 @@ class BranchPoint:
     :param value: the parameter value
     :param orbit: the orbit (state, multipliers, residual, ...)
     :param margins: the gear meshes' contact margins
-    :param pp: (engaged, unloaded) P-P over the orbit's window [m/s²], or None
+    :param pp: each gear pair's P-P over the orbit's window [m/s²] (the paper's: engaged,
+        unloaded), or None
     :param impact: the window's impact type, or None (no gear-pair roles)
     :param iterations: corrector (or shooting) iterations
     :param arclength: the scaled arclength from the branch's start
+    :param labels: the gear pairs' labels, in the order of ``pp``
     """
 
     value: float
@@ -121,6 +123,7 @@ class BranchPoint:
     impact: Union[str, None]
     iterations: int
     arclength: float = 0.0
+    labels: tuple = PAPER_PAIRS
 
     @property
     def stable(self) -> bool:
@@ -139,8 +142,8 @@ class BranchPoint:
         return {'value': self.value, 'stable': o.stable, 'max_multiplier': o.max_multiplier,
                 'decay_s': o.decay_s, 'residual': o.residual,
                 'iterations': self.iterations, 'arclength': self.arclength,
-                'engaged_pp_m_s2': self.pp[0] if self.pp else None,
-                'unloaded_pp_m_s2': self.pp[1] if self.pp else None,
+                **{f'{label}_pp_m_s2': self.pp[i] if self.pp else None
+                   for i, label in enumerate(self.labels)},
                 'impact': self.impact, 'contact_margin': self.contact_margin,
                 'contact_margins': {m.name: {'margin_m': m.margin_m, 'relative': m.relative}
                                     for m in self.margins},
@@ -334,11 +337,13 @@ class _Follower:
         margins = contact_margins(rows, pmap)
         pp, impact = None, None
         roles = scenario.driveline.roles
-        if all(r in roles for r in ('engaged_mesh', 'unloaded_mesh', 'clutch')):
+        labels = tuple(scenario.driveline.gear_pairs)
+        if all(r in roles for r in ('engaged_mesh', 'clutch')):
             metrics = window_metrics(rows, TraceSpec.from_driveline(scenario.driveline),
                                      scenario.firing_hz)
             pp, impact = metrics.pp(), metrics.impact.value
-        return BranchPoint(solved.p, orbit, margins, pp, impact, solved.iterations, arclength)
+        return BranchPoint(solved.p, orbit, margins, pp, impact, solved.iterations, arclength,
+                           labels)
 
     def margin_at(self, solved: _Solved, mesh: str) -> float:
         """Return the contact margin of ``mesh`` on a corrected orbit (one period recorded)."""

@@ -153,15 +153,14 @@ def solve_orbit(scenario: Scenario, *, options: EngineOptions = EngineOptions(),
     rows = last_window(recorded, periods * orbit.period_s) if extra else recorded
     roles = scenario.driveline.roles
     metrics = None
-    if all(r in roles for r in ('engaged_mesh', 'unloaded_mesh', 'clutch')):
+    if all(r in roles for r in ('engaged_mesh', 'clutch')):
         spec = TraceSpec.from_driveline(scenario.driveline)
         metrics = window_metrics(rows, spec, scenario.firing_hz)
         if band_hz is not None:
             banded = window_metrics(recorded, spec, scenario.firing_hz, band_hz=band_hz)
-            metrics = replace(metrics, band_hz=banded.band_hz, engaged=replace(
-                metrics.engaged, pp_band_limited_m_s2=banded.engaged.pp_band_limited_m_s2),
-                unloaded=replace(metrics.unloaded,
-                                 pp_band_limited_m_s2=banded.unloaded.pp_band_limited_m_s2))
+            metrics = replace(metrics, band_hz=banded.band_hz, pairs=tuple(
+                replace(g, pp_band_limited_m_s2=b.pp_band_limited_m_s2)
+                for g, b in zip(metrics.pairs, banded.pairs)))
     margins = contact_margins(rows, pmap)
     reason = _verdict(orbit, metrics, margins, shooting.tolerance)
     simulated = pmap.simulated_s - simulated0

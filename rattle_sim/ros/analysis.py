@@ -35,7 +35,7 @@ from rattle_sim.model.schema import WINDOW_CYCLES_MAX
 from rattle_sim.ros.bag_reader import BagReader, decode, iter_state
 from rattle_sim.ros.state_recorder import analysis_columns, StateBatch
 from rattle_sim.solve.trace import format_pp, last_window, relative_change, SampleLayout
-from rattle_sim.solve.trace import TraceSpec, window_metrics
+from rattle_sim.solve.trace import pair_records, PAPER_PAIRS, TraceSpec, window_metrics
 
 __all__ = ['analyze_bag', 'analyze_rows', 'DEFAULT_CYCLES', 'DEFAULT_TOLERANCE',
            'format_table', 'MAX_CYCLES', 'read_description', 'SegmentAnalyzer',
@@ -227,7 +227,7 @@ class SegmentAnalyzer:
             'condition': seg.condition, 'run': seg.code[1],
             'start_s': seg.start_s, 'end_s': seg.end_s,
             'steady': steady, 'converged': converged,
-            'engaged': metrics.engaged.to_dict(), 'unloaded': metrics.unloaded.to_dict(),
+            **metrics.pairs_dict(),
             'impact': metrics.impact.value, 'band_hz': metrics.band_hz,
             'clutch': {'deflection_min_rad': metrics.clutch_deflection_range_rad[0],
                        'deflection_max_rad': metrics.clutch_deflection_range_rad[1],
@@ -348,20 +348,26 @@ def state_line(report: dict) -> str:
     return f"{report['status']}; {upto}: {first:.3f}-{last:.3f} s simulated"
 
 
+def _pair_cells(metrics: dict, width: int) -> str:
+    return f"{format_pp(metrics['pp_acceleration_m_s2']):>{width}s} {metrics['impact']:13s}"
+
+
 def format_table(report: dict) -> str:
     """Return a human-readable table of the segments."""
     runs = any(s.get('run') for s in report['segments'])
+    labels = list(pair_records(report['segments'][0])) if report['segments'] else \
+        list(PAPER_PAIRS)
     lines = [f"bag {report['bag']} ({state_line(report)}), preset "
              f"{report['preset'] or 'unknown'}",
              f"{'#':>2} {'cond/run' if runs else 'condition':9s} {'from [s]':>9s} "
              f"{'to [s]':>8s} {'steady':>6s} "
-             f"{'engaged P-P':>12s} {'impact':13s} {'unloaded P-P':>13s} {'impact':13s}"]
+             + ' '.join(f"{label + ' P-P':>{len(label) + 5}s} {'impact':13s}"
+                        for label in labels)]
     for k, s in enumerate(report['segments']):
         condition = f"{s['condition']}/{s['run']}" if runs else s['condition']
+        pairs = pair_records(s)
         lines.append(f"{k:2d} {condition:9s} {s['start_s']:9.3f} {s['end_s']:8.3f} "
                      f"{'yes' if s['steady'] else 'no':>6s} "
-                     f"{format_pp(s['engaged']['pp_acceleration_m_s2']):>12s} "
-                     f"{s['engaged']['impact']:13s} "
-                     f"{format_pp(s['unloaded']['pp_acceleration_m_s2']):>13s} "
-                     f"{s['unloaded']['impact']:13s}")
+                     + ' '.join(_pair_cells(pairs[label], len(label) + 5)
+                                for label in labels))
     return '\n'.join(lines)

@@ -190,7 +190,7 @@ def status(*, condition: str, throttle: float, rpm: float, sim_time_s: float, ti
     if metrics is None:
         parts.append('starting')
     else:
-        for label, m in (('engaged', metrics.engaged), ('unloaded', metrics.unloaded)):
+        for label, m in zip(metrics.labels, metrics.pairs):  # the paper's: engaged, unloaded
             values[f'{label}_impact'] = m.impact.value
             values[f'{label}_pp_acceleration_m_s2'] = f'{m.pp_acceleration_m_s2:.6g}'
             values[f'{label}_impacts_per_cycle'] = f'{m.impacts_per_cycle:.3f}'
@@ -199,6 +199,11 @@ def status(*, condition: str, throttle: float, rpm: float, sim_time_s: float, ti
         if metrics.band_hz is not None:
             values['band_hz'] = f'{metrics.band_hz:g}'
         rattling = metrics.impact != NO_IMPACT
-        parts.append(f'rattle: {metrics.impact}' if rattling else 'no-impact')
+        if rattling and not metrics.paper_gearbox:
+            which = ', '.join(f'{label} {m.impact}' for label, m in
+                              zip(metrics.labels, metrics.pairs) if m.impact != NO_IMPACT)
+            parts.append(f'rattle: {which}')
+        else:
+            parts.append(f'rattle: {metrics.impact}' if rattling else 'no-impact')
     level = ERROR if recording_error else WARN if rattling or warnings else OK
     return Status(level, '; '.join(parts), values)

@@ -59,10 +59,12 @@ def joint_state(t: float, names: Sequence[str], position: Sequence[float],
     return msg
 
 
-def mesh_accelerations(accel: Sequence[float]) -> Float64MultiArray:
-    """Return the [engaged, unloaded] relative mesh accelerations [m/s²], labelled."""
+def mesh_accelerations(accel: Sequence[float],
+                       names: Sequence[str] = topics.MESH_ACCELERATION_LABEL.split(',')
+                       ) -> Float64MultiArray:
+    """Return the relative mesh accelerations [m/s²] of the pairs ``names``, labelled."""
     msg = Float64MultiArray(data=[float(a) for a in accel])
-    msg.layout.dim = [MultiArrayDimension(label=topics.MESH_ACCELERATION_LABEL, size=len(msg.data),
+    msg.layout.dim = [MultiArrayDimension(label=','.join(names), size=len(msg.data),
                                           stride=len(msg.data))]
     return msg
 

@@ -90,7 +90,7 @@ class SimNode(Node):
                                   sample_rate_hz=1.0 / self.sim.sample_dt,
                                   band_hz=p.diagnostics_band_hz or None)
         self.wires = {tp.JOINT_STATES.name: JointStateWire(self.names),
-                      tp.MESH_ACCELERATIONS.name: MeshAccelerationWire(),
+                      tp.MESH_ACCELERATIONS.name: MeshAccelerationWire(self.sim.mesh_names),
                       tp.CLOCK.name: ClockWire()}
         self.pacer = Pacer(1.0 / p.publish_rate_hz, p.real_time_factor,
                            max_catch_up_s=p.max_catch_up_s)

@@ -74,6 +74,11 @@ INPUT_COLUMNS = ('throttle', 'engine_rpm', 'firing_hz')
 ROLE_QUANTITIES = (('engaged_mesh', ('delta', 'accel')), ('unloaded_mesh', ('delta', 'accel')),
                    ('clutch', ('delta', 'force')), ('damper', ('delta', 'force')))
 
+#: Quantities recorded per gear pair in the analysis profile, and the suffix of a gear
+#: pair's coupling name (``engaged_mesh``, ``unloaded_mesh``; a gearbox's ``<pair>_mesh``).
+MESH_QUANTITIES = ('delta', 'accel')
+MESH_SUFFIX = '_mesh'
+
 #: The first word of the sample dimension's label.
 SAMPLE_LABEL = 'sample'
 
@@ -92,6 +97,9 @@ def analysis_columns(layout: SampleLayout) -> list:
     for role, quantities in ROLE_QUANTITIES:
         if role in layout.roles:
             wanted.update((layout.roles[role], q) for q in quantities)
+    for name in layout.names:  # every gear pair of a gearbox: the couplings <pair>_mesh
+        if name.endswith(MESH_SUFFIX):
+            wanted.update((name, q) for q in MESH_QUANTITIES)
     return [f'{name}.{q}' for q in FIELDS for name in layout.names if (name, q) in wanted]
 
 

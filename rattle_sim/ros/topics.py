@@ -46,7 +46,8 @@ NODE_NAME = 'rattle_sim'
 #: History depth of the input subscriptions.
 INPUT_DEPTH = 100
 
-#: The label of ``driveline/mesh_accelerations``' one dimension: its entries, in order.
+#: The label of ``driveline/mesh_accelerations``' one dimension: its entries, in order (the
+#: paper's gearbox; any other lists its pairs' couplings, ``<pair>_mesh``, in its order).
 MESH_ACCELERATION_LABEL = 'engaged_mesh,unloaded_mesh'
 
 

@@ -133,12 +133,14 @@ class JointStateWire(WireTemplate):
 class MeshAccelerationWire(WireTemplate):
     """``std_msgs/msg/Float64MultiArray`` of the relative mesh accelerations, labelled.
 
-    :param count: the number of gear pairs
+    :param names: the gear pairs' couplings, one entry each, in the gearbox's order (the
+        label joins them with commas; the paper's: :data:`MESH_ACCELERATION_LABEL`)
     """
 
-    def __init__(self, count: int = 2) -> None:
+    def __init__(self, names: Sequence[str] = MESH_ACCELERATION_LABEL.split(',')) -> None:
+        count = len(names)
         msg = Float64MultiArray(data=_sentinels(0, count))
-        msg.layout.dim = [MultiArrayDimension(label=MESH_ACCELERATION_LABEL, size=count,
+        msg.layout.dim = [MultiArrayDimension(label=','.join(names), size=count,
                                               stride=count)]
         super().__init__(msg, (count,), stamped=False)
 

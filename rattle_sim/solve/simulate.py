@@ -83,8 +83,8 @@ class RunResult:
         return self.metrics.engaged
 
     @property
-    def unloaded(self) -> GearMetrics:
-        """Return the unloaded gear pair's metrics."""
+    def unloaded(self) -> Union[GearMetrics, None]:
+        """Return the first loose gear pair's metrics (the paper's unloaded pair), or None."""
         return self.metrics.unloaded
 
     @property
@@ -104,7 +104,7 @@ class RunResult:
         return {
             'preset': s.preset.name, 'condition': s.condition, 'rpm': s.rpm,
             'throttle': s.throttle,
-            'engaged': m.engaged.to_dict(), 'unloaded': m.unloaded.to_dict(),
+            **m.pairs_dict(),
             'impact': m.impact.value, 'band_hz': m.band_hz,
             'clutch': {'deflection_min_rad': m.clutch_deflection_range_rad[0],
                        'deflection_max_rad': m.clutch_deflection_range_rad[1],
@@ -189,9 +189,9 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
         if metrics.impact != Impact.NONE:
             dense = True  # impacts: statistics need every window
         if progress is not None:
-            progress(t_end / end, f't = {t_end:.3f} s, P-P engaged '
-                     f'{metrics.engaged.pp_acceleration_m_s2:.4g}, unloaded '
-                     f'{metrics.unloaded.pp_acceleration_m_s2:.4g} m/s^2, {metrics.impact}')
+            pp = ', '.join(f'{label} {g.pp_acceleration_m_s2:.4g}'
+                           for label, g in zip(metrics.labels, metrics.pairs))
+            progress(t_end / end, f't = {t_end:.3f} s, P-P {pp} m/s^2, {metrics.impact}')
         if steady_now and duration_s is None:
             break
     wall = time.perf_counter() - start
@@ -208,11 +208,11 @@ def simulate(scenario: Scenario, *, engine: str = DEFAULT_ENGINE,
         chosen = detector.statistics() if detector.records else []
         metrics = combine([r.metrics for r in chosen]) if chosen else None
         if kind == 'statistical':
-            statistics = {'windows': len(chosen),
-                          'engaged_pp_m_s2': spread([r.metrics.engaged.pp_acceleration_m_s2
-                                                     for r in chosen]),
-                          'unloaded_pp_m_s2': spread([r.metrics.unloaded.pp_acceleration_m_s2
-                                                      for r in chosen])}
+            first = chosen[0].metrics
+            statistics = {'windows': len(chosen), **{
+                f'{label}_pp_m_s2': spread([r.metrics.pairs[i].pp_acceleration_m_s2
+                                            for r in chosen])
+                for i, label in enumerate(first.labels)}}
     if metrics is None:  # a fixed duration, or no full window: the rows that there are
         if not len(rows):
             rows = tail

@@ -36,7 +36,8 @@ from rattle_sim.solve.simd import copy
 __all__ = [
     'band_limited', 'classify_impact', 'combine', 'contact_side', 'count_impacts',
     'DOUBLE_SIDED', 'FIELDS', 'fill_row', 'format_pp', 'gear_metrics', 'GearMetrics', 'Impact',
-    'IMPACT_TYPES', 'last_window', 'NO_IMPACT', 'peak_to_peak', 'relative_change',
+    'IMPACT_TYPES', 'last_window', 'loose_labels', 'NO_IMPACT', 'pair_records', 'PAPER_PAIRS',
+    'peak_to_peak', 'relative_change',
     'RollingWindow', 'sample_rate', 'SampleLayout', 'SINGLE_SIDED', 'spread', 'SteadyState',
     'stationary', 'SteadyStateDetector', 'TraceSpec', 'window_metrics', 'WindowMetrics',
     'worst_impact',
@@ -54,6 +55,10 @@ class Impact(str, enum.Enum):
         """Return the type's name as the paper writes it."""
         return self.value
 
+
+#: Labels of the paper's two gear pairs (a preset without ``gearbox``): the engaged 3rd
+#: and the unloaded 5th.
+PAPER_PAIRS = ('engaged', 'unloaded')
 
 NO_IMPACT = Impact.NONE
 SINGLE_SIDED = Impact.SINGLE
@@ -172,22 +177,36 @@ class SampleLayout:
 class TraceSpec:
     """What the metrics need to know about a driveline, besides its samples.
 
-    :param layout: the sample layout (with the roles ``engaged_mesh``,
-        ``unloaded_mesh``, ``clutch`` and, where there is one, ``damper``)
-    :param half_backlash: b/2 of the engaged and unloaded gear pairs [m]
+    :param layout: the sample layout (with the roles ``engaged_mesh``, ``clutch`` and,
+        where there is one, ``damper``)
+    :param half_backlash: b/2 of each gear pair of ``pairs`` [m]
     :param stopper: the damper's stopper angles ``(negative, positive)`` [rad],
         each a signed deflection or None (no stopper on that side)
+    :param pairs: ``(label, coupling name)`` of each gear pair, in the gearbox's order
+        (the paper's: ``engaged`` and ``unloaded``)
     """
 
     layout: SampleLayout
     half_backlash: tuple
     stopper: tuple = (None, None)
+    pairs: tuple = (('engaged', 'engaged_mesh'), ('unloaded', 'unloaded_mesh'))
+
+    @property
+    def labels(self) -> tuple:
+        """Return the gear pairs' labels."""
+        return tuple(label for label, _ in self.pairs)
+
+    @property
+    def engaged_index(self) -> int:
+        """Return the index of the engaged pair in :attr:`pairs`."""
+        engaged = self.layout.roles.get('engaged_mesh')
+        return next((i for i, (_, c) in enumerate(self.pairs) if c == engaged), 0)
 
     @classmethod
     def from_driveline(cls, driveline) -> 'TraceSpec':
         """Return the spec of a driveline (its gear pairs, its damper's stopper)."""
-        half = tuple(driveline.role(r).law.half_backlash
-                     for r in ('engaged_mesh', 'unloaded_mesh'))
+        pairs = tuple(driveline.gear_pairs.items())
+        half = tuple(driveline.coupling(c).law.half_backlash for _, c in pairs)
         stopper = (None, None)
         if 'damper' in driveline.roles:
             law = driveline.role('damper').law
@@ -195,7 +214,7 @@ class TraceSpec:
             pos = getattr(law, 'stopper_positive', None)
             shift = getattr(law, 'preload_angle', 0.0)
             stopper = (None if neg is None else shift - neg, None if pos is None else shift + pos)
-        return cls(SampleLayout.from_driveline(driveline), half, stopper)
+        return cls(SampleLayout.from_driveline(driveline), half, stopper, pairs)
 
     @classmethod
     def from_description(cls, columns: Sequence[str], description: Mapping) -> 'TraceSpec':
@@ -209,15 +228,17 @@ class TraceSpec:
                                              'unloaded_mesh': 'unloaded_mesh',
                                              'clutch': 'clutch_damper'}
         layout = SampleLayout.from_columns(columns, roles)
-        half = tuple(0.5 * float(couplings[roles[r]]['backlash_m'])
-                     for r in ('engaged_mesh', 'unloaded_mesh'))
+        pairs = tuple((description.get('gear_pairs') or {
+            label: roles[f'{label}_mesh'] for label in PAPER_PAIRS
+            if f'{label}_mesh' in roles}).items())
+        half = tuple(0.5 * float(couplings[c]['backlash_m']) for _, c in pairs)
         stopper = (None, None)
         damper = couplings.get(roles.get('damper', ''), {})
         shift = float(damper.get('preload_angle_rad') or 0.0)
         neg, pos = damper.get('stopper_negative_rad'), damper.get('stopper_positive_rad')
         stopper = (None if neg is None else shift - float(neg),
                    None if pos is None else shift + float(pos))
-        return cls(layout, half, stopper)
+        return cls(layout, half, stopper, pairs)
 
 
 def peak_to_peak(values: np.ndarray) -> float:
@@ -361,8 +382,7 @@ def gear_metrics(delta: np.ndarray, accel: np.ndarray, half_backlash: float,
 class WindowMetrics:
     """The metrics of one window of a trace.
 
-    :param engaged: metrics of the engaged gear pair
-    :param unloaded: metrics of the unloaded gear pair
+    :param pairs: metrics of each gear pair, in the gearbox's order
     :param clutch_deflection_range_rad: (min, max) of the clutch twist [rad]
     :param clutch_torque_range_nm: (min, max) of the clutch torque [N·m]
     :param stopper_contact_fraction: fraction of the window the damper spends on its
@@ -370,25 +390,88 @@ class WindowMetrics:
     :param start_s: time of the window's first sample [s]
     :param end_s: time of its last sample [s]
     :param band_hz: the measurement band of the band-limited P-P [Hz], or None
+    :param labels: the pairs' labels (the paper's: ``engaged``, ``unloaded``)
+    :param engaged_index: index of the engaged pair in ``pairs``
     """
 
-    engaged: GearMetrics
-    unloaded: GearMetrics
+    pairs: tuple
     clutch_deflection_range_rad: tuple
     clutch_torque_range_nm: tuple
     stopper_contact_fraction: float
     start_s: float
     end_s: float
     band_hz: Union[float, None] = None
+    labels: tuple = PAPER_PAIRS
+    engaged_index: int = 0
+
+    @property
+    def engaged(self) -> GearMetrics:
+        """Return the engaged gear pair's metrics."""
+        return self.pairs[self.engaged_index]
+
+    @property
+    def loose(self) -> dict:
+        """Return ``{label: metrics}`` of the loose pairs, in the gearbox's order."""
+        return {label: m for i, (label, m) in enumerate(zip(self.labels, self.pairs))
+                if i != self.engaged_index}
+
+    @property
+    def unloaded(self) -> Union[GearMetrics, None]:
+        """Return the first loose pair's metrics (the paper's unloaded pair), or None."""
+        return next(iter(self.loose.values()), None)
+
+    def pair(self, label: str) -> GearMetrics:
+        """Return the metrics of the pair called ``label``."""
+        return self.pairs[self.labels.index(label)]
+
+    @property
+    def paper_gearbox(self) -> bool:
+        """Return True for the paper's two pairs (JSON keys ``engaged`` and ``unloaded``)."""
+        return self.labels == PAPER_PAIRS and self.engaged_index == 0
 
     @property
     def impact(self) -> Impact:
-        """Return the window's impact type: the more severe of the two gear pairs'."""
-        return worst_impact(self.engaged.impact, self.unloaded.impact)
+        """Return the window's impact type: the most severe of the gear pairs'."""
+        return worst_impact(*(g.impact for g in self.pairs))
 
     def pp(self) -> tuple:
-        """Return the (engaged, unloaded) P-P accelerations [m/s²]."""
-        return (self.engaged.pp_acceleration_m_s2, self.unloaded.pp_acceleration_m_s2)
+        """Return each pair's P-P acceleration [m/s²] (the paper's: engaged, unloaded)."""
+        return tuple(g.pp_acceleration_m_s2 for g in self.pairs)
+
+    def pairs_dict(self) -> dict:
+        """Return the JSON form of the pairs.
+
+        The paper's gearbox: ``{'engaged': ..., 'unloaded': ...}`` as always; any other:
+        ``engaged`` (the engaged pair's), ``gear`` (its label), ``loose`` (the loose
+        pairs' labels) and ``pairs`` (``{label: metrics}`` of every pair).
+        """
+        if self.paper_gearbox:
+            return {'engaged': self.engaged.to_dict(), 'unloaded': self.unloaded.to_dict()}
+        return {'engaged': self.engaged.to_dict(), 'gear': self.labels[self.engaged_index],
+                'loose': list(self.loose),
+                'pairs': {label: g.to_dict() for label, g in zip(self.labels, self.pairs)}}
+
+    def pp_dict(self) -> dict:
+        """Return the P-P of each pair as ``<label>_pp_m_s2`` keys (JSON-ready)."""
+        return {f'{label}_pp_m_s2': g.pp_acceleration_m_s2
+                for label, g in zip(self.labels, self.pairs)}
+
+
+def pair_records(record: Mapping) -> dict:
+    """Return ``{label: metrics dict}`` of every pair of a JSON record (either form).
+
+    :param record: a record with :meth:`WindowMetrics.pairs_dict`'s keys
+    """
+    if 'pairs' in record and isinstance(record['pairs'], Mapping):
+        return dict(record['pairs'])
+    return {label: record[label] for label in PAPER_PAIRS if label in record}
+
+
+def loose_labels(record: Mapping) -> list:
+    """Return the loose pairs' labels of a JSON record (the paper's: ``['unloaded']``)."""
+    if 'loose' in record:
+        return list(record['loose'])
+    return [label for label in PAPER_PAIRS[1:] if label in record]
 
 
 def last_window(rows: np.ndarray, length_s: float) -> np.ndarray:
@@ -417,10 +500,10 @@ def window_metrics(rows: np.ndarray, spec: TraceSpec, firing_hz: float, *,
     cycles = (rows[-1, 0] - rows[0, 0]) * firing_hz if len(rows) > 1 else 0.0
     rate = sample_rate(rows)
     band = band_hz if rate is not None else None
-    gears = [gear_metrics(rows[:, layout.role_column(role, 'delta')],
-                          rows[:, layout.role_column(role, 'accel')], hb, cycles,
-                          band_hz=band, sample_rate_hz=rate)
-             for role, hb in zip(('engaged_mesh', 'unloaded_mesh'), spec.half_backlash)]
+    gears = tuple(gear_metrics(rows[:, layout.column(coupling, 'delta')],
+                               rows[:, layout.column(coupling, 'accel')], hb, cycles,
+                               band_hz=band, sample_rate_hz=rate)
+                  for (_, coupling), hb in zip(spec.pairs, spec.half_backlash))
     twist = rows[:, layout.role_column('clutch', 'delta')]
     torque = rows[:, layout.role_column('clutch', 'force')]
     on_stopper = np.zeros(len(rows), dtype=bool)
@@ -431,10 +514,11 @@ def window_metrics(rows: np.ndarray, spec: TraceSpec, firing_hz: float, *,
             on_stopper |= damper < neg
         if pos is not None:
             on_stopper |= damper > pos
-    return WindowMetrics(gears[0], gears[1], (float(twist.min()), float(twist.max())),
+    return WindowMetrics(gears, (float(twist.min()), float(twist.max())),
                          (float(torque.min()), float(torque.max())),
                          float(on_stopper.mean()) if len(rows) else 0.0,
-                         float(rows[0, 0]), float(rows[-1, 0]), band)
+                         float(rows[0, 0]), float(rows[-1, 0]), band, spec.labels,
+                         spec.engaged_index)
 
 
 def format_pp(value) -> str:
@@ -508,13 +592,14 @@ def combine(windows: Sequence[WindowMetrics]) -> WindowMetrics:
             displacement_max_m=max(g.displacement_max_m for g in items),
             pp_band_limited_m_s2=None if None in banded else float(np.mean(banded)))
     return WindowMetrics(
-        gear([w.engaged for w in windows]), gear([w.unloaded for w in windows]),
+        tuple(gear([w.pairs[i] for w in windows]) for i in range(len(windows[0].pairs))),
         (min(w.clutch_deflection_range_rad[0] for w in windows),
          max(w.clutch_deflection_range_rad[1] for w in windows)),
         (min(w.clutch_torque_range_nm[0] for w in windows),
          max(w.clutch_torque_range_nm[1] for w in windows)),
         float(np.mean([w.stopper_contact_fraction for w in windows])),
-        windows[0].start_s, windows[-1].end_s, windows[-1].band_hz)
+        windows[0].start_s, windows[-1].end_s, windows[-1].band_hz, windows[0].labels,
+        windows[0].engaged_index)
 
 
 def spread(values: Sequence[float]) -> dict:
@@ -597,9 +682,7 @@ class WindowRecord:
 
     def to_dict(self) -> dict:
         """Return the JSON form listed by ``run --json`` under ``windows``."""
-        return {'t_end_s': self.metrics.end_s,
-                'engaged_pp_m_s2': self.metrics.engaged.pp_acceleration_m_s2,
-                'unloaded_pp_m_s2': self.metrics.unloaded.pp_acceleration_m_s2,
+        return {'t_end_s': self.metrics.end_s, **self.metrics.pp_dict(),
                 'damper_mean_rad': self.damper_mean_rad, 'impact': self.metrics.impact.value}
 
 
@@ -672,7 +755,8 @@ class SteadyStateDetector:
                 return None
             chosen = settled[-c.statistics_windows:]
             return 'statistical' if all(stationary([r.metrics.pp()[i] for r in chosen],
-                                                   c.tolerance) for i in (0, 1)) else None
+                                                   c.tolerance)
+                                        for i in range(len(last.metrics.pairs))) else None
         if not past:
             return None
         then = past[-1]

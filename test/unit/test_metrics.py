@@ -211,7 +211,7 @@ def _fake_windows(pp: Callable[[float], float], impact=metrics.NO_IMPACT) -> Cal
     """Return a window_metrics whose P-P at the window's end time t is pp(t)."""
     def fake(rows, spec, firing_hz, band_hz=None):
         gear = GearMetrics(pp(rows[-1, 0]), impact, 0.0, 0.0, 0.0, 0.0)
-        return metrics.WindowMetrics(gear, gear, (0.0, 0.0), (0.0, 0.0), 0.0,
+        return metrics.WindowMetrics((gear, gear), (0.0, 0.0), (0.0, 0.0), 0.0,
                                      float(rows[0, 0]), float(rows[-1, 0]))
     return fake
 

@@ -41,7 +41,7 @@ def _gear(impact: Impact, pp: float = 10.0) -> GearMetrics:
 
 
 def _metrics(unloaded: Impact) -> WindowMetrics:
-    return WindowMetrics(_gear(Impact.NONE, 5.0), _gear(unloaded, 123.456789), (0.1, 0.2),
+    return WindowMetrics((_gear(Impact.NONE, 5.0), _gear(unloaded, 123.456789)), (0.1, 0.2),
                          (10.0, 20.0), 0.0, 0.0, 0.3)
 
 
@@ -72,8 +72,8 @@ def test_a_quiet_driveline_is_ok_and_reports_every_figure():
 
 def test_a_measurement_band_adds_the_band_limited_pp_of_each_pair():
     """With diagnostics_band_hz the status carries band_hz and each pair's banded P-P."""
-    banded = WindowMetrics(GearMetrics(5.0, Impact.NONE, 0.0, 0.0, 0.0, 0.0, 1.25),
-                           GearMetrics(9.0, Impact.NONE, 0.0, 0.0, 0.0, 0.0, 0.5),
+    banded = WindowMetrics((GearMetrics(5.0, Impact.NONE, 0.0, 0.0, 0.0, 0.0, 1.25),
+                            GearMetrics(9.0, Impact.NONE, 0.0, 0.0, 0.0, 0.0, 0.5)),
                            (0.1, 0.2), (10.0, 20.0), 0.0, 0.0, 0.3, 1000.0)
     v = _status(metrics=banded).values
     assert (v['band_hz'], v['engaged_pp_band_limited_m_s2'],
