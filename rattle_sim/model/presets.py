@@ -23,7 +23,7 @@ from rattle_sim.model.laws import ClutchDamper, GearMesh, LinearShaft
 from rattle_sim.model.schema import speed_key, validate_preset
 
 #: The presets shipped with rattle_sim.
-PRESET_NAMES = ('clutch_a', 'clutch_b', 'clutch_c', 'clutch_modified', 'dmf')
+PRESET_NAMES = ('clutch_a', 'clutch_b', 'clutch_c', 'clutch_modified', 'dmf', 'five_speed')
 
 
 #: Readings of the two inertias whose labels the paper swaps (MODEL_NOTES §2).
