@@ -29,6 +29,9 @@ OPTIONAL_BLOCKS = {
     ('clutch', 'preload'): ('positive_kgfm', 'negative_kgfm', 'angle_deg'),
     ('dmf_spring', 'preload'): ('positive_kgfm', 'negative_kgfm', 'angle_deg'),
     ('damping', 'coupling_ratios'): COUPLING_NAMES['dual_mass'],
+    # any pair of a gearbox (int: any index) may be given the keys it lacks
+    ('gearbox', 'pairs', int): ('backlash_mm', 'stiffness_n_per_m', 'damping_scale',
+                                'inertia_kg_m2', 'drag_nm'),
 }
 
 Part = Union[str, int]
@@ -91,8 +94,9 @@ def _optional(parts: Tuple[Part, ...]) -> bool:
     """Return True if ``parts`` lies in (or is) an optional block."""
     for block, keys in OPTIONAL_BLOCKS.items():
         n = len(block)
-        if tuple(parts[:n]) == block and (len(parts) == n or
-                                          (len(parts) == n + 1 and parts[n] in keys)):
+        head = tuple(int if isinstance(p, int) and b is int else p
+                     for p, b in zip(parts[:n], block))
+        if head == block and (len(parts) == n or (len(parts) == n + 1 and parts[n] in keys)):
             return True
     return False
 

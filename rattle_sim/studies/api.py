@@ -152,8 +152,13 @@ def summary(study: StudyRun) -> str:
     lines = [f'study {study.spec.name}: {o.total} cells, {o.computed} computed, '
              f'{o.reused} reused, {o.failed} failed, in {o.wall_s:.1f} s'
              + (f' ({o.cluster})' if o.cluster else '') + f'; results in {o.out}']
-    header = ['#', 'condition', 'rpm'] + varied + ['engaged P-P', 'impact', 'unloaded P-P',
-                                                   'impact', 'stopper']
+    gearbox = _gearbox_labels(o.records)
+    if gearbox:  # a gearbox of the preset's own: P-P and impact per pair, * the engaged one
+        pairs = [f'{label} P-P impact' for label in gearbox]
+        header = ['#', 'condition', 'rpm'] + varied + ['gear'] + pairs + ['stopper']
+    else:
+        header = ['#', 'condition', 'rpm'] + varied + ['engaged P-P', 'impact', 'unloaded P-P',
+                                                       'impact', 'stopper']
     rows, errors = [header], ['']
     for r in o.records:
         inputs = r['inputs']
@@ -161,7 +166,13 @@ def summary(study: StudyRun) -> str:
         row += [_value((r.get('scales') or {}).get(k, inputs.get(k))) for k in varied]
         errors.append(f"failed: {r['error']}" if r.get('error') else '')
         if r.get('error'):
-            row += ['', '', '', '', '']
+            row += [''] * (len(header) - len(row))
+        elif gearbox:
+            stop = stopper_fraction(r)
+            row += [r['gear']] + [
+                f"{_pp(r['pairs'][label])} {r['pairs'][label]['impact']}"
+                + ('*' if label == r['gear'] else '') if label in r['pairs'] else ''
+                for label in gearbox] + ['' if stop is None else f'{100.0 * stop:.0f} %']
         else:
             stop = stopper_fraction(r)
             row += [_pp(r['engaged']), r['engaged']['impact'], _pp(r['unloaded']),
@@ -174,6 +185,15 @@ def summary(study: StudyRun) -> str:
     for path in study.figures:
         lines.append(f'figure: {path}')
     return '\n'.join(lines)
+
+
+def _gearbox_labels(records: list) -> list:
+    """Return the pairs' labels of a gearbox's records, in order (none: the paper's pairs)."""
+    labels = {}
+    for r in records:
+        if not r.get('error') and isinstance(r.get('pairs'), dict):
+            labels.update(dict.fromkeys(r['pairs']))
+    return list(labels)
 
 
 def _pp(gear: dict) -> str:

@@ -307,8 +307,8 @@ def cell_record(cell: Cell, result) -> dict:
         from rattle_sim.solve.trace import worst_impact
         record['impact'] = worst_impact(record['engaged']['impact'],
                                         record['unloaded']['impact']).value
-    for gear in ('engaged', 'unloaded'):
-        metrics = record.get(gear)
+    for metrics in [record.get('engaged')] + list((record.get('pairs') or {}).values()) + [
+            record.get('unloaded')]:
         if isinstance(metrics, dict) and 'out_of_contact_fraction' in metrics:
             metrics['contact_percent'] = 100.0 * (1.0 - metrics['out_of_contact_fraction'])
     record.update(labels(cell))

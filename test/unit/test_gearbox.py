@@ -267,3 +267,32 @@ def test_five_speed_exact_agrees_with_dopri5(condition: str, rpm: float,
         assert all(p['impact'] == 'no-impact' for p in exact.values())
     else:
         assert any(p['impact'] != 'no-impact' for p in exact.values())
+
+
+# Studies --------------------------------------------------------------------------------------
+
+def test_a_study_path_may_give_a_pair_a_key_it_lacks_and_engage_another_gear() -> None:
+    """``gearbox.pairs[1].backlash_mm`` creates the key; ``gearbox.gear`` engages another."""
+    from rattle_sim.model.paths import parse_path, set_path
+    from rattle_sim.model.presets import preset_from_data
+
+    base = load_preset('five_speed').data
+    data = set_path(base, parse_path('gearbox.pairs[1].backlash_mm'), 0.3)
+    data = set_path(data, parse_path('gearbox.gear'), 'fifth')
+    d = preset_from_data('five_speed', data, 'corrected').driveline('wot')
+    assert d.coupling('second_mesh').law.backlash == pytest.approx(3e-4)
+    assert d.engaged_pair == 'fifth'
+    assert d.loose_pairs == ['first', 'second', 'third', 'fourth']
+    assert dict(d.coupling('fifth_mesh').row) == pytest.approx(
+        {'input_shaft': 0.0459, 'output_shaft': 0.0356})
+
+
+def test_the_five_speed_study_engages_each_gear_at_each_speed_and_condition() -> None:
+    """The built-in study: 5 gears x 5 speeds x 2 conditions."""
+    from rattle_sim.studies.expand import expand
+    from rattle_sim.studies.spec import load_study
+
+    cells = expand(load_study('five_speed_gears'))
+    assert len(cells) == 50
+    assert {c.inputs['gearbox.gear'] for c in cells} == {'first', 'second', 'third', 'fourth',
+                                                         'fifth'}
