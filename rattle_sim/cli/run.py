@@ -111,14 +111,15 @@ def summary(result) -> str:
     elif orbit:
         lines.append(f"  orbit: not accepted: {orbit['reason']}")
     stats = result.statistics
-    for name, g in (('engaged', m.engaged), ('unloaded', m.unloaded)):
+    for i, (name, g) in enumerate(zip(m.labels, m.pairs)):  # the paper's: engaged, unloaded
+        shown = name if m.paper_gearbox or i != m.engaged_index else f'{name}*'
         pp = f'P-P {g.pp_acceleration_m_s2:10.4g} m/s^2'
         if stats:
             pp += f' (mean of {stats["windows"]} windows, sd ' \
                   f'{stats[f"{name}_pp_m_s2"]["std"]:.3g})'
         if g.pp_band_limited_m_s2 is not None:
             pp += f' ({g.pp_band_limited_m_s2:.4g} below {m.band_hz:g} Hz)'
-        lines.append(f'  {name:9s} {pp}  {g.impact.value:13s} out of contact '
+        lines.append(f'  {shown:9s} {pp}  {g.impact.value:13s} out of contact '
                      f'{100 * g.out_of_contact_fraction:5.1f} %  impacts/cycle '
                      f'{g.impacts_per_cycle:.2f}')
     lo, hi = m.clutch_deflection_range_rad

@@ -111,7 +111,9 @@ class DesignCheck:
                 'rattles': self.where(), 'cells': self.cells, 'failed': self.failed,
                 'standard': [{'condition': r['inputs']['condition'], 'rpm': r['inputs']['rpm'],
                               'impact': r.get('impact'), 'engaged': r.get('engaged'),
-                              'unloaded': r.get('unloaded'), 'error': r.get('error')}
+                              **({'pairs': r['pairs']} if 'pairs' in r else
+                                 {'unloaded': r.get('unloaded')}),
+                              'error': r.get('error')}
                              for r in self.standard],
                 'violations': [{'guideline': v.guideline, 'text': v.text}
                                for v in self.violations]}
@@ -139,6 +141,27 @@ def _span(points: Sequence[Tuple[str, float]], speeds: Sequence[float]) -> str:
     return ', '.join(parts)
 
 
+def _rattle(record: dict) -> Tuple[str, float]:
+    """Return a rattling cell's impact and P-P [m/s²]: the paper's, its unloaded pair's.
+
+    A gearbox of the preset's own: every pair that rattles, by name (``fifth
+    double-sided``), and the largest P-P among them.
+    """
+    if 'pairs' not in record:
+        return record.get('impact'), record['unloaded']['pp_acceleration_m_s2']
+    loud = {label: m for label, m in record['pairs'].items() if m['impact'] != 'no-impact'}
+    return (', '.join(f"{label} {m['impact']}" for label, m in loud.items()),
+            max(m['pp_acceleration_m_s2'] for m in loud.values()))
+
+
+def _standard_pp(record: dict) -> str:
+    if 'pairs' not in record:
+        return (f"engaged {record['engaged']['pp_acceleration_m_s2']:.4g}, unloaded "
+                f"{record['unloaded']['pp_acceleration_m_s2']:.4g}")
+    return ', '.join(f"{label} {m['pp_acceleration_m_s2']:.4g}"
+                     for label, m in record['pairs'].items())
+
+
 def assess(pairs: Sequence[Tuple[Cell, dict]], *, preset: str = '') -> DesignCheck:
     """Return the design check of a clutch from its study's (cell, record) pairs.
 
@@ -151,8 +174,7 @@ def assess(pairs: Sequence[Tuple[Cell, dict]], *, preset: str = '') -> DesignChe
     rattles: Dict[str, List[Tuple[float, str, float]]] = {}
     for cell, record in ok:
         if record.get('impact') != 'no-impact':
-            rattles.setdefault(cell.condition, []).append(
-                (cell.rpm, record.get('impact'), record['unloaded']['pp_acceleration_m_s2']))
+            rattles.setdefault(cell.condition, []).append((cell.rpm, *_rattle(record)))
     standard = [r for c, r in pairs if (c.condition, c.rpm) in STANDARD_POINTS]
     check = DesignCheck(preset, not rattles and not failed, standard, rattles, [], failed,
                         len(pairs), speeds)
@@ -206,9 +228,7 @@ def format_check(check: DesignCheck) -> str:
         if r.get('error'):
             lines.append(f'  standard cell {where}: failed: {r["error"]}')
             continue
-        lines.append(f"  standard cell {where}: {r['impact']} (P-P engaged "
-                     f"{r['engaged']['pp_acceleration_m_s2']:.4g}, unloaded "
-                     f"{r['unloaded']['pp_acceleration_m_s2']:.4g} m/s^2)")
+        lines.append(f"  standard cell {where}: {r['impact']} (P-P {_standard_pp(r)} m/s^2)")
     for line in check.where():
         lines.append(f'  rattles: {line}')
     if check.violations:
