@@ -35,7 +35,8 @@ from rattle_sim.solve.simulate import simulate
 from rattle_sim.solve.trace import Impact, relative_change, TraceSpec, window_metrics
 from rattle_sim.solve.warming import warm_up
 
-__all__ = ['ACCURACY_GOAL', 'bench_cell', 'events_line', 'page_lines', 'REFERENCE_RTOL',
+__all__ = ['ACCURACY_GOAL', 'bench_cell', 'events_line', 'GEARBOX_CELLS', 'gearbox_scenario',
+           'page_lines', 'REFERENCE_RTOL',
            'run_bench', 'RTF_GOAL', 'sample_rate_study', 'sharper_clutch', 'SPEEDUP_GOAL',
            'summary_lines', 'timed_run']
 
@@ -65,6 +66,54 @@ WINDOW_CYCLES = 20
 
 #: Windows at the end of a run whose P-P statistics describe a rattling cell.
 STATISTICS_WINDOWS = 10
+
+#: The gearbox cells (``--cells gearbox_4:wot:1800``, any condition and speed): the
+#: five-speed preset in 3rd with these of its loose pairs, for the cost per loose pair.
+GEARBOX_CELLS = {'gearbox_1': ('fifth',), 'gearbox_2': ('fourth', 'fifth'),
+                 'gearbox_4': ('first', 'second', 'fourth', 'fifth')}
+
+#: The preset the gearbox cells take their pairs from.
+GEARBOX_PRESET = 'five_speed'
+
+
+def gearbox_scenario(name: str, condition: str, rpm: float) -> Scenario:
+    """Return the scenario of a gearbox cell (:data:`GEARBOX_CELLS`).
+
+    :param name: e.g. ``gearbox_4``
+    :param condition: ``wot`` or ``coast``
+    :param rpm: engine speed [rev/min]
+    """
+    from rattle_sim.model.presets import load_preset, preset_from_data
+
+    base = load_preset(GEARBOX_PRESET)
+    box = dict(base.data['gearbox'])
+    keep = set(GEARBOX_CELLS[name]) | {box['gear']}
+    box['pairs'] = [p for p in box['pairs'] if p['name'] in keep]
+    preset = preset_from_data(f'{GEARBOX_PRESET}[{name}]', dict(base.data, gearbox=box),
+                              base.inertia_reading)
+    return build_scenario(preset, condition, rpm)
+
+
+def _chosen_cells(cells: Union[Sequence[str], None]) -> list:
+    """Return ``(label, condition, rpm, scenario, loose pairs)`` of the cells to run."""
+    chosen = [(cell.preset, cell.condition, cell.rpm, None, 1) for cell in paper_cells()
+              if not cells or f'{cell.preset}:{cell.condition}:{cell.rpm:.0f}' in cells]
+    for name in cells or ():
+        label, _, rest = name.partition(':')
+        if label in GEARBOX_CELLS:
+            condition, _, rpm = rest.partition(':')
+            try:
+                scenario = gearbox_scenario(label, condition, float(rpm))
+            except ValueError:
+                raise ParameterError('cells', name, 'a gearbox cell is written '
+                                     f'{label}:CONDITION:RPM') from None
+            chosen.append((label, condition, float(rpm), scenario,
+                           len(GEARBOX_CELLS[label])))
+    if not chosen:
+        raise ParameterError('cells', list(cells), 'no paper cell (or gearbox cell: '
+                             f'{", ".join(GEARBOX_CELLS)}) is called so')
+    return [(label, condition, rpm, scenario or build_scenario(label, condition, rpm), loose)
+            for label, condition, rpm, scenario, loose in chosen]
 
 
 def timed_run(engine: str, scenario, duration_s: float, *, rtol: float = 1e-6,
@@ -241,15 +290,13 @@ def run_bench(*, duration_s: float = 10.0, repeat: int = 1, reference: bool = Tr
     :param repeat: rounds of runs per cell (the fastest run of each kind is reported)
     :param reference: run the DOPRI5 accuracy references
     :param sample_rate_hz: output sample rate [Hz]
-    :param cells: ``preset:condition:rpm`` names to run, or None for all
+    :param cells: ``preset:condition:rpm`` names to run, or None for every paper cell; the
+        gearbox cells (:data:`GEARBOX_CELLS`, e.g. ``gearbox_4:wot:1800``) run when named
     :param progress: optional callback(message)
     """
     say = progress or (lambda message: None)
-    chosen = [cell for cell in paper_cells()
-              if not cells or f'{cell.preset}:{cell.condition}:{cell.rpm:.0f}' in cells]
-    if not chosen:
-        raise ParameterError('cells', list(cells), 'no paper cell is called so')
-    scenarios = [build_scenario(cell.preset, cell.condition, cell.rpm) for cell in chosen]
+    chosen = _chosen_cells(cells)
+    scenarios = [scenario for _, _, _, scenario, _ in chosen]
     longest = max(WINDOW_CYCLES / scenario.firing_hz for scenario in scenarios)
     if duration_s < longest * (1.0 - 1e-9):
         msg = (f'is shorter than one analysis window ({WINDOW_CYCLES} firing cycles, '
@@ -258,10 +305,12 @@ def run_bench(*, duration_s: float = 10.0, repeat: int = 1, reference: bool = Tr
     jit = {engine: warm_up(engine) for engine in ('exact', 'dopri5')}
     say('JIT ready in ' + ', '.join(f'{k} {v:.2f} s' for k, v in jit.items()))
     report_cells = []
-    for cell, scenario in zip(chosen, scenarios):
+    for label, condition, rpm, scenario, loose in chosen:
         entry = bench_cell(scenario, duration_s=duration_s, repeat=repeat,
                            reference=reference, sample_rate_hz=sample_rate_hz)
-        entry.update({'preset': cell.preset, 'condition': cell.condition, 'rpm': cell.rpm})
+        entry.update({'preset': label, 'condition': condition, 'rpm': rpm,
+                      'loose_pairs': loose,
+                      'exact_s_per_simulated_s': 1.0 / entry['exact']['real_time_factor']})
         report_cells.append(entry)
         say(_cell_line(entry))
     worst = min(report_cells, key=lambda c: c['exact']['real_time_factor'])

@@ -44,7 +44,8 @@ class Evaluation:
     :param stage: what asked for it (``start``, ``fit``, ``jacobian``)
     :param cells: the study cell of each target cell, in targets order
     :param records: the record of each (the keys of ``run --json``)
-    :param half_backlash: b/2 of the engaged and the unloaded pair of each cell [m]
+    :param half_backlash: ``{pair label: b/2}`` of each cell [m] (the paper's: engaged,
+        unloaded)
     """
 
     x: np.ndarray
@@ -253,10 +254,10 @@ def _terminal(stream: Union[TextIO, None]) -> bool:
     return bool(stream is not None and getattr(stream, 'isatty', lambda: False)())
 
 
-def _half_backlash(cell: Cell) -> tuple:
+def _half_backlash(cell: Cell) -> dict:
     scenario = scenario_of(cell)
-    return (scenario.half_backlash(scenario.driveline.roles['engaged_mesh']),
-            scenario.half_backlash(scenario.driveline.roles['unloaded_mesh']))
+    return {label: scenario.half_backlash(coupling)
+            for label, coupling in scenario.driveline.gear_pairs.items()}
 
 
 def _batch_number(name: str) -> int:

@@ -39,12 +39,14 @@ those of the simulated samples.
 
 from dataclasses import dataclass, field
 import math
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
 from rattle_sim.calibration.evaluator import Evaluation
 from rattle_sim.calibration.targets import FitOptions, PAIRS, TargetCell, Targets
+from rattle_sim.errors import ParameterError
+from rattle_sim.solve.trace import pair_records
 
 __all__ = ['Assessment', 'CellFit', 'PPResidual', 'assess', 'impact_margins',
            'impact_violation']
@@ -158,16 +160,21 @@ class Assessment:
         return math.sqrt(sum(v * v for v in logs) / len(logs)) if logs else None
 
 
-def impact_margins(record: dict, half_backlash: Sequence[float]) -> Dict[str, Dict[str, float]]:
+def impact_margins(record: dict, half_backlash: Union[Sequence[float], Mapping[str, float]]
+                   ) -> Dict[str, Dict[str, float]]:
     """Return ``drive``, ``coast`` and ``leave`` of each gear pair, in backlashes.
 
     :param record: a simulated cell's record (``displacement_min_m``/``max_m`` per pair)
-    :param half_backlash: b/2 of the engaged and the unloaded pair [m]
+    :param half_backlash: b/2 of each pair [m]: ``{label: b/2}`` (a gearbox's pairs), or
+        those of the engaged and the unloaded pair
     """
     margins = {}
-    for pair, h in zip(PAIRS, half_backlash):
-        lo = float(record[pair]['displacement_min_m'])
-        hi = float(record[pair]['displacement_max_m'])
+    pairs = pair_records(record)
+    half = half_backlash if isinstance(half_backlash, Mapping) else dict(zip(PAIRS,
+                                                                             half_backlash))
+    for pair, h in half.items():
+        lo = float(pairs[pair]['displacement_min_m'])
+        hi = float(pairs[pair]['displacement_max_m'])
         b = 2.0 * h if h > 0.0 else 1.0  # a pair without play: margins in metres
         margins[pair] = {'drive': (hi - h) / b, 'coast': (-h - lo) / b,
                          'leave': min(h - lo, hi + h) / b}
@@ -195,7 +202,11 @@ def impact_violation(target: Optional[str], margins: Dict[str, Dict[str, float]]
 
 
 def _simulated_pp(record: dict, pair: str, band_hz: Optional[float]) -> float:
-    metrics = record[pair]
+    pairs = dict(pair_records(record), engaged=record['engaged'])
+    if pair not in pairs:
+        raise ParameterError(f'pp_m_s2.{pair}', None, 'no such gear pair in the preset '
+                             f'of the cell (it has {", ".join(pairs)})')
+    metrics = pairs[pair]
     value = metrics['pp_band_limited_m_s2'] if band_hz is not None else \
         metrics['pp_acceleration_m_s2']
     return max(float(value), np.finfo(float).tiny)
@@ -215,12 +226,9 @@ def assess(targets: Targets, evaluation: Evaluation,
                                     evaluation.half_backlash):
         w = math.sqrt(target.weight)
         pp = []
-        for pair in PAIRS:
-            if pair in target.pp_m_s2:
-                measured = target.pp_m_s2[pair]
-                simulated = _simulated_pp(record, pair, target.band_hz)
-                pp.append(PPResidual(pair, measured, simulated,
-                                     w * math.log(simulated / measured)))
+        for pair, measured in target.pp_m_s2.items():
+            simulated = _simulated_pp(record, pair, target.band_hz)
+            pp.append(PPResidual(pair, measured, simulated, w * math.log(simulated / measured)))
         margins = impact_margins(record, half)
         cells.append(CellFit(target, record, pp, record['impact'], margins,
                              impact_violation(target.impact, margins, fit.impact_margin)))

@@ -47,7 +47,8 @@ from rattle_sim.validation import read_document, shipped_descriptions, validate
 __all__ = ['FitOptions', 'MAX_PARAMETERS', 'MAX_TARGET_CELLS', 'PAIRS', 'Parameter',
            'TargetCell', 'Targets', 'builtin_targets', 'load_targets', 'parse_targets']
 
-#: The measured gear pairs, as ``pp_m_s2`` keys and ``run --json`` keys.
+#: The paper's gear pairs, as ``pp_m_s2`` keys and ``run --json`` keys (a gearbox of the
+#: preset's own adds its pairs' names).
 PAIRS = ('engaged', 'unloaded')
 
 #: Most cells of one targets file.
@@ -74,9 +75,14 @@ ImpactName = Literal[tuple(i.value for i in IMPACT_TYPES)]
 
 
 class _PP(pydantic.BaseModel):
-    """``pp_m_s2``: the measured P-P of one or both gear pairs [m/s^2]."""
+    """``pp_m_s2``: the measured P-P of one or more gear pairs [m/s^2].
 
-    model_config = _STRICT
+    The paper's presets have ``engaged`` and ``unloaded``; a gearbox of the preset's own
+    names its pairs (``fifth: 3200``).
+    """
+
+    model_config = ConfigDict(extra='allow', allow_inf_nan=False)
+    __pydantic_extra__: Dict[str, MeasuredPP]
     engaged: Optional[MeasuredPP] = None
     unloaded: Optional[MeasuredPP] = None
 
@@ -279,8 +285,8 @@ def parse_targets(raw: Any, *, source: str, directory: Union[Path, None] = None,
               if v is not None}
         if not pp and c.impact is None:
             raise ParameterError(f'{source}: cells[{i}]', raw['cells'][i],
-                                 'a cell needs a measured pp_m_s2 (engaged, unloaded) or an '
-                                 'impact type')
+                                 'a cell needs a measured pp_m_s2 (engaged, unloaded, or the '
+                                 'pairs of a gearbox) or an impact type')
         band = c.band_hz if c.band_hz is not None else data.options.band_hz
         if c.band_hz is not None:
             rate = data.options.sample_rate_hz or _default_rate()

@@ -29,7 +29,9 @@ def add_parser(sub) -> None:
                         'the fastest run of each counts (default: 1)')
     p.add_argument('--cells', metavar='LIST',
                    help='comma-separated preset:condition:rpm, e.g. clutch_a:wot:1800 '
-                        '(default: every paper cell)')
+                        '(default: every paper cell); the gearbox cells gearbox_1, gearbox_2 '
+                        'and gearbox_4 (five_speed in 3rd with 1, 2 or 4 loose pairs, e.g. '
+                        'gearbox_4:wot:1800) run when named')
     p.add_argument('--no-reference', action='store_true',
                    help='skip the dopri5 accuracy references (rtol 1e-9; rtol 1e-7 and 1e-8 '
                         'too on rattling cells, and the smoothing check there: sigma_c x 10 '
