@@ -288,6 +288,7 @@ def _validator_text(validator: Any) -> Union[str, None]:
                                 'number',
         schema._strokes: ' or '.join(map(str, schema.STROKES)),
         schema._drag_sign: '+1 or -1',
+        schema._pair_name: 'of lower-case letters, digits and _ (a letter first), e.g. `third`',
     }
     if func in known:
         return known[func]
@@ -364,7 +365,7 @@ def _describe(annotation: Any, metadata: Sequence[Any], path: str,
 
 
 def _speed_keyed(path: str) -> bool:
-    return path.split('.')[-1] in ('wot', 'coast_reference', 'drag_torques')
+    return path.split('.')[-1] in ('wot', 'coast_reference', 'drag_torques', 'drag_nm')
 
 
 def _heading(model: type) -> str:
@@ -373,7 +374,8 @@ def _heading(model: type) -> str:
             'GearRadiiData': 'gear radii', 'DampingData': 'damping',
             'ProfileData': 'a torque profile', 'EngineData': 'engine',
             'PreloadData': 'preload', 'StagedDamperData': 'a staged damper',
-            'StopperData': 'coast stopper'}.get(model.__name__, model.__name__)
+            'StopperData': 'coast stopper', 'GearboxData': 'gearbox',
+            'GearPairData': 'a gear pair'}.get(model.__name__, model.__name__)
 
 
 def _anchor(model: type) -> str:
