@@ -265,9 +265,10 @@ def analyze_rows(rows: np.ndarray, spec: TraceSpec, *, cycles: int = DEFAULT_CYC
     return analyzer.finish()
 
 
-def _layout_of(columns: Sequence[str], roles: dict) -> SampleLayout:
-    """Return the layout of the couplings whose columns were recorded and that play a role."""
-    players = set(roles.values())
+def _layout_of(columns: Sequence[str], roles: dict, pairs: Union[dict, None] = None
+               ) -> SampleLayout:
+    """Return the layout of the recorded couplings that play a role or are a gear pair."""
+    players = set(roles.values()) | set((pairs or {}).values())
     names = [n for n in dict.fromkeys(c.split('.')[0] for c in columns) if n in players]
     return SampleLayout(tuple(names), dict(roles))
 
@@ -297,7 +298,7 @@ def analyze_bag(bag: Union[str, Path], *, cycles: int = DEFAULT_CYCLES,
     for batch in iter_state(reader):
         if analyzer is None:
             columns = list(batch.columns)
-            layout = _layout_of(columns, roles)
+            layout = _layout_of(columns, roles, description.get('gear_pairs'))
             try:
                 spec = TraceSpec.from_description(layout.column_names(), description)
             except (KeyError, TypeError, ValueError) as exc:

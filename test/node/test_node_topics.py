@@ -113,6 +113,32 @@ def test_tip_out_makes_the_clutch_torque_negative_and_reports_coast(domain, prob
         node.stop()
 
 
+def test_a_gearbox_publishes_each_pair_labelled_and_its_diagnostics(domain, probe):
+    """five_speed: a JointState entry per coupling, mesh accelerations per pair, labelled."""
+    states = probe.subscribe('/driveline/joint_states', JointState)
+    accel = probe.subscribe('/driveline/mesh_accelerations', Float64MultiArray)
+    diags = probe.subscribe('/diagnostics', DiagnosticArray)
+    node = NodeProcess(domain, {'preset': 'five_speed', 'real_time_factor': 2.0})
+    meshes = [f'{p}_mesh' for p in ('first', 'second', 'third', 'fourth', 'fifth')]
+
+    def ready():
+        return len(states) >= 5 and len(accel) >= 5 and any(
+            float(diagnostics_values(m)['sim_time_s']) > 0.5 for _, m in diags)
+    try:
+        assert probe.spin_until(ready, 40.0), node.output()
+        assert list(states[-1][1].name) == ['clutch_damper', 'input_shaft'] + meshes + [
+            'drive_shaft']
+        msg = accel[-1][1]
+        assert len(msg.data) == 5 and all(math.isfinite(v) for v in msg.data)
+        assert msg.layout.dim[0].label == ','.join(meshes)
+        values = diagnostics_values(diags[-1][1])
+        for pair in ('first', 'second', 'third', 'fourth', 'fifth'):
+            assert values[f'{pair}_impact'] in ('no-impact', 'single-sided', 'double-sided')
+            assert float(values[f'{pair}_pp_acceleration_m_s2']) > 0.0
+    finally:
+        assert node.stop() == 0
+
+
 @pytest.mark.parametrize('preset,expected_level,expected_impact', [
     ('clutch_a', 1, 'double-sided'),
     ('clutch_c', 0, 'no-impact'),

@@ -527,6 +527,24 @@ def test_offline_pp_equals_in_process_pp_within_1e4(inprocess):
     assert report['segments'][0]['unloaded']['impact'] == 'double-sided'
 
 
+def test_a_gearbox_bag_gives_pp_and_impact_per_pair_as_in_process(tmp_path):
+    """five_speed, analysis profile: each of the five pairs analysed offline as online."""
+    metrics = _record_inprocess(tmp_path / 'box', ANALYSIS, wot_s=0.4, coast_s=0.3,
+                                preset='five_speed')
+    report = analyze_bag(tmp_path / 'box')
+    assert [s['condition'] for s in report['segments']] == ['wot', 'coast']
+    for segment in report['segments']:
+        online = metrics[segment['condition']]
+        assert segment['gear'] == 'third'
+        assert list(segment['pairs']) == ['first', 'second', 'third', 'fourth', 'fifth']
+        for pair, m in zip(online.labels, online.pairs):
+            assert segment['pairs'][pair]['pp_acceleration_m_s2'] == pytest.approx(
+                m.pp_acceleration_m_s2, rel=1e-4)
+            assert segment['pairs'][pair]['impact'] == m.impact.value
+    header = format_table(report).splitlines()[1]
+    assert 'first P-P' in header and 'fifth P-P' in header
+
+
 def test_both_profiles_give_the_same_table(inprocess):
     """The compact bag and the full bag of one run print the same table."""
     compact, full = analyze_bag(inprocess['analysis']), analyze_bag(inprocess['full'])
