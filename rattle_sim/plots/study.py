@@ -1,6 +1,7 @@
 """Figures of a study, saved as PNG: the rattle map and one-factor curves.
 
-* **Rattle map**: engine speed across, one row per combination of the other
+* **Rattle map** (a gearbox of the preset's own: one per pair, coloured by that pair's
+  P-P, shaped by its impact type): engine speed across, one row per combination of the other
   varied inputs (a parameter value, or a preset), one panel per condition;
   each cell is a marker coloured by the unloaded pair's P-P acceleration on a
   log scale, its shape giving the cell's impact type.
@@ -24,7 +25,8 @@ from matplotlib.lines import Line2D
 
 from rattle_sim.plots.files import save_figure
 
-__all__ = ['IMPACT_MARKERS', 'plot_one_factor', 'plot_rattle_map', 'plot_study', 'varied']
+__all__ = ['gearbox_pairs', 'IMPACT_MARKERS', 'plot_one_factor', 'plot_rattle_map',
+           'plot_study', 'varied']
 
 #: Figure resolution [dots per inch].
 DPI = 110
@@ -39,9 +41,26 @@ _POINT_KEYS = ('condition', 'rpm')
 MAX_CURVES = 12
 
 
+def _metrics(record: dict, gear: str) -> dict:
+    """Return a pair's metrics: ``pairs.<gear>`` of a gearbox's record, else ``<gear>``."""
+    pairs = record.get('pairs')
+    if isinstance(pairs, dict) and gear in pairs:
+        return pairs[gear] or {}
+    return record.get(gear) or {}
+
+
 def _pp(record: dict, gear: str) -> Union[float, None]:
-    value = (record.get(gear) or {}).get('pp_acceleration_m_s2')
+    value = _metrics(record, gear).get('pp_acceleration_m_s2')
     return value if isinstance(value, (int, float)) and value > 0 else None
+
+
+def gearbox_pairs(records: Sequence[dict]) -> List[str]:
+    """Return the pairs of a gearbox's records, in order (none for the paper's presets)."""
+    labels: Dict[str, None] = {}
+    for r in records:
+        if isinstance(r.get('pairs'), dict):
+            labels.update(dict.fromkeys(r['pairs']))
+    return list(labels)
 
 
 def _text(value: Any) -> str:
@@ -93,15 +112,19 @@ def _impact_legend(fig: Figure) -> None:
 
 
 def plot_rattle_map(records: Sequence[dict], path: Union[str, Path], *, title: str = '',
-                    rows: Union[Sequence[str], None] = None) -> Path:
+                    rows: Union[Sequence[str], None] = None,
+                    pair: Union[str, None] = None) -> Path:
     """Draw the rattle map: rows (parameter values or presets) against engine speed.
 
     :param records: finished cell records
     :param path: output PNG path
     :param title: figure title
     :param rows: the input keys that label the rows (default: every varied input)
+    :param pair: the gear pair whose P-P colours and whose impact type shapes each cell
+        (a gearbox's pair by name); None: the unloaded pair's P-P and the cell's impact
     """
-    records = [r for r in records if _pp(r, 'unloaded') is not None]
+    gear = pair or 'unloaded'
+    records = [r for r in records if _pp(r, gear) is not None]
     keys = varied(records) if rows is None else list(rows)
     labels = []
     for r in records:
@@ -110,7 +133,7 @@ def plot_rattle_map(records: Sequence[dict], path: Union[str, Path], *, title: s
             labels.append(label)
     present = {r['inputs']['condition'] for r in records}
     conditions = [c for c in ('wot', 'coast') if c in present]
-    values = [_pp(r, 'unloaded') for r in records]
+    values = [_pp(r, gear) for r in records]
     norm = LogNorm(vmin=min(values), vmax=max(max(values), min(values) * 10.0))
     fig = Figure(figsize=(5.0 * len(conditions) + 3.0, 1.5 + 0.42 * max(len(labels), 3)),
                  dpi=DPI, layout='constrained')
@@ -119,12 +142,12 @@ def plot_rattle_map(records: Sequence[dict], path: Union[str, Path], *, title: s
     for ax, condition in zip(axes, conditions):
         for impact, marker in IMPACT_MARKERS.items():
             chosen = [r for r in records if r['inputs']['condition'] == condition and
-                      r.get('impact') == impact]
+                      (_metrics(r, pair).get('impact') if pair else r.get('impact')) == impact]
             if not chosen:
                 continue
             mappable = ax.scatter([r['inputs']['rpm'] for r in chosen],
                                   [labels.index(_label(r, keys)) for r in chosen],
-                                  c=[_pp(r, 'unloaded') for r in chosen], norm=norm,
+                                  c=[_pp(r, gear) for r in chosen], norm=norm,
                                   cmap='viridis', marker=marker, s=90, edgecolors='0.2',
                                   linewidths=0.5)
         ax.set_title(condition)
@@ -135,7 +158,7 @@ def plot_rattle_map(records: Sequence[dict], path: Union[str, Path], *, title: s
     _impact_legend(fig)
     if mappable is not None:
         bar = fig.colorbar(mappable, ax=list(axes), pad=0.02)
-        bar.set_label('unloaded pair P-P [m/s²]')
+        bar.set_label(f'{gear} pair P-P [m/s²]')
     if title:
         fig.suptitle(title)
     return save_figure(fig, path)
@@ -187,7 +210,7 @@ def plot_one_factor(records: Sequence[dict], key: str, path: Union[str, Path], *
                             linestyle='-' if condition == 'wot' else '--',
                             label=f'{condition} {rpm:g} rpm' + (f', {other}' if other else ''))
             for xi, yi, r in zip(x, y, chosen):
-                impact = (r.get(gear) or {}).get('impact')
+                impact = _metrics(r, gear).get('impact')
                 ax.plot([xi], [yi], linestyle='', marker=IMPACT_MARKERS.get(impact, 's'),
                         color=line.get_color(), markersize=7, markeredgecolor='0.2',
                         markeredgewidth=0.5)
@@ -227,6 +250,9 @@ def plot_study(records: Sequence[dict], out: Union[str, Path], *, name: str = ''
     :param out: output folder
     :param name: study name, for titles
     """
+    pairs = gearbox_pairs([r for r in records if not r.get('error')])
+    if pairs:  # a gearbox of the preset's own: a rattle map per pair
+        return _plot_gearbox(records, out, pairs, name)
     records = [r for r in records if not r.get('error') and _pp(r, 'unloaded') is not None]
     if not records:
         return []
@@ -242,4 +268,18 @@ def plot_study(records: Sequence[dict], out: Union[str, Path], *, name: str = ''
             continue  # too many operating points for one panel: the rattle map shows them
         paths.append(plot_one_factor(records, key, Path(out) / f'one_factor_{_slug(key)}.png',
                                      title=f'{name}: P-P against {key}'))
+    return paths
+
+
+def _plot_gearbox(records: Sequence[dict], out: Union[str, Path], pairs: Sequence[str],
+                  name: str) -> List[Path]:
+    """Draw a gearbox study's rattle map per pair (``rattle_map_<pair>.png``)."""
+    records = [r for r in records if not r.get('error')]
+    paths = []
+    for pair in pairs:
+        chosen = [r for r in records if _pp(r, pair) is not None]
+        if chosen:
+            paths.append(plot_rattle_map(chosen, Path(out) / f'rattle_map_{_slug(pair)}.png',
+                                         title=f'{name}: {pair} pair P-P and impact type',
+                                         pair=pair))
     return paths

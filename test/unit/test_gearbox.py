@@ -296,3 +296,20 @@ def test_the_five_speed_study_engages_each_gear_at_each_speed_and_condition() ->
     assert len(cells) == 50
     assert {c.inputs['gearbox.gear'] for c in cells} == {'first', 'second', 'third', 'fourth',
                                                          'fifth'}
+
+
+def test_a_gearbox_study_draws_a_rattle_map_per_pair(tmp_path) -> None:
+    """Records with pairs: one rattle map per pair, named after it."""
+    from rattle_sim.plots.study import plot_study
+
+    def record(condition, rpm, gear, impact):
+        pairs = {label: {'pp_acceleration_m_s2': 10.0 + rpm / 100.0,
+                         'impact': impact if label != gear else 'no-impact'}
+                 for label in ('third', 'fifth')}
+        return {'inputs': {'condition': condition, 'rpm': rpm, 'gearbox.gear': gear},
+                'pairs': pairs, 'gear': gear, 'impact': impact, 'error': None}
+    records = [record(c, rpm, g, 'double-sided' if rpm < 2500 else 'no-impact')
+               for c in ('wot', 'coast') for rpm in (1800.0, 3000.0) for g in ('third', 'fifth')]
+    paths = plot_study(records, tmp_path, name='box')
+    assert [p.name for p in paths] == ['rattle_map_third.png', 'rattle_map_fifth.png']
+    assert all(p.stat().st_size > 0 for p in paths)
