@@ -8,14 +8,15 @@ solve the generalized symmetric eigenproblem ``K v = w^2 M v``.
 
 from dataclasses import dataclass
 import math
+from typing import Union
 
 import numpy as np
 import scipy.linalg
 
 from rattle_sim.model.scenario import Scenario
 
-__all__ = ['damped_modes', 'damping_matrix', 'mobility', 'Modes', 'modes', 'slowest_decay_s',
-           'stiffness_matrix']
+__all__ = ['damped_modes', 'damping_matrix', 'loose_gear', 'mobility', 'Modes', 'modes',
+           'slowest_decay_s', 'stiffness_matrix']
 
 #: Frequencies below this are reported as rigid-body modes [Hz].
 RIGID_BODY_HZ = 1e-3
@@ -93,7 +94,7 @@ def modes(scenario: Scenario) -> Modes:
 
 
 def mobility(scenario: Scenario, frequencies_hz: np.ndarray,
-             response: str = 'unloaded_gear') -> np.ndarray:
+             response: Union[str, None] = None) -> np.ndarray:
     """Return the mobility Y(f) = j w Theta_response / T_E [rad/(s·N·m)] (Figs. 5b, 12b).
 
     The engine torque acts where the driveline's engine acts; the response is
@@ -101,9 +102,12 @@ def mobility(scenario: Scenario, frequencies_hz: np.ndarray,
 
     :param scenario: the linearised scenario
     :param frequencies_hz: frequencies [Hz], shape (n_f,)
-    :param response: inertia name of the response
+    :param response: inertia name of the response; None: the first loose gear (the
+        paper's ``unloaded_gear``), or the output shaft without a loose pair
     :return: complex mobility, shape (n_f,)
     """
+    if response is None:
+        response = loose_gear(scenario.driveline)
     k = stiffness_matrix(scenario)
     c = damping_matrix(scenario)
     m = scenario.driveline.mass_matrix()
@@ -115,6 +119,17 @@ def mobility(scenario: Scenario, frequencies_hz: np.ndarray,
         theta = np.linalg.solve(k + 1j * w * c - w * w * m, force)
         result[i] = 1j * w * theta[row]
     return result
+
+
+def loose_gear(driveline) -> str:
+    """Return the inertia of the first loose gear (the paper's ``unloaded_gear``).
+
+    Without a loose pair: the output shaft.
+    """
+    if 'unloaded_mesh' not in driveline.roles:
+        return 'output_shaft'
+    row = driveline.role('unloaded_mesh').row
+    return next(name for name in row if name != 'input_shaft')
 
 
 def damped_modes(scenario: Scenario) -> np.ndarray:

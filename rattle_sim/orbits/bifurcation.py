@@ -106,13 +106,16 @@ def default_plot_path(preset: str, condition: str, parameter: str) -> Path:
 def format_branch(branch: Branch, *, title: str = '') -> str:
     """Return the text table of a branch: one line per orbit, then the events."""
     lines = [title] if title else []
-    lines.append(f"{branch.parameter:>24s}  {'engaged P-P':>11s} {'unloaded P-P':>12s}  "
+    labels = branch.points[0].labels if branch.points else ('engaged', 'unloaded')
+    heads = ' '.join(f"{label + ' P-P':>{len(label) + 4}s}" for label in labels)
+    lines.append(f'{branch.parameter:>24s}  {heads}  '
                  f"{'impact':12s} {'margin':>8s} {'|mu|max':>8s} {'decay [s]':>9s}  stability")
     for p in branch.points:
-        pp = p.pp or (None, None)
+        pp = p.pp or (None,) * len(labels)
         o = p.orbit
         decay = f'{o.decay_s:9.3f}' if np.isfinite(o.decay_s) else f"{'-':>9s}"
-        lines.append(f'{p.value:24.6g}  {format_pp(pp[0]):>11s} {format_pp(pp[1]):>12s}  '
+        values = ' '.join(f'{format_pp(v):>{len(label) + 4}s}' for v, label in zip(pp, labels))
+        lines.append(f'{p.value:24.6g}  {values}  '
                      f'{(p.impact or "-"):12s} {p.contact_margin:8.4f} '
                      f'{o.max_multiplier:8.5f} {decay}  '
                      f'{"stable" if p.stable else "UNSTABLE"}')

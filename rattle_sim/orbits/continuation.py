@@ -507,8 +507,8 @@ def _onward(solved: _Solved, current: _Solved, branch: Branch, direction: float)
 def _report(progress, point: BranchPoint, parameter: str) -> None:
     if progress is None:
         return
-    pp = f'P-P {point.pp[0]:.4g} / {point.pp[1]:.4g} m/s^2, {point.impact}, ' if point.pp \
-        else ''
+    pp = 'P-P ' + ' / '.join(f'{v:.4g}' for v in point.pp) + f' m/s^2, {point.impact}, ' \
+        if point.pp else ''
     progress(f'{parameter} = {point.value:.6g}: {pp}margin {point.contact_margin:.4g}, '
              f'|mu|max {point.orbit.max_multiplier:.5f} '
              f'({"stable" if point.stable else "unstable"})')

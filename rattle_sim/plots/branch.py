@@ -57,20 +57,23 @@ def plot_branch(branch: Branch, path: Union[str, Path], *, title: str = '') -> P
     """
     fig = Figure(figsize=(8.5, 6.5), dpi=DPI)
     ax_pp, ax_m = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
-    colors = {'engaged': 'tab:blue', 'unloaded': 'tab:red'}
+    labels = branch.points[0].labels if branch.points else ('engaged', 'unloaded')
+    colors = dict(zip(labels, ('tab:blue', 'tab:red') if len(labels) == 2 else
+                      [f'C{i}' for i in range(len(labels))]))
     names = [m.name for m in branch.points[0].margins] if branch.points else []
-    mesh_colors = dict(zip(names, ('tab:green', 'tab:purple', 'tab:orange', 'tab:brown')))
+    mesh_colors = dict(zip(names, ('tab:green', 'tab:purple', 'tab:orange', 'tab:brown')
+                           if len(names) <= 4 else [f'C{i}' for i in range(len(names))]))
     for run in _runs(branch.points):
         style = run_style(run)
         x = [p.value for p in run]
         if all(p.pp for p in run):
-            for i, pair in enumerate(('engaged', 'unloaded')):
+            for i, pair in enumerate(labels):
                 ax_pp.plot(x, [p.pp[i] for p in run], style, color=colors[pair], marker='.',
                            markersize=4)
         for name in names:
             ax_m.plot(x, [next(m.relative for m in p.margins if m.name == name) for p in run],
                       style, color=mesh_colors[name], marker='.', markersize=4)
-    for pair in ('engaged', 'unloaded'):
+    for pair in labels:
         ax_pp.plot([], [], '-', color=colors[pair], label=f'{pair} P-P')
     for name in names:
         ax_m.plot([], [], '-', color=mesh_colors[name], label=name)
@@ -87,7 +90,8 @@ def plot_branch(branch: Branch, path: Union[str, Path], *, title: str = '') -> P
         for ax in (ax_pp, ax_m):
             ax.axvline(e.value, color='0.5', linewidth=0.8, linestyle=':')
         if e.point.pp:
-            ax_pp.plot([e.value] * 2, e.point.pp, marker, color='k', markersize=7)
+            ax_pp.plot([e.value] * len(e.point.pp), e.point.pp, marker, color='k',
+                       markersize=7)
         ax_m.plot([e.value], [e.point.contact_margin], marker, color='k', markersize=7)
         ax_pp.annotate(f'{e.kind}\n{e.value:.5g}', (e.value, 1.0),
                        xycoords=('data', 'axes fraction'), xytext=(3, -3 - 22 * level),
