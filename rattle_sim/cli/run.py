@@ -83,8 +83,9 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from rattle_sim.plots.driveline import plot_rattle
         path = plot_rattle(result.samples, result.layout,
-                           (scenario.half_backlash('engaged_mesh'),
-                            scenario.half_backlash('unloaded_mesh')), args.plot,
+                           tuple(scenario.half_backlash(scenario.driveline.roles.get(
+                               role, scenario.driveline.roles['engaged_mesh']))
+                               for role in ('engaged_mesh', 'unloaded_mesh')), args.plot,
                            title=f'{scenario.preset.name} {scenario.condition} '
                                  f'{scenario.rpm:g} rpm (last {result.window_s:.3f} s)')
         common.stderr(f'wrote {path}')

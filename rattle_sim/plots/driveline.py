@@ -80,9 +80,12 @@ def plot_rattle(rows: np.ndarray, layout: SampleLayout, half_backlash: Sequence[
     ax_a.set_title('(a) clutch torque')
     ax_a.grid(True, alpha=0.3)
     t = rows[:, 0]
-    for ax, role, hb, label in ((ax_b, 'engaged_mesh', half_backlash[0], '(b) engaged pair'),
-                                (ax_c, 'unloaded_mesh', half_backlash[1], '(c) unloaded pair')):
-        ax.plot(t, rows[:, layout.role_column(role, 'delta')] * 1e3, linewidth=0.6)
+    loose = layout.roles.get('unloaded_mesh', layout.roles['engaged_mesh'])  # none: engaged
+    for ax, mesh, hb, label in ((ax_b, layout.roles['engaged_mesh'], half_backlash[0],
+                                 '(b) engaged pair'),
+                                (ax_c, loose, half_backlash[1], '(c) unloaded pair'
+                                 if loose == 'unloaded_mesh' else f'(c) {loose}')):
+        ax.plot(t, rows[:, layout.column(mesh, 'delta')] * 1e3, linewidth=0.6)
         for level in (hb, -hb):
             ax.axhline(level * 1e3, color='red', linestyle=':', linewidth=1.0)
         ax.set_xlabel('time [s]')
