@@ -313,3 +313,51 @@ def test_a_gearbox_study_draws_a_rattle_map_per_pair(tmp_path) -> None:
     paths = plot_study(records, tmp_path, name='box')
     assert [p.name for p in paths] == ['rattle_map_third.png', 'rattle_map_fifth.png']
     assert all(p.stat().st_size > 0 for p in paths)
+
+
+def test_the_design_check_of_a_gearbox_names_every_loose_pair_that_rattles() -> None:
+    """Rattle-free only if every loose pair is quiet; the rattling pairs are named."""
+    from rattle_sim.studies.design_check import assess, design_check_spec, format_check
+    from rattle_sim.studies.expand import expand
+
+    def make(cell, loud):
+        impacts = {'first': 'no-impact', 'third': 'no-impact', 'fifth': 'no-impact'}
+        if cell.condition == 'coast' and cell.rpm == 3000.0:
+            impacts.update(loud)
+        pairs = {label: {'pp_acceleration_m_s2': 500.0 if i != 'no-impact' else 5.0,
+                         'impact': i} for label, i in impacts.items()}
+        worst = 'double-sided' if 'double-sided' in impacts.values() else (
+            'single-sided' if 'single-sided' in impacts.values() else 'no-impact')
+        return {'inputs': {'condition': cell.condition, 'rpm': cell.rpm}, 'impact': worst,
+                'engaged': pairs['third'], 'gear': 'third', 'loose': ['first', 'fifth'],
+                'pairs': pairs, 'clutch': {}, 'error': None}
+    cells = expand(design_check_spec('five_speed'))
+    quiet = assess([(c, make(c, {})) for c in cells], preset='five_speed')
+    assert quiet.rattle_free
+    loud = assess([(c, make(c, {'fifth': 'double-sided', 'first': 'single-sided'}))
+                   for c in cells], preset='five_speed')
+    assert not loud.rattle_free
+    assert loud.where() == ['coast 3000 rpm (first single-sided, fifth double-sided)']
+    assert 'P-P first 500, third 5, fifth 500 m/s^2' in format_check(loud)
+
+
+def test_calibration_reads_a_gearbox_records_pp_and_margins_by_pair_name() -> None:
+    """pp_m_s2 by pair name; impact margins over every pair of the record."""
+    from rattle_sim.calibration.objective import _simulated_pp, impact_margins
+    from rattle_sim.calibration.targets import parse_targets
+
+    targets = parse_targets({'cells': [{'preset': 'five_speed', 'condition': 'wot',
+                                        'rpm': 1800, 'pp_m_s2': {'fifth': 7000.0}}],
+                             'parameters': {'damping.ratio': {'bounds': [0.05, 0.2]}}},
+                            source='t.yaml')
+    assert targets.cells[0].pp_m_s2 == {'fifth': 7000.0}
+    metrics = {'pp_acceleration_m_s2': 6000.0, 'displacement_min_m': -1e-4,
+               'displacement_max_m': 1e-4}
+    record = {'engaged': dict(metrics), 'pairs': {'third': dict(metrics),
+                                                  'fifth': dict(metrics)}}
+    assert _simulated_pp(record, 'fifth', None) == 6000.0
+    margins = impact_margins(record, {'third': 0.5e-4, 'fifth': 0.5e-4})
+    assert list(margins) == ['third', 'fifth']
+    assert margins['fifth']['drive'] == pytest.approx(0.5)
+    with pytest.raises(ParameterError, match='no such gear pair'):
+        _simulated_pp(record, 'sixth', None)
