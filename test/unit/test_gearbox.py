@@ -361,3 +361,12 @@ def test_calibration_reads_a_gearbox_records_pp_and_margins_by_pair_name() -> No
     assert margins['fifth']['drive'] == pytest.approx(0.5)
     with pytest.raises(ParameterError, match='no such gear pair'):
         _simulated_pp(record, 'sixth', None)
+
+
+@pytest.mark.parametrize('name, loose', [('gearbox_1', 1), ('gearbox_2', 2), ('gearbox_4', 4)])
+def test_the_bench_gearbox_cells_have_their_loose_pairs(name: str, loose: int) -> None:
+    """The bench's gearbox cells: five_speed in 3rd with 1, 2 or 4 loose pairs."""
+    from rattle_sim.bench.engines import gearbox_scenario
+
+    d = gearbox_scenario(name, 'wot', 1800.0).driveline
+    assert d.engaged_pair == 'third' and len(d.loose_pairs) == loose
