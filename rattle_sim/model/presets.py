@@ -204,8 +204,9 @@ class GearPair:
     :param backlash: total backlash [m]
     :param stiffness: mesh stiffness [N/m]
     :param damping_scale: multiplier of zeta while the pair is loose
-    :param drag: ``{engine speed [rpm]: drag [N·m]}`` of the loose gear, or None: the
-        drag table's entry for ``<name>_gear`` (the paper's ``unloaded_gear``)
+    :param drag: ``{engine speed [rpm]: drag [N·m]}`` of the loose gear, or None: a
+        gearbox's pair without drag, the paper's unloaded pair with the drag table's
+        ``unloaded_gear``
     """
 
     name: str
