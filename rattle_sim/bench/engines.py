@@ -313,17 +313,18 @@ def run_bench(*, duration_s: float = 10.0, repeat: int = 1, reference: bool = Tr
                       'exact_s_per_simulated_s': 1.0 / entry['exact']['real_time_factor']})
         report_cells.append(entry)
         say(_cell_line(entry))
-    worst = min(report_cells, key=lambda c: c['exact']['real_time_factor'])
-    slowest = min(report_cells, key=lambda c: c['speedup'])
+    goals = [c for c in report_cells if c['preset'] not in GEARBOX_CELLS] or report_cells
+    worst = min(goals, key=lambda c: c['exact']['real_time_factor'])  # the paper's cells
+    slowest = min(goals, key=lambda c: c['speedup'])
     report = {
         'duration_s': duration_s, 'sample_rate_hz': sample_rate_hz, 'repeat': repeat,
         'jit_ready_s': jit, 'cells': report_cells,
         'worst_real_time_factor': worst['exact']['real_time_factor'],
         'worst_cell': f"{worst['preset']} {worst['condition']} {worst['rpm']:.0f}",
         'worst_coarse_real_time_factor': min(c['coarse']['real_time_factor']
-                                             for c in report_cells),
+                                             for c in goals),
         'worst_cpu_real_time_factor': min(c['exact']['cpu_real_time_factor']
-                                          for c in report_cells),
+                                          for c in goals),
         'rtf_goal': RTF_GOAL, 'rtf_goal_met': worst['exact']['real_time_factor'] >= RTF_GOAL,
         'worst_speedup': slowest['speedup'],
         'worst_speedup_cell': f"{slowest['preset']} {slowest['condition']} "
