@@ -102,7 +102,7 @@ class DesignCheck:
             for lo, hi, impacts in _runs([(rpm, impact) for rpm, impact, _ in cells],
                                          self.speeds):
                 span = f'{lo:g}' if lo == hi else f'{lo:g}-{hi:g}'
-                lines.append(f'{condition} {span} rpm ({", ".join(impacts)})')
+                lines.append(f'{condition} {span} rpm ({", ".join(_by_pair(impacts))})')
         return lines
 
     def to_dict(self) -> dict:
@@ -117,6 +117,23 @@ class DesignCheck:
                              for r in self.standard],
                 'violations': [{'guideline': v.guideline, 'text': v.text}
                                for v in self.violations]}
+
+
+#: Impact types, mildest first (a gearbox's run names each pair's worst).
+_SEVERITY = ('no-impact', 'single-sided', 'double-sided')
+
+
+def _by_pair(impacts: Sequence[str]) -> List[str]:
+    """Return a run's impact types; a gearbox's (``fifth double-sided, ...``): worst per pair."""
+    if not any(' ' in i for i in impacts):
+        return list(impacts)
+    worst: Dict[str, str] = {}
+    for text in impacts:
+        for item in text.split(', '):
+            label, _, impact = item.partition(' ')
+            if _SEVERITY.index(impact) > _SEVERITY.index(worst.get(label, 'no-impact')):
+                worst[label] = impact
+    return [f'{label} {impact}' for label, impact in worst.items()]
 
 
 def _runs(cells: Sequence[Tuple[float, str]], speeds: Sequence[float]):
