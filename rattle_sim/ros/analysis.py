@@ -335,7 +335,10 @@ def _plot(segment: dict, window: np.ndarray, spec: TraceSpec, preset, directory:
           k: int) -> Path:
     from rattle_sim.plots.driveline import plot_rattle
     path = directory / f'segment_{k:02d}_{segment["condition"]}.png'
-    return plot_rattle(window, spec.layout, spec.half_backlash, path,
+    half = dict(zip((c for _, c in spec.pairs), spec.half_backlash))
+    engaged = spec.layout.roles['engaged_mesh']
+    loose = spec.layout.roles.get('unloaded_mesh', engaged)  # the first loose pair's
+    return plot_rattle(window, spec.layout, (half[engaged], half[loose]), path,
                        title=f'{preset or "bag"}: {segment["condition"]} '
                              f'{segment["start_s"]:.2f}-{segment["end_s"]:.2f} s '
                              f'(last {segment["window_s"]:.3f} s)')
