@@ -83,8 +83,9 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from rattle_sim.plots.driveline import plot_rattle
         path = plot_rattle(result.samples, result.layout,
-                           (scenario.half_backlash('engaged_mesh'),
-                            scenario.half_backlash('unloaded_mesh')), args.plot,
+                           tuple(scenario.half_backlash(scenario.driveline.roles.get(
+                               role, scenario.driveline.roles['engaged_mesh']))
+                               for role in ('engaged_mesh', 'unloaded_mesh')), args.plot,
                            title=f'{scenario.preset.name} {scenario.condition} '
                                  f'{scenario.rpm:g} rpm (last {result.window_s:.3f} s)')
         common.stderr(f'wrote {path}')
@@ -111,14 +112,15 @@ def summary(result) -> str:
     elif orbit:
         lines.append(f"  orbit: not accepted: {orbit['reason']}")
     stats = result.statistics
-    for name, g in (('engaged', m.engaged), ('unloaded', m.unloaded)):
+    for i, (name, g) in enumerate(zip(m.labels, m.pairs)):  # the paper's: engaged, unloaded
+        shown = name if m.paper_gearbox or i != m.engaged_index else f'{name}*'
         pp = f'P-P {g.pp_acceleration_m_s2:10.4g} m/s^2'
         if stats:
             pp += f' (mean of {stats["windows"]} windows, sd ' \
                   f'{stats[f"{name}_pp_m_s2"]["std"]:.3g})'
         if g.pp_band_limited_m_s2 is not None:
             pp += f' ({g.pp_band_limited_m_s2:.4g} below {m.band_hz:g} Hz)'
-        lines.append(f'  {name:9s} {pp}  {g.impact.value:13s} out of contact '
+        lines.append(f'  {shown:9s} {pp}  {g.impact.value:13s} out of contact '
                      f'{100 * g.out_of_contact_fraction:5.1f} %  impacts/cycle '
                      f'{g.impacts_per_cycle:.2f}')
     lo, hi = m.clutch_deflection_range_rad
