@@ -13,6 +13,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, String
 
+from rattle_sim.live.runner import periods_per_chunk
 from ros_harness import diagnostics_values, next_domain_id, NodeProcess, Probe, ROOT
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -352,7 +353,8 @@ def test_a_slow_loop_drops_behind_instead_of_bursting(domain, probe, max_catch_u
     0.1 s.  With 60 s it keeps trying to catch up: its lateness grows with the run.
     """
     diags = probe.subscribe('/diagnostics', DiagnosticArray)
-    node = NodeProcess(domain, {'preset': 'clutch_c', 'max_catch_up_s': max_catch_up_s},
+    node = NodeProcess(domain, {'preset': 'clutch_c', 'max_catch_up_s': max_catch_up_s,
+                                'loop_period_s': 0.001},
                        env={'RATTLE_SIM_TEST_DELAYS': 'chunk=0.003'})
 
     def latest() -> dict:
@@ -376,10 +378,11 @@ def test_a_slow_loop_drops_behind_instead_of_bursting(domain, probe, max_catch_u
 def test_the_messages_on_the_wire_are_the_models_samples_at_their_stamps(domain, probe):
     """Each JointState, mesh acceleration and /clock equals the model's, bit for bit.
 
-    The node runs clutch A at real time in 1 ms chunks; the same LiveSimulation advanced
-    chunk by chunk here gives the same samples (the engine is deterministic for the same
-    chunk ends), so every message received is compared with the model's at its stamp.  (DDS
-    discovery takes up to 3 s: what the probe receives starts at some stamp.)
+    The node runs clutch A at real time in chunks of its default loop period (four 1 ms
+    periods); the same LiveSimulation advanced chunk by chunk here gives the same samples
+    (the engine is deterministic for the same chunk ends), so every message received is
+    compared with the model's at its stamp.  (DDS discovery takes up to 3 s: what the probe
+    receives starts at some stamp.)
     """
     from rattle_sim.live.simulation import LiveSimulation
 
@@ -395,10 +398,14 @@ def test_the_messages_on_the_wire_are_the_models_samples_at_their_stamps(domain,
     assert len(states) > 50 and len(accel) > 50 and len(clock) > 50, node.output()
     sim = LiveSimulation('clutch_a')
     expected = {(0, 0): sim.outputs(None)}
-    for k in range(1, 4001):
-        rows = sim.advance(k * 100 * 1e-5)
-        sec, nanosec = divmod(k * 1_000_000, 1_000_000_000)
-        expected[(sec, nanosec)] = sim.outputs(rows, [len(rows) - 1])
+    periods = periods_per_chunk(1e-3, 1.0, 1e-5)  # 1 ms periods of 100 samples a chunk
+    for chunk in range(1, 4000 // periods + 1):
+        rows = sim.advance(chunk * periods * 100 * 1e-5)
+        for j in range(periods):  # the stamp ends the j-th period of the chunk
+            k = (chunk - 1) * periods + j + 1
+            sec, nanosec = divmod(k * 1_000_000, 1_000_000_000)
+            row = len(rows) - 1 - 100 * (periods - 1 - j)
+            expected[(sec, nanosec)] = sim.outputs(rows, [row])
     for _, msg in states:
         position, velocity, effort, mesh = expected[_key(msg)]
         assert list(msg.name) == NAMES_SMF
