@@ -29,7 +29,9 @@ smoothed law's: the two differ by less than a smoothing width.
 ``set_load`` re-seeds the forcing (the mode's harmonic response) at the current
 time and carries the mechanical state over; any number of harmonics is accepted.
 Where no output is recorded (``advance(t_end, record=False)``) the engine steps
-``coarse`` steps of several output intervals, as exact as the fine ones.
+``coarse`` steps of several output intervals, as exact as the fine ones.  With many
+harmonics the cruise's fine steps take the forcing series
+(:mod:`rattle_sim.solve.series`) instead of the whole-step matrix's harmonic columns.
 
 The compiled kernel, :func:`advance_kernel`, drives named pieces, each inlined into it
 before typing (:class:`rattle_sim.jit.Inlined`): the cruise over whole steps
@@ -58,8 +60,10 @@ from rattle_sim.solve.events import constraint_forces, first_crossing, graze_sus
 from rattle_sim.solve.events import guard_polynomial
 from rattle_sim.solve.modes import count_states, Couplings, describe_mode, GRID, ModeArrays
 from rattle_sim.solve.modes import ModeTable, PiecewiseData
-from rattle_sim.solve.modes import SLIP_NEG, SLIP_POS, spectral_step_bound, STICK
+from rattle_sim.solve.modes import SERIES_COLUMNS, SLIP_NEG, SLIP_POS, spectral_step_bound
+from rattle_sim.solve.modes import STICK
 from rattle_sim.solve.modes import TAYLOR_ROWS, taylor_terms
+from rattle_sim.solve.series import ForcingSeries
 from rattle_sim.solve.simd import aligned_zeros, copy, matvec_inline, matvec_split
 from rattle_sim.solve.simd import outside, rotate, sign_flips
 from rattle_sim.solve.stepper import Stepper
@@ -148,6 +152,10 @@ class Forcing(NamedTuple):
     harmonic_terms: np.ndarray
     #: the harmonics' Taylor table, flat (:func:`rattle_sim.solve.events.harmonic_taylor_table`)
     harmonic_rows: np.ndarray
+    #: the forcing series' table, flat, and its [first grid step, steps] (no steps: none)
+    #: (:class:`rattle_sim.solve.series.ForcingSeries`)
+    series: np.ndarray
+    series_span: np.ndarray
 
 
 class Flat(NamedTuple):
@@ -162,6 +170,8 @@ class Flat(NamedTuple):
     #: :class:`Forcing`'s ``rotation_r`` and ``rotation_i``
     rotation_r: np.ndarray
     rotation_i: np.ndarray
+    #: the series matrices (``gt``)
+    gt: np.ndarray
 
 
 class Grid(NamedTuple):
@@ -247,6 +257,8 @@ class Sizes(NamedTuple):
     rot_stride: int
     #: entries of a guard row's Taylor table
     g_block: int
+    #: entries of one mode's series matrix
+    gt_block: int
 
 
 class Work(NamedTuple):
@@ -432,7 +444,8 @@ def _sizes(couplings, table, n, nh, rot_stride):
                  ft_block=table.ft.shape[2] * rp, flow_block=(GRID + 1) * (d + 1) * dp,
                  ac_block=(d + 1) * dp, resp_block=table.resp.shape[1] * dp,
                  n_cols=d + 2 * nh + 1, guards=guards, n_rows_ft=guards + 2 * n,
-                 rot_stride=rot_stride, g_block=d * TAYLOR_ROWS)
+                 rot_stride=rot_stride, g_block=d * TAYLOR_ROWS,
+                 gt_block=table.gt.shape[1] * rp)
 
 
 @jitable
@@ -920,13 +933,23 @@ def _cruise(record, t_end, i, i_stop, i_anchor, s, level, span, m, k_next, n_row
     ft, rotation_r, rotation_i = flat.ft, flat.rotation_r, flat.rotation_i
     ft_base = (level * sz.capacity + m) * sz.ft_block
     n_rows_cruise = sz.n_rows_ft if record else guards
+    # the forcing series where its table holds the steps (the harmonics' columns else)
+    gt, series, at = flat.gt, forcing.series, forcing.series_span
+    by_series = level == 0 and table.gok[m] == 1 and at[0] <= i < at[0] + at[1]
+    if by_series:
+        i_stop = min(i_stop, at[0] + at[1])
+    gt_base = m * sz.gt_block
     cur = 0
     nxt = rp
     n_guards = _cruise_guards(m, couplings, table, state, ws, sz, cur)
     blocked = False
     while i + s <= i_stop:
-        matvec_split(ft, ft_base, rp, slots, cur, d, zv, d, n_forcing, slots, nxt,
-                     n_rows_cruise)
+        if by_series:
+            matvec_split(gt, gt_base, rp, slots, cur, d, series, (i - at[0]) * SERIES_COLUMNS,
+                         SERIES_COLUMNS, slots, nxt, n_rows_cruise)
+        else:
+            matvec_split(ft, ft_base, rp, slots, cur, d, zv, d, n_forcing, slots, nxt,
+                         n_rows_cruise)
         # (a non-finite state is outside too: the general step stops the run)
         if outside(slots, nxt, g_lo, g_hi, guards):
             blocked = True
@@ -935,8 +958,9 @@ def _cruise(record, t_end, i, i_stop, i_anchor, s, level, span, m, k_next, n_row
             if _grazes(ws, cur, nxt, n_guards, span):
                 blocked = True
                 break
-        # accept: the phasors one step on, then the slots change roles
-        rotate(zv, d, nh, rotation_r, rotation_i, rot_base)
+        # accept: the phasors one step on (at the end, by series), the slots change roles
+        if not by_series:
+            rotate(zv, d, nh, rotation_r, rotation_i, rot_base)
         cur, nxt = nxt, cur
         i += s
         if record:
@@ -951,6 +975,10 @@ def _cruise(record, t_end, i, i_stop, i_anchor, s, level, span, m, k_next, n_row
     counters[C_STEPS if level == 0 else C_COARSE] += taken
     if i > i_was:
         _cruise_outputs(record, couplings, ws, sz)
+        if by_series:
+            _, omega, _, _, _ = unpack_excitation(forcing.excitation, 0)
+            _rotate(ws.qr, ws.qi, omega, (i - i_was) * grid.steps[0], nh, ws.q1r, ws.q1i)
+            copy(ws.q1, 0, ws.q, 0, 2 * nh)
         if i >= i_anchor:
             i_anchor = _reanchor(forcing.excitation, i, grid.steps[0], ws.qr, ws.qi)
     return i, blocked, k_next, n_rows, i_anchor
@@ -1648,6 +1676,7 @@ class ExactStepper(Stepper):
             coarse, self.coarse_enabled = fine, False
         self.kh = np.array([fine, coarse], dtype=np.int64)
         self.harmonic_rows = ev.harmonic_taylor_table(omega, nh, TAYLOR_ROWS)
+        self.series = ForcingSeries(excitation, self.h)
         self.table.refresh(excitation, drag_accel)
         if _initial:
             self.ist[I_CODE] = initialize(self.x, self._torque(), self.couplings,
@@ -1663,6 +1692,8 @@ class ExactStepper(Stepper):
         :raises SimulationError: on chattering, a non-finite state or a failed exponential
         """
         self.ist[I_KNEXT] = self.k_next
+        if self.series.enabled:
+            self._cover(t_end)
         written = 0
         while True:
             couplings, table, flat, forcing, grid, state, scratch = self._arguments()
@@ -1739,12 +1770,14 @@ class ExactStepper(Stepper):
     def _arguments(self) -> tuple:
         """Return the kernel's bundles as plain tuples, rebuilt only when an array changed."""
         key = (self.table.size, self.table.capacity, self.table.n_harmonics_capacity,
-               id(self.excitation), id(self.drag_accel), self.coarse_enabled,
+               id(self.excitation), id(self.drag_accel), id(self.series), self.coarse_enabled,
                ev.MAX_EVENTS_PER_STEP, self.record_events)
         if self.__dict__.get('_argument_key') != key:
             forcing = Forcing(excitation=self.excitation, drag_accel=self.drag_accel,
                               rotation_r=self.rotr, rotation_i=self.roti, harmonic_terms=self.kh,
-                              harmonic_rows=self.harmonic_rows.reshape(-1))
+                              harmonic_rows=self.harmonic_rows.reshape(-1),
+                              series=self.series.values.reshape(-1),
+                              series_span=self.series.span)
             grid = Grid(steps=self.steps, nsub=int(self.nsub),
                         ncoarse=int(self.ncoarse) if self.coarse_enabled else 1,
                         log_events=self.record_events, max_events=int(ev.MAX_EVENTS_PER_STEP))
@@ -1752,12 +1785,19 @@ class ExactStepper(Stepper):
             flat = Flat(ft=table.ft.reshape(-1), flow=table.flow.reshape(-1),
                         ac=table.ac.reshape(-1), resp=table.resp.reshape(-1),
                         gpw=table.gpw.reshape(-1), rotation_r=self.rotr.reshape(-1),
-                        rotation_i=self.roti.reshape(-1))
+                        rotation_i=self.roti.reshape(-1), gt=table.gt.reshape(-1))
             bundles = (self.couplings, table.arrays(), flat, forcing, grid, self._state(),
                        self._scratch())
             self._argument_cache = tuple(tuple(bundle) for bundle in bundles)
             self._argument_key = key
         return self._argument_cache
+
+    def _cover(self, t_end: float) -> None:
+        """Have the forcing series' table hold the fine steps from the state to ``t_end``."""
+        first = int(math.floor(self.fs[0] / self.h + GRID_SNAP))
+        last = int(math.floor(t_end / self.h + GRID_SNAP))
+        if last > first and not self.series.covers(first, last):
+            self.series.fill(first, max(last - first, self.series.steps))
 
     def _scratch(self) -> Scratch:
         """Return the kernel's scratch, sized for the current number of harmonics."""

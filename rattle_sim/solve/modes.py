@@ -62,7 +62,8 @@ from rattle_sim.solve.simd import aligned_zeros, padded_rows
 __all__ = ['balance', 'balanced_expm', 'cache_fractions', 'Couplings', 'decode',
            'describe_mode', 'encode', 'GRID', 'guard_taylor_rows', 'matrix_powers', 'ModeArrays',
            'ModeMatrices', 'ModeTable', 'PiecewiseData', 'refresh_load', 'SLIP_NEG', 'SLIP_POS',
-           'STATE_NAMES', 'STICK', 'TAYLOR_ROWS', 'taylor_terms']
+           'SERIES_COLUMNS', 'SERIES_TERMS', 'STATE_NAMES', 'STICK', 'TAYLOR_ROWS',
+           'taylor_terms']
 
 #: Friction states of a coupling with Coulomb friction (and a coupling's code digit).
 SLIP_POS = 0
@@ -90,6 +91,14 @@ TAYLOR_TOLERANCE = 2.0 ** -53
 
 #: Largest number of mode codes (the product of pieces and friction states per coupling).
 MAX_CODES = 1 << 24
+
+#: Terms of the forcing series of a whole fine step (the moments of its harmonic torque,
+#: see :func:`_series_matrix`): a mode whose exponential series needs more falls back on the
+#: harmonic columns of its whole-step matrix.
+SERIES_TERMS = 14
+
+#: Columns of a series matrix after the state's: the moments, H and H' at the step's end, 1.
+SERIES_COLUMNS = SERIES_TERMS + 3
 
 #: Mode slots a new table has room for (it doubles on demand): a quiet cell visits 2 to 5
 #: modes, a rattling one up to 13 (a table that grows copies every array).
@@ -567,6 +576,12 @@ class ModeArrays(NamedTuple):
     ac: np.ndarray
     #: the harmonic responses ``[Re X_k, -Im X_k]`` transposed, shape (C, 2 nh, dp)
     resp: np.ndarray
+    #: the fine step's series matrices, transposed, shape (C, d + SERIES_COLUMNS, rp)
+    #: (see :func:`_series_matrix`)
+    gt: np.ndarray
+    #: 1 where a mode's series matrix is exact (its series needs at most SERIES_TERMS
+    #: terms), shape (C,), int
+    gok: np.ndarray
 
 
 #: The arrays of a mode table sized by its room for harmonics.
@@ -618,10 +633,12 @@ class ModeTable:
             'gpw': (capacity, d + n, d, TAYLOR_ROWS),
             'ft': (levels, capacity, d + 2 * nh + 1, rp),
             'flow': (levels, capacity, GRID + 1, d + 1, dp), 'ac': (capacity, d + 1, dp),
-            'resp': (capacity, 2 * nh, dp)}
+            'resp': (capacity, 2 * nh, dp),
+            'gt': (capacity, d + SERIES_COLUMNS, rp)}
         shapes = {name: (shape, float) for name, shape in shapes.items()}
         shapes.update({'kloc': ((levels, capacity), int), 'krem': ((levels, capacity), int),
-                       'stuck': ((capacity, n), int), 'visits': ((capacity,), int)})
+                       'stuck': ((capacity, n), int), 'visits': ((capacity,), int),
+                       'gok': ((capacity,), int)})
         return shapes
 
     def _allocate(self, capacity: int, names=None) -> None:
@@ -715,6 +732,7 @@ class ModeTable:
                        f'its step (at most {MAX_REMAINDER}); raise the sample rate')
                 raise SimulationError(msg)
         guard_taylor_rows(m.a, m.fx, self.gpw[slot])
+        self.gok[slot] = 1 if self.kloc[0, slot] < SERIES_TERMS else 0
         self.lookup[code] = slot
         self.codes.append(int(code))
         refresh_load(slot, slot + 1, np.ascontiguousarray(excitation, dtype=float),
@@ -845,6 +863,7 @@ def refresh_load(first, last, excitation, drag_accel, steps, couplings, table):
                 fxi[m, k, i] = acci
         for level in range(levels):
             _step_matrix(level, m, steps[level], excitation, drag_accel, couplings, table)
+        _series_matrix(m, steps[0], excitation, drag_accel, couplings, table)
 
 
 @njit
@@ -861,10 +880,7 @@ def _step_matrix(level, m, step, excitation, drag_accel, couplings, table):
     every acceleration (n) and every force (n) (what the output reads).
     """
     t_mean, omega, nh, _, _ = unpack_excitation(excitation, 0)
-    mobility, engine_gain, state_index = (couplings.mobility, couplings.engine_gain,
-                                          couplings.state_index)
-    fx, f0, fe, stuck, flow = table.fx, table.f0, table.fe, table.stuck, table.flow
-    xr, xi, ft = table.xr, table.xi, table.ft
+    fx, flow, xr, xi, ft = table.fx, table.flow, table.xr, table.xi, table.ft
     n = fx.shape[1]
     d = 2 * n
     cols = d + 2 * nh + 1
@@ -895,10 +911,30 @@ def _step_matrix(level, m, step, excitation, drag_accel, couplings, table):
         hrow[d + nh + k] = -ri
         dhrow[d + k] = -w * ri    # its rate: -sum k Omega Im(q_k R_k)
         dhrow[d + nh + k] = -w * rr
+    ones = np.zeros(cols)
+    ones[cols - 1] = 1.0
+    _step_rows(m, x1, hrow, dhrow, ones, t_mean, drag_accel, couplings, table, ft[level, m])
+
+
+@njit
+def _step_rows(m, x1, hrow, dhrow, ones, t_mean, drag_accel, couplings, table, out):
+    """Set the rows of a transposed step matrix from its columns' state, H, H' and load.
+
+    Column ``col`` of the step maps to the state ``x1[:, col]`` at the step's end, the
+    harmonic torque ``hrow[col]`` and its rate ``dhrow[col]`` there, and ``ones[col]``
+    times the constant load (T_M, the drags, the forces' offsets); its rows (see
+    :func:`_step_matrix`) go to ``out[col]``.
+    """
+    mobility, engine_gain, state_index = (couplings.mobility, couplings.engine_gain,
+                                          couplings.state_index)
+    fx, f0, fe, stuck = table.fx, table.f0, table.fe, table.stuck
+    n = fx.shape[1]
+    d = 2 * n
+    cols = x1.shape[1]
     force = np.zeros((n, cols))
     accel = np.zeros((n, cols))
     for col in range(cols):
-        one = 1.0 if col == cols - 1 else 0.0
+        one = ones[col]
         for i in range(n):
             acc = f0[m, i] * one + fe[m, i] * hrow[col]
             for j in range(d):
@@ -912,10 +948,10 @@ def _step_matrix(level, m, step, excitation, drag_accel, couplings, table):
     guards = 3 * count_states(state_index)
     for col in range(cols):
         for i in range(d):
-            ft[level, m, col, i] = x1[i, col]
+            out[col, i] = x1[i, col]
         for i in range(n):
-            ft[level, m, col, d + guards + i] = accel[i, col]
-            ft[level, m, col, d + guards + n + i] = force[i, col]
+            out[col, d + guards + i] = accel[i, col]
+            out[col, d + guards + n + i] = force[i, col]
             if state_index[i] < 0:
                 continue
             rate = 0.0
@@ -926,9 +962,58 @@ def _step_matrix(level, m, step, excitation, drag_accel, couplings, table):
                         rate += fx[m, i, j] * x1[n + j, col]
                     rate += fx[m, i, n + j] * accel[j, col]
             g = d + 3 * state_index[i]
-            ft[level, m, col, g] = accel[i, col]
-            ft[level, m, col, g + 1] = force[i, col]
-            ft[level, m, col, g + 2] = rate
+            out[col, g] = accel[i, col]
+            out[col, g + 1] = force[i, col]
+            out[col, g + 2] = rate
+
+
+@njit
+def _series_matrix(m, step, excitation, drag_accel, couplings, table):
+    """Set the transposed series matrix ``gt[m]`` of a mode's fine step.
+
+    Over a step of length h from t, the state's forced part is ``int_0^h exp(A (h - s)) be
+    H(t + s) ds = sum_p (A h)^p be mu_p`` with the moments ``mu_p = int_0^h ((h - s) /
+    h)^p / p! H(t + s) ds`` of the harmonic torque H (exact once the series' terms fall
+    below rounding: :data:`SERIES_TERMS`).  The matrix maps ``[x, mu_0 .. mu_(P-1), H(t +
+    h), H'(t + h), 1]`` to the rows of the whole-step matrix ``ft[0, m]`` (whose state and
+    constant columns it shares): the moments do not depend on the mode, so a run of whole
+    steps takes them from a table computed once for many steps
+    (:class:`rattle_sim.solve.series.ForcingSeries`).
+    """
+    t_mean, _, nh, _, _ = unpack_excitation(excitation, 0)
+    a, be, stuck, ft, gt = table.a, table.be, table.stuck, table.ft, table.gt
+    n = stuck.shape[1]
+    d = 2 * n
+    cols = d + SERIES_COLUMNS
+    x1 = np.zeros((d, cols))
+    hrow = np.zeros(cols)
+    dhrow = np.zeros(cols)
+    ones = np.zeros(cols)
+    term = be[m].copy()
+    nxt = np.zeros(d)
+    for p in range(SERIES_TERMS):
+        for i in range(d):
+            x1[i, d + p] = term[i]
+        for i in range(d):
+            acc = 0.0
+            for j in range(d):
+                acc += a[m, i, j] * term[j]
+            nxt[i] = acc * step
+        term, nxt = nxt, term
+    for j in range(n):
+        if stuck[m, j]:
+            for p in range(SERIES_TERMS):
+                x1[j, d + p] = 0.0
+                x1[n + j, d + p] = 0.0
+    hrow[d + SERIES_TERMS] = 1.0
+    dhrow[d + SERIES_TERMS + 1] = 1.0
+    _step_rows(m, x1, hrow, dhrow, ones, t_mean, drag_accel, couplings, table, gt[m])
+    rows = gt.shape[2]
+    for col in range(d):
+        for r in range(rows):
+            gt[m, col, r] = ft[0, m, col, r]
+    for r in range(rows):
+        gt[m, cols - 1, r] = ft[0, m, d + 2 * nh, r]
 
 
 def spectral_step_bound(data: PiecewiseData) -> float:
