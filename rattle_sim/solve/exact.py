@@ -1770,8 +1770,8 @@ class ExactStepper(Stepper):
     def _arguments(self) -> tuple:
         """Return the kernel's bundles as plain tuples, rebuilt only when an array changed."""
         key = (self.table.size, self.table.capacity, self.table.n_harmonics_capacity,
-               id(self.excitation), id(self.drag_accel), id(self.series), self.coarse_enabled,
-               ev.MAX_EVENTS_PER_STEP, self.record_events)
+               id(self.excitation), id(self.drag_accel), id(self.series.values),
+               self.coarse_enabled, ev.MAX_EVENTS_PER_STEP, self.record_events)
         if self.__dict__.get('_argument_key') != key:
             forcing = Forcing(excitation=self.excitation, drag_accel=self.drag_accel,
                               rotation_r=self.rotr, rotation_i=self.roti, harmonic_terms=self.kh,
@@ -1796,8 +1796,8 @@ class ExactStepper(Stepper):
         """Have the forcing series' table hold the fine steps from the state to ``t_end``."""
         first = int(math.floor(self.fs[0] / self.h + GRID_SNAP))
         last = int(math.floor(t_end / self.h + GRID_SNAP))
-        if last > first and not self.series.covers(first, last):
-            self.series.fill(first, max(last - first, self.series.steps))
+        if last > first:
+            self.series.prepare(first, last)
 
     def _scratch(self) -> Scratch:
         """Return the kernel's scratch, sized for the current number of harmonics."""

@@ -11,13 +11,13 @@ torque ``H = sum_k Re q_k``
 (``phi_j(z) = int_0^1 exp((1 - s) z) s^(j-1) / (j-1)! ds``, ``w_k = k Omega``).  With H
 and H' at the step's end, they are what a mode's series matrix multiplies; none of them
 depends on the mode.  Since ``q_k(t_(i0+j)) = q_k(t_i0) exp(i w_k h j)``, each is a
-chirp z-transform over the harmonics, sampled at ``count`` steps at once
-(:class:`scipy.signal.CZT`): ``O((nh + count) log)`` per moment for ``count`` steps, where
-the whole-step matrix's harmonic columns cost ``O(rows nh)`` per step.
+chirp z-transform over the harmonics, sampled at ``count`` steps at once (Bluestein's
+convolution by :mod:`scipy.fft`): ``O((nh + count) log)`` per moment for ``count`` steps,
+where the whole-step matrix's harmonic columns cost ``O(rows nh)`` per step.
 """
 
 import numpy as np
-from scipy.signal import CZT
+import scipy.fft
 
 from rattle_sim.model.engine import unpack_excitation
 from rattle_sim.solve.modes import SERIES_COLUMNS, SERIES_TERMS
@@ -28,8 +28,10 @@ __all__ = ['ForcingSeries', 'moment_weights', 'SERIES_MIN_HARMONICS', 'SERIES_ST
 #: matrix's harmonic columns, as cheap and bitwise as before).
 SERIES_MIN_HARMONICS = 64
 
-#: Fine steps of one table of moments (it is recomputed when a run leaves it).
-SERIES_STEPS = 1024
+#: Fine steps of one table of moments.  While a run uses one table the next is computed
+#: ahead, a column per advance (:meth:`ForcingSeries.prepare`), so that no advance pays for
+#: a whole table.
+SERIES_STEPS = 3072
 
 #: Gauss-Legendre nodes of the moments' weights (exact for the polynomial part, and to
 #: rounding for the exponential of a harmonic turning up to a few radians per step).
@@ -59,7 +61,9 @@ class ForcingSeries:
 
     Row ``j`` of :attr:`values` is ``[mu_0 .. mu_(P-1), H, H', 1]`` of the step from grid
     step ``i0 + j`` to the next (H and H' at its end) [N·m s, N·m, N·m/s]; :attr:`span`
-    holds ``[i0, rows valid]`` (no rows: the engine takes the whole-step matrix).
+    holds ``[i0, rows valid]`` (no rows: the engine takes the whole-step matrix).  The
+    table that follows it is computed ahead, a few columns per :meth:`prepare`, in a
+    second array (the two swap).
 
     :param excitation: packed excitation ``[T_M, Omega_p, n, C.., S..]``
     :param h: the fine step [s]
@@ -80,31 +84,102 @@ class ForcingSeries:
             return
         self.amplitudes = np.asarray(cosines) + 1j * np.asarray(sines)
         self.w = omega * np.arange(1, nh + 1)
-        theta = self.w * self.h
-        rotation = np.exp(1j * theta)
+        theta = omega * self.h
+        rotation = np.exp(1j * self.w * self.h)
         gains = np.empty((nh, SERIES_TERMS + 2), dtype=complex)
-        gains[:, :SERIES_TERMS] = self.h * moment_weights(theta)
+        gains[:, :SERIES_TERMS] = self.h * moment_weights(self.w * self.h)
         gains[:, SERIES_TERMS] = rotation
         gains[:, SERIES_TERMS + 1] = 1j * self.w * rotation
-        self.gains = gains
-        self._czt = {}
+        # (each column at unit scale: a pair's smaller part keeps its own rounding)
+        self.scales = np.abs(gains).max(axis=0) + 1e-300
+        self.gains = gains / self.scales
+        # A column's real part Re sum_k a_k z^(k j) (z = exp(i theta)) is the sum over
+        # k = -nh .. nh of the Hermitian a_k / 2, conj(a_-k) / 2: two columns go in one
+        # complex transform, as its real and imaginary parts.  With k' = k + nh, Bluestein's
+        # k' j = (k'^2 + j^2 - (j - k')^2) / 2 makes it a convolution with a chirp.
+        k = np.arange(2 * nh + 1, dtype=float)
+        self.chirp_in = 0.5 * np.exp(0.5j * theta * k * k)
+        self.size = scipy.fft.next_fast_len(2 * nh + self.steps, real=False)
+        m = np.arange(self.size, dtype=float)
+        m[m >= self.steps] -= self.size          # the negative lags wrap around
+        self.kernel = scipy.fft.fft(np.exp(-0.5j * theta * m * m))
+        j = np.arange(self.steps, dtype=float)
+        self.chirp_out = np.exp(1j * theta * (0.5 * j * j - nh * j))
+        self._ahead = self.values.copy()
+        self._ahead_first = -1
+        self._ahead_columns = 0
+        self._phasors = (None, None)
 
     def covers(self, first: int, last: int) -> bool:
         """Return True if the table holds the steps from grid step ``first`` to ``last``."""
         i0, count = int(self.span[0]), int(self.span[1])
         return count > 0 and i0 <= first and last <= i0 + count
 
-    def fill(self, first: int, count: int) -> None:
-        """Compute the table for ``count`` steps from grid step ``first`` (at most its rows)."""
-        count = max(1, min(int(count), self.values.shape[0]))
-        transform = self._czt.get(count)
-        if transform is None:
-            transform = CZT(self.n_harmonics + 1, count, w=np.exp(1j * self.omega * self.h))
-            self._czt[count] = transform
-        phase = self.w * (first * self.h)
-        q = self.amplitudes * (np.cos(phase) + 1j * np.sin(phase))
-        x = np.zeros((SERIES_TERMS + 2, self.n_harmonics + 1), dtype=complex)
-        x[:, 1:] = (q[:, None] * self.gains).T
-        self.values[:count, :SERIES_TERMS + 2] = transform(x, axis=-1).real.T
+    def prepare(self, first: int, last: int) -> None:
+        """Have the table hold the steps from grid step ``first`` to ``last``; work ahead.
+
+        The next table starts three quarters into this one (so that a run of steps across
+        their seam lies in one of them).  Where this table holds the steps, a few columns
+        of the next are computed, enough to finish it before the run reaches its start at
+        this pace, and the next is taken once the run is in it; where neither holds them,
+        the table is computed afresh from ``first``.
+        """
+        columns = SERIES_TERMS + 2
+        if self.covers(first, last):
+            start = int(self.span[0]) + (3 * self.steps) // 4
+            if self._ahead_first != start:
+                self._ahead_first, self._ahead_columns = start, 0
+            left = (columns - self._ahead_columns) // 2
+            if left > 0:
+                calls = max(1, (start - last) // max(last - first, 1))
+                count = 2 * (left if first >= start else -(-left // calls))
+                self._columns(self._ahead, start, self._ahead_columns, count)
+                self._ahead_columns += count
+            if first >= start and last <= start + self.steps:
+                self._take_ahead()
+            return
+        start = self._ahead_first
+        if start >= 0 and start <= first and last <= start + self.steps:
+            self._columns(self._ahead, start, self._ahead_columns, columns - self._ahead_columns)
+            self._ahead_columns = columns
+            self._take_ahead()
+            return
+        self.fill(first)
+
+    def _take_ahead(self) -> None:
+        """Make the table computed ahead the table."""
+        self.values, self._ahead = self._ahead, self.values
+        self.span[0], self.span[1] = self._ahead_first, self.steps
+        self._ahead_first = -1
+
+    def fill(self, first: int) -> None:
+        """Compute the table from grid step ``first`` at once."""
+        self._columns(self.values, first, 0, SERIES_TERMS + 2)
         self.span[0] = first
-        self.span[1] = count
+        self.span[1] = self.steps
+        self._ahead_first = -1
+
+    def _columns(self, values: np.ndarray, first: int, column: int, count: int) -> None:
+        """Set ``count`` columns of a table from column ``column``, its steps from ``first``.
+
+        (``column`` and ``count`` even: the columns go in pairs.)
+        """
+        if count <= 0:
+            return
+        cached, q = self._phasors
+        if cached != first:
+            phase = self.w * (first * self.h)
+            q = self.amplitudes * (np.cos(phase) + 1j * np.sin(phase))
+            self._phasors = (first, q)
+        nh = self.n_harmonics
+        pairs = count // 2
+        a = q[:, None] * self.gains[:, column:column + count]
+        x = np.zeros((pairs, self.size), dtype=complex)
+        x[:, nh + 1:2 * nh + 1] = (a[:, 0::2] + 1j * a[:, 1::2]).T
+        x[:, nh - 1::-1] = (a[:, 0::2].conj() + 1j * a[:, 1::2].conj()).T
+        x[:, :2 * nh + 1] *= self.chirp_in
+        y = scipy.fft.ifft(scipy.fft.fft(x, axis=-1, overwrite_x=True) * self.kernel, axis=-1,
+                           overwrite_x=True)[:, :self.steps] * self.chirp_out
+        scales = self.scales[column:column + count]
+        values[:, column:column + count:2] = y.real.T * scales[0::2]
+        values[:, column + 1:column + count:2] = y.imag.T * scales[1::2]

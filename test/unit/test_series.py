@@ -46,7 +46,7 @@ def test_the_series_table_holds_the_moments_and_the_torque_of_every_step() -> No
     excitation = _excitation(MANY, omega)
     series = ForcingSeries(excitation, h, steps=300)
     assert series.enabled
-    series.fill(first, 300)
+    series.fill(first)
     assert series.covers(first, first + 300) and not series.covers(first - 1, first + 5)
     k = np.arange(1, MANY + 1)
     phasors = np.array(AMPLITUDES) * np.exp(1j * np.array(PHASES))
@@ -89,7 +89,7 @@ def test_the_series_matrix_maps_the_moments_as_the_whole_step_matrix_maps_the_ph
     nh, d = 100, 2 * stepper.data.n
     rng = np.random.default_rng(7)
     i = 98765
-    series.fill(i, 1)
+    series.fill(i)
     phase = series.w * (i * stepper.h)
     q = series.amplitudes * (np.cos(phase) + 1j * np.sin(phase))
     for m in range(table.size):
@@ -135,3 +135,19 @@ def test_many_harmonics_on_a_linear_oscillator_follow_its_closed_form(
     np.testing.assert_allclose(rows[:, 1], x, rtol=0, atol=1e-10 * np.max(np.abs(x)))
     np.testing.assert_allclose(rows[:, 2], v, rtol=0, atol=1e-10 * np.max(np.abs(v)))
     np.testing.assert_allclose(rows[:, 3], accel, rtol=0, atol=1e-10 * np.max(np.abs(accel)))
+
+
+def test_the_table_computed_ahead_is_the_table_computed_at_once() -> None:
+    """Advances through three tables: each taken over from ahead equals a fresh one."""
+    excitation = _excitation(MANY, 2.0 * math.pi * 60.0)
+    ahead = ForcingSeries(excitation, 1e-5, steps=200)
+    fresh = ForcingSeries(excitation, 1e-5, steps=200)
+    first = 777
+    for chunk in range(60):
+        start, end = first + 10 * chunk, first + 10 * (chunk + 1)
+        ahead.prepare(start, end)
+        assert ahead.covers(start, end)
+    i0 = int(ahead.span[0])
+    assert i0 == first + 3 * 150      # a new table three quarters into the last
+    fresh.fill(i0)
+    np.testing.assert_allclose(ahead.values, fresh.values, rtol=0, atol=1e-15 * 3.0 * MANY)
