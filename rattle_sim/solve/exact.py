@@ -934,22 +934,23 @@ def _cruise(record, t_end, i, i_stop, i_anchor, s, level, span, m, k_next, n_row
     ft_base = (level * sz.capacity + m) * sz.ft_block
     n_rows_cruise = sz.n_rows_ft if record else guards
     # the forcing series where its table holds the steps (the harmonics' columns else)
-    gt, series, at = flat.gt, forcing.series, forcing.series_span
+    # (one loop for both: the product's matrix, vector and columns chosen before it)
+    at = forcing.series_span
     by_series = level == 0 and table.gok[m] == 1 and at[0] <= i < at[0] + at[1]
+    matrix, base, vector = ft, ft_base, zv
+    first, columns, advance, n_rotate = d, n_forcing, 0, nh
     if by_series:
         i_stop = min(i_stop, at[0] + at[1])
-    gt_base = m * sz.gt_block
+        matrix, base, vector = flat.gt, m * sz.gt_block, forcing.series
+        first, columns = (i - at[0]) * SERIES_COLUMNS, SERIES_COLUMNS
+        advance, n_rotate = SERIES_COLUMNS, 0
     cur = 0
     nxt = rp
     n_guards = _cruise_guards(m, couplings, table, state, ws, sz, cur)
     blocked = False
     while i + s <= i_stop:
-        if by_series:
-            matvec_split(gt, gt_base, rp, slots, cur, d, series, (i - at[0]) * SERIES_COLUMNS,
-                         SERIES_COLUMNS, slots, nxt, n_rows_cruise)
-        else:
-            matvec_split(ft, ft_base, rp, slots, cur, d, zv, d, n_forcing, slots, nxt,
-                         n_rows_cruise)
+        matvec_split(matrix, base, rp, slots, cur, d, vector, first, columns, slots, nxt,
+                     n_rows_cruise)
         # (a non-finite state is outside too: the general step stops the run)
         if outside(slots, nxt, g_lo, g_hi, guards):
             blocked = True
@@ -958,9 +959,9 @@ def _cruise(record, t_end, i, i_stop, i_anchor, s, level, span, m, k_next, n_row
             if _grazes(ws, cur, nxt, n_guards, span):
                 blocked = True
                 break
-        # accept: the phasors one step on (at the end, by series), the slots change roles
-        if not by_series:
-            rotate(zv, d, nh, rotation_r, rotation_i, rot_base)
+        # accept: the phasors one step on (by series: once, at the end), the slots change roles
+        rotate(zv, d, n_rotate, rotation_r, rotation_i, rot_base)
+        first += advance
         cur, nxt = nxt, cur
         i += s
         if record:
