@@ -16,6 +16,8 @@ convolution by :mod:`scipy.fft`): ``O((nh + count) log)`` per moment for ``count
 where the whole-step matrix's harmonic columns cost ``O(rows nh)`` per step.
 """
 
+import math
+
 import numpy as np
 import scipy.fft
 
@@ -28,10 +30,10 @@ __all__ = ['ForcingSeries', 'moment_weights', 'SERIES_MIN_HARMONICS', 'SERIES_ST
 #: matrix's harmonic columns, as cheap and bitwise as before).
 SERIES_MIN_HARMONICS = 64
 
-#: Fine steps of one table of moments.  While a run uses one table the next is computed
-#: ahead, a column per advance (:meth:`ForcingSeries.prepare`), so that no advance pays for
-#: a whole table.
-SERIES_STEPS = 3072
+#: Fewest fine steps of one table of moments (a table takes what its transform's power-of-two
+#: length leaves).  While a run uses one table the next is computed ahead, a pair of columns
+#: per advance (:meth:`ForcingSeries.prepare`), so that no advance pays for a whole table.
+SERIES_STEPS = 2048
 
 #: Gauss-Legendre nodes of the moments' weights (exact for the polynomial part, and to
 #: rounding for the exponential of a harmonic turning up to a few radians per step).
@@ -67,7 +69,7 @@ class ForcingSeries:
 
     :param excitation: packed excitation ``[T_M, Omega_p, n, C.., S..]``
     :param h: the fine step [s]
-    :param steps: rows of a table
+    :param steps: fewest rows of a table
     """
 
     def __init__(self, excitation: np.ndarray, h: float, steps: int = SERIES_STEPS) -> None:
@@ -76,7 +78,9 @@ class ForcingSeries:
         self.omega = float(omega)
         self.n_harmonics = int(nh)
         self.enabled = nh >= SERIES_MIN_HARMONICS
-        self.steps = int(steps)
+        # the transform's length: a power of two with room for the steps and 2 nh + 1 lags
+        self.size = 1 << int(math.ceil(math.log2(2 * nh + int(steps))))
+        self.steps = self.size - 2 * nh
         self.values = np.zeros((self.steps if self.enabled else 1, SERIES_COLUMNS))
         self.values[:, SERIES_COLUMNS - 1] = 1.0
         self.span = np.zeros(2, dtype=np.int64)
@@ -99,7 +103,6 @@ class ForcingSeries:
         # k' j = (k'^2 + j^2 - (j - k')^2) / 2 makes it a convolution with a chirp.
         k = np.arange(2 * nh + 1, dtype=float)
         self.chirp_in = 0.5 * np.exp(0.5j * theta * k * k)
-        self.size = scipy.fft.next_fast_len(2 * nh + self.steps, real=False)
         m = np.arange(self.size, dtype=float)
         m[m >= self.steps] -= self.size          # the negative lags wrap around
         self.kernel = scipy.fft.fft(np.exp(-0.5j * theta * m * m))

@@ -45,7 +45,7 @@ def test_the_series_table_holds_the_moments_and_the_torque_of_every_step() -> No
     omega, h, first = 2.0 * math.pi * 60.0, 1e-5, 123457
     excitation = _excitation(MANY, omega)
     series = ForcingSeries(excitation, h, steps=300)
-    assert series.enabled
+    assert series.enabled and series.steps >= 300
     series.fill(first)
     assert series.covers(first, first + 300) and not series.covers(first - 1, first + 5)
     k = np.arange(1, MANY + 1)
@@ -58,7 +58,7 @@ def test_the_series_table_holds_the_moments_and_the_torque_of_every_step() -> No
         return float(np.sum((1j * k * omega * phasors * np.exp(1j * k * omega * t)).real))
 
     scale = float(np.sum(np.abs(phasors)))
-    for j in (0, 1, 157, 299):
+    for j in (0, 1, 157, series.steps - 1):
         t = (first + j) * h
         row = series.values[j]
         assert abs(row[SERIES_TERMS] - torque(t + h)) < 1e-11 * scale
@@ -143,11 +143,12 @@ def test_the_table_computed_ahead_is_the_table_computed_at_once() -> None:
     ahead = ForcingSeries(excitation, 1e-5, steps=200)
     fresh = ForcingSeries(excitation, 1e-5, steps=200)
     first = 777
-    for chunk in range(60):
+    offset = (3 * ahead.steps) // 4
+    for chunk in range(2 * offset // 10 + 6):
         start, end = first + 10 * chunk, first + 10 * (chunk + 1)
         ahead.prepare(start, end)
         assert ahead.covers(start, end)
     i0 = int(ahead.span[0])
-    assert i0 == first + 3 * 150      # a new table three quarters into the last
+    assert i0 == first + 2 * offset      # a new table three quarters into the last
     fresh.fill(i0)
     np.testing.assert_allclose(ahead.values, fresh.values, rtol=0, atol=1e-15 * 3.0 * MANY)
