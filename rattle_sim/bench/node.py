@@ -336,8 +336,11 @@ def lockstep(*, preset: str, rpm: float, executable: Optional[str] = None) -> di
     try:
         step = session.node.create_client(Trigger, '/rattle_sim/step')
         parameters = session.node.create_client(SetParameters, '/rattle_sim/set_parameters')
-        if not (step.wait_for_service(timeout_sec=300.0) and
-                parameters.wait_for_service(timeout_sec=30.0)):
+        if not parameters.wait_for_service(timeout_sec=300.0):  # a cold start compiles
+            raise NodeError('the node did not start')
+        if not step.wait_for_service(timeout_sec=300.0 if executable is None else 60.0):
+            if executable is not None:  # another install, from before the services
+                return {'skipped': 'the node offers no ~/step'}
             raise NodeError('the node did not offer ~/step')
 
         def call(client, request):
@@ -462,6 +465,8 @@ def format_case(case: str, figures: dict) -> str:
                 ', '.join(f'{x:.2f}' for x in figures['first_published_s']) +
                 ' s; stamps of the first received ' +
                 ', '.join(f'{x:.3f}' for x in figures['first_received_stamp_s']) + ' s)')
+    elif case == 'lockstep' and 'skipped' in figures:
+        return figures['skipped']
     elif case == 'lockstep':
         walls = ', '.join(f'{w * 1e3:.1f}' for w in figures['one_s_step_wall_s'])
         return (f'{figures["steps_per_s"]:.0f} steps of 1 ms per second from an rclpy client '
