@@ -39,7 +39,7 @@ import time
 from typing import Callable, Optional
 
 from rattle_sim.bench.node_loop import loop_pieces, PIECES
-from rattle_sim.errors import NodeError
+from rattle_sim.errors import NodeError, RattleSimError
 from rattle_sim.ros.session import ros_environment, Session, sim_node_command
 
 __all__ = ['CASES', 'NodeRun', 'run_node_bench', 'TARGETS']
@@ -381,8 +381,9 @@ def _case(name: str, *, preset: str, rpm: float, executable: Optional[str],
         return {'skipped': 'measured in-process, for this install only'} if executable else (
             loop_pieces(preset=preset, rpm=rpm))
     if name == 'engines':
-        return {engine: _report(run_node({**base, **bag, 'engine': engine,
-                                          'duration_s': REAL_TIME_S}, executable=executable))
+        return {engine: _report(run_node({**base, 'engine': engine, 'duration_s': REAL_TIME_S,
+                                          'record_path': f'{bag["record_path"]}_{engine}'},
+                                         executable=executable))
                 for engine in ('exact', 'dopri5')}
     counter, during, params = {}, None, {**base, 'duration_s': REAL_TIME_S}
     if name == 'real_time_recording':
@@ -446,8 +447,11 @@ def run_node_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0, cases=CASES
     with tempfile.TemporaryDirectory() as tmp:
         for case in cases:
             started = time.monotonic()
-            figures = _case(case, preset=preset, rpm=rpm, executable=executable,
-                            directory=Path(tmp))
+            try:
+                figures = _case(case, preset=preset, rpm=rpm, executable=executable,
+                                directory=Path(tmp))
+            except RattleSimError as exc:  # the case failed: said, and the next one runs
+                figures = {'failed': str(exc)}
             figures['verdict'] = _verdict(case, figures)
             report['cases'][case] = figures
             progress(f'{case}: {format_case(case, figures)} '
@@ -458,6 +462,8 @@ def run_node_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0, cases=CASES
 
 def format_case(case: str, figures: dict) -> str:
     """Return a one-line account of a case's figures and its target."""
+    if 'failed' in figures:
+        return f'failed: {figures["failed"]}'
     if case == 'start_up':
         text = ('first JointState received ' +
                 ', '.join(f'{x:.2f}' for x in figures['first_received_s']) +
