@@ -528,8 +528,6 @@ class BagRecorder:
         :param timestamp_ns: log time [ns]
         :param payload: CDR bytes (a memoryview is copied to bytes)
         """
-        if isinstance(payload, (memoryview, bytearray)):
-            payload = bytes(payload)
         self.write_many(((topic, msgtype, int(timestamp_ns), payload),))
 
     def write_many(self, messages: Sequence[tuple]) -> None:
