@@ -308,8 +308,13 @@ def test_two_simulators_in_two_namespaces_keep_their_data_apart(domain, probe):
         throttle1.publish(Float64(data=0.0))
         assert probe.spin_until(lambda: last('car1').get('condition') == 'coast' and
                                 last('car2').get('condition') == 'wot', 30.0)
+        # Each node counts /clock's publishers once a second; discovery of the other one can
+        # lag behind a loaded machine's first ticks, so wait for the warning, then check it.
+        assert probe.spin_until(lambda: all('2 publishers on /clock' in
+                                            last(ns).get('message', '')
+                                            for ns in ('car1', 'car2')), 30.0), \
+            [last(ns).get('message') for ns in ('car1', 'car2')]
         for ns in ('car1', 'car2'):
-            assert '2 publishers on /clock' in last(ns)['message']
             assert last(ns)['level'] != bytes([0])
         assert last('car2')['throttle_received'] == '0'
     finally:
