@@ -5,7 +5,7 @@ tests neither see each other nor send traffic beyond the loopback interface.
 Waiting is done by spinning with a deadline, never by bare sleeps.
 """
 
-import itertools
+from collections import deque
 import os
 from pathlib import Path
 import signal
@@ -18,15 +18,24 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-_domains = itertools.count((os.getpid() * 7) % 60)
+from rattle_sim.ros import domains
+
+#: The domains of the latest tests, held so that no other test process takes them.
+_held = deque(maxlen=8)
 
 #: Repository root.
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def next_domain_id() -> int:
-    """Return a ROS domain id unused by earlier tests of this run (1..100)."""
-    return 1 + next(_domains) % 100
+    """Return a ROS domain id (1..100) that no other process holds, nor recent tests here.
+
+    The claim (:mod:`rattle_sim.ros.domains`) lasts while the next eight are taken: tests
+    in one process run one after the other, and tests in other processes (pytest-xdist
+    workers, a second run) skip it.
+    """
+    _held.append(domains.claim(1, 100))
+    return _held[-1].domain_id
 
 
 def ros_env(domain_id: int) -> dict:

@@ -37,7 +37,6 @@ import argparse
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 import difflib
-import itertools
 import os
 from pathlib import Path
 import re
@@ -47,6 +46,7 @@ import tempfile
 from typing import List, Sequence, Tuple, Union
 
 from rattle_sim.errors import DocsError, InputError
+from rattle_sim.ros import domains
 
 __all__ = ['Block', 'check_file', 'check_files', 'find_blocks', 'main', 'masked',
            'regenerate_file', 'run_block']
@@ -68,9 +68,6 @@ COMMAND_TIMEOUT_S = 180.0
 #: Run before every command: ``ros2 run rattle_sim TOOL ...`` runs TOOL.
 PRELUDE = ('ros2() { if [ "$1" = run ] && [ "$2" = rattle_sim ]; then shift 2; "$@"; '
            'else command ros2 "$@"; fi; }\n')
-
-#: Counts the blocks run by this process: each gets a ROS domain of its own.
-_BLOCKS = itertools.count()
 
 _NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?')
 
@@ -143,13 +140,13 @@ def find_blocks(path: Union[str, Path], text: Union[str, None] = None) -> List[B
     return blocks
 
 
-def _environment(folder: Path) -> dict:
+def _environment(folder: Path, domain_id: int) -> dict:
     env = dict(os.environ)
     env.update({
         'PATH': str(Path(sys.executable).parent) + os.pathsep + env.get('PATH', ''),
         'REPO': str(REPO), 'PYTHONUNBUFFERED': '1', 'RCUTILS_COLORIZED_OUTPUT': '0',
         'RCUTILS_LOGGING_BUFFERED_STREAM': '0', 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-        'ROS_DOMAIN_ID': str(1 + (os.getpid() + next(_BLOCKS)) % 100),
+        'ROS_DOMAIN_ID': str(domain_id),
         'HOME': env.get('HOME', str(folder)),
     })
     env.setdefault('NUMBA_CACHE_DIR', str(REPO / '.numba_cache'))
@@ -174,9 +171,17 @@ def run_block(block: Block) -> List[Tuple[str, List[str]]]:
 
     :raises RuntimeError: if the setup fails
     """
+    domain = domains.claim(1, 100)  # a ROS domain of its own while it runs
+    try:
+        return _run_in_folder(block, domain.domain_id)
+    finally:
+        domain.release()
+
+
+def _run_in_folder(block: Block, domain_id: int) -> List[Tuple[str, List[str]]]:
     with tempfile.TemporaryDirectory(prefix='rattle_real_output_') as tmp:
         folder = Path(tmp)
-        env = _environment(folder)
+        env = _environment(folder, domain_id)
         if block.setup:
             result = subprocess.run(['bash', '-c', PRELUDE + block.setup], cwd=folder,
                                     env=env, capture_output=True, text=True,

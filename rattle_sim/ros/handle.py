@@ -29,7 +29,6 @@ it, discovers it within that time instead of the default's up to 3 s.
 
 from collections import deque
 import contextlib
-import itertools
 import os
 from pathlib import Path
 import shutil
@@ -42,6 +41,7 @@ import time
 from typing import Callable, Mapping, Optional, Sequence, Union
 
 from rattle_sim.errors import InputError, NodeError
+from rattle_sim.ros import domains
 
 __all__ = ['find_sim_node', 'SimHandle', 'SimNodeError']
 
@@ -53,8 +53,6 @@ PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES
 
 #: Messages kept per topic.
 KEEP = 200_000
-
-_domains = itertools.count((os.getpid() * 13) % 97)
 
 
 class SimNodeError(NodeError):
@@ -84,11 +82,6 @@ def find_sim_node() -> str:
         if candidate and Path(candidate).exists():
             return str(candidate)
     raise SimNodeError('sim_node is not installed (set RATTLE_SIM_NODE to its path)')
-
-
-def _private_domain() -> int:
-    """Return a ROS domain id for a new session (100 .. 199, different per session)."""
-    return 100 + next(_domains) % 100
 
 
 @contextlib.contextmanager
@@ -126,7 +119,8 @@ class SimHandle:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
-        self.domain_id = _private_domain() if domain_id is None else int(domain_id)
+        self._domain = domains.claim(100, 199) if domain_id is None else None
+        self.domain_id = self._domain.domain_id if domain_id is None else int(domain_id)
         self.lockstep = bool(lockstep)
         self.bag = Path(record) if record else None
         self.t = 0.0
@@ -405,4 +399,6 @@ class SimHandle:
             self.node.destroy_node()
             rclpy.try_shutdown(context=self.context)
         self._log_file.close()
+        if self._domain is not None:
+            self._domain.release()
         return self.process.returncode
