@@ -11,7 +11,7 @@ applies from the next integration step with the state carried over (paper
 from dataclasses import dataclass
 import math
 import threading
-from typing import Union
+from typing import NamedTuple, Union
 
 import numpy as np
 
@@ -52,6 +52,23 @@ class LiveInputs:
     wot_override: Union[TorqueProfile, None] = None
 
 
+class _EndLoads(NamedTuple):
+    """The loads at one engine speed between which the throttle blends.
+
+    :param wot: the packed WOT excitation (see :mod:`rattle_sim.model.engine`)
+    :param coast: the packed coast excitation
+    :param wot_padded: ``wot`` with zero harmonics up to the longer profile's count
+    :param coast_padded: ``coast`` likewise
+    :param drag_accel: g_D = P M^-1 T_D, the drags in relative coordinates [rad/s² or m/s²]
+    """
+
+    wot: np.ndarray
+    coast: np.ndarray
+    wot_padded: np.ndarray
+    coast_padded: np.ndarray
+    drag_accel: np.ndarray
+
+
 class LiveSimulation:
     """A driveline integrated in chunks under live inputs.
 
@@ -86,6 +103,7 @@ class LiveSimulation:
         self.ramp_s = float(ramp_s)
         self._lock = threading.Lock()
         self._load_key = None
+        self._ends = None
         layout = self.stepper.layout
         self._state_columns = np.array([layout.column(name, quantity)
                                         for quantity in ('delta', 'rate', 'force')
@@ -177,9 +195,34 @@ class LiveSimulation:
         if key == self._load_key:
             return
         self._load_key = key
-        excitation = self.profile().excitation(self.engine.omega(rpm))
-        drags = self.scenario.driveline.drag_vector(self.drags.at(rpm))
-        self.stepper.set_load(excitation, self.scenario.model.drag_accel(drags))
+        ends = self._end_loads(rpm)
+        if self.throttle >= 1.0:
+            excitation = ends.wot
+        elif self.throttle <= 0.0:
+            excitation = ends.coast
+        else:  # blend() phasor by phasor: the packed excitation is linear in the throttle
+            w = self.throttle
+            excitation = w * ends.wot_padded + (1.0 - w) * ends.coast_padded
+            excitation[1:3] = ends.wot_padded[1:3]  # the firing frequency and harmonic count
+        self.stepper.set_load(excitation, ends.drag_accel)
+
+    def _end_loads(self, rpm: float) -> '_EndLoads':
+        """Return the WOT and coast excitations and the drags at ``rpm`` (kept per speed).
+
+        A controller moves the throttle every few milliseconds at one speed: the load of
+        each throttle is then a blend of two arrays, not of two interpolated profiles.
+        """
+        key = (rpm, id(self.inputs.wot_override))
+        if self._ends is None or self._ends[0] != key:
+            omega = self.engine.omega(rpm)
+            wot = self.inputs.wot_override or self.engine.wot_profile(rpm)
+            coast = self.engine.coast_profile(rpm)
+            n = max(wot.n_harmonics, coast.n_harmonics)
+            drags = self.scenario.driveline.drag_vector(self.drags.at(rpm))
+            self._ends = (key, _EndLoads(
+                wot.excitation(omega), coast.excitation(omega), wot.padded(n).excitation(omega),
+                coast.padded(n).excitation(omega), self.scenario.model.drag_accel(drags)))
+        return self._ends[1]
 
     def reset(self) -> None:
         """Start again at t = 0 from the static operating point of the current inputs.

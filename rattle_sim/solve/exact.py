@@ -1657,9 +1657,29 @@ class ExactStepper(Stepper):
                 and np.array_equal(drag_accel, self.drag_accel)):
             return
         _, omega, nh, _, _ = unpack_excitation(excitation, 0)
-        self.table.ensure_harmonics(nh)
+        grown = self.table.ensure_harmonics(nh)
+        same_tone = (not _initial and not grown and
+                     np.array_equal(excitation[1:3], self.excitation[1:3]))
         self.excitation = excitation
         self.drag_accel = drag_accel
+        if not same_tone:
+            self._set_tone(omega, nh)
+        self.series = ForcingSeries(excitation, self.h)
+        self.table.refresh(excitation, drag_accel)
+        if _initial:
+            self.ist[I_CODE] = initialize(self.x, self._torque(), self.couplings,
+                                          self.drag_accel, self._state(), self.counts)
+        else:
+            self.counts[ev.EV_LOAD] += 1
+            self.ist[I_CODE] = settle_config(self.x, self._torque(), self.couplings,
+                                             self.drag_accel, self._state(), self.counts)
+
+    def _set_tone(self, omega: float, nh: int) -> None:
+        """Set what the firing frequency and the number of harmonics fix: rotations, Taylor terms.
+
+        :param omega: the firing angular frequency [rad/s]
+        :param nh: the number of harmonics
+        """
         k = np.arange(1, max(nh, 1) + 1)
         angles = np.outer(self.steps[:2], k * omega)
         self.rotr = np.ascontiguousarray(np.cos(angles))
@@ -1677,15 +1697,6 @@ class ExactStepper(Stepper):
             coarse, self.coarse_enabled = fine, False
         self.kh = np.array([fine, coarse], dtype=np.int64)
         self.harmonic_rows = ev.harmonic_taylor_table(omega, nh, TAYLOR_ROWS)
-        self.series = ForcingSeries(excitation, self.h)
-        self.table.refresh(excitation, drag_accel)
-        if _initial:
-            self.ist[I_CODE] = initialize(self.x, self._torque(), self.couplings,
-                                          self.drag_accel, self._state(), self.counts)
-        else:
-            self.counts[ev.EV_LOAD] += 1
-            self.ist[I_CODE] = settle_config(self.x, self._torque(), self.couplings,
-                                             self.drag_accel, self._state(), self.counts)
 
     def _step_impl(self, t_end: float, record: bool, rows: np.ndarray) -> int:
         """Propagate to ``t_end``, building modes on first visit; return the rows written.

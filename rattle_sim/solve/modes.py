@@ -593,7 +593,8 @@ class ModeTable:
 
     Its arrays (:class:`ModeArrays`, each an attribute of the same name) are indexed by a
     mode's slot (in order of first visit); ``lookup[code]`` is the slot of a mode code,
-    or -1 before its first visit.  ``steps[l]`` is the step length of level ``l`` (0:
+    or -1 before its first visit and, after a change of load, until its next use
+    (:meth:`refresh`).  ``steps[l]`` is the step length of level ``l`` (0:
     the fine step that samples the output, 1: the coarse step used where no output is
     recorded).
 
@@ -608,6 +609,13 @@ class ModeTable:
         self.lookup = np.full(data.n_codes, -1, dtype=np.int64)
         self.codes = []
         self._systems = {}
+        #: ``{code: slot}`` of the modes built under an earlier load (see :meth:`refresh`).
+        self._stale = {}
+        #: Modes brought up to a new load (see :meth:`refresh`).
+        self.refreshes = 0
+        #: ``{slot: (Omega_p, n_h)}``: the tone whose harmonic responses a slot holds.
+        self._tones = {}
+        self._arrays = None
         self.build_s = 0.0
         self.n_harmonics_capacity = max(1, int(max_harmonics))
         self.capacity = 0
@@ -652,6 +660,9 @@ class ModeTable:
                 array[tuple(slice(0, size) for size in old.shape)] = old
             setattr(self, name, array)
         self.capacity = capacity
+        self._arrays = None
+        if names is not None:  # the harmonic arrays start afresh
+            self._tones = {}
 
     def ensure_harmonics(self, n_harmonics: int) -> bool:
         """Make room for ``n_harmonics`` harmonic responses; return True if arrays moved.
@@ -666,7 +677,9 @@ class ModeTable:
 
     def arrays(self) -> ModeArrays:
         """Return the table's arrays as the kernels take them (:class:`ModeArrays`)."""
-        return ModeArrays(*(getattr(self, name) for name in ModeArrays._fields))
+        if self._arrays is None:
+            self._arrays = ModeArrays(*(getattr(self, name) for name in ModeArrays._fields))
+        return self._arrays
 
     # Modes ---------------------------------------------------------------------------------
 
@@ -685,6 +698,8 @@ class ModeTable:
         """
         if self.lookup[code] >= 0:
             return int(self.lookup[code])
+        if code in self._stale:  # built under an earlier load: its load parts only
+            return self._relink(code, excitation, drag_accel)
         start = time.perf_counter()
         slot = len(self.codes)
         if slot == self.capacity:
@@ -733,31 +748,50 @@ class ModeTable:
                 raise SimulationError(msg)
         guard_taylor_rows(m.a, m.fx, self.gpw[slot])
         self.gok[slot] = 1 if self.kloc[0, slot] < SERIES_TERMS else 0
-        self.lookup[code] = slot
         self.codes.append(int(code))
-        refresh_load(slot, slot + 1, np.ascontiguousarray(excitation, dtype=float),
-                     np.ascontiguousarray(drag_accel, dtype=float), self.steps,
-                     self.data.arrays(), self.arrays())
-        if not (np.isfinite(self.xr[slot]).all() and np.isfinite(self.xi[slot]).all()):
-            msg = (f'mode {describe_mode(self.data, code)} resonates with an engine harmonic '
-                   '(an undamped mode at a harmonic frequency)')
-            raise SimulationError(msg)
+        self._load(code, slot, excitation, drag_accel)
+        self.build_s += time.perf_counter() - start
+        return slot
+
+    def _load(self, code: int, slot: int, excitation: np.ndarray,
+              drag_accel: np.ndarray) -> None:
+        """Compute a slot's load-dependent parts and link its code to it.
+
+        :raises SimulationError: if the mode resonates with an engine harmonic
+        """
+        excitation = np.ascontiguousarray(excitation, dtype=float)
+        tone = (float(excitation[1]), float(excitation[2]))  # Omega_p, n_h
+        harmonics = self._tones.get(slot) != tone
+        refresh_load(slot, slot + 1, excitation, np.ascontiguousarray(drag_accel, dtype=float),
+                     self.steps, self.data.arrays(), self.arrays(), harmonics)
+        if harmonics:
+            if not (np.isfinite(self.xr[slot]).all() and np.isfinite(self.xi[slot]).all()):
+                msg = (f'mode {describe_mode(self.data, code)} resonates with an engine '
+                       'harmonic (an undamped mode at a harmonic frequency)')
+                raise SimulationError(msg)
+            self._tones[slot] = tone
+        self.lookup[code] = slot
+
+    def _relink(self, code: int, excitation: np.ndarray, drag_accel: np.ndarray) -> int:
+        """Bring a mode built under an earlier load up to the current one; return its slot."""
+        start = time.perf_counter()
+        slot = self._stale.pop(code)
+        self._load(code, slot, excitation, drag_accel)
+        self.refreshes += 1
         self.build_s += time.perf_counter() - start
         return slot
 
     def refresh(self, excitation: np.ndarray, drag_accel: np.ndarray) -> None:
-        """Recompute every built mode's load-dependent parts for a new load."""
-        if not self.codes:
-            return
-        refresh_load(0, len(self.codes), np.ascontiguousarray(excitation, dtype=float),
-                     np.ascontiguousarray(drag_accel, dtype=float), self.steps,
-                     self.data.arrays(), self.arrays())
-        size = len(self.codes)
-        if not (np.all(np.isfinite(self.xr[:size])) and np.all(np.isfinite(self.xi[:size]))):
-            bad = next(i for i in range(size) if not np.all(np.isfinite(self.xr[i])))
-            msg = (f'mode {describe_mode(self.data, self.codes[bad])} resonates with an engine '
-                   'harmonic (an undamped mode at a harmonic frequency)')
-            raise SimulationError(msg)
+        """Take a new load: every built mode's load-dependent parts are recomputed on its next use.
+
+        The modes keep their slots and their matrices; :meth:`add` (which the kernel asks
+        for as for a mode not built yet) recomputes a mode's parts for the load of that
+        time.  A live run changes its load every few milliseconds and uses few of its
+        modes in between, so this costs per mode used, not per mode built.
+        """
+        linked = np.flatnonzero(self.lookup >= 0)
+        self._stale.update(zip(linked.tolist(), self.lookup[linked].tolist()))
+        self.lookup[linked] = -1
 
     def matrices(self, code: int) -> ModeMatrices:
         """Return the linear system of mode ``code`` (built or not; each computed once)."""
@@ -783,87 +817,109 @@ class ModeTable:
 
 
 @njit
-def refresh_load(first, last, excitation, drag_accel, steps, couplings, table):
+def refresh_load(first, last, excitation, drag_accel, steps, couplings, table, harmonics):
     """Recompute the load-dependent parts of mode slots ``first .. last - 1``.
 
-    ``c = b0 + bd g_D + be T_M`` (also the last column of ``ac``), ``f0 = fb0 + fbd g_D
-    + fe T_M``, ``Psi c`` on every cached step fraction (the last column of ``flow``),
-    the harmonic responses ``X_k = (i k Omega - A)^-1 be`` (and their columns in
-    ``resp``) with their forces ``fx X_k + fe`` (NaN where a harmonic meets an
-    undamped mode), and the whole-step matrix of each level (see :func:`_step_matrix`).
+    The constant response (:func:`_constant_response`), the harmonic responses
+    (:func:`_harmonic_responses`, only if ``harmonics``: they depend on the firing
+    frequency and the number of harmonics, not on the amplitudes), the whole-step matrix
+    of each level (:func:`_step_matrix`) and the series matrix (:func:`_series_matrix`).
 
     :param excitation: packed excitation ``[T_M, Omega_p, n_h, C_1..C_nh, S_1..S_nh]``
     :param drag_accel: g_D, shape (n,)
     :param steps: the step length of each level [s]
     :param couplings: the couplings' arrays (:class:`Couplings`)
     :param table: the table's arrays (:class:`ModeArrays`), written in place
+    :param harmonics: recompute the harmonic responses too (False: they hold for this
+        firing frequency and number of harmonics already)
     """
-    a, b0, bd, be, fe, stuck = table.a, table.b0, table.bd, table.be, table.fe, table.stuck
-    fx, fb0, fbd, c, f0 = table.fx, table.fb0, table.fbd, table.c, table.f0
-    xr, xi, fxr, fxi, resp = table.xr, table.xi, table.fxr, table.fxi, table.resp
-    flow, psi, ac = table.flow, table.psi, table.ac
-    n = fx.shape[1]
-    d = 2 * n
     t_mean, omega, nh, _, _ = unpack_excitation(excitation, 0)
-    levels = psi.shape[0]
-    points = psi.shape[2]
     for m in range(first, last):
-        for i in range(d):
-            acc = b0[m, i] + be[m, i] * t_mean
-            for j in range(n):
-                acc += bd[m, i, j] * drag_accel[j]
-            c[m, i] = acc
-            ac[m, d, i] = acc
-        for i in range(n):
-            acc = fb0[m, i] + fe[m, i] * t_mean
-            for j in range(n):
-                acc += fbd[m, i, j] * drag_accel[j]
-            f0[m, i] = acc
-        for level in range(levels):
-            for g in range(points):
-                for i in range(d):
-                    acc = 0.0
-                    for j in range(d):
-                        acc += psi[level, m, g, i, j] * c[m, j]
-                    flow[level, m, g, d, i] = acc
-        system = np.empty((d, d), dtype=np.complex128)
-        rhs = np.empty(d, dtype=np.complex128)
-        for k in range(nh):
-            w = (k + 1) * omega
-            for i in range(d):
-                for j in range(d):
-                    system[i, j] = -a[m, i, j]
-                system[i, i] += 1j * w
-                rhs[i] = be[m, i]
-            if np.all(be[m] == 0.0):
-                for i in range(d):
-                    xr[m, k, i] = 0.0
-                    xi[m, k, i] = 0.0
-            else:
-                x = np.linalg.solve(system, rhs)
-                for i in range(d):
-                    xr[m, k, i] = x[i].real
-                    xi[m, k, i] = x[i].imag
-            for j in range(n):
-                if stuck[m, j]:
-                    xr[m, k, j] = 0.0
-                    xi[m, k, j] = 0.0
-                    xr[m, k, n + j] = 0.0
-                    xi[m, k, n + j] = 0.0
-            for i in range(d):
-                resp[m, k, i] = xr[m, k, i]
-                resp[m, nh + k, i] = -xi[m, k, i]
-            for i in range(n):
-                accr = fe[m, i]
-                acci = 0.0
-                for j in range(d):
-                    accr += fx[m, i, j] * xr[m, k, j]
-                    acci += fx[m, i, j] * xi[m, k, j]
-                fxr[m, k, i] = accr
-                fxi[m, k, i] = acci
-        for level in range(levels):
+        _constant_response(m, t_mean, drag_accel, table)
+        if harmonics:
+            _harmonic_responses(m, omega, nh, table)
+        for level in range(table.psi.shape[0]):
             _step_matrix(level, m, steps[level], excitation, drag_accel, couplings, table)
         _series_matrix(m, steps[0], excitation, drag_accel, couplings, table)
+
+
+@njit
+def _constant_response(m, t_mean, drag_accel, table):
+    """Set a mode's constant forcing and its flow over the cached step fractions.
+
+    ``c = b0 + bd g_D + be T_M`` (also the last column of ``ac``), ``f0 = fb0 + fbd g_D
+    + fe T_M`` and ``Psi c`` on every cached step fraction (the last column of ``flow``).
+    """
+    b0, bd, be, fe, fb0, fbd = table.b0, table.bd, table.be, table.fe, table.fb0, table.fbd
+    c, f0, flow, psi, ac = table.c, table.f0, table.flow, table.psi, table.ac
+    n = fe.shape[1]
+    d = 2 * n
+    for i in range(d):
+        acc = b0[m, i] + be[m, i] * t_mean
+        for j in range(n):
+            acc += bd[m, i, j] * drag_accel[j]
+        c[m, i] = acc
+        ac[m, d, i] = acc
+    for i in range(n):
+        acc = fb0[m, i] + fe[m, i] * t_mean
+        for j in range(n):
+            acc += fbd[m, i, j] * drag_accel[j]
+        f0[m, i] = acc
+    for level in range(psi.shape[0]):
+        for g in range(psi.shape[2]):
+            for i in range(d):
+                acc = 0.0
+                for j in range(d):
+                    acc += psi[level, m, g, i, j] * c[m, j]
+                flow[level, m, g, d, i] = acc
+
+
+@njit
+def _harmonic_responses(m, omega, nh, table):
+    """Set a mode's responses to unit harmonics of the firing frequency ``omega`` [rad/s].
+
+    ``X_k = (i k Omega - A)^-1 be`` (and their columns in ``resp``) with their forces
+    ``fx X_k + fe``; NaN where a harmonic meets an undamped mode.
+    """
+    a, be, fe, fx, stuck = table.a, table.be, table.fe, table.fx, table.stuck
+    xr, xi, fxr, fxi, resp = table.xr, table.xi, table.fxr, table.fxi, table.resp
+    n = fx.shape[1]
+    d = 2 * n
+    system = np.empty((d, d), dtype=np.complex128)
+    rhs = np.empty(d, dtype=np.complex128)
+    for k in range(nh):
+        w = (k + 1) * omega
+        for i in range(d):
+            for j in range(d):
+                system[i, j] = -a[m, i, j]
+            system[i, i] += 1j * w
+            rhs[i] = be[m, i]
+        if np.all(be[m] == 0.0):
+            for i in range(d):
+                xr[m, k, i] = 0.0
+                xi[m, k, i] = 0.0
+        else:
+            x = np.linalg.solve(system, rhs)
+            for i in range(d):
+                xr[m, k, i] = x[i].real
+                xi[m, k, i] = x[i].imag
+        for j in range(n):
+            if stuck[m, j]:
+                xr[m, k, j] = 0.0
+                xi[m, k, j] = 0.0
+                xr[m, k, n + j] = 0.0
+                xi[m, k, n + j] = 0.0
+        for i in range(d):
+            resp[m, k, i] = xr[m, k, i]
+            resp[m, nh + k, i] = -xi[m, k, i]
+        for i in range(n):
+            accr = fe[m, i]
+            acci = 0.0
+            for j in range(d):
+                accr += fx[m, i, j] * xr[m, k, j]
+                acci += fx[m, i, j] * xi[m, k, j]
+            fxr[m, k, i] = accr
+            fxi[m, k, i] = acci
 
 
 @njit

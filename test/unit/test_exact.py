@@ -442,6 +442,32 @@ def test_a_tip_out_carries_the_state_over_and_matches_dopri5() -> None:
     assert exact.counters()['events']['load'] == 2
 
 
+def test_a_load_change_recomputes_the_modes_it_uses_as_an_eager_refresh_would() -> None:
+    """After a load change each mode's load parts are recomputed on its next use only.
+
+    A second stepper recomputes every built mode at once (what a change of load cost
+    before): both give the same samples to rounding (the kernel pauses to recompute a
+    mode, as on a first visit), and the lazy one recomputed fewer modes than it built.
+    A mode left with the old load would be off by the load's change, 100 % of it.
+    """
+    wot = build_scenario('clutch_a', 'wot', 1800.0)
+    coast = build_scenario('clutch_a', 'coast', 1800.0)
+    lazy, eager = ExactStepper(wot, EngineOptions()), ExactStepper(wot, EngineOptions())
+    runs = []
+    for stepper in (lazy, eager):
+        stepper.advance(0.1)
+        stepper.set_load(coast.excitation, coast.drag_accel)
+        stepper.advance(0.2)
+        stepper.set_load(wot.excitation, wot.drag_accel)
+        if stepper is eager:
+            for code in list(stepper.table.codes):
+                stepper.table.add(code, stepper.excitation, stepper.drag_accel)
+        runs.append(stepper.advance(0.21))  # 10 ms: few of the modes built
+    scale = np.max(np.abs(runs[1]), axis=0) + 1e-300
+    assert np.max(np.abs(runs[0] - runs[1]) / scale) < 1e-9
+    assert 0 < lazy.table.refreshes < eager.table.refreshes
+
+
 # --- chattering and failures ---------------------------------------------------------------
 
 def test_a_preload_step_pointing_back_holds_the_coordinate_without_chattering(
