@@ -18,7 +18,8 @@ Cases (see :data:`TARGETS` for what each must reach):
   profile;
 * ``free_running`` and ``free_running_recording``: ``real_time_factor`` 0;
 * ``throttle_1khz`` and ``throttle_10khz``: a controller's ``/throttle`` stream,
-  alternating 0 and 1, for :data:`STREAM_S` seconds; sent = received + lost is
+  swinging 0 -> 1 -> 0 once a second (a new value in every message), for
+  :data:`STREAM_S` seconds; sent = received + lost is
   checked against the bench's own count;
 * ``profile_1000``: a 1000-harmonic ``engine_torque_profile`` at real time;
 * ``start_up``: the first ``JointState`` that a subscriber waiting before the
@@ -30,7 +31,6 @@ from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
-import random
 import re
 import statistics
 import subprocess
@@ -40,6 +40,7 @@ from typing import Callable, Optional
 
 from rattle_sim.bench.node_loop import loop_pieces, PIECES
 from rattle_sim.errors import NodeError, RattleSimError
+from rattle_sim.ros import domains
 from rattle_sim.ros.session import ros_environment, Session, sim_node_command
 
 __all__ = ['CASES', 'NodeRun', 'run_node_bench', 'TARGETS']
@@ -186,11 +187,12 @@ def run_node(params: dict, *, executable: Optional[str] = None, domain: Optional
 
     :param params: the node's parameters (``duration_s`` among them)
     :param executable: the ``sim_node`` to run (default: the one of this install)
-    :param domain: the ROS domain (default: a random private one)
+    :param domain: the ROS domain (default: a private one, see :mod:`rattle_sim.ros.domains`)
     :param during: called with the domain once the node runs (an input stream, say); the
         CPU window is the time it takes, or the steady part of the run without it
     """
-    domain = random.randint(101, 200) if domain is None else domain
+    claimed = domains.claim(101, 200) if domain is None else None  # held until the return
+    domain = claimed.domain_id if domain is None else domain
     command = sim_node_command(params)
     if executable:
         command[0] = executable
@@ -221,7 +223,12 @@ def run_node(params: dict, *, executable: Optional[str] = None, domain: Optional
 
 
 def _stream(rate_hz: float, duration_s: float, counter: dict) -> Callable[[int], None]:
-    """Return a ``during`` that publishes ``/throttle`` 0, 1, 0, ... at ``rate_hz``."""
+    """Return a ``during`` that publishes ``/throttle`` at ``rate_hz``, as a controller would.
+
+    The throttle swings 0 -> 1 -> 0 once a second (``0.5 - 0.5 cos(2 pi t)``), so every
+    message carries a new value and every chunk of the node takes a new load: a tip-in
+    and a tip-out each second, through every throttle between.
+    """
     def publish(domain: int) -> None:
         from std_msgs.msg import Float64
 
@@ -231,7 +238,6 @@ def _stream(rate_hz: float, duration_s: float, counter: dict) -> Callable[[int],
             deadline = time.monotonic() + 30.0
             while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
                 time.sleep(0.01)
-            messages = [Float64(data=0.0), Float64(data=1.0)]
             period, burst = 1.0 / rate_hz, max(1, int(rate_hz / 1000.0))
             start = time.monotonic()
             sent = 0
@@ -243,7 +249,8 @@ def _stream(rate_hz: float, duration_s: float, counter: dict) -> Callable[[int],
                 if due > now:
                     time.sleep(due - now)
                 for _ in range(burst):
-                    publisher.publish(messages[sent % 2])
+                    publisher.publish(Float64(data=0.5 - 0.5 * math.cos(2 * math.pi * sent
+                                                                        * period)))
                     sent += 1
             counter['sent'] = sent
             time.sleep(0.5)  # let the last messages arrive before the node stops
@@ -285,7 +292,8 @@ def start_up(*, preset: str, executable: Optional[str] = None,
 
     published, received, missed = [], [], []
     for _ in range(repeats):
-        domain = random.randint(101, 200)
+        claimed = domains.claim(101, 200)  # held until the next repeat claims its own
+        domain = claimed.domain_id
         session = Session('rattle_bench_probe', domain)
         got = []
         session.node.create_subscription(
@@ -325,7 +333,8 @@ def lockstep(*, preset: str, rpm: float, executable: Optional[str] = None) -> di
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
-    domain = random.randint(101, 200)
+    claimed = domains.claim(101, 200)  # held until the return
+    domain = claimed.domain_id
     session = Session('rattle_bench_stepper', domain)
     command = sim_node_command({'preset': preset, 'engine_rpm': rpm, 'start_paused': 'true',
                                 'step_s': 0.001})
@@ -559,9 +568,9 @@ def page_lines(report: dict, baseline: Optional[dict] = None) -> list:
               "between them; the bag writer is the node's child process.",
               '- Real-time factor, lateness, late chunks, falling behind and input counts: '
               "the node's own summary line at exit.",
-              f'- Input streams: `/throttle` alternating 0 and 1 for {STREAM_S:g} s from an '
-              'rclpy publisher in the bench process (1 kHz: one message per ms; 10 kHz: ten '
-              'per ms).',
+              f'- Input streams: `/throttle` = 0.5 - 0.5 cos(2 pi t) (a new value in every '
+              f'message) for {STREAM_S:g} s from an rclpy publisher in the bench process '
+              '(1 kHz: one message per ms; 10 kHz: ten per ms).',
               f'- Large profile: one `engine_torque_profile` of {PROFILE_HARMONICS} harmonics '
               '(amplitudes 200/k N m) at real time, 30 s.']
     return lines
