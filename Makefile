@@ -43,10 +43,15 @@ check: $(STAMP)
 	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
 	$(VPY) -m pytest -q test/unit
 
+# Test processes side by side (pytest-xdist); each test's node has a ROS domain of its own
+# (rattle_sim.ros.domains), so they never meet.  TEST_JOBS=0 runs them in this process.
+TEST_JOBS ?= 2
+
 # Everything: lint, the unit, node and system tiers, and the example package's tests.
 test: $(STAMP)
 	$(VPY) -m flake8 rattle_sim test launch scripts/sim_node examples
-	$(VPY) -m pytest -q --durations=15 test examples/tip_out_shaper/test
+	$(VPY) -m pytest -q -n $(TEST_JOBS) --dist worksteal --durations=15 \
+		test examples/tip_out_shaper/test
 
 clean:
 	rm -rf build install log $(VENV) .numba_cache .pytest_cache .ruff_cache *.egg-info

@@ -70,15 +70,24 @@ def test_a_marker_must_stand_on_a_block_of_commands(tmp_path):
         find_blocks(doc)
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-def test_every_real_output_block_of_the_docs_matches_its_commands():
-    """The checked real-output blocks of README.md and docs/** are what the code prints."""
+def _files_with_checked_blocks() -> list:
+    return [f for f in _markdown_files() if any(b.checked for b in find_blocks(f))]
+
+
+def test_the_docs_hold_checked_blocks_and_only_the_live_demo_is_unchecked():
     files = _markdown_files()
     assert REPO / 'README.md' in files and REPO / 'docs' / 'guides' / 'node.md' in files
     blocks = [b for f in files for b in find_blocks(f)]
     assert sum(b.checked for b in blocks) >= 10
     assert {b.path.relative_to(REPO).as_posix() for b in blocks if not b.checked} == \
         {'README.md'}  # the live demo only
-    reports = check_files(files, jobs=2)  # each block in a folder and a ROS domain of its own
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize('path', _files_with_checked_blocks(),
+                         ids=lambda p: p.relative_to(REPO).as_posix())
+def test_every_real_output_block_of_the_docs_matches_its_commands(path):
+    """The checked real-output blocks of a Markdown file are what the code prints now."""
+    reports = check_files([path])  # each block in a folder and a ROS domain of its own
     assert not reports, '\n\n'.join(reports) + '\n\n(run `make docs` to regenerate them)'
