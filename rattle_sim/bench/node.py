@@ -18,9 +18,10 @@ Cases (see :data:`TARGETS` for what each must reach):
   profile;
 * ``free_running`` and ``free_running_recording``: ``real_time_factor`` 0;
 * ``throttle_1khz`` and ``throttle_10khz``: a controller's ``/throttle`` stream,
-  swinging 0 -> 1 -> 0 once a second (a new value in every message), for
-  :data:`STREAM_S` seconds; sent = received + lost is
+  alternating 0 and 1, for :data:`STREAM_S` seconds; sent = received + lost is
   checked against the bench's own count;
+* ``throttle_1khz_sweep``: at 1 kHz, the throttle swinging 0 -> 1 -> 0 once a second
+  (a new value in every message, so that every chunk takes a new load);
 * ``profile_1000``: a 1000-harmonic ``engine_torque_profile`` at real time;
 * ``start_up``: the first ``JointState`` that a subscriber waiting before the
   start receives (warm JIT cache), and the simulated time it carries;
@@ -63,8 +64,8 @@ LOCKSTEP_STEPS, LONG_STEPS = 2000, 3
 
 #: Every case, in the order they run.
 CASES = ('start_up', 'real_time', 'real_time_1ms_loop', 'real_time_recording', 'loop_pieces',
-         'free_running', 'free_running_recording', 'throttle_1khz', 'throttle_10khz',
-         'profile_1000', 'lockstep', 'engines')
+         'free_running', 'free_running_recording', 'throttle_1khz', 'throttle_1khz_sweep',
+         'throttle_10khz', 'profile_1000', 'lockstep', 'engines')
 
 #: ``case: (figure, comparison, target, description)``.
 TARGETS = {
@@ -73,6 +74,7 @@ TARGETS = {
                             'CPU s per simulated s, node + writer'),
     'free_running': ('real_time_factor', '>=', 40.0, 'real-time factor, no recording'),
     'throttle_1khz': ('real_time_factor', '>=', 0.999, 'real-time factor'),
+    'throttle_1khz_sweep': ('lateness_p99_ms', '<=', 2.0, 'p99 chunk lateness [ms]'),
     'throttle_10khz': ('real_time_factor', '>=', 0.99, 'real-time factor'),
     'profile_1000': ('late_chunks_percent', '<=', 1.0, 'late chunks [%]'),
     'start_up': ('first_received_s_max', '<=', 1.5,
@@ -222,13 +224,17 @@ def run_node(params: dict, *, executable: Optional[str] = None, domain: Optional
     return NodeRun(text, figures, cpu)
 
 
-def _stream(rate_hz: float, duration_s: float, counter: dict) -> Callable[[int], None]:
+def _stream(rate_hz: float, duration_s: float, counter: dict, *,
+            sweep: bool = False) -> Callable[[int], None]:
     """Return a ``during`` that publishes ``/throttle`` at ``rate_hz``, as a controller would.
 
-    The throttle swings 0 -> 1 -> 0 once a second (``0.5 - 0.5 cos(2 pi t)``), so every
-    message carries a new value and every chunk of the node takes a new load: a tip-in
-    and a tip-out each second, through every throttle between.
+    The values alternate 0, 1, 0, ...; with ``sweep`` the throttle swings 0 -> 1 -> 0 once
+    a second instead (``0.5 - 0.5 cos(2 pi t)``), so that every message carries a new
+    value and every chunk of the node takes a new load.
     """
+    def value(k: int, period: float) -> float:
+        return 0.5 - 0.5 * math.cos(2.0 * math.pi * k * period) if sweep else float(k % 2)
+
     def publish(domain: int) -> None:
         from std_msgs.msg import Float64
 
@@ -249,8 +255,7 @@ def _stream(rate_hz: float, duration_s: float, counter: dict) -> Callable[[int],
                 if due > now:
                     time.sleep(due - now)
                 for _ in range(burst):
-                    publisher.publish(Float64(data=0.5 - 0.5 * math.cos(2 * math.pi * sent
-                                                                        * period)))
+                    publisher.publish(Float64(data=value(sent, period)))
                     sent += 1
             counter['sent'] = sent
             time.sleep(0.5)  # let the last messages arrive before the node stops
@@ -403,9 +408,9 @@ def _case(name: str, *, preset: str, rpm: float, executable: Optional[str],
         params.update(real_time_factor=0.0, duration_s=FREE_RUNNING_S,
                       **(bag if name.endswith('recording') else {}))
     elif name.startswith('throttle_'):
-        rate = 1000.0 if name == 'throttle_1khz' else 10000.0
+        rate = 10000.0 if name == 'throttle_10khz' else 1000.0
         params['duration_s'] = STREAM_S + 5.0
-        during = _stream(rate, STREAM_S, counter)
+        during = _stream(rate, STREAM_S, counter, sweep=name.endswith('sweep'))
     elif name == 'profile_1000':
         params['duration_s'] = 35.0
         during = _profile(PROFILE_HARMONICS, 30.0)
@@ -568,9 +573,10 @@ def page_lines(report: dict, baseline: Optional[dict] = None) -> list:
               "between them; the bag writer is the node's child process.",
               '- Real-time factor, lateness, late chunks, falling behind and input counts: '
               "the node's own summary line at exit.",
-              f'- Input streams: `/throttle` = 0.5 - 0.5 cos(2 pi t) (a new value in every '
-              f'message) for {STREAM_S:g} s from an rclpy publisher in the bench process '
-              '(1 kHz: one message per ms; 10 kHz: ten per ms).',
+              f'- Input streams: `/throttle` alternating 0 and 1 for {STREAM_S:g} s from an '
+              'rclpy publisher in the bench process (1 kHz: one message per ms; 10 kHz: ten '
+              'per ms); the sweep: 0.5 - 0.5 cos(2 pi t) at 1 kHz, a new value in every '
+              'message.',
               f'- Large profile: one `engine_torque_profile` of {PROFILE_HARMONICS} harmonics '
               '(amplitudes 200/k N m) at real time, 30 s.']
     return lines
