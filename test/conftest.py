@@ -42,3 +42,29 @@ def make_scenario(driveline: Driveline, damping: Sequence[float], profile: Torqu
 def scenario_factory() -> Callable[..., Scenario]:
     """Return :func:`make_scenario`, the builder of hand-made scenarios."""
     return make_scenario
+
+
+#: The longest tests (10 s or more each on 2 cores), started first: with the test
+#: processes side by side (``make test``), none of them is left to run alone at the end.
+LONGEST = (
+    'examples/tip_out_shaper/test/test_tip_out.py::',
+    'test/system/test_studies.py::test_a_killed_study_resumes_computing_only_the_missing_cells',
+    'test/system/test_calibration.py::test_a_common_damping_ratio',
+    'test/system/test_calibration.py::test_per_coupling_damping_ratios',
+    'test/system/test_calibration.py::test_an_impact_type_the_bounds_cannot_reach',
+    'test/system/test_real_output.py::test_every_real_output_block',
+    'test/system/test_studies.py::test_the_guideline_report_runs_on_a_small_built_in_study',
+    'test/system/test_studies.py::test_design_check',
+    'test/node/test_recording.py::test_replaying_a_60_s_recording_streams_in_under_300_mb',
+    'test/node/test_node_startup.py::test_every_config_file_starts_the_node',
+    'test/system/test_package_build.py::',
+    'test/node/test_recording.py::test_a_full_disk_under_the_node_keeps_what_was_written',
+)
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Run the longest tests first, in the order above (the order of the others stays)."""
+    def rank(item) -> int:
+        return next((i for i, prefix in enumerate(LONGEST) if item.nodeid.startswith(prefix)),
+                    len(LONGEST))
+    items.sort(key=rank)

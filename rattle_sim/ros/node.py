@@ -35,7 +35,7 @@ from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.ros.state_recorder import StateRecorder
 from rattle_sim.ros.wire import ClockWire, float64_value, JointStateWire, MeshAccelerationWire
 from rattle_sim.solve.trace import TraceSpec
-from rattle_sim.solve.warming import warm_up
+from rattle_sim.solve.warming import start_side_compile, warm_up
 
 #: The parameters, by name.
 SPECS = {spec.name: spec for spec in PARAMETER_SPECS}
@@ -412,9 +412,19 @@ def warm_up_engines(engines) -> int:
         print(f'sim_node: error: --warm-up {unknown[0]}: unknown engine; choose from '
               f'{", ".join(ENGINE_NAMES)}', file=sys.stderr)
         return EXIT_USAGE
-    for engine in engines or ENGINE_NAMES:
-        seconds = warm_up(engine, log=lambda line: print(f'sim_node: {line}', flush=True))
-        print(f'sim_node: the {engine} engine is ready ({seconds:.1f} s)', flush=True)
+    engines = list(engines or ENGINE_NAMES)
+    beside = start_side_compile(engines)  # on a second core, while this one compiles
+    try:
+        for engine in engines:
+            if beside is not None and engine != 'exact':
+                beside.wait()  # it compiled this engine: what follows loads it
+            seconds = warm_up(engine, log=lambda line: print(f'sim_node: {line}', flush=True))
+            print(f'sim_node: the {engine} engine is ready ({seconds:.1f} s)', flush=True)
+        if beside is not None:
+            beside.wait()
+    finally:
+        if beside is not None and beside.poll() is None:  # stopped by an error or a signal
+            beside.kill()
     return EXIT_OK
 
 

@@ -8,23 +8,30 @@ the cache holds no warm-up of this engine yet, it says first that it is compilin
 and about how long that takes, and then every :data:`PROGRESS_S` seconds that it
 still is, so that a first start is never silent.  A finished warm-up leaves a
 marker in the cache folder of these sources (a new version compiles again).
+
+numba compiles on one core.  :func:`start_side_compile` compiles, in a second
+process, what the exact engine needs besides its kernel (the mode building, a
+quarter of its compile) and the dopri5 engine, while this process compiles the
+kernel: on two cores a first warm-up of both engines takes the kernel's time.
 """
 
 import os
 from pathlib import Path
+import subprocess
+import sys
 import threading
 import time
 from typing import Callable, Optional
 
 from rattle_sim.jit import HAVE_NUMBA
 
-__all__ = ['COMPILE_ESTIMATE_S', 'is_warm', 'PROGRESS_S', 'warm_up']
+__all__ = ['COMPILE_ESTIMATE_S', 'is_warm', 'PROGRESS_S', 'start_side_compile', 'warm_up']
 
 #: Seconds between two progress lines while compiling.
 PROGRESS_S = 10.0
 
 #: About how long a first compile takes on a 2-core machine [s], per engine.
-COMPILE_ESTIMATE_S = {'exact': 90, 'dopri5': 30}
+COMPILE_ESTIMATE_S = {'exact': 75, 'dopri5': 30}
 
 
 def _marker(engine: str) -> Optional[Path]:
@@ -90,3 +97,32 @@ def _write_marker(engine: str) -> None:
         marker.write_text(f'{time.strftime("%Y-%m-%dT%H:%M:%S")} pid {os.getpid()}\n')
     except OSError:
         pass  # a read-only cache: numba could not have written its files either
+
+
+def start_side_compile(engines) -> Optional[subprocess.Popen]:
+    """Start compiling, in a second process, the parts of ``engines`` that can go beside.
+
+    With the exact engine cold and a second core: its mode building and, if among
+    ``engines`` and cold, the dopri5 engine.  The caller then warms up as usual; it
+    finds these parts in the cache (or compiles them itself if the process failed).
+
+    :return: the process, or None if there is nothing to do beside
+    """
+    if 'exact' not in engines or is_warm('exact') or (os.cpu_count() or 1) < 2:
+        return None
+    dopri5 = 'dopri5' in engines and not is_warm('dopri5')
+    code = f'from rattle_sim.solve.warming import _side_compile; _side_compile({dopri5})'
+    return subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+
+
+def _side_compile(dopri5: bool) -> None:
+    """Compile the exact engine's mode building, then (if asked) the dopri5 engine."""
+    from rattle_sim.model.scenario import build_scenario
+    from rattle_sim.solve.engines import EngineOptions, make_stepper
+
+    stepper = make_stepper('exact', build_scenario('clutch_c', 'wot', 1800.0),
+                           EngineOptions(sample_rate_hz=1e4))
+    stepper.table.add(stepper.mode_code, stepper.excitation, stepper.drag_accel)
+    if dopri5:
+        warm_up('dopri5')

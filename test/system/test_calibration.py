@@ -3,10 +3,11 @@
 The recovery tests generate their targets with the model at known damping (a common
 ratio, and a pair of per-coupling ratios given as explicit coefficients
 c = 2 zeta sqrt(k m), written out here), then fit from elsewhere through the installed
-``rattle-sim calibrate`` on a 2-worker Dask cluster.  The cells are quiet ones, run for
-a fixed 0.5 s (windows of 5 firing cycles) in generation and fit alike, so that each is
-a smooth function of the damping and a fit costs seconds (the per-coupling one, at a
-tighter integrator tolerance, half a minute).
+``rattle-sim calibrate`` on a 1-worker Dask cluster (its scheduler, batches and stores
+are those of any cluster; each more worker costs seconds of start-up).  The cells are
+quiet ones, run for a fixed 0.5 s (windows of 5 firing cycles) in generation and fit
+alike, so that each is a smooth function of the damping and a fit costs seconds (the
+per-coupling one, at a tighter integrator tolerance, half a minute).
 """
 
 import json
@@ -76,7 +77,7 @@ def _generate(damping_ratio: float = None, own: dict = None, cells=CELLS,
 def _run(tmp_path: Path, targets: dict, *extra: str) -> subprocess.CompletedProcess:
     path = tmp_path / 'targets.yaml'
     path.write_text(yaml.safe_dump(targets, sort_keys=False), encoding='utf-8')
-    return subprocess.run([str(RATTLE_SIM), 'calibrate', str(path), '--json', '--workers', '2',
+    return subprocess.run([str(RATTLE_SIM), 'calibrate', str(path), '--json', '--workers', '1',
                            '--out', str(tmp_path / 'out'), *extra], capture_output=True,
                           text=True, timeout=600)
 

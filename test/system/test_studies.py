@@ -218,7 +218,7 @@ def test_the_guideline_report_runs_on_a_small_built_in_study(tmp_path: Path) -> 
     """`study fig18c_stopper --guidelines` judges guideline 3 from the stored cells."""
     out = tmp_path / 'stopper'
     proc = subprocess.run([str(RATTLE_SIM), 'study', 'fig18c_stopper', '--guidelines',
-                           '--duration', '0.2', '--workers', '2', '--out', str(out),
+                           '--duration', '0.2', '--workers', '1', '--out', str(out),
                            '--json', '--quiet'], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
@@ -246,7 +246,7 @@ def test_the_guideline_report_runs_on_a_small_built_in_study(tmp_path: Path) -> 
 def test_design_check_of_the_dmf_exits_0_as_rattle_free(tmp_path: Path) -> None:
     """The dual-mass flywheel (Table 6: no impact) passes the check: exit 0, no violation."""
     proc = subprocess.run([str(RATTLE_SIM), 'design-check', 'dmf', '--duration', '0.3',
-                           '--workers', '2', '--out', str(tmp_path / 'check'), '--quiet',
+                           '--workers', '1', '--out', str(tmp_path / 'check'), '--quiet',
                            '--no-plots'], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stdout.startswith('design check of dmf: rattle-free (26 cells)')
@@ -257,7 +257,7 @@ def test_design_check_of_clutch_a_exits_3_and_names_the_violated_guidelines(
         tmp_path: Path) -> None:
     """Clutch A rattles (exit 3); it touches its coast stopper and is asymmetric."""
     proc = subprocess.run([str(RATTLE_SIM), 'design-check', 'clutch_a', '--duration', '0.3',
-                           '--workers', '2', '--out', str(tmp_path / 'check'), '--json',
+                           '--workers', '1', '--out', str(tmp_path / 'check'), '--json',
                            '--quiet', '--no-plots'],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 3, proc.stderr

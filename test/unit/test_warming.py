@@ -1,0 +1,19 @@
+"""The first warm-up's second process: started only where it can go beside the kernel."""
+
+from rattle_sim.solve import warming
+
+
+def test_no_second_process_without_a_cold_exact_engine_or_a_second_core(monkeypatch):
+    monkeypatch.setattr(warming, 'is_warm', lambda engine: engine == 'exact')
+    assert warming.start_side_compile(['exact', 'dopri5']) is None  # the kernel is warm
+    monkeypatch.setattr(warming, 'is_warm', lambda engine: False)
+    assert warming.start_side_compile(['dopri5']) is None           # no kernel to go beside
+    monkeypatch.setattr(warming.os, 'cpu_count', lambda: 1)
+    assert warming.start_side_compile(['exact', 'dopri5']) is None  # one core
+
+
+def test_the_second_process_compiles_beside_and_ends_cleanly(monkeypatch):
+    monkeypatch.setattr(warming, 'is_warm', lambda engine: False)
+    monkeypatch.setattr(warming.os, 'cpu_count', lambda: 2)
+    process = warming.start_side_compile(['exact'])  # the cache is warm here: it loads
+    assert process is not None and process.wait(120) == 0
