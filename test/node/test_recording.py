@@ -986,6 +986,8 @@ def test_a_full_disk_under_the_node_keeps_what_was_written(tmp_path, tmpfs):
     target = tmpfs('small_node', size='3m')
     run = _Recording(target, 'bag', {'record_profile': 'full'})
     run.wait_for(4.0)  # about 19 MB/s: the disk fills within the first 0.2 s
+    # 3 s of states received (a probe that discovers the node late misses its first ones)
+    assert run.probe.spin_until(lambda: len(run.states) >= 3000, 30.0)
     code = run.signal_group(signal.SIGINT)
     output = run.node.output()
     assert code == 1 and 'No space left on device' in output, output
