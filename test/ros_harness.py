@@ -19,6 +19,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from rattle_sim.ros import domains
+from rattle_sim.ros.handle import discovery_profile
 
 #: The domains of the latest tests, held so that no other test process takes them.
 _held = deque(maxlen=8)
@@ -149,7 +150,8 @@ class Probe:
     def __init__(self, domain_id: int) -> None:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        with discovery_profile():  # announced every 0.5 s: a node started later finds it soon
+            rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(f'probe_{os.getpid()}', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

@@ -43,7 +43,7 @@ from typing import Callable, Mapping, Optional, Sequence, Union
 from rattle_sim.errors import InputError, NodeError
 from rattle_sim.ros import domains
 
-__all__ = ['find_sim_node', 'SimHandle', 'SimNodeError']
+__all__ = ['discovery_profile', 'find_sim_node', 'SimHandle', 'SimNodeError']
 
 #: Fast DDS profile of the handle's participant (package data).
 DISCOVERY_PROFILE = Path(__file__).with_name('fast_discovery.xml')
@@ -85,7 +85,7 @@ def find_sim_node() -> str:
 
 
 @contextlib.contextmanager
-def _discovery_profile():
+def discovery_profile():
     """Give the participants created inside the block the fast-announcing profile."""
     if any(os.environ.get(name) for name in PROFILE_VARIABLES) or \
             os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
@@ -127,7 +127,7 @@ class SimHandle:
         self._lock = threading.Lock()
         self._step_s = None
         self.context = Context()
-        with _discovery_profile():
+        with discovery_profile():
             rclpy.init(context=self.context, domain_id=self.domain_id)
         self.node = rclpy.create_node(f'rattle_sim_test_{os.getpid()}', context=self.context)
         self._executor = SingleThreadedExecutor(context=self.context)
