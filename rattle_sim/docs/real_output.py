@@ -171,15 +171,8 @@ def run_block(block: Block) -> List[Tuple[str, List[str]]]:
 
     :raises RuntimeError: if the setup fails
     """
-    domain = domains.claim(1, 100)  # a ROS domain of its own while it runs
-    try:
-        return _run_in_folder(block, domain.domain_id)
-    finally:
-        domain.release()
-
-
-def _run_in_folder(block: Block, domain_id: int) -> List[Tuple[str, List[str]]]:
-    with tempfile.TemporaryDirectory(prefix='rattle_real_output_') as tmp:
+    with domains.claim(1, 100) as domain_id, \
+            tempfile.TemporaryDirectory(prefix='rattle_real_output_') as tmp:
         folder = Path(tmp)
         env = _environment(folder, domain_id)
         if block.setup:

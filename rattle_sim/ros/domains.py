@@ -56,9 +56,6 @@ class DomainClaim:
     def __exit__(self, *exc) -> None:
         self.release()
 
-    def __int__(self) -> int:
-        return self.domain_id
-
     def __repr__(self) -> str:
         return f'DomainClaim({self.domain_id})'
 

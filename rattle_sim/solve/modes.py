@@ -609,8 +609,8 @@ class ModeTable:
         self.lookup = np.full(data.n_codes, -1, dtype=np.int64)
         self.codes = []
         self._systems = {}
-        #: ``{code: slot}`` of the modes built under an earlier load (see :meth:`refresh`).
-        self._stale = {}
+        #: ``{code: slot}`` of every mode built (``lookup`` links those of the current load).
+        self._slots = {}
         #: Modes brought up to a new load (see :meth:`refresh`).
         self.refreshes = 0
         #: ``{slot: (Omega_p, n_h)}``: the tone whose harmonic responses a slot holds.
@@ -698,7 +698,7 @@ class ModeTable:
         """
         if self.lookup[code] >= 0:
             return int(self.lookup[code])
-        if code in self._stale:  # built under an earlier load: its load parts only
+        if code in self._slots:  # built under an earlier load: its load parts only
             return self._relink(code, excitation, drag_accel)
         start = time.perf_counter()
         slot = len(self.codes)
@@ -749,6 +749,7 @@ class ModeTable:
         guard_taylor_rows(m.a, m.fx, self.gpw[slot])
         self.gok[slot] = 1 if self.kloc[0, slot] < SERIES_TERMS else 0
         self.codes.append(int(code))
+        self._slots[int(code)] = slot
         self._load(code, slot, excitation, drag_accel)
         self.build_s += time.perf_counter() - start
         return slot
@@ -775,7 +776,7 @@ class ModeTable:
     def _relink(self, code: int, excitation: np.ndarray, drag_accel: np.ndarray) -> int:
         """Bring a mode built under an earlier load up to the current one; return its slot."""
         start = time.perf_counter()
-        slot = self._stale.pop(code)
+        slot = self._slots[code]
         self._load(code, slot, excitation, drag_accel)
         self.refreshes += 1
         self.build_s += time.perf_counter() - start
@@ -789,9 +790,7 @@ class ModeTable:
         time.  A live run changes its load every few milliseconds and uses few of its
         modes in between, so this costs per mode used, not per mode built.
         """
-        linked = np.flatnonzero(self.lookup >= 0)
-        self._stale.update(zip(linked.tolist(), self.lookup[linked].tolist()))
-        self.lookup[linked] = -1
+        self.lookup[self.codes] = -1
 
     def matrices(self, code: int) -> ModeMatrices:
         """Return the linear system of mode ``code`` (built or not; each computed once)."""

@@ -100,14 +100,13 @@ class ForcingSeries:
         # k = -nh .. nh of the Hermitian a_k / 2, conj(a_-k) / 2: two columns go in one
         # complex transform, as its real and imaginary parts.  With k' = k + nh, Bluestein's
         # k' j = (k'^2 + j^2 - (j - k')^2) / 2 makes it a convolution with a chirp.
-        import scipy.fft  # here: a tenth of a second at every start-up otherwise
+        import scipy.fft  # here, not at the top: a tenth of a second at every start-up
 
-        self._fft = scipy.fft
         k = np.arange(2 * nh + 1, dtype=float)
         self.chirp_in = 0.5 * np.exp(0.5j * theta * k * k)
         m = np.arange(self.size, dtype=float)
         m[m >= self.steps] -= self.size          # the negative lags wrap around
-        self.kernel = self._fft.fft(np.exp(-0.5j * theta * m * m))
+        self.kernel = scipy.fft.fft(np.exp(-0.5j * theta * m * m))
         j = np.arange(self.steps, dtype=float)
         self.chirp_out = np.exp(1j * theta * (0.5 * j * j - nh * j))
         self._ahead = self.values.copy()
@@ -183,9 +182,10 @@ class ForcingSeries:
         x[:, nh + 1:2 * nh + 1] = (a[:, 0::2] + 1j * a[:, 1::2]).T
         x[:, nh - 1::-1] = (a[:, 0::2].conj() + 1j * a[:, 1::2].conj()).T
         x[:, :2 * nh + 1] *= self.chirp_in
-        fft = self._fft
-        y = fft.ifft(fft.fft(x, axis=-1, overwrite_x=True) * self.kernel, axis=-1,
-                     overwrite_x=True)[:, :self.steps] * self.chirp_out
+        import scipy.fft  # loaded by __init__ already
+
+        y = scipy.fft.ifft(scipy.fft.fft(x, axis=-1, overwrite_x=True) * self.kernel, axis=-1,
+                           overwrite_x=True)[:, :self.steps] * self.chirp_out
         scales = self.scales[column:column + count]
         values[:, column:column + count:2] = y.real.T * scales[0::2]
         values[:, column + 1:column + count:2] = y.imag.T * scales[1::2]

@@ -55,9 +55,6 @@ def warm_up(engine: str = 'exact', *, log: Optional[Callable[[str], None]] = Non
     :param log: called with a line before a compile (not a cache load), every
         :data:`PROGRESS_S` seconds during it and at its end
     """
-    from rattle_sim.model.scenario import build_scenario
-    from rattle_sim.solve.engines import EngineOptions, make_stepper
-
     cold = not is_warm(engine)
     done = threading.Event()
     start = time.perf_counter()
@@ -68,9 +65,7 @@ def warm_up(engine: str = 'exact', *, log: Optional[Callable[[str], None]] = Non
         threading.Thread(target=_progress, args=(engine, log, done, start), daemon=True,
                          name='rattle_compile').start()
     try:
-        stepper = make_stepper(engine, build_scenario('clutch_c', 'wot', 1800.0),
-                               EngineOptions(sample_rate_hz=1e4))
-        stepper.advance(1e-4)
+        _small_stepper(engine).advance(1e-4)
     finally:
         done.set()
     elapsed = time.perf_counter() - start
@@ -116,13 +111,18 @@ def start_side_compile(engines) -> Optional[subprocess.Popen]:
                             stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
 
 
-def _side_compile(dopri5: bool) -> None:
-    """Compile the exact engine's mode building, then (if asked) the dopri5 engine."""
+def _small_stepper(engine: str):
+    """Return a stepper of ``engine`` on the small scenario the warm-up compiles with."""
     from rattle_sim.model.scenario import build_scenario
     from rattle_sim.solve.engines import EngineOptions, make_stepper
 
-    stepper = make_stepper('exact', build_scenario('clutch_c', 'wot', 1800.0),
-                           EngineOptions(sample_rate_hz=1e4))
+    return make_stepper(engine, build_scenario('clutch_c', 'wot', 1800.0),
+                        EngineOptions(sample_rate_hz=1e4))
+
+
+def _side_compile(dopri5: bool) -> None:
+    """Compile the exact engine's mode building, then (if asked) the dopri5 engine."""
+    stepper = _small_stepper('exact')
     stepper.table.add(stepper.mode_code, stepper.excitation, stepper.drag_accel)
     if dopri5:
         warm_up('dopri5')
