@@ -17,8 +17,8 @@ Arguments (``ros2 launch rattle_sim sim.launch.py --show-args`` lists them):
 * ``clock_topic``: where the node publishes its clock (``/clock``); give a second
   simulator on the same ROS domain its own, and remap its use_sim_time clients to it.
 
-On Ctrl-C the node finishes its bag before it exits; it is given 20 s after SIGINT and
-another 20 s after SIGTERM before launch kills it.
+On Ctrl-C the terminal's SIGINT reaches the node, which finishes its bag before it exits;
+launch gives it 20 s, then sends SIGTERM and gives it another 20 s before it kills it.
 """
 
 #: Seconds launch waits after SIGINT before SIGTERM, and after SIGTERM before SIGKILL.

@@ -8,11 +8,12 @@ The child here reports ``VmHWM`` of its own address space instead, which a
 new program starts afresh (Linux ``/proc``).
 """
 
+import os
 from pathlib import Path
 import subprocess
 import sys
 import tempfile
-from typing import Sequence
+from typing import Mapping, Sequence, Union
 
 __all__ = ['run_measuring_peak']
 
@@ -29,18 +30,20 @@ sys.exit(code)
 """
 
 
-def run_measuring_peak(module: str, argv: Sequence[str], *,
-                       timeout_s: float = 600.0) -> tuple:
+def run_measuring_peak(module: str, argv: Sequence[str], *, timeout_s: float = 600.0,
+                       env: Union[Mapping[str, str], None] = None) -> tuple:
     """Run ``module.main(argv)`` in a new Python process; return its result and peak memory.
 
     :param module: a module with ``main(argv) -> exit code``, e.g. ``rattle_sim.ros.analysis``
     :param argv: its arguments
     :param timeout_s: give up after this long [s]
+    :param env: more environment variables for the child (``ROS_DOMAIN_ID``, say)
     :return: ``(completed process (text output), peak resident set [kB], -1 if unknown)``
     """
     with tempfile.TemporaryDirectory(prefix='rattle_peak_') as tmp:
         peak = Path(tmp) / 'peak_kb'
         proc = subprocess.run([sys.executable, '-c', _PROBE, str(peak), module, *argv],
-                              capture_output=True, text=True, timeout=timeout_s)
+                              capture_output=True, text=True, timeout=timeout_s,
+                              env={**os.environ, **(env or {})})
         kb = int(peak.read_text()) if peak.exists() else -1
     return proc, kb

@@ -15,9 +15,10 @@ Three measurements, each from real runs:
    producer waits while the writer's queue is long): the sustained simulated
    seconds per wall second is the largest real-time factor at which the
    writer drops nothing.
-3. **Streaming analysis at length.**  A long free-running recording
-   (:data:`LONG_S`, 120 simulated seconds by default) is analysed by
-   ``rattle-analyze``; its peak resident memory is reported.
+3. **Streaming analysis and replay at length.**  A long free-running recording
+   (:data:`LONG_S`, a 10-minute session by default) is analysed by ``rattle-analyze``
+   and replayed by ``rattle-replay`` (at 1000 times its speed, in a ROS domain of its
+   own); the peak resident memory of each is reported.
 """
 
 import json
@@ -33,6 +34,7 @@ import yaml
 
 from rattle_sim.bench.peak_memory import run_measuring_peak
 from rattle_sim.errors import NodeError
+from rattle_sim.ros.domains import claim
 
 __all__ = ['LONG_S', 'page_lines', 'run_record_bench', 'writer_headroom']
 
@@ -42,8 +44,8 @@ SHORT_S, LONG_RUN_S = 3.0, 13.0
 #: Pairs of node runs per profile; the medians are reported.
 REPEAT = 3
 
-#: Simulated seconds of the recording whose analysis memory is measured.
-LONG_S = 120.0
+#: Simulated seconds of the recording whose analysis and replay memory is measured.
+LONG_S = 600.0
 
 _FACTOR = re.compile(r'real-time factor ([\d.]+)')
 
@@ -210,13 +212,21 @@ def analysis_memory(*, preset: str, rpm: float, duration_s: float, directory: Pa
                       'duration_s': duration_s, 'record_path': bag}, 101 + os.getpid() % 100)
     start = time.monotonic()
     proc, peak_kb = run_measuring_peak('rattle_sim.cli.analyze', [str(bag), '--json'])
+    analysed = time.monotonic()
     report = json.loads(proc.stdout or '{}')
     segments = report.get('segments') or [{}]
+    with claim(101, 200) as domain_id:
+        replay, replay_kb = run_measuring_peak(
+            'rattle_sim.cli.replay', [str(bag), '--rate', '1000', '--delay', '0'],
+            env={'ROS_DOMAIN_ID': str(domain_id)})
     return {'simulated_s': duration_s, 'bag_mb': _bag_figures(bag)['bytes'] / 1e6,
             'record_real_time_factor': node['real_time_factor'],
             'analyze_exit_code': proc.returncode,
             'analyze_peak_rss_mb': peak_kb / 1024.0,
-            'analyze_wall_s': time.monotonic() - start,
+            'analyze_wall_s': analysed - start,
+            'replay_exit_code': replay.returncode,
+            'replay_peak_rss_mb': replay_kb / 1024.0,
+            'replay_wall_s': time.monotonic() - analysed,
             'unloaded_pp_m_s2': segments[-1].get('unloaded', {}).get('pp_acceleration_m_s2')}
 
 
@@ -240,7 +250,9 @@ def run_record_bench(*, preset: str = 'clutch_a', rpm: float = 1800.0,
         report['analysis'] = memory
         progress(f'rattle-analyze on a {long_s:g}-s recording ({memory["bag_mb"]:.0f} MB): peak '
                  f'RSS {memory["analyze_peak_rss_mb"]:.0f} MB in {memory["analyze_wall_s"]:.1f} '
-                 f's (exit code {memory["analyze_exit_code"]})')
+                 f's (exit code {memory["analyze_exit_code"]}); rattle-replay at rate 1000: '
+                 f'peak RSS {memory["replay_peak_rss_mb"]:.0f} MB in '
+                 f'{memory["replay_wall_s"]:.1f} s (exit code {memory["replay_exit_code"]})')
     return report
 
 
@@ -282,9 +294,13 @@ def page_lines(report: dict) -> list:
     lines += markdown_table(['profile', 'simulated s fed', 'sustained real-time factor',
                              "the node's CPU s per simulated s", 'dropped'], rows)
     memory = report['analysis']
-    lines += ['', '## Streaming analysis', '',
-              f"`rattle-analyze` on a {memory['simulated_s']:g}-s free-running recording "
-              f"({memory['bag_mb']:.0f} MB): peak resident memory "
+    lines += ['', '## Streaming analysis and replay', '',
+              f"A {memory['simulated_s']:g}-s free-running recording "
+              f"({memory['bag_mb']:.0f} MB), one run each:", '',
+              '- `rattle-analyze`: peak resident memory '
               f"{memory['analyze_peak_rss_mb']:.0f} MB in {memory['analyze_wall_s']:.1f} s "
-              f"(exit code {memory['analyze_exit_code']}; one run)."]
+              f"(exit code {memory['analyze_exit_code']});",
+              '- `rattle-replay --rate 1000 --delay 0`: peak resident memory '
+              f"{memory['replay_peak_rss_mb']:.0f} MB in {memory['replay_wall_s']:.1f} s "
+              f"(exit code {memory['replay_exit_code']})."]
     return lines

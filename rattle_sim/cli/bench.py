@@ -65,7 +65,8 @@ def add_parser(sub) -> None:
     p.add_argument('--record', action='store_true',
                    help='benchmark recording instead: MB and CPU s per simulated s of the node '
                         'and its bag writer, the real-time factor the writer sustains, and '
-                        "rattle-analyze's peak memory on a 120-s recording")
+                        'the peak memory of rattle-analyze and rattle-replay on a 10-minute '
+                        'recording')
     common.add_engine(p, coarse=False, purpose='with --sample-rates: the engine of the sample-'
                                                'rate study (the bench itself runs both)')
     p.set_defaults(func=run)

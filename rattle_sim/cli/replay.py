@@ -8,8 +8,9 @@ import time
 from typing import Sequence, Union
 
 from rattle_sim.cli.args import bounded_float, OneLineParser
-from rattle_sim.errors import BagError, EXIT_OK, EXIT_TRUNCATED, EXIT_USAGE
+from rattle_sim.errors import BagError, EXIT_OK, EXIT_TRUNCATED, EXIT_USAGE, InputError
 from rattle_sim.ros.bag_reader import BagReader
+from rattle_sim.ros.domains import check_domain_variable
 from rattle_sim.ros.replay import coverage, in_time_order, make_publishers, RATE_RANGE, replay
 from rattle_sim.ros.replay import selected_topics
 
@@ -56,6 +57,11 @@ def main(argv: Union[Sequence[str], None] = None) -> int:
     if not status.complete:
         print(f'rattle-replay: warning: replaying {line}', file=sys.stderr)
 
+    try:
+        check_domain_variable()
+    except InputError as exc:
+        print(f'rattle-replay: error: cannot start: {exc}', file=sys.stderr)
+        return EXIT_USAGE
     import rclpy
     from rclpy.executors import ExternalShutdownException
 

@@ -19,7 +19,11 @@ from pathlib import Path
 import tempfile
 from typing import Optional
 
-from rattle_sim.errors import NodeError
+from rattle_sim.errors import InputError, NodeError
+
+#: The highest ROS domain id that Fast DDS takes: its ports, 7400 + 250 id + offsets, must
+#: stay below 65536.
+MAX_DOMAIN_ID = 232
 
 #: Where the lock files live: one folder per user, one file per domain id.
 LOCK_DIR = Path(tempfile.gettempdir()) / f'rattle_sim-domains-{os.getuid()}'
@@ -98,3 +102,23 @@ def claim(first: int, last: int) -> DomainClaim:
             return DomainClaim(domain_id, None if fd < 0 else fd)
     raise NodeError(f'every ROS domain {first}..{last} is held by another process '
                     f'(lock files in {LOCK_DIR})')
+
+
+def check_domain_variable(environ=os.environ) -> None:
+    """Check ``ROS_DOMAIN_ID`` before rclpy starts: unset, empty, or a whole number 0 .. 232.
+
+    Outside that range Fast DDS cannot create the node's participant: it prints its own
+    lines and the node fails without saying why.
+
+    :raises InputError: for any other value, in one line
+    """
+    value = environ.get('ROS_DOMAIN_ID', '').strip()
+    if not value:
+        return
+    try:
+        domain_id = int(value)
+    except ValueError:
+        domain_id = None
+    if domain_id is None or not 0 <= domain_id <= MAX_DOMAIN_ID:
+        raise InputError(f'ROS_DOMAIN_ID={value!r}: must be a whole number from 0 to '
+                         f'{MAX_DOMAIN_ID} (Fast DDS has no ports for a higher domain)')

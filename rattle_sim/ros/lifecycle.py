@@ -11,7 +11,7 @@ valid`` race of ``rclpy.spin`` on SIGTERM).
 A bad start-up value is one line on stderr and exit code 2: rclpy's argument
 errors (a malformed params file), rclpy's parameter errors (a wrong type for a
 parameter rclpy declares itself, such as ``use_sim_time``) and rattle_sim's
-input errors.
+input errors; so is a ``ROS_DOMAIN_ID`` that Fast DDS cannot take.
 """
 
 import re
@@ -25,6 +25,7 @@ import rclpy.logging
 from rclpy.signals import SignalHandlerOptions
 
 from rattle_sim.errors import EXIT_OK, EXIT_USAGE, InputError, RattleSimError, RecordingError
+from rattle_sim.ros.domains import check_domain_variable
 from rattle_sim.ros.shutdown import StopRequest
 
 __all__ = ['run', 'spin_until_stopped']
@@ -74,8 +75,9 @@ def run(factory: Callable, name: str, *, args=None, stop: StopRequest = None) ->
     quiet = rclpy.logging.LoggingSeverity
     rclpy.logging.set_logger_level('rcl', quiet.FATAL)  # rcl would log the error once more
     try:
+        check_domain_variable()
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except RuntimeError as exc:  # rclpy's RCLError: a malformed params file or argument
+    except (InputError, RuntimeError) as exc:  # RCLError: a malformed params file or argument
         print(_one_line(name, exc).replace('error: ', 'error: cannot start: ', 1),
               file=sys.stderr)
         return EXIT_USAGE

@@ -69,6 +69,8 @@ class SimNode(Node):
         # the recording's time: the simulated time, continued across resets
         self._record_offset, self._t_published = 0.0, 0.0
         p = self._declare_parameters()
+        if p.stop_with_parent:  # from the start: a first start may compile for minutes
+            self.stop_request.watch_parent()
         # The topics first: DDS discovers them while the engine loads (or compiles).
         self.inputs = {t.name: diagnostics.InputCounter() for t in tp.INPUTS}
         # in lock-step the state keeps every message until each reliable subscriber has it:
@@ -97,8 +99,6 @@ class SimNode(Node):
         self.pacer = Pacer(1.0 / p.publish_rate_hz, p.real_time_factor,
                            max_catch_up_s=p.max_catch_up_s)
         self.delays = injected_delays()
-        if p.stop_with_parent:
-            self.stop_request.watch_parent()
         self.runner = LiveRunner(self.sim, self.pacer, self.window, on_chunk=self._publish,
                                  take_inputs=self._take_inputs, stop=self.stop_request,
                                  duration_s=p.duration_s, log=self.get_logger().info,

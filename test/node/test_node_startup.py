@@ -68,6 +68,13 @@ def test_an_existing_record_path_is_one_line_and_exit_2(tmp_path):
     assert list(existing.iterdir()) == []
 
 
+def test_a_domain_fast_dds_cannot_take_is_one_line_and_exit_2():
+    """ROS_DOMAIN_ID 233: said before rclpy starts, not Fast DDS's lines and exit 1."""
+    node = NodeProcess(233)
+    _fails_with_one_line(node, 'ROS_DOMAIN_ID', '0 to 232')
+    assert 'RTPS' not in node.output(), node.output()
+
+
 def test_help_lists_every_parameter_and_topic_and_exits():
     result = subprocess.run([executable('sim_node'), '--help'], capture_output=True, text=True,
                             timeout=60)

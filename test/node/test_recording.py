@@ -944,6 +944,12 @@ def test_a_bag_is_finalised_when_the_node_is_killed(tmp_path):
     assert report['complete'] is False and report['session_end']['how'] == NODE_DIED
     assert report['session_end']['missing_at_most_s'] == pytest.approx(missing)
     assert 'the node DIED' in result.stderr and 'is missing' in result.stderr
+    # the replay says so too, replays what there is and exits 4
+    result = _run([executable('rattle-replay'), str(run.bag), '--rate', '1000', '--delay', '0'],
+                  env=ros_env(next_domain_id()))
+    assert result.returncode == EXIT_TRUNCATED, result.stderr
+    assert 'the node DIED' in result.stderr and 'is missing' in result.stderr, result.stderr
+    assert 'Traceback' not in result.stderr
 
 
 @pytest.mark.ros

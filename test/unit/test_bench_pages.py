@@ -24,7 +24,9 @@ def _record_report() -> dict:
                            'error': None} for p in ('analysis', 'full')},
             'analysis': {'simulated_s': 120.0, 'bag_mb': 294.2, 'record_real_time_factor': 3.1,
                          'analyze_exit_code': 0, 'analyze_peak_rss_mb': 218.4,
-                         'analyze_wall_s': 5.93, 'unloaded_pp_m_s2': 5232.0}}
+                         'analyze_wall_s': 5.93, 'replay_exit_code': 0,
+                         'replay_peak_rss_mb': 171.9, 'replay_wall_s': 101.5,
+                         'unloaded_pp_m_s2': 5232.0}}
 
 
 def _study_report() -> dict:
@@ -66,7 +68,9 @@ def test_the_record_page_holds_every_figure_with_the_node_cpu_spread():
     assert '| analysis | 2.45 | 0.152 | 0.149-0.171 | 0.044 | 7.25 | 0 |' in text
     assert '| no recording | - | 0.101 | 0.097-0.125 |' in text
     assert '| full | 20 | 17.4 | 0.021 | 0 |' in text
-    assert 'a 120-s free-running recording (294 MB): peak resident memory 218 MB in 5.9 s' in text
+    assert 'A 120-s free-running recording (294 MB), one run each:' in text
+    assert '`rattle-analyze`: peak resident memory 218 MB in 5.9 s (exit code 0)' in text
+    assert '`rattle-replay --rate 1000 --delay 0`: peak resident memory 172 MB in 101.5 s' in text
     assert 'the median' in text and '3 times' in text
 
 

@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-from rattle_sim.errors import NodeError
+from rattle_sim.errors import InputError, NodeError
 from rattle_sim.ros import domains
 
 
@@ -74,3 +74,15 @@ def test_without_a_writable_lock_folder_ids_come_in_turn(tmp_path, monkeypatch):
     monkeypatch.setattr(domains, 'LOCK_DIR', blocker / 'locks')  # under a file: cannot exist
     ids = [domains.claim(20, 22).domain_id for _ in range(3)]
     assert sorted(ids) == [20, 21, 22]
+
+
+@pytest.mark.parametrize('value', ['', ' ', '0', '42', '232'])
+def test_a_domain_variable_fast_dds_takes_passes(value):
+    domains.check_domain_variable({'ROS_DOMAIN_ID': value})
+    domains.check_domain_variable({})
+
+
+@pytest.mark.parametrize('value', ['233', '1000', '-1', 'abc', '4.5'])
+def test_a_domain_variable_fast_dds_cannot_take_is_one_line(value):
+    with pytest.raises(InputError, match=r'ROS_DOMAIN_ID=.*must be a whole number from 0 to 232'):
+        domains.check_domain_variable({'ROS_DOMAIN_ID': value})
