@@ -35,9 +35,9 @@ from rattle_sim.solve.simulate import simulate
 from rattle_sim.solve.trace import Impact, relative_change, TraceSpec, window_metrics
 from rattle_sim.solve.warming import warm_up
 
-__all__ = ['ACCURACY_GOAL', 'bench_cell', 'events_line', 'GEARBOX_CELLS', 'gearbox_scenario',
-           'page_lines', 'REFERENCE_RTOL',
-           'run_bench', 'RTF_GOAL', 'sample_rate_study', 'sharper_clutch', 'SPEEDUP_GOAL',
+__all__ = ['ACCURACY_GOAL', 'bench_cell', 'events_line', 'GEARBOX_CELLS', 'gearbox_scaling',
+           'gearbox_scenario', 'page_lines', 'REFERENCE_RTOL', 'run_bench', 'RTF_GOAL',
+           'sample_rate_study', 'scaling_line', 'sharper_clutch', 'SPEEDUP_GOAL',
            'summary_lines', 'timed_run']
 
 #: Tolerance of the DOPRI5 accuracy reference.
@@ -331,6 +331,9 @@ def run_bench(*, duration_s: float = 10.0, repeat: int = 1, reference: bool = Tr
                               f"{slowest['rpm']:.0f}",
         'speedup_goal': SPEEDUP_GOAL, 'speedup_goal_met': slowest['speedup'] >= SPEEDUP_GOAL,
     }
+    gearbox = [c for c in report_cells if c['preset'] in GEARBOX_CELLS]
+    if gearbox:
+        report['gearbox_scaling'] = gearbox_scaling(gearbox)
     if reference:
         errors = [max(c['accuracy']['exact']['engaged_rel_error'],
                       c['accuracy']['exact']['unloaded_rel_error'])
@@ -354,6 +357,45 @@ def run_bench(*, duration_s: float = 10.0, repeat: int = 1, reference: bool = Tr
                                                      for c in checks),
                 'within_two_standard_errors': all(c['within'] for c in checks)}
     return report
+
+
+def gearbox_scaling(cells: Sequence[dict]) -> list:
+    """Return how the exact engine's cost grows with the loose pairs, per condition and speed.
+
+    Within each group of gearbox cells of one condition and speed, each cell's seconds per
+    simulated second are set against those of the cell with the fewest loose pairs: the
+    growth is at most linear where ``t(n) / t(n0) <= n / n0``.
+
+    :param cells: the gearbox cells' bench entries (``loose_pairs``,
+        ``exact_s_per_simulated_s``, ``condition``, ``rpm``)
+    :return: one entry per group: ``condition``, ``rpm``, ``rows`` (``loose_pairs``,
+        ``s_per_simulated_s``, ``ratio``, ``linear_bound``) and ``at_most_linear``
+    """
+    groups = {}
+    for cell in cells:
+        groups.setdefault((cell['condition'], cell['rpm']), []).append(cell)
+    scaling = []
+    for (condition, rpm), group in groups.items():
+        group = sorted(group, key=lambda c: c['loose_pairs'])
+        base = group[0]
+        rows = [{'loose_pairs': c['loose_pairs'],
+                 's_per_simulated_s': c['exact_s_per_simulated_s'],
+                 'ratio': c['exact_s_per_simulated_s'] / base['exact_s_per_simulated_s'],
+                 'linear_bound': c['loose_pairs'] / max(base['loose_pairs'], 1)}
+                for c in group]
+        scaling.append({'condition': condition, 'rpm': rpm, 'rows': rows,
+                        'at_most_linear': all(r['ratio'] <= r['linear_bound'] for r in rows)})
+    return scaling
+
+
+def scaling_line(group: dict) -> str:
+    """Return one line of :func:`gearbox_scaling`: each cell's cost and ratio, and the verdict."""
+    figures = '; '.join(f"{r['loose_pairs']} loose: {r['s_per_simulated_s']:.4f} s "
+                        f"({r['ratio']:.2f}x, linear {r['linear_bound']:g}x)"
+                        for r in group['rows'])
+    return (f"gearbox cost, {group['condition']} {group['rpm']:.0f} rpm, exact s per simulated "
+            f's: {figures}; at most linear in the loose pairs: '
+            f"{'met' if group['at_most_linear'] else 'NOT met'}")
 
 
 def _cell_line(entry: dict) -> str:
@@ -450,6 +492,7 @@ def summary_lines(report: dict) -> list:
             "preset's sigma_c), "
             + ('all within 2 standard errors: the gap is the smoothing'
                if check['within_two_standard_errors'] else 'NOT all within 2 standard errors'))
+    lines += [scaling_line(group) for group in report.get('gearbox_scaling', [])]
     lines += [events_line(cell) for cell in report['cells']]
     lines += [f"  sample rate {row['sample_rate_hz']:8.0f} Hz: P-P engaged "
               f"{row['engaged_pp_m_s2']:.5g}, unloaded {row['unloaded_pp_m_s2']:.5g} m/s^2"
@@ -510,5 +553,15 @@ def page_lines(report: dict) -> list:
             rows.append([f"{cell['preset']} {cell['condition']} {cell['rpm']:.0f}",
                          f"{cell['exact']['impact']} ({same})", figure])
         lines += markdown_table(['cell', 'impact type', 'unloaded pair'], rows)
+    for group in report.get('gearbox_scaling', []):
+        lines += ['', f"## Gearbox cost, {group['condition']} {group['rpm']:.0f} rpm", '',
+                  "The exact engine's seconds per simulated second (best round) against the "
+                  'cell with the fewest loose pairs; at most linear where the ratio stays '
+                  'within the ratio of loose pairs.', '']
+        rows = [[r['loose_pairs'], f"{r['s_per_simulated_s']:.4f}", f"{r['ratio']:.2f}",
+                 f"{r['linear_bound']:g}", 'yes' if r['ratio'] <= r['linear_bound'] else 'NO']
+                for r in group['rows']]
+        lines += markdown_table(['loose pairs', 'exact s per simulated s', 'ratio',
+                                 'linear bound', 'within'], rows)
     lines += ['', '## Summary', '', '```text'] + summary_lines(report) + ['```']
     return lines

@@ -83,3 +83,24 @@ def test_the_study_page_holds_the_rates_their_spread_and_the_printed_summary():
     assert '| clutch_c wot 1800 | 6.3 | 162.0 | 25.7 | shooting |' in text
     assert '| auto | 150 | 1.85 | shooting 148, simulate 2 | 12.3 | 1.0 |' in text
     assert study.format_map_bench(report['map'], report['quiet_cells']) in text
+
+
+def _gearbox_cell(loose: int, seconds: float, rpm: float = 1800.0) -> dict:
+    return {'preset': f'gearbox_{loose}', 'condition': 'wot', 'rpm': rpm,
+            'loose_pairs': loose, 'exact_s_per_simulated_s': seconds}
+
+
+def test_the_gearbox_scaling_holds_the_ratio_to_the_fewest_loose_pairs():
+    """Cost ratios against the one-pair cell; linear where t(n)/t(1) <= n, per speed."""
+    from rattle_sim.bench.engines import gearbox_scaling, scaling_line
+
+    within = gearbox_scaling([_gearbox_cell(4, 0.06), _gearbox_cell(1, 0.016),
+                              _gearbox_cell(2, 0.02)])
+    assert len(within) == 1 and within[0]['at_most_linear']
+    assert [r['loose_pairs'] for r in within[0]['rows']] == [1, 2, 4]
+    assert [round(r['ratio'], 3) for r in within[0]['rows']] == [1.0, 1.25, 3.75]
+    assert 'at most linear in the loose pairs: met' in scaling_line(within[0])
+    beyond = gearbox_scaling([_gearbox_cell(1, 0.01), _gearbox_cell(4, 0.041),
+                              _gearbox_cell(1, 0.01, rpm=3000.0)])
+    assert [g['at_most_linear'] for g in beyond] == [False, True]  # 4.1x > 4x; alone
+    assert 'NOT met' in scaling_line(beyond[0])
