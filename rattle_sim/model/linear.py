@@ -15,8 +15,8 @@ import scipy.linalg
 
 from rattle_sim.model.scenario import Scenario
 
-__all__ = ['damped_modes', 'damping_matrix', 'loose_gear', 'mobility', 'Modes', 'modes',
-           'slowest_decay_s', 'stiffness_matrix']
+__all__ = ['damped_modes', 'damping_matrix', 'loose_gear', 'loose_gears', 'mobilities',
+           'mobility', 'Modes', 'modes', 'slowest_decay_s', 'stiffness_matrix']
 
 #: Frequencies below this are reported as rigid-body modes [Hz].
 RIGID_BODY_HZ = 1e-3
@@ -93,6 +93,23 @@ def modes(scenario: Scenario) -> Modes:
                  scenario.driveline.coupling_names)
 
 
+def _velocities(scenario: Scenario, frequencies_hz: np.ndarray) -> np.ndarray:
+    """Return j w Theta / T_E of every inertia [rad/(s·N·m)], shape (n_f, n_dof).
+
+    The engine torque acts where the driveline's engine acts.
+    """
+    k = stiffness_matrix(scenario)
+    c = damping_matrix(scenario)
+    m = scenario.driveline.mass_matrix()
+    force = scenario.driveline.engine_vector()
+    frequencies = np.asarray(frequencies_hz, dtype=float)
+    result = np.empty((len(frequencies), scenario.driveline.n_dof), dtype=complex)
+    for i, f in enumerate(frequencies):
+        w = 2.0 * np.pi * f
+        result[i] = 1j * w * np.linalg.solve(k + 1j * w * c - w * w * m, force)
+    return result
+
+
 def mobility(scenario: Scenario, frequencies_hz: np.ndarray,
              response: Union[str, None] = None) -> np.ndarray:
     """Return the mobility Y(f) = j w Theta_response / T_E [rad/(s·N·m)] (Figs. 5b, 12b).
@@ -108,17 +125,34 @@ def mobility(scenario: Scenario, frequencies_hz: np.ndarray,
     """
     if response is None:
         response = loose_gear(scenario.driveline)
-    k = stiffness_matrix(scenario)
-    c = damping_matrix(scenario)
-    m = scenario.driveline.mass_matrix()
-    force = scenario.driveline.engine_vector()
     row = scenario.driveline.inertia_names.index(response)
-    result = np.empty(len(frequencies_hz), dtype=complex)
-    for i, f in enumerate(np.asarray(frequencies_hz, dtype=float)):
-        w = 2.0 * np.pi * f
-        theta = np.linalg.solve(k + 1j * w * c - w * w * m, force)
-        result[i] = 1j * w * theta[row]
-    return result
+    return _velocities(scenario, frequencies_hz)[:, row]
+
+
+def mobilities(scenario: Scenario, frequencies_hz: np.ndarray) -> dict:
+    """Return the mobility at each loose gear, by pair, in the gearbox's order.
+
+    :param scenario: the linearised scenario
+    :param frequencies_hz: frequencies [Hz], shape (n_f,)
+    :return: ``{pair label: complex mobility [rad/(s·N·m)], shape (n_f,)}``; empty
+        without a loose pair
+    """
+    gears = loose_gears(scenario.driveline)
+    if not gears:
+        return {}
+    velocities = _velocities(scenario, frequencies_hz)
+    names = scenario.driveline.inertia_names
+    return {label: velocities[:, names.index(gear)] for label, gear in gears.items()}
+
+
+def loose_gears(driveline) -> dict:
+    """Return ``{pair label: loose-gear inertia}`` of each loose pair, in the gearbox's order.
+
+    A loose gear is the inertia its pair drives (the other one is the input shaft).
+    """
+    return {label: next(name for name in driveline.coupling(driveline.gear_pairs[label]).row
+                        if name != 'input_shaft')
+            for label in driveline.loose_pairs}
 
 
 def loose_gear(driveline) -> str:
@@ -126,10 +160,7 @@ def loose_gear(driveline) -> str:
 
     Without a loose pair: the output shaft.
     """
-    if 'unloaded_mesh' not in driveline.roles:
-        return 'output_shaft'
-    row = driveline.role('unloaded_mesh').row
-    return next(name for name in row if name != 'input_shaft')
+    return next(iter(loose_gears(driveline).values()), 'output_shaft')
 
 
 def damped_modes(scenario: Scenario) -> np.ndarray:

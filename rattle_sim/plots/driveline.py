@@ -5,7 +5,7 @@ drawn with matplotlib's object API (no global pyplot state) and saved as PNG.
 """
 
 from pathlib import Path
-from typing import Sequence, Union
+from typing import Mapping, Sequence, Union
 
 from matplotlib.figure import Figure
 import numpy as np
@@ -21,13 +21,14 @@ __all__ = ['plot_clutch_curve', 'plot_modes', 'plot_rattle']
 DPI = 110
 
 
-def plot_modes(modes: Modes, frequencies_hz: np.ndarray, mobility: np.ndarray,
+def plot_modes(modes: Modes, frequencies_hz: np.ndarray, mobilities: Mapping[str, np.ndarray],
                path: Union[str, Path], *, title: str = '') -> Path:
-    """Draw mode shapes (a) and the unloaded-gear mobility (b), as in Fig. 5.
+    """Draw mode shapes (a) and the mobility at each loose gear (b), as in Fig. 5.
 
     :param modes: the linear modes
     :param frequencies_hz: mobility frequencies [Hz]
-    :param mobility: complex mobility at those frequencies [rad/(s·N·m)]
+    :param mobilities: ``{response inertia: complex mobility at those frequencies
+        [rad/(s·N·m)]}``, one curve each (the paper's: ``unloaded_gear`` alone)
     :param path: output PNG path
     :param title: figure title
     """
@@ -42,13 +43,18 @@ def plot_modes(modes: Modes, frequencies_hz: np.ndarray, mobility: np.ndarray,
     ax_a.set_title('(a) mode shapes')
     ax_a.axhline(0.0, color='0.6', linewidth=0.8)
     ax_a.legend(fontsize=7)
-    ax_b.loglog(frequencies_hz, np.abs(mobility))
+    for inertia, values in mobilities.items():
+        ax_b.loglog(frequencies_hz, np.abs(values), label=inertia.replace('_', ' '))
     for f in modes.frequencies_hz:
         if f > frequencies_hz[0]:
             ax_b.axvline(f, color='0.8', linewidth=0.8, linestyle=':')
     ax_b.set_xlabel('frequency [Hz]')
     ax_b.set_ylabel('|Y| [rad/(s N m)]')
-    ax_b.set_title('(b) mobility at the unloaded gear')
+    if len(mobilities) == 1:
+        ax_b.set_title(f"(b) mobility at the {next(iter(mobilities)).replace('_', ' ')}")
+    else:
+        ax_b.set_title('(b) mobility at the loose gears')
+        ax_b.legend(fontsize=7)
     ax_b.grid(True, which='both', alpha=0.3)
     if title:
         fig.suptitle(title)

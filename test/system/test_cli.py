@@ -27,6 +27,48 @@ def test_modes_json_lists_sorted_frequencies_with_the_60_hz_clutch_mode(
     assert any(abs(f - 60.0) <= 0.02 * 60.0 for f in freqs)
 
 
+def test_modes_json_gives_the_mobility_at_each_loose_gear_by_pair(
+        capsys: pytest.CaptureFixture) -> None:
+    """`modes --json`: the mobility per loose pair, in the gearbox's order (paper: unloaded)."""
+    import numpy as np
+
+    from rattle_sim.model.linear import mobility
+    from rattle_sim.model.scenario import build_scenario
+
+    data = _json(capsys, ['modes', '--preset', 'five_speed', '--json'])['mobility']
+    assert list(data['pairs']) == ['first', 'second', 'fourth', 'fifth']
+    freqs = data['frequencies_hz']
+    assert freqs[0] == 1.0 and freqs[-1] == pytest.approx(1e4) and freqs == sorted(freqs)
+    for pair, entry in data['pairs'].items():
+        assert entry['inertia'] == f'{pair}_gear'
+        assert len(entry['magnitude_rad_per_s_nm']) == len(entry['phase_deg']) == len(freqs)
+    paper = _json(capsys, ['modes', '--preset', 'clutch_a', '--json'])['mobility']
+    (entry,) = paper['pairs'].values()
+    assert list(paper['pairs']) == ['unloaded'] and entry['inertia'] == 'unloaded_gear'
+    expected = mobility(build_scenario('clutch_a', 'wot', 1800.0), np.array(freqs))
+    np.testing.assert_allclose(entry['magnitude_rad_per_s_nm'], np.abs(expected), rtol=1e-12)
+    np.testing.assert_allclose(entry['phase_deg'], np.degrees(np.angle(expected)), rtol=1e-12)
+
+
+def test_modes_plot_of_a_gearbox_draws_a_curve_per_loose_gear(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`modes --preset five_speed --plot FILE.png` draws the mobility at each loose gear."""
+    from rattle_sim.plots import driveline
+
+    drawn, real = [], driveline.plot_modes
+
+    def plot_modes(modes, frequencies_hz, mobilities, path, **kwargs):
+        drawn.append(list(mobilities))
+        return real(modes, frequencies_hz, mobilities, path, **kwargs)
+    monkeypatch.setattr(driveline, 'plot_modes', plot_modes)
+    path = tmp_path / 'modes.png'
+    for preset in ('five_speed', 'clutch_a'):
+        assert main(['modes', '--preset', preset, '--plot', str(path)]) == 0
+        assert path.read_bytes()[:8] == PNG_MAGIC
+    assert drawn == [['first_gear', 'second_gear', 'fourth_gear', 'fifth_gear'],
+                     ['unloaded_gear']]
+
+
 def test_params_json_gives_each_couplings_damping_and_static_deflection(
         capsys: pytest.CaptureFixture) -> None:
     """`params --format json` reports damping and static deflection of every coupling."""

@@ -14,7 +14,7 @@ import scipy.linalg
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.model import units
-from rattle_sim.model.linear import modes
+from rattle_sim.model.linear import loose_gears, mobilities, mobility, modes
 from rattle_sim.model.presets import load_preset
 from rattle_sim.model.scenario import build_scenario
 from rattle_sim.solve.engines import EngineOptions, make_stepper
@@ -187,6 +187,46 @@ def test_linear_modes_of_three_loose_pairs_are_those_of_the_hand_assembled_m_and
     got = modes(scenario).frequencies_hz
     np.testing.assert_allclose(np.sort(got)[1:], np.sort(expected)[1:], rtol=1e-9)
     assert np.sort(got)[0] == pytest.approx(0.0, abs=1e-3)  # the rigid-body mode
+
+
+def test_mobility_is_given_at_each_loose_gear_by_pair_in_the_gearboxs_order() -> None:
+    """five_speed: one mobility per loose pair, each the response at its own loose gear.
+
+    The reference: ``j w theta`` of the hand-assembled ``(K + j w C - w^2 M) theta = e_E``,
+    solved here, at the pair's loose gear.
+    """
+    scenario = build_scenario('five_speed', 'wot', 1800.0)
+    freqs = np.array([5.0, 60.0, 300.0, 2000.0])
+    got = mobilities(scenario, freqs)
+    assert list(got) == ['first', 'second', 'fourth', 'fifth']
+    assert loose_gears(scenario.driveline) == {p: f'{p}_gear' for p in got}
+    p = scenario.driveline.projection()
+    k = p.T @ np.diag(scenario.stiffness) @ p
+    c = p.T @ np.diag(scenario.damping) @ p
+    m = scenario.driveline.mass_matrix()
+    names = scenario.driveline.inertia_names
+    for i, f in enumerate(freqs):
+        w = 2.0 * math.pi * f
+        theta = np.linalg.solve(k + 1j * w * c - w * w * m, scenario.driveline.engine_vector())
+        for pair, y in got.items():
+            assert y[i] == pytest.approx(1j * w * theta[names.index(f'{pair}_gear')], rel=1e-12)
+    assert len({tuple(y) for y in got.values()}) == 4  # four different gears, four curves
+
+
+def test_two_identical_loose_pairs_have_identical_mobility_and_the_paper_one() -> None:
+    """Pairs a and b alike in every value respond alike; the paper's preset has one, as ever."""
+    scenario = build_scenario(_preset([THIRD, _loose('a'), _loose('b')]), 'wot', 1800.0)
+    freqs = np.logspace(0, 4, 50)
+    got = mobilities(scenario, freqs)
+    assert list(got) == ['a', 'b']
+    np.testing.assert_allclose(got['a'], got['b'], rtol=1e-9, atol=0.0)
+    paper = build_scenario('clutch_a', 'wot', 1800.0)
+    (label, y), = mobilities(paper, freqs).items()
+    assert label == 'unloaded'
+    np.testing.assert_array_equal(y, mobility(paper, freqs))
+    np.testing.assert_array_equal(y, mobility(paper, freqs, 'unloaded_gear'))
+    bare = build_scenario(_preset([THIRD]), 'wot', 1800.0)
+    assert mobilities(bare, freqs) == {} and loose_gears(bare.driveline) == {}
 
 
 @pytest.mark.parametrize('engine', ['exact', 'dopri5'])
