@@ -15,7 +15,9 @@ serves the executor; DDS and the recorder's threads are the rest).
 Cases (see :data:`TARGETS` for what each must reach):
 
 * ``real_time``: real time, no recording; ``real_time_recording``: the analysis
-  profile;
+  profile; ``real_time_subscribed``: real time with a subscriber (raw, reliable) on the
+  three state topics, as a monitor or a controller would be (no target: what a matched
+  reader adds to each message);
 * ``free_running`` and ``free_running_recording``: ``real_time_factor`` 0;
 * ``throttle_1khz`` and ``throttle_10khz``: a controller's ``/throttle`` stream,
   alternating 0 and 1, for :data:`STREAM_S` seconds; sent = received + lost is
@@ -63,7 +65,8 @@ START_UP_REPEATS = 5
 LOCKSTEP_STEPS, LONG_STEPS = 2000, 3
 
 #: Every case, in the order they run.
-CASES = ('start_up', 'real_time', 'real_time_1ms_loop', 'real_time_recording', 'loop_pieces',
+CASES = ('start_up', 'real_time', 'real_time_subscribed', 'real_time_1ms_loop',
+         'real_time_recording', 'loop_pieces',
          'free_running', 'free_running_recording', 'throttle_1khz', 'throttle_1khz_sweep',
          'throttle_10khz', 'profile_1000', 'lockstep', 'engines')
 
@@ -264,6 +267,36 @@ def _stream(rate_hz: float, duration_s: float, counter: dict, *,
     return publish
 
 
+def _subscriber(duration_s: float, counter: dict) -> Callable[[int], None]:
+    """Return a ``during`` that subscribes to the state topics and takes them for a while.
+
+    Raw subscriptions (no deserialisation in the bench), reliable, depth 100; the counts
+    of each topic go to ``counter['received']``.
+    """
+    def subscribe(domain: int) -> None:
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        session = Session('rattle_bench_monitor', domain)
+        received = dict.fromkeys(('joint_states', 'mesh_accelerations', 'clock'), 0)
+        try:
+            for name, msgtype, topic in (
+                    ('joint_states', JointState, '/driveline/joint_states'),
+                    ('mesh_accelerations', Float64MultiArray, '/driveline/mesh_accelerations'),
+                    ('clock', Clock, '/clock')):
+                session.node.create_subscription(
+                    msgtype, topic, lambda _, name=name: received.__setitem__(
+                        name, received[name] + 1), 100, raw=True)
+            deadline = time.monotonic() + duration_s
+            while time.monotonic() < deadline:
+                session.spin_once(0.05)
+            counter['received'] = received
+        finally:
+            session.close()
+    return subscribe
+
+
 def _profile(harmonics: int, duration_s: float) -> Callable[[int], None]:
     """Return a ``during`` that sends one profile of ``harmonics`` harmonics, then waits."""
     def send(domain: int) -> None:
@@ -402,6 +435,8 @@ def _case(name: str, *, preset: str, rpm: float, executable: Optional[str],
     counter, during, params = {}, None, {**base, 'duration_s': REAL_TIME_S}
     if name == 'real_time_recording':
         params.update(bag)
+    elif name == 'real_time_subscribed':
+        during = _subscriber(REAL_TIME_S - 2.0 * (SETTLE_S + TAIL_S), counter)
     elif name == 'real_time_1ms_loop':  # inputs every millisecond: the CPU this costs
         params['loop_period_s'] = 0.001
     elif name.startswith('free_running'):
@@ -415,6 +450,8 @@ def _case(name: str, *, preset: str, rpm: float, executable: Optional[str],
         params['duration_s'] = 35.0
         during = _profile(PROFILE_HARMONICS, 30.0)
     report = _report(run_node(params, executable=executable, during=during))
+    if 'received' in counter:
+        report['subscriber_received'] = counter['received']
     if 'sent' in counter:
         report['throttle_sent'] = counter['sent']
         lost = report.get('throttle_lost')
@@ -516,6 +553,9 @@ def format_case(case: str, figures: dict) -> str:
         if cpu:
             parts.append(f'node {figures["node_cpu_s_per_s"]:.3f} CPU s per simulated s (' +
                          ', '.join(f'{k} {v:.3f}' for k, v in sorted(cpu.items())) + ')')
+        if 'subscriber_received' in figures:
+            parts.append('a subscriber received ' + ', '.join(
+                f'{count} {topic}' for topic, count in figures['subscriber_received'].items()))
         if 'throttle_sent' in figures:
             parts.append(f'throttle sent {figures["throttle_sent"]}, received '
                          f'{figures.get("throttle_received")}, lost '

@@ -40,16 +40,17 @@ def add_parser(sub) -> None:
                    help='also show P-P convergence with rising sample rate')
     p.add_argument('--node', action='store_true',
                    help='benchmark the ROS node instead, case by case against its targets: '
-                        'CPU per thread at real time (recording off and on, and with a 1 ms '
-                        'loop period), the integration loop piece by piece, free-running '
-                        'speed, /throttle streams at 1 and 10 kHz, a 1000-harmonic profile, '
-                        'start-up, lock-step stepping, both engines (about 7 minutes; --cases '
-                        'picks some)')
+                        'CPU per thread at real time (recording off and on, with a '
+                        'subscriber, and with a 1 ms loop period), the integration loop '
+                        'piece by piece, free-running speed, /throttle streams at 1 and 10 '
+                        'kHz, a 1000-harmonic profile, start-up, lock-step stepping, both '
+                        'engines (about 8 minutes; --cases picks some)')
     p.add_argument('--cases', metavar='LIST',
                    help='with --node: comma-separated cases (start_up, real_time, '
-                        'real_time_1ms_loop, real_time_recording, loop_pieces, free_running, '
-                        'free_running_recording, throttle_1khz, throttle_1khz_sweep, '
-                        'throttle_10khz, profile_1000, lockstep, engines)')
+                        'real_time_subscribed, real_time_1ms_loop, real_time_recording, '
+                        'loop_pieces, free_running, free_running_recording, throttle_1khz, '
+                        'throttle_1khz_sweep, throttle_10khz, profile_1000, lockstep, '
+                        'engines)')
     p.add_argument('--baseline', metavar='SIM_NODE',
                    help='with --node: also run every case with this sim_node executable '
                         '(another install) first, and show both')
