@@ -11,6 +11,9 @@ import pytest
 # bare `pytest` run does not recompile the integrator.
 os.environ.setdefault('NUMBA_CACHE_DIR', str(Path(__file__).resolve().parents[1] / '.numba_cache'))
 
+#: pytester runs a downstream package's tests against the rattle_sim plugin.
+pytest_plugins = ['pytester']
+
 from rattle_sim.model.driveline import Driveline  # noqa: E402
 from rattle_sim.model.engine import TorqueProfile  # noqa: E402
 from rattle_sim.model.scenario import Scenario  # noqa: E402

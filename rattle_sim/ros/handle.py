@@ -27,6 +27,7 @@ profile, unless the environment names one), so that the node, which starts after
 it, discovers it within that time instead of the default's up to 3 s.
 """
 
+import atexit
 from collections import deque
 import contextlib
 import os
@@ -53,6 +54,9 @@ PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES
 
 #: Messages kept per topic.
 KEEP = 200_000
+
+#: Longest wait for the handle's spinning thread to end at :meth:`SimHandle.stop` [s].
+JOIN_TIMEOUT_S = 10.0
 
 
 class SimNodeError(NodeError):
@@ -101,6 +105,9 @@ def discovery_profile():
 class SimHandle:
     """``sim_node`` running for a test, and an rclpy node that talks to it.
 
+    Stop it with :meth:`stop` (or use it as ``with SimHandle(...) as sim:``); one that is
+    still running when the interpreter exits is stopped then.
+
     :param preset: the node's preset (a name or a YAML file)
     :param lockstep: start paused; the simulation advances only in :meth:`step`
     :param parameters: more node parameters, ``{name: value}``
@@ -137,8 +144,10 @@ class SimHandle:
         self._spinner = threading.Thread(target=self._spin, name='rattle_sim_test_spin',
                                          daemon=True)
         self._spinner.start()
+        atexit.register(self.stop)  # a script that ends without stop() still stops it
         self._log_file = tempfile.NamedTemporaryFile(prefix='sim_node_', suffix='.log',
                                                      delete=False)
+        self._final_log = None  # the log once stopped (its file is removed then)
         self.process = subprocess.Popen(
             self._command(preset, parameters, params_file, executable),
             env=self._environment(), stdout=self._log_file, stderr=subprocess.STDOUT,
@@ -372,11 +381,19 @@ class SimHandle:
         self._executor.add_node(node)
 
     def log(self) -> str:
-        """Return what the node printed so far."""
+        """Return what the node printed so far (all of it, once stopped)."""
+        if self._final_log is not None:
+            return self._final_log
         with open(self._log_file.name, errors='replace') as log:
             return log.read()
 
     # the end --------------------------------------------------------------------------------
+
+    def __enter__(self) -> 'SimHandle':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
 
     def stop(self, timeout: float = 30.0) -> int:
         """Stop the node as a terminal's Ctrl-C does (SIGINT to its group); return its exit code.
@@ -385,6 +402,7 @@ class SimHandle:
         """
         import rclpy
 
+        atexit.unregister(self.stop)
         if self.process.poll() is None:
             try:
                 os.killpg(self.process.pid, signal.SIGINT)
@@ -396,9 +414,16 @@ class SimHandle:
                 pass
         if self.context.ok():
             self._executor.shutdown()
+            # the spinning thread ends before the node and the context go: a thread left
+            # in rcl's wait aborts the interpreter at exit ('terminate called ...')
+            self._spinner.join(JOIN_TIMEOUT_S)
             self.node.destroy_node()
             rclpy.try_shutdown(context=self.context)
-        self._log_file.close()
+        if self._final_log is None:  # kept in memory: the file goes
+            self._final_log = self.log()
+            self._log_file.close()
+            with contextlib.suppress(OSError):
+                os.unlink(self._log_file.name)
         if self._domain is not None:
             self._domain.release()
         return self.process.returncode

@@ -155,12 +155,21 @@ class SimNode(Node):
             self.get_logger().warning(message)
 
     def _take_inputs(self) -> None:
-        """Apply every input message that has arrived since the last chunk, in order."""
+        """Apply every input message that has arrived since the last chunk, in order.
+
+        The order received across the topics too (their receive stamps), so that the bag
+        and the warnings follow it; one topic's messages keep their queue's order.
+        """
+        arrived = []
         for topic, taken in self._taken:
             message = taken.take_one()
             while message is not None:
-                self._apply_input(topic, *message)
+                arrived.append((topic, message))
                 message = taken.take_one()
+        if len(arrived) > 1 and any(topic is not arrived[0][0] for topic, _ in arrived):
+            arrived.sort(key=lambda item: item[1][1].get('received_timestamp', 0))  # stable
+        for topic, message in arrived:
+            self._apply_input(topic, *message)
 
     def _apply_input(self, topic: tp.Topic, data: bytes, info: dict) -> None:
         """Count, record and apply one input message (its CDR bytes); warn if rejected."""
@@ -238,7 +247,7 @@ class SimNode(Node):
         for payloads in sets:
             for publish, data in zip(self._publish_raw, payloads):
                 publish(data)
-        if rows is None and not self._published:
+        if not self._published:  # the static state; in lock-step, the first step or reset
             self._published = True
             self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
                                    'process started')

@@ -253,3 +253,29 @@ def test_config_files_declare_only_known_parameters_in_ros_form(path):
 def test_every_preset_has_a_config_file():
     """config/ holds one parameter file per shipped preset."""
     assert {p.stem for p in (ROOT / 'config').glob('*.yaml')} == set(PRESET_NAMES)
+
+
+class _Queue:
+    """A taken input's queue of ``(cdr bytes, info)``, oldest first."""
+
+    def __init__(self, messages) -> None:
+        self.messages = list(messages)
+
+    def take_one(self):
+        return self.messages.pop(0) if self.messages else None
+
+
+def test_inputs_apply_in_the_order_received_across_topics(node, monkeypatch):
+    """Speed, throttle, speed as received: applied (and recorded) in that order, not by topic."""
+    def message(value: float, received_ns: int) -> tuple:
+        info = {'received_timestamp': received_ns, 'publication_sequence_number': 1}
+        return serialize_message(Float64(data=value)), info
+    applied = []
+    monkeypatch.setattr(node, '_apply_input',
+                        lambda topic, data, info: applied.append((topic.name, info)))
+    monkeypatch.setattr(node, '_taken', [
+        (topics.THROTTLE, _Queue([message(0.3, 20)])),
+        (topics.ENGINE_SPEED, _Queue([message(2000.0, 10), message(2400.0, 30)]))])
+    node._take_inputs()
+    assert [(name, info['received_timestamp']) for name, info in applied] == [
+        ('engine_speed', 10), ('throttle', 20), ('engine_speed', 30)]

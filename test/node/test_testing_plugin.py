@@ -4,6 +4,7 @@ These tests use the plugin's fixtures the way a downstream package does (the ent
 point registers them); each starts the installed ``sim_node``.
 """
 
+import os
 import struct
 import subprocess
 import sys
@@ -105,3 +106,50 @@ def test_a_reset_starts_the_clock_again_and_the_recording_a_new_segment(rattle_s
     first, second = report['segments']
     assert first['end_s'] == pytest.approx(0.3) and second['start_s'] > first['end_s']
     assert second['end_s'] - second['start_s'] == pytest.approx(0.2, abs=2e-5)
+
+
+_SCRIPT = """
+import os, sys
+from rattle_sim.testing import SimHandle
+sim = SimHandle('clutch_c')
+sim.step(0.01)
+print(sim.process.pid, sim._log_file.name, flush=True)
+if sys.argv[1] == 'stop':
+    sim.stop()
+elif sys.argv[1] == 'raise':
+    raise RuntimeError('the script failed before stop()')
+"""
+
+
+@pytest.mark.parametrize('ending, code', [('stop', 0), ('end', 0), ('raise', 1)])
+def test_a_script_stops_its_node_however_it_ends(tmp_path, ending, code):
+    """Outside pytest: stop(), the end of the script or an exception; no abort, nothing left.
+
+    A handle still running at the interpreter's exit is stopped then (its spinning thread
+    ended first: one left in rcl's wait aborted the interpreter, exit code 134), and the
+    node's log file is removed once its text is kept.
+    """
+    result = subprocess.run([sys.executable, '-c', _SCRIPT, ending], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == code, result.stdout + result.stderr
+    assert 'terminate called' not in result.stderr
+    pid, log = result.stdout.split()[:2]
+    assert not os.path.exists(f'/proc/{pid}') or 'Z' in open(f'/proc/{pid}/stat').read()
+    assert not os.path.exists(log)
+
+
+def test_a_node_that_fails_to_start_fails_the_test_with_its_log(pytester, tmp_path,
+                                                                monkeypatch):
+    """A downstream test whose sim_node exits at once: the test errors, and says why."""
+    fake = tmp_path / 'sim_node'
+    fake.write_text('#!/bin/sh\necho "this sim_node cannot start" >&2\nexit 1\n')
+    fake.chmod(0o755)
+    monkeypatch.setenv('RATTLE_SIM_NODE', str(fake))
+    pytester.makepyfile(test_downstream="""
+        def test_uses_the_node(rattle_sim):
+            rattle_sim.step(0.01)
+    """)
+    result = pytester.runpytest_subprocess('-p', 'no:cacheprovider', '-q')
+    result.assert_outcomes(errors=1)
+    result.stdout.fnmatch_lines(['*sim_node exited with 1 during start-up*',
+                                 '*this sim_node cannot start*'])
