@@ -23,7 +23,6 @@ from rattle_sim.calibration.targets import Parameter, Targets
 from rattle_sim.errors import ConfigError, ParameterError, SimulationError
 from rattle_sim.model.paths import get_path, PathError, scaled, set_path
 from rattle_sim.model.presets import load_preset, PRESET_NAMES
-from rattle_sim.model.schema import COUPLING_NAMES
 from rattle_sim.studies.cells import Cell, cell_hash, scenario_of
 from rattle_sim.studies.expand import expand
 from rattle_sim.studies.runner import run_study
@@ -101,7 +100,7 @@ def initial_point(targets: Targets) -> np.ndarray:
             if not p.applies_to(name):
                 continue
             if p.parts[:2] == ('damping', 'coupling_ratios'):
-                couplings = COUPLING_NAMES[preset.flywheel]
+                couplings = preset.driveline('wot').coupling_names  # a gearbox's own too
                 if len(p.parts) != 3 or p.parts[2] not in couplings:
                     raise ParameterError(field, p.path, f'unknown coupling of {name}; choose '
                                          f'damping.coupling_ratios.<one of '

@@ -6,7 +6,9 @@ indices.  Paths must exist in the base preset, so that a misspelt key is an
 error rather than a silently ignored new one.  The one exception is an
 optional block that a preset may lack (:data:`OPTIONAL_BLOCKS`, e.g. the
 coast stopper of clutch C, or a coupling's own damping ratio): a path into it
-creates it.
+creates it.  Where a created key stands in for a default (a gear pair's own
+backlash for ``gear_mesh.backlash_mm``, :data:`DEFAULTS`), :func:`effective_value`
+gives what the preset uses without it.
 
 Setting a mapping key to ``None`` (YAML ``null``) removes the key: for
 example ``coast_stopper: null`` takes the stopper out, and
@@ -18,21 +20,29 @@ import re
 from typing import Any, Mapping, Tuple, Union
 
 from rattle_sim.errors import InputError
-from rattle_sim.model.schema import COUPLING_NAMES
 
-__all__ = ['OPTIONAL_BLOCKS', 'PathError', 'format_path', 'get_path', 'parse_path', 'scaled',
-           'set_path']
+__all__ = ['DEFAULTS', 'effective_value', 'OPTIONAL_BLOCKS', 'PathError', 'format_path',
+           'get_path', 'parse_path', 'scaled', 'set_path']
 
 #: Optional blocks of a preset (and their keys): a path may create them in a base that lacks
-#: them.
+#: them.  None: any key; the preset's schema checks it when the preset is built (the
+#: couplings of ``coupling_ratios`` are the preset's own, a gearbox's ``<pair>_mesh``).
 OPTIONAL_BLOCKS = {
     ('coast_stopper',): ('stiffness_kgfm_per_deg', 'negative_angle_deg', 'positive_angle_deg'),
     ('clutch', 'preload'): ('positive_kgfm', 'negative_kgfm', 'angle_deg'),
     ('dmf_spring', 'preload'): ('positive_kgfm', 'negative_kgfm', 'angle_deg'),
-    ('damping', 'coupling_ratios'): COUPLING_NAMES['dual_mass'],
+    ('damping', 'coupling_ratios'): None,
     # any pair of a gearbox (int: any index) may be given the keys it lacks
     ('gearbox', 'pairs', int): ('backlash_mm', 'stiffness_n_per_m', 'damping_scale',
                                 'inertia_kg_m2', 'drag_nm'),
+}
+
+#: The optional keys that stand in for a default, and the path of that default: a gear
+#: pair without its own backlash, stiffness or damping scale takes the preset's.
+DEFAULTS = {
+    ('gearbox', 'pairs', int, 'backlash_mm'): ('gear_mesh', 'backlash_mm'),
+    ('gearbox', 'pairs', int, 'stiffness_n_per_m'): ('gear_mesh', 'stiffness_n_per_m'),
+    ('gearbox', 'pairs', int, 'damping_scale'): ('damping', 'unloaded_mesh_scale'),
 }
 
 Part = Union[str, int]
@@ -91,13 +101,17 @@ def _key_in(node: Mapping, key: str) -> Any:
     return None
 
 
+def _pattern(parts: Tuple[Part, ...], like: Tuple[Part, ...]) -> tuple:
+    """Return ``parts`` with each index where ``like`` has ``int`` (any index) as ``int``."""
+    return tuple(int if isinstance(p, int) and b is int else p for p, b in zip(parts, like))
+
+
 def _optional(parts: Tuple[Part, ...]) -> bool:
     """Return True if ``parts`` lies in (or is) an optional block."""
     for block, keys in OPTIONAL_BLOCKS.items():
         n = len(block)
-        head = tuple(int if isinstance(p, int) and b is int else p
-                     for p, b in zip(parts[:n], block))
-        if head == block and (len(parts) == n or (len(parts) == n + 1 and parts[n] in keys)):
+        if _pattern(parts[:n], block) == block and (len(parts) == n or (
+                len(parts) == n + 1 and (keys is None or parts[n] in keys))):
             return True
     return False
 
@@ -142,6 +156,24 @@ def get_path(data: Mapping, parts: Tuple[Part, ...], *, missing: Any = ...) -> A
             raise PathError(f'no key {part!r} in {where} ({_describe(node)})')
         node = node[key]
     return node
+
+
+def effective_value(data: Mapping, parts: Tuple[Part, ...]) -> Any:
+    """Return the value at ``parts``, or the default the preset uses where it lacks the key.
+
+    :param data: the merged preset data
+    :param parts: parsed path
+    :return: the value; for an absent key of an optional block, its default
+        (:data:`DEFAULTS`), or None where it has none
+    :raises PathError: as :func:`get_path`
+    """
+    value = get_path(data, parts, missing=None)
+    if value is not None:
+        return value
+    for key, default in DEFAULTS.items():
+        if len(parts) == len(key) and _pattern(parts, key) == key:
+            return get_path(data, default)
+    return None
 
 
 def set_path(data: Mapping, parts: Tuple[Part, ...], value: Any) -> dict:

@@ -2,7 +2,9 @@
 
 The parameter is the engine speed (``rpm``) or any number of the merged preset
 data addressed by a path in the study-file syntax (``clutch.hysteresis_kgfm[3]``,
-in the preset's own units).  :func:`family` turns it into the scenarios along the
+in the preset's own units); as in a study, a path into an optional block creates the
+key the preset lacks (``gearbox.pairs[4].backlash_mm``, which defaults to
+``gear_mesh.backlash_mm``).  :func:`family` turns it into the scenarios along the
 parameter (for :func:`rattle_sim.orbits.continuation.continue_orbit`),
 :func:`format_branch` a branch into the table; the diagram is
 :func:`rattle_sim.plots.branch.plot_branch`.
@@ -16,7 +18,7 @@ import numpy as np
 
 from rattle_sim.errors import ParameterError
 from rattle_sim.model.conditions import DEFAULT_RPM
-from rattle_sim.model.paths import get_path, parse_path, PathError, set_path
+from rattle_sim.model.paths import effective_value, parse_path, PathError, set_path
 from rattle_sim.model.presets import load_preset, Preset, preset_from_data
 from rattle_sim.model.scenario import build_scenario
 from rattle_sim.orbits.continuation import Branch
@@ -70,10 +72,11 @@ def family(preset: Union[str, Preset], condition: str, parameter: str, *, start:
         return at_speed
     try:
         parts = parse_path(parameter)
-        current = get_path(base.data, parts)
+        current = effective_value(base.data, parts)  # a key an optional block lacks: created
     except PathError as exc:
         raise ParameterError('--param', parameter, f'{exc} (in {base.name})') from None
-    if isinstance(current, bool) or not isinstance(current, (int, float)):
+    if current is not None and (isinstance(current, bool) or
+                                not isinstance(current, (int, float))):
         raise ParameterError('--param', parameter, f'must address a number of {base.name}, '
                              f'found {current!r}')
     speed = rpm if rpm is not None else DEFAULT_RPM[condition]

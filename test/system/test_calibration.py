@@ -161,6 +161,43 @@ def test_per_coupling_damping_ratios_the_model_made_are_recovered_within_2_perce
         assert p['standard_error'] is not None and p['standard_error'] < 0.02 * p['fitted']
 
 
+def test_a_gearbox_pairs_own_damping_ratio_is_calibrated(tmp_path: Path) -> None:
+    """``damping.coupling_ratios.fifth_mesh`` of five_speed: fitted, and in the preset written.
+
+    A tiny fit (one quiet cell, 0.1 s, three evaluations): the path is accepted, the cells
+    run, and the calibrated preset file carries the fitted ratio and loads.
+    """
+    report = _calibrate(tmp_path, {
+        'name': 'fifth', 'cells': [{'preset': 'five_speed', 'condition': 'wot', 'rpm': 3000.0,
+                                    'pp_m_s2': {'fifth': 4.5}}],
+        'parameters': {'damping.coupling_ratios.fifth_mesh': {'initial': 0.03,
+                                                              'bounds': [0.005, 0.2]}},
+        'options': {'duration_s': 0.1, 'steady': {'cycles': CYCLES}},
+        'fit': {'start_samples': 0, 'max_evaluations': 3}})
+    (fitted,) = report['parameters']
+    assert fitted['path'] == 'damping.coupling_ratios.fifth_mesh'
+    assert fitted['fitted'] != fitted['start']  # the fifth's P-P follows its own ratio
+    preset = load_preset(str(Path(report['out']) / 'presets' / 'five_speed.yaml'))
+    assert preset.driveline('wot').coupling('fifth_mesh').damping_ratio == pytest.approx(
+        fitted['fitted'], rel=1e-6)
+
+
+def test_a_coupling_ratio_a_gearbox_lacks_names_its_own_couplings(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """The paper's ``unloaded_mesh`` is no coupling of five_speed: one line, its couplings."""
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump({
+        'cells': [{'preset': 'five_speed', 'condition': 'wot', 'rpm': 3000,
+                   'pp_m_s2': {'fifth': 4.5}}],
+        'parameters': {'damping.coupling_ratios.unloaded_mesh': {'bounds': [0.005, 0.2]}}}),
+        encoding='utf-8')
+    assert main(['calibrate', str(path), '--out', str(tmp_path / 'out'), '--quiet']) == \
+        EXIT_USAGE
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert 'unknown coupling of five_speed' in err and 'fifth_mesh' in err, err
+
+
 # --- bad targets files -------------------------------------------------------------------
 
 GOOD = {'cells': [{'preset': 'clutch_c', 'condition': 'wot', 'rpm': 1800,

@@ -165,6 +165,17 @@ def test_a_figure_that_cannot_be_written_is_one_line_after_the_results(
     assert 'Traceback' not in captured.err
 
 
+def test_continue_over_a_key_a_gear_pair_lacks_creates_it(capsys: pytest.CaptureFixture) -> None:
+    """`continue --param gearbox.pairs[4].backlash_mm` on five_speed (its 5th has no own)."""
+    data = _json(capsys, ['continue', '--preset', 'five_speed', '--param',
+                          'gearbox.pairs[4].backlash_mm', '--from', '0.1', '--to', '0.12',
+                          '--rpm', '3000', '--max-points', '2', '--no-plot', '--quiet',
+                          '--json'])
+    assert data['parameter'] == 'gearbox.pairs[4].backlash_mm'
+    assert [p['value'] for p in data['points']][0] == pytest.approx(0.1)
+    assert len(data['points']) == 2
+
+
 def test_continue_over_an_empty_range_is_a_one_line_usage_error(
         capsys: pytest.CaptureFixture) -> None:
     """`continue --from X --to X` names --to and exits 2."""

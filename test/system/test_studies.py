@@ -243,6 +243,30 @@ def test_the_guideline_report_runs_on_a_small_built_in_study(tmp_path: Path) -> 
         b'\x89PNG'
 
 
+def test_a_study_varies_a_gearbox_pairs_own_damping_ratio(tmp_path: Path) -> None:
+    """``damping.coupling_ratios.fifth_mesh``, a coupling of five_speed's own, is created."""
+    study = _write(tmp_path, 'name: fifth\nbase: five_speed\nconditions: [wot]\nrpm: [3000]\n'
+                   'axes:\n  damping.coupling_ratios.fifth_mesh: [0.02, 0.2]\n'
+                   f'options: {{duration_s: {DURATION_S}, steady: {{cycles: {CYCLES}}}}}\n')
+    proc = subprocess.run([str(RATTLE_SIM), 'study', str(study), '--workers', '1', '--out',
+                           str(tmp_path / 'out'), '--json', '--quiet', '--no-plots'],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    low, high = json.loads(proc.stdout)['cells']
+    path = 'damping.coupling_ratios.fifth_mesh'
+    assert [c['inputs'][path] for c in (low, high)] == [0.02, 0.2]
+    assert not low['error'] and not high['error']
+    for name, c in low['damping'].items():  # zeta_j x 10 on the fifth mesh, the rest alike
+        assert high['damping'][name] == pytest.approx(c * (10.0 if name == 'fifth_mesh' else
+                                                           1.0), rel=1e-9), name
+    bad = _write(tmp_path, 'name: paper_name\nbase: five_speed\nconditions: [wot]\n'
+                 'rpm: [3000]\naxes:\n  damping.coupling_ratios.unloaded_mesh: [0.02]\n')
+    proc = subprocess.run([str(RATTLE_SIM), 'study', str(bad), '--workers', '1', '--out',
+                           str(tmp_path / 'bad')], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert 'unknown coupling; choose from clutch_damper, input_shaft, first_mesh' in proc.stderr
+
+
 def test_design_check_of_the_dmf_exits_0_as_rattle_free(tmp_path: Path) -> None:
     """The dual-mass flywheel (Table 6: no impact) passes the check: exit 0, no violation."""
     proc = subprocess.run([str(RATTLE_SIM), 'design-check', 'dmf', '--duration', '0.3',

@@ -327,6 +327,29 @@ def test_a_study_path_may_give_a_pair_a_key_it_lacks_and_engage_another_gear() -
         {'input_shaft': 0.0459, 'output_shaft': 0.0356})
 
 
+def test_a_continuation_over_a_key_a_pair_lacks_starts_from_its_default() -> None:
+    """``gearbox.pairs[4].backlash_mm``: created along the family; its default is gear_mesh's."""
+    from rattle_sim.model.paths import effective_value, parse_path
+    from rattle_sim.orbits.bifurcation import family
+
+    preset = load_preset('five_speed')
+    parts = parse_path('gearbox.pairs[4].backlash_mm')
+    assert 'backlash_mm' not in preset.data['gearbox']['pairs'][4]
+    assert effective_value(preset.data, parts) == preset.data['gear_mesh']['backlash_mm']
+    own = load_preset('clutch_a', overrides={'gearbox': {'gear': 'third', 'pairs': [
+        THIRD, _loose('fifth', backlash_mm=0.3)]}})
+    assert effective_value(own.data, parse_path('gearbox.pairs[1].backlash_mm')) == 0.3
+    assert effective_value(own.data, parse_path('gearbox.pairs[1].damping_scale')) == \
+        own.data['damping']['unloaded_mesh_scale']
+    assert effective_value(own.data, parse_path('gearbox.pairs[1].inertia_kg_m2')) == 5.23e-4
+    assert effective_value(own.data, parse_path('gearbox.pairs[0].inertia_kg_m2')) is None
+    scenarios = family(preset, 'wot', 'gearbox.pairs[4].backlash_mm', start=0.1, stop=0.3)
+    law = scenarios(0.3).driveline.coupling('fifth_mesh').law
+    assert law.backlash == pytest.approx(3e-4)
+    assert scenarios(0.3).driveline.coupling('fourth_mesh').law.backlash == pytest.approx(
+        units.mm_to_m(preset.data['gear_mesh']['backlash_mm']))
+
+
 def test_the_five_speed_study_engages_each_gear_at_each_speed_and_condition() -> None:
     """The built-in study: 5 gears x 5 speeds x 2 conditions."""
     from rattle_sim.studies.expand import expand
