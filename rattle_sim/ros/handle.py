@@ -199,16 +199,13 @@ class SimHandle:
         self.clock = deque(maxlen=KEEP)
         #: Every ``/diagnostics`` message received.
         self.diagnostics = deque(maxlen=KEEP)
-        self._subscriptions = {
-            'joint_states': self.node.create_subscription(
-                JointState, 'driveline/joint_states', self._on_joint_state, every),
-            'mesh_accelerations': self.node.create_subscription(
-                Float64MultiArray, 'driveline/mesh_accelerations',
-                self._keeper(self.mesh_accelerations), every),
-            'clock': self.node.create_subscription(Clock, '/clock', self._keeper(self.clock),
-                                                   every),
-            'diagnostics': self.node.create_subscription(
-                DiagnosticArray, '/diagnostics', self._keeper(self.diagnostics), every)}
+        self._subscriptions = {}
+        for name, msgtype, topic in (
+                ('joint_states', JointState, 'driveline/joint_states'),
+                ('mesh_accelerations', Float64MultiArray, 'driveline/mesh_accelerations'),
+                ('clock', Clock, '/clock'), ('diagnostics', DiagnosticArray, '/diagnostics')):
+            self._subscriptions[name] = self.node.create_subscription(
+                msgtype, topic, self._keeper(name), every)
         inputs = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self._publishers = {
             'throttle': self.node.create_publisher(Float64, 'throttle', inputs),
@@ -217,16 +214,25 @@ class SimHandle:
                 Float64MultiArray, 'engine_torque_profile', inputs)}
         self._stamped = threading.Condition(self._lock)
 
-    def _keeper(self, box: deque) -> Callable:
-        def keep(msg) -> None:
-            with self._lock:
-                box.append(msg)
-        return keep
+    def _keeper(self, name: str) -> Callable:
+        """Return the callback of topic ``name``: it keeps the message and every one queued.
 
-    def _on_joint_state(self, msg) -> None:
-        with self._stamped:
-            self.joint_states.append(msg)
-            self._stamped.notify_all()
+        The executor hands over one message per turn of its wait set (about a third of a
+        millisecond each); a step's burst is taken from the subscription at once instead.
+        """
+        box = getattr(self, name)
+
+        def keep(msg) -> None:
+            subscription = self._subscriptions[name]
+            messages = [msg]
+            with subscription.handle:
+                while (taken := subscription.handle.take_message(subscription.msg_type,
+                                                                 False)) is not None:
+                    messages.append(taken[0])
+            with self._stamped:
+                box.extend(messages)
+                self._stamped.notify_all()
+        return keep
 
     def _clients(self) -> None:
         from rcl_interfaces.srv import SetParameters
