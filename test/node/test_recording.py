@@ -1110,6 +1110,47 @@ def test_replay_offers_the_description_latched(recorded):
         probe.close()
 
 
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_gearbox_bag_replays_a_joint_state_per_coupling_and_the_pairs_layout(tmp_path):
+    """five_speed recorded by the node and replayed: the pairs' names and their order.
+
+    Each replayed JointState has an entry per coupling, the pairs' named after them, and
+    each mesh_accelerations message one entry per pair under the label that lists them.
+    """
+    meshes = [f'{p}_mesh' for p in ('first', 'second', 'third', 'fourth', 'fifth')]
+    bag = tmp_path / 'box'
+    node = NodeProcess(next_domain_id(), {'preset': 'five_speed', 'duration_s': 0.3,
+                                          'real_time_factor': 0.0, 'record_path': str(bag)})
+    assert node.wait(120.0) == 0, node.output()
+    counts = read_topic_counts(bag)
+    domain = next_domain_id()
+    probe = Probe(domain)
+    joints = probe.subscribe('/driveline/joint_states', JointState, keep_all=True)
+    accel = probe.subscribe('/driveline/mesh_accelerations', Float64MultiArray, keep_all=True)
+    replay = subprocess.Popen([executable('rattle-replay'), str(bag), '--delay', '3',
+                               '--topics', '/driveline/joint_states',
+                               '/driveline/mesh_accelerations'],
+                              env=ros_env(domain), stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        probe.spin_until(lambda: replay.poll() is not None, 60.0)
+        probe.spin_for(0.5)
+    finally:
+        probe.close()
+        out = replay.communicate(timeout=30)[0]
+    assert replay.returncode == 0, out
+    published = counts['/driveline/joint_states'] + counts['/driveline/mesh_accelerations']
+    assert f'published {published} messages' in out
+    assert joints and accel, out
+    for _, msg in joints:
+        assert list(msg.name) == ['clutch_damper', 'input_shaft'] + meshes + ['drive_shaft']
+        assert len(msg.position) == len(msg.velocity) == len(msg.effort) == 8
+    for _, msg in accel:
+        assert [d.label for d in msg.layout.dim] == [','.join(meshes)]
+        assert msg.layout.dim[0].size == len(msg.data) == 5
+
+
 def _write_long_bag(bag: Path, seconds: int) -> int:
     """Record ``seconds`` of what the node records at its defaults, built from canned messages.
 
