@@ -361,11 +361,48 @@ def start_up(*, preset: str, executable: Optional[str] = None,
             'first_received_stamp_s': missed, 'first_received_s_max': max(received)}
 
 
+def _take_states(session) -> dict:
+    """Subscribe ``session`` to the three state topics (raw, reliable, keep all); count them.
+
+    Each callback takes every message queued behind the one the executor handed over,
+    as :class:`~rattle_sim.ros.handle.SimHandle` does.
+    """
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    every = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
+                       reliability=ReliabilityPolicy.RELIABLE)
+    received, subscriptions = {}, {}
+    for name, msgtype, topic in (('joint_states', JointState, '/driveline/joint_states'),
+                                 ('mesh_accelerations', Float64MultiArray,
+                                  '/driveline/mesh_accelerations'),
+                                 ('clock', Clock, '/clock')):
+        received[name] = 0
+
+        def take(_, name=name, msgtype=msgtype) -> None:
+            handle, count = subscriptions[name].handle, 1
+            with handle:
+                while handle.take_message(msgtype, True) is not None:
+                    count += 1
+            received[name] += count
+        subscriptions[name] = session.node.create_subscription(msgtype, topic, take, every,
+                                                               raw=True)
+    deadline = time.monotonic() + 10.0
+    while any(s.get_publisher_count() < 1 for s in subscriptions.values()) and \
+            time.monotonic() < deadline:
+        session.spin_once(0.05)
+    return received
+
+
 def lockstep(*, preset: str, rpm: float, executable: Optional[str] = None) -> dict:
     """Return how fast an rclpy client steps the paused node: 1 ms steps, then 1 s steps.
 
     The client calls ``~/step`` and spins until the reply, one call after the other
     (``spin_once``: rclpy's ``spin_until_future_complete`` adds milliseconds per call).
+    Then the 1 s steps once more with the client subscribed to the state topics (no
+    target): until the reply, and until the step's last message has arrived.
     """
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
@@ -407,9 +444,23 @@ def lockstep(*, preset: str, rpm: float, executable: Optional[str] = None) -> di
             start = time.perf_counter()
             reply = call(step, Trigger.Request())
             walls.append(time.perf_counter() - start)
-        return {'steps_per_s': rate, 'one_s_step_wall_s': walls,
-                'real_time_factor': 1.0 / statistics.median(walls),
-                'simulated_s': float(reply.message)}
+        figures = {'steps_per_s': rate, 'one_s_step_wall_s': walls,
+                   'real_time_factor': 1.0 / statistics.median(walls),
+                   'simulated_s': float(reply.message)}
+        # the same 1 s step with a subscriber on the state topics, as a test has
+        received = _take_states(session)
+        replies, arrivals = [], []
+        for _ in range(LONG_STEPS):
+            before, start = received['joint_states'], time.perf_counter()
+            reply = call(step, Trigger.Request())
+            replies.append(time.perf_counter() - start)
+            while received['joint_states'] < before + 1000 and \
+                    time.perf_counter() - start < 60.0:
+                session.spin_once(0.01)
+            arrivals.append(time.perf_counter() - start)
+        figures.update(subscribed_one_s_step_wall_s=replies,
+                       subscribed_all_received_s=arrivals)
+        return figures
     finally:
         proc.send_signal(2)
         proc.wait(timeout=60)
@@ -526,10 +577,16 @@ def format_case(case: str, figures: dict) -> str:
         return figures['skipped']
     elif case == 'lockstep':
         walls = ', '.join(f'{w * 1e3:.1f}' for w in figures['one_s_step_wall_s'])
-        return (f'{figures["steps_per_s"]:.0f} steps of 1 ms per second from an rclpy client '
+        text = (f'{figures["steps_per_s"]:.0f} steps of 1 ms per second from an rclpy client '
                 f'(target >= 500: {"met" if _met("lockstep", figures) else "NOT met"}); one '
                 f'step of 1 s in {walls} ms, real-time factor {figures["real_time_factor"]:.1f} '
                 f'(target >= 30: {"met" if _met("lockstep_1s", figures) else "NOT met"})')
+        if 'subscribed_one_s_step_wall_s' in figures:
+            text += ('; subscribed to the state topics: the reply after ' + ', '.join(
+                f'{w * 1e3:.1f}' for w in figures['subscribed_one_s_step_wall_s']) +
+                ' ms, the last message after ' + ', '.join(
+                f'{w * 1e3:.1f}' for w in figures['subscribed_all_received_s']) + ' ms')
+        return text
     elif case == 'loop_pieces':
         if 'skipped' in figures:
             return figures['skipped']
