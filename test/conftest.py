@@ -51,6 +51,7 @@ def scenario_factory() -> Callable[..., Scenario]:
 #: processes side by side (``make test``), none of them is left to run alone at the end.
 LONGEST = (
     'examples/tip_out_shaper/test/test_tip_out.py::',
+    'test/node/test_demo.py::',
     'test/system/test_studies.py::test_a_killed_study_resumes_computing_only_the_missing_cells',
     'test/system/test_calibration.py::test_a_common_damping_ratio',
     'test/system/test_calibration.py::test_per_coupling_damping_ratios',

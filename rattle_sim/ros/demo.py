@@ -12,7 +12,8 @@ For clutch A and then clutch C (Yoon & Kim 2015, Table 1), at 3000 rpm:
 4. analyse the bag offline.
 
 Then print both clutches' segments side by side with the paper's impact types
-(Tables 4 and 6: A rattles double-sided once it coasts, C stays quiet), and draw
+(Tables 4 and 6: A rattles double-sided once it coasts; C is quiet in steady coast,
+its unloaded gear crossing the backlash only in the tip-out's transient), and draw
 the unloaded pair's relative motion and acceleration around the tip-out, where
 clutch A's rattle sets in.
 """
