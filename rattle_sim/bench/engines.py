@@ -364,12 +364,16 @@ def gearbox_scaling(cells: Sequence[dict]) -> list:
 
     Within each group of gearbox cells of one condition and speed, each cell's seconds per
     simulated second are set against those of the cell with the fewest loose pairs: the
-    growth is at most linear where ``t(n) / t(n0) <= n / n0``.
+    growth is at most linear where ``t(n) / t(n0) <= n / n0``.  Beside it, the events the
+    engine handled per simulated second (each loose gear impacts at its own rate) and the
+    cost per event [µs], which stays flat where the engine's work grows with the events.
 
     :param cells: the gearbox cells' bench entries (``loose_pairs``,
-        ``exact_s_per_simulated_s``, ``condition``, ``rpm``)
+        ``exact_s_per_simulated_s``, ``condition``, ``rpm`` and the exact engine's
+        ``solver.events_per_s``, if there)
     :return: one entry per group: ``condition``, ``rpm``, ``rows`` (``loose_pairs``,
-        ``s_per_simulated_s``, ``ratio``, ``linear_bound``) and ``at_most_linear``
+        ``s_per_simulated_s``, ``ratio``, ``linear_bound``, ``events_per_s``,
+        ``us_per_event``) and ``at_most_linear``
     """
     groups = {}
     for cell in cells:
@@ -378,11 +382,17 @@ def gearbox_scaling(cells: Sequence[dict]) -> list:
     for (condition, rpm), group in groups.items():
         group = sorted(group, key=lambda c: c['loose_pairs'])
         base = group[0]
-        rows = [{'loose_pairs': c['loose_pairs'],
-                 's_per_simulated_s': c['exact_s_per_simulated_s'],
-                 'ratio': c['exact_s_per_simulated_s'] / base['exact_s_per_simulated_s'],
-                 'linear_bound': c['loose_pairs'] / max(base['loose_pairs'], 1)}
-                for c in group]
+        rows = []
+        for c in group:
+            events = sum(((c.get('exact') or {}).get('solver') or {}).get(
+                'events_per_s', {}).values())
+            rows.append({'loose_pairs': c['loose_pairs'],
+                         's_per_simulated_s': c['exact_s_per_simulated_s'],
+                         'ratio': c['exact_s_per_simulated_s'] / base['exact_s_per_simulated_s'],
+                         'linear_bound': c['loose_pairs'] / max(base['loose_pairs'], 1),
+                         'events_per_s': events,
+                         'us_per_event': 1e6 * c['exact_s_per_simulated_s'] / events
+                         if events else None})
         scaling.append({'condition': condition, 'rpm': rpm, 'rows': rows,
                         'at_most_linear': all(r['ratio'] <= r['linear_bound'] for r in rows)})
     return scaling
@@ -391,7 +401,9 @@ def gearbox_scaling(cells: Sequence[dict]) -> list:
 def scaling_line(group: dict) -> str:
     """Return one line of :func:`gearbox_scaling`: each cell's cost and ratio, and the verdict."""
     figures = '; '.join(f"{r['loose_pairs']} loose: {r['s_per_simulated_s']:.4f} s "
-                        f"({r['ratio']:.2f}x, linear {r['linear_bound']:g}x)"
+                        f"({r['ratio']:.2f}x, linear {r['linear_bound']:g}x"
+                        + (f", {r['events_per_s']:.0f} events/s, {r['us_per_event']:.1f} "
+                           'us per event' if r['us_per_event'] else '') + ')'
                         for r in group['rows'])
     return (f"gearbox cost, {group['condition']} {group['rpm']:.0f} rpm, exact s per simulated "
             f's: {figures}; at most linear in the loose pairs: '
@@ -557,11 +569,16 @@ def page_lines(report: dict) -> list:
         lines += ['', f"## Gearbox cost, {group['condition']} {group['rpm']:.0f} rpm", '',
                   "The exact engine's seconds per simulated second (best round) against the "
                   'cell with the fewest loose pairs; at most linear where the ratio stays '
-                  'within the ratio of loose pairs.', '']
+                  'within the ratio of loose pairs. The events (contacts, separations, '
+                  'sticks, breakaways, grazes) per simulated second, and the cost per '
+                  'event.', '']
         rows = [[r['loose_pairs'], f"{r['s_per_simulated_s']:.4f}", f"{r['ratio']:.2f}",
-                 f"{r['linear_bound']:g}", 'yes' if r['ratio'] <= r['linear_bound'] else 'NO']
+                 f"{r['linear_bound']:g}", 'yes' if r['ratio'] <= r['linear_bound'] else 'NO',
+                 f"{r['events_per_s']:.0f}",
+                 '-' if r['us_per_event'] is None else f"{r['us_per_event']:.2f}"]
                 for r in group['rows']]
         lines += markdown_table(['loose pairs', 'exact s per simulated s', 'ratio',
-                                 'linear bound', 'within'], rows)
+                                 'linear bound', 'within', 'events per simulated s',
+                                 'µs per event'], rows)
     lines += ['', '## Summary', '', '```text'] + summary_lines(report) + ['```']
     return lines

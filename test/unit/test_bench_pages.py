@@ -104,3 +104,15 @@ def test_the_gearbox_scaling_holds_the_ratio_to_the_fewest_loose_pairs():
                               _gearbox_cell(1, 0.01, rpm=3000.0)])
     assert [g['at_most_linear'] for g in beyond] == [False, True]  # 4.1x > 4x; alone
     assert 'NOT met' in scaling_line(beyond[0])
+
+
+def test_the_gearbox_scaling_gives_the_cost_per_event():
+    from rattle_sim.bench.engines import gearbox_scaling
+
+    cells = [dict(_gearbox_cell(1, 0.01), exact={'solver': {'events_per_s': {
+                 'contact': 700.0, 'separation': 700.0, 'stick': 100.0}}}),
+             dict(_gearbox_cell(4, 0.05), exact={'solver': {'events_per_s': {
+                 'contact': 4000.0, 'separation': 4000.0, 'stick': 100.0}}})]
+    rows = gearbox_scaling(cells)[0]['rows']
+    assert [r['events_per_s'] for r in rows] == [1500.0, 8100.0]
+    assert [round(r['us_per_event'], 3) for r in rows] == [6.667, 6.173]
