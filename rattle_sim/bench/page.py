@@ -12,9 +12,13 @@ from pathlib import Path
 import platform
 import shlex
 import sys
-from typing import Sequence
+import time
+from typing import Optional, Sequence
 
-__all__ = ['machine_lines', 'markdown_table', 'write_page']
+__all__ = ['machine_lines', 'markdown_table', 'speed_probe_s', 'write_page']
+
+#: Steps of the interpreter speed probe (a plain Python loop).
+PROBE_STEPS = 3_000_000
 
 
 def _processor() -> str:
@@ -36,14 +40,36 @@ def _memory_gib() -> str:
         return 'unknown'
 
 
-def machine_lines(load_start: Sequence[float], load_end: Sequence[float]) -> list:
+def speed_probe_s(rounds: int = 3) -> float:
+    """Return the best of ``rounds`` timings of a fixed Python loop [s of wall time].
+
+    The host of a virtual machine runs it slower in some spells than in others, whatever
+    the guest's load; a page gives the probe at its start and end, so that its figures
+    can be set against the spell they were taken in.
+    """
+    best = float('inf')
+    for _ in range(rounds):
+        start, total = time.perf_counter(), 0
+        for k in range(PROBE_STEPS):
+            total += k
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def machine_lines(load_start: Sequence[float], load_end: Sequence[float],
+                  speed_start: Optional[float] = None,
+                  speed_end: Optional[float] = None) -> list:
     """Return the page's machine facts as Markdown list items."""
     def load(values) -> str:
         return ', '.join(f'{v:.2f}' for v in values)
-    return [f'- Processor: {_processor()}, {os.cpu_count()} logical cores, {_memory_gib()}',
-            f'- {platform.system()} {platform.release()}, Python {platform.python_version()}',
-            f'- Load average (1, 5, 15 min) at the start: {load(load_start)}; at the end: '
-            f'{load(load_end)}']
+    lines = [f'- Processor: {_processor()}, {os.cpu_count()} logical cores, {_memory_gib()}',
+             f'- {platform.system()} {platform.release()}, Python {platform.python_version()}',
+             f'- Load average (1, 5, 15 min) at the start: {load(load_start)}; at the end: '
+             f'{load(load_end)}']
+    if speed_start is not None and speed_end is not None:
+        lines.append(f'- Speed probe (a {PROBE_STEPS:,}-step Python loop, best of 3; lower is '
+                     f'faster): {speed_start:.3f} s at the start, {speed_end:.3f} s at the end')
+    return lines
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence]) -> list:
@@ -55,7 +81,8 @@ def markdown_table(header: Sequence[str], rows: Sequence[Sequence]) -> list:
 
 def write_page(directory: Path, bench: str, title: str, body: Sequence[str], *,
                load_start: Sequence[float], load_end: Sequence[float],
-               argv: Sequence[str] = None) -> Path:
+               argv: Sequence[str] = None, speed_start: Optional[float] = None,
+               speed_end: Optional[float] = None) -> Path:
     """Write ``<directory>/<bench>-<today>.md``; return its path.
 
     :param directory: where the pages live (``docs/benchmarks``)
@@ -65,11 +92,13 @@ def write_page(directory: Path, bench: str, title: str, body: Sequence[str], *,
     :param load_start: the load average when the bench started
     :param load_end: and when it ended
     :param argv: the command line (default: this process's)
+    :param speed_start: :func:`speed_probe_s` when the bench started [s]
+    :param speed_end: and when it ended [s]
     """
     today = datetime.date.today().isoformat()
     command = ' '.join(shlex.quote(a) for a in (argv or [Path(sys.argv[0]).name] + sys.argv[1:]))
     lines = [f'# {title} ({today})', '', f'Command: `{command}`', '', 'Machine:', '']
-    lines += machine_lines(load_start, load_end) + [''] + list(body)
+    lines += machine_lines(load_start, load_end, speed_start, speed_end) + [''] + list(body)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / f'{bench}-{today}.md'
     path.write_text('\n'.join(lines).rstrip() + '\n')

@@ -81,6 +81,7 @@ def _node(args: argparse.Namespace) -> int:
         raise ParameterError('cases', args.cases, f'unknown case {unknown[0]!r}; choose from '
                              f'{", ".join(CASES)}')
     say = (lambda m: None) if args.json else print
+    started = _started(args)
     baseline = None
     if args.baseline:
         say(f'baseline: {args.baseline}')
@@ -89,29 +90,36 @@ def _node(args: argparse.Namespace) -> int:
     report = run_node_bench(cases=cases, progress=say)
     if args.markdown:
         _page(args, 'node', 'Node bench: sim_node as users run it', page_lines(report, baseline),
-              (baseline or report)['load_average_start'])
+              started)
     if args.json:
         common.print_json({'report': report, 'baseline': baseline} if baseline else report)
     return EXIT_OK
 
 
+def _started(args: argparse.Namespace) -> dict:
+    """Return the load average and, for a page, the speed probe at a bench's start."""
+    from rattle_sim.bench.page import speed_probe_s
+    return {'load': os.getloadavg(), 'speed': speed_probe_s() if args.markdown else None}
+
+
 def _page(args: argparse.Namespace, bench: str, title: str, body: list,
-          load_start) -> None:
+          started: dict) -> None:
     """Write the dated page ``<--markdown>/<bench>-<date>.md`` and say where it is."""
-    from rattle_sim.bench.page import write_page
-    path = write_page(Path(args.markdown), bench, title, body, load_start=load_start,
-                      load_end=os.getloadavg(), argv=getattr(args, 'argv', None))
+    from rattle_sim.bench.page import speed_probe_s, write_page
+    path = write_page(Path(args.markdown), bench, title, body, load_start=started['load'],
+                      load_end=os.getloadavg(), argv=getattr(args, 'argv', None),
+                      speed_start=started['speed'], speed_end=speed_probe_s())
     if not args.json:
         print(f'page: {path}')
 
 
 def _record(args: argparse.Namespace) -> int:
     from rattle_sim.bench.record import page_lines, run_record_bench
-    load_start = os.getloadavg()
+    started = _started(args)
     report = run_record_bench(progress=(lambda m: None) if args.json else print)
     if args.markdown:
         _page(args, 'record', 'Record bench: what recording costs', page_lines(report),
-              load_start)
+              started)
     if args.json:
         common.print_json(report)
     return EXIT_OK
@@ -120,7 +128,7 @@ def _record(args: argparse.Namespace) -> int:
 def _study(args: argparse.Namespace) -> int:
     from rattle_sim.bench.study import format_map_bench, format_study_bench, page_lines
     from rattle_sim.bench.study import quiet_cells_bench, run_map_bench, run_study_bench
-    load_start = os.getloadavg()
+    started = _started(args)
     say = None if args.json else print
     report = run_study_bench(progress=say)
     if not args.json:
@@ -131,7 +139,7 @@ def _study(args: argparse.Namespace) -> int:
         print(format_map_bench(report['map'], report['quiet_cells']))
     if args.markdown:
         _page(args, 'study', 'Study bench: cells per minute, shooting and the map',
-              page_lines(report), load_start)
+              page_lines(report), started)
     if args.json:
         common.print_json(report)
     return EXIT_OK
@@ -150,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     if args.repeat < 1:
         raise ParameterError('repeat', args.repeat, 'must be at least 1')
     cells = [c.strip() for c in args.cells.split(',')] if args.cells else None
-    load_start = os.getloadavg()
+    started = _started(args)
     report = run_bench(duration_s=args.duration, repeat=args.repeat,
                        reference=not args.no_reference, cells=cells,
                        progress=None if args.json else print)
@@ -161,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
             print(line)
     if args.markdown:
         _page(args, 'engines', "Engine bench: the exact engine and dopri5 on the paper's cells",
-              page_lines(report), load_start)
+              page_lines(report), started)
     if args.json:
         common.print_json(report)
     return EXIT_OK

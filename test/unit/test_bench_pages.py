@@ -52,7 +52,8 @@ def _study_report() -> dict:
 def test_a_page_names_the_date_the_command_and_the_machine(tmp_path):
     path = page.write_page(tmp_path / 'pages', 'record', 'Record bench', ['body'],
                            load_start=(1.0, 2.0, 3.0), load_end=(0.5, 0.25, 0.125),
-                           argv=['rattle-sim', 'bench', '--record', '--markdown', 'docs/x y'])
+                           argv=['rattle-sim', 'bench', '--record', '--markdown', 'docs/x y'],
+                           speed_start=0.2, speed_end=0.3125)
     assert path == tmp_path / 'pages' / f'record-{datetime.date.today().isoformat()}.md'
     lines = path.read_text().splitlines()
     assert lines[0] == f'# Record bench ({datetime.date.today().isoformat()})'
@@ -60,7 +61,13 @@ def test_a_page_names_the_date_the_command_and_the_machine(tmp_path):
     assert '- Load average (1, 5, 15 min) at the start: 1.00, 2.00, 3.00; at the end: 0.50, '\
         '0.25, 0.12' in lines
     assert any(line.startswith('- Processor: ') and 'logical cores' in line for line in lines)
+    assert '- Speed probe (a 3,000,000-step Python loop, best of 3; lower is faster): 0.200 s '\
+        'at the start, 0.312 s at the end' in lines
     assert lines[-1] == 'body'
+
+
+def test_the_speed_probe_times_its_loop():
+    assert 0.0 < page.speed_probe_s(rounds=1) < 60.0
 
 
 def test_the_record_page_holds_every_figure_with_the_node_cpu_spread():
