@@ -21,7 +21,7 @@ import numpy as np
 
 from rattle_sim.calibration.targets import Parameter, Targets
 from rattle_sim.errors import ConfigError, ParameterError, SimulationError
-from rattle_sim.model.paths import get_path, PathError, scaled, set_path
+from rattle_sim.model.paths import effective_value, PathError, scaled, set_path
 from rattle_sim.model.presets import load_preset, PRESET_NAMES
 from rattle_sim.studies.cells import Cell, cell_hash, scenario_of
 from rattle_sim.studies.expand import expand
@@ -64,7 +64,7 @@ def _preset_name(targets: Targets, preset: str) -> str:
 
 def _number_at(data, parameter: Parameter, preset: str, field: str):
     try:
-        value = get_path(data, parameter.parts, missing=None)
+        value = effective_value(data, parameter.parts)  # a key a pair lacks: its default
     except PathError as exc:
         raise ParameterError(field, parameter.path, f'{exc} (in {preset})') from None
     return value
@@ -118,7 +118,7 @@ def initial_point(targets: Targets) -> np.ndarray:
             values.append(value)
             for i, bound in enumerate((p.lower, p.upper)):
                 try:
-                    base = get_path(preset.data, p.parts, missing=None)
+                    base = effective_value(preset.data, p.parts)
                     value_at = scaled(base, bound) if p.scale else bound
                     preset_from_data(name, set_path(preset.data, p.parts, value_at),
                                      preset.inertia_reading)

@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Tuple
 
 from rattle_sim.errors import ConfigError, InputError, ParameterError, UnknownPresetError
-from rattle_sim.model.paths import format_path, get_path, PathError, scaled, set_path
+from rattle_sim.model.paths import effective_value, format_path, get_path, PathError, scaled
+from rattle_sim.model.paths import set_path
 from rattle_sim.model.presets import load_preset, Preset, PRESET_NAMES
 from rattle_sim.model.presets import preset_from_data
 from rattle_sim.model.scenario import build_scenario
@@ -81,9 +82,9 @@ def _apply(data: dict, assignments, base_data: dict) -> Tuple[dict, dict, dict]:
     """Return (data, inputs, scales) with each ``(path, parts, kind, value)`` applied."""
     inputs, scales = {}, {}
     for path, parts, kind, value in assignments:
-        if kind == 'scale':
+        if kind == 'scale':  # of the base's value, or of the default it stands in for
             scales[path] = float(value)
-            value = scaled(get_path(base_data, parts), float(value))
+            value = scaled(effective_value(base_data, parts), float(value))
         data = set_path(data, parts, value)
         inputs[path] = value
     return data, inputs, scales

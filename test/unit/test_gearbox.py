@@ -350,6 +350,27 @@ def test_a_continuation_over_a_key_a_pair_lacks_starts_from_its_default() -> Non
         units.mm_to_m(preset.data['gear_mesh']['backlash_mm']))
 
 
+def test_a_scale_axis_and_a_calibration_over_a_key_a_pair_lacks_use_its_default() -> None:
+    """``{scale: [...]}`` on ``gearbox.pairs[4].backlash_mm``: factors of gear_mesh's value."""
+    from rattle_sim.calibration.evaluator import initial_point
+    from rattle_sim.calibration.targets import parse_targets
+    from rattle_sim.studies.expand import expand
+    from rattle_sim.studies.spec import parse_study
+
+    default = load_preset('five_speed').data['gear_mesh']['backlash_mm']
+    spec = parse_study({'name': 'fifth_backlash', 'base': 'five_speed', 'conditions': ['wot'],
+                        'rpm': [1800], 'axes': {'gearbox.pairs[4].backlash_mm':
+                                                {'scale': [0.5, 2.0]}}}, source='test')
+    cells = expand(spec)
+    assert [c.inputs['gearbox.pairs[4].backlash_mm'] for c in cells] == pytest.approx(
+        [0.5 * default, 2.0 * default])
+    targets = parse_targets({'name': 'fifth', 'parameters': {
+        'gearbox.pairs[4].backlash_mm': {'bounds': [0.5, 2.0], 'scale': True}},
+        'cells': [{'preset': 'five_speed', 'condition': 'wot', 'rpm': 1800,
+                   'pp_m_s2': {'fifth_mesh': 100.0}}]}, source='test')
+    assert initial_point(targets) == pytest.approx([1.0])
+
+
 def test_the_five_speed_study_engages_each_gear_at_each_speed_and_condition() -> None:
     """The built-in study: 5 gears x 5 speeds x 2 conditions."""
     from rattle_sim.studies.expand import expand
