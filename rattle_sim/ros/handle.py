@@ -144,7 +144,6 @@ class SimHandle:
         self._spinner = threading.Thread(target=self._spin, name='rattle_sim_test_spin',
                                          daemon=True)
         self._spinner.start()
-        atexit.register(self.stop)  # a script that ends without stop() still stops it
         self._log_file = tempfile.NamedTemporaryFile(prefix='sim_node_', suffix='.log',
                                                      delete=False)
         self._final_log = None  # the log once stopped (its file is removed then)
@@ -152,6 +151,7 @@ class SimHandle:
             self._command(preset, parameters, params_file, executable),
             env=self._environment(), stdout=self._log_file, stderr=subprocess.STDOUT,
             start_new_session=True)
+        atexit.register(self.stop)  # a script that ends without stop() still stops it
         try:
             self._wait_ready(timeout)
             if self.lockstep:  # the initial state, once: a paused node publishes nothing yet
