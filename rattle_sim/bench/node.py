@@ -44,6 +44,7 @@ from typing import Callable, Optional
 from rattle_sim.bench.node_loop import loop_pieces, PIECES
 from rattle_sim.errors import NodeError, RattleSimError
 from rattle_sim.ros import domains
+from rattle_sim.ros import topics as tp
 from rattle_sim.ros.session import ros_environment, Session, sim_node_command
 
 __all__ = ['CASES', 'NodeRun', 'run_node_bench', 'TARGETS']
@@ -270,24 +271,13 @@ def _stream(rate_hz: float, duration_s: float, counter: dict, *,
 def _subscriber(duration_s: float, counter: dict) -> Callable[[int], None]:
     """Return a ``during`` that subscribes to the state topics and takes them for a while.
 
-    Raw subscriptions (no deserialisation in the bench), reliable, depth 100; the counts
-    of each topic go to ``counter['received']``.
+    Raw subscriptions (no deserialisation in the bench), reliable, depth 100
+    (:func:`_take_states`); the counts of each topic go to ``counter['received']``.
     """
     def subscribe(domain: int) -> None:
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
-
         session = Session('rattle_bench_monitor', domain)
-        received = dict.fromkeys(('joint_states', 'mesh_accelerations', 'clock'), 0)
         try:
-            for name, msgtype, topic in (
-                    ('joint_states', JointState, '/driveline/joint_states'),
-                    ('mesh_accelerations', Float64MultiArray, '/driveline/mesh_accelerations'),
-                    ('clock', Clock, '/clock')):
-                session.node.create_subscription(
-                    msgtype, topic, lambda _, name=name: received.__setitem__(
-                        name, received[name] + 1), 100, raw=True)
+            received, _ = _take_states(session, 100)
             deadline = time.monotonic() + duration_s
             while time.monotonic() < deadline:
                 session.spin_once(0.05)
@@ -361,24 +351,20 @@ def start_up(*, preset: str, executable: Optional[str] = None,
             'first_received_stamp_s': missed, 'first_received_s_max': max(received)}
 
 
-def _take_states(session) -> dict:
-    """Subscribe ``session`` to the three state topics (raw, reliable, keep all); count them.
+def _take_states(session, qos) -> tuple:
+    """Subscribe ``session`` to the three state topics (raw, reliable); count their messages.
 
     Each callback takes every message queued behind the one the executor handed over,
     as :class:`~rattle_sim.ros.handle.SimHandle` does.
-    """
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
 
-    every = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_ALL,
-                       reliability=ReliabilityPolicy.RELIABLE)
+    :param session: the bench's ROS session
+    :param qos: the subscriptions' QoS (a depth, or a profile)
+    :return: ``({topic: messages so far}, {topic: subscription})``, keyed by the last
+        part of each topic's name (``joint_states``, ``mesh_accelerations``, ``clock``)
+    """
     received, subscriptions = {}, {}
-    for name, msgtype, topic in (('joint_states', JointState, '/driveline/joint_states'),
-                                 ('mesh_accelerations', Float64MultiArray,
-                                  '/driveline/mesh_accelerations'),
-                                 ('clock', Clock, '/clock')):
+    for topic in tp.PUBLISHED_STATE:
+        name, msgtype = topic.name.rsplit('/', 1)[-1], tp.message_class(topic.msgtype)
         received[name] = 0
 
         def take(_, name=name, msgtype=msgtype) -> None:
@@ -387,13 +373,9 @@ def _take_states(session) -> dict:
                 while handle.take_message(msgtype, True) is not None:
                     count += 1
             received[name] += count
-        subscriptions[name] = session.node.create_subscription(msgtype, topic, take, every,
-                                                               raw=True)
-    deadline = time.monotonic() + 10.0
-    while any(s.get_publisher_count() < 1 for s in subscriptions.values()) and \
-            time.monotonic() < deadline:
-        session.spin_once(0.05)
-    return received
+        subscriptions[name] = session.node.create_subscription(
+            msgtype, topic.recorded_name, take, qos, raw=True)
+    return received, subscriptions
 
 
 def lockstep(*, preset: str, rpm: float, executable: Optional[str] = None) -> dict:
@@ -406,6 +388,7 @@ def lockstep(*, preset: str, rpm: float, executable: Optional[str] = None) -> di
     """
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_srvs.srv import Trigger
 
     claimed = domains.claim(101, 200)  # held until the return
@@ -448,7 +431,12 @@ def lockstep(*, preset: str, rpm: float, executable: Optional[str] = None) -> di
                    'real_time_factor': 1.0 / statistics.median(walls),
                    'simulated_s': float(reply.message)}
         # the same 1 s step with a subscriber on the state topics, as a test has
-        received = _take_states(session)
+        received, subscriptions = _take_states(session, QoSProfile(
+            depth=1000, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+        deadline = time.monotonic() + 10.0
+        while any(s.get_publisher_count() < 1 for s in subscriptions.values()) and \
+                time.monotonic() < deadline:
+            session.spin_once(0.05)
         replies, arrivals = [], []
         for _ in range(LONG_STEPS):
             before, start = received['joint_states'], time.perf_counter()

@@ -67,6 +67,24 @@ def _run(command: list, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run(command, capture_output=True, text=True, timeout=120, **kwargs)
 
 
+def _replay_into(probe: Probe, domain: int, bag, *options: str) -> tuple:
+    """Replay ``bag`` to ``probe`` (``--delay 3`` for discovery, then ``options``) to its end.
+
+    The probe spins until the replay has ended and half a second more, then is closed.
+    Return the replay's exit code and its output.
+    """
+    replay = subprocess.Popen([executable('rattle-replay'), str(bag), '--delay', '3', *options],
+                              env=ros_env(domain), stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        probe.spin_until(lambda: replay.poll() is not None, 60.0)
+        probe.spin_for(0.5)
+    finally:
+        probe.close()
+        out = replay.communicate(timeout=30)[0]
+    return replay.returncode, out
+
+
 @pytest.fixture
 def tmpfs(tmp_path):
     """Yield ``mount(name, size, read_only)``: a tmpfs under tmp_path, unmounted after."""
@@ -1056,18 +1074,9 @@ def test_replay_delivers_every_message_in_order(recorded):
     probe = Probe(domain)
     joints = probe.subscribe('/driveline/joint_states', JointState, keep_all=True)
     throttle = probe.subscribe('/throttle', Float64, keep_all=True)
-    replay = subprocess.Popen([executable('rattle-replay'), str(recorded['bag']), '--rate', '2',
-                               '--delay', '3', '--topics', '/driveline/joint_states',
-                               '/throttle'],
-                              env=ros_env(domain), stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
-    try:
-        probe.spin_until(lambda: replay.poll() is not None, 60.0)
-        probe.spin_for(0.5)
-    finally:
-        probe.close()
-        out = replay.communicate(timeout=30)[0]
-    assert replay.returncode == 0, out
+    code, out = _replay_into(probe, domain, recorded['bag'], '--rate', '2', '--topics',
+                             '/driveline/joint_states', '/throttle')
+    assert code == 0, out
     assert f"published {counts['/driveline/joint_states'] + counts['/throttle']} messages" in out
     got = [(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in joints]
     assert got and got == expected[len(expected) - len(got):], out
@@ -1128,18 +1137,9 @@ def test_a_gearbox_bag_replays_a_joint_state_per_coupling_and_the_pairs_layout(t
     probe = Probe(domain)
     joints = probe.subscribe('/driveline/joint_states', JointState, keep_all=True)
     accel = probe.subscribe('/driveline/mesh_accelerations', Float64MultiArray, keep_all=True)
-    replay = subprocess.Popen([executable('rattle-replay'), str(bag), '--delay', '3',
-                               '--topics', '/driveline/joint_states',
-                               '/driveline/mesh_accelerations'],
-                              env=ros_env(domain), stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
-    try:
-        probe.spin_until(lambda: replay.poll() is not None, 60.0)
-        probe.spin_for(0.5)
-    finally:
-        probe.close()
-        out = replay.communicate(timeout=30)[0]
-    assert replay.returncode == 0, out
+    code, out = _replay_into(probe, domain, bag, '--topics', '/driveline/joint_states',
+                             '/driveline/mesh_accelerations')
+    assert code == 0, out
     published = counts['/driveline/joint_states'] + counts['/driveline/mesh_accelerations']
     assert f'published {published} messages' in out
     assert joints and accel, out
