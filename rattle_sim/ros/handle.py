@@ -22,6 +22,11 @@ What a test needs:
 * :meth:`add_node`: spin a node of the test's (a controller under test) in the
   handle's context, so that its messages share the handle's participant.
 
+A ROS service can lose its first reply while discovery completes (Fast DDS warns that the
+client will not receive it): the handle sends a request whose repetition changes nothing
+(pause, resume, reset, a parameter) again after :data:`RESEND_S` s without a reply, and
+every call fails at once, with the node's log, if the node has exited.
+
 The handle's own participant announces itself every half second (a Fast DDS
 profile, unless the environment names one), so that the node, which starts after
 it, discovers it within that time instead of the default's up to 3 s.
@@ -57,6 +62,14 @@ KEEP = 200_000
 
 #: Longest wait for the handle's spinning thread to end at :meth:`SimHandle.stop` [s].
 JOIN_TIMEOUT_S = 10.0
+
+#: Wait for a reply before an idempotent request is sent again [s].  A ROS service can lose
+#: its first reply: the server answers before its reply writer has discovered the client's
+#: reader (Fast DDS then warns "client will not receive response" and drops it).
+RESEND_S = 2.0
+
+#: The requests that may be sent twice with the effect of one.
+IDEMPOTENT = ('pause', 'resume', 'reset', 'set_parameters')
 
 
 class SimNodeError(NodeError):
@@ -268,19 +281,38 @@ class SimHandle:
 
     # what a test does -----------------------------------------------------------------------
 
-    def _call(self, client, request, timeout: float = 600.0):
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout):
-            raise SimNodeError(f'{client.srv_name}: no reply within {timeout:g} s:\n'
-                               f'{self.log()}')
-        return future.result()
+    def _call(self, client, request, timeout: float = 600.0, *, resend: bool = False):
+        """Return the reply to ``request``, or raise as soon as the node has exited.
+
+        :param resend: send the request again after every :data:`RESEND_S` s without a
+            reply (only for a request whose repetition changes nothing: :data:`IDEMPOTENT`)
+        :raises SimNodeError: if no reply came within ``timeout`` [s], or the node exited
+        """
+        done, replies = threading.Event(), []
+
+        def send() -> None:
+            future = client.call_async(request)
+            future.add_done_callback(lambda f: (replies.append(f.result()), done.set()))
+
+        send()
+        start = sent = time.monotonic()
+        while not done.wait(0.1):
+            now = time.monotonic()
+            if self.process.poll() is not None:
+                raise SimNodeError(f'{client.srv_name}: sim_node exited with '
+                                   f'{self.process.returncode} before it replied:\n{self.log()}')
+            if now - start > timeout:
+                raise SimNodeError(f'{client.srv_name}: no reply within {timeout:g} s:\n'
+                                   f'{self.log()}')
+            if resend and now - sent > RESEND_S:
+                send()
+                sent = now
+        return replies[0]
 
     def _control(self, name: str) -> float:
         from std_srvs.srv import Trigger
 
-        reply = self._call(self._trigger[name], Trigger.Request())
+        reply = self._call(self._trigger[name], Trigger.Request(), resend=name in IDEMPOTENT)
         if not reply.success:
             raise SimNodeError(f'~/{name} refused: {reply.message}')
         return float(reply.message)
@@ -323,7 +355,7 @@ class SimHandle:
 
         request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()
                                                     for name, value in values.items()])
-        reply = self._call(self._set_parameters, request)
+        reply = self._call(self._set_parameters, request, resend=True)
         for name, result in zip(values, reply.results):
             if not result.successful:
                 raise SimNodeError(f'parameter {name} refused: {result.reason}')
