@@ -8,6 +8,9 @@ then shuts rclpy down, from the main thread.  So no signal and no other thread
 can invalidate the context while the node still works (the ``context is not
 valid`` race of ``rclpy.spin`` on SIGTERM).
 
+:func:`join_domain_early` lets a script join the ROS domain before it imports the
+node's modules, so that DDS discovery runs while they load.
+
 A bad start-up value is one line on stderr and exit code 2: rclpy's argument
 errors (a malformed params file), rclpy's parameter errors (a wrong type for a
 parameter rclpy declares itself, such as ``use_sim_time``) and rattle_sim's
@@ -28,11 +31,57 @@ from rattle_sim.errors import EXIT_OK, EXIT_USAGE, InputError, RattleSimError, R
 from rattle_sim.ros.domains import check_domain_variable
 from rattle_sim.ros.shutdown import StopRequest
 
-__all__ = ['run', 'spin_until_stopped']
+__all__ = ['EARLY_NODE', 'join_domain_early', 'run', 'spin_until_stopped']
 
 #: Longest wait of the executor before the stop request is looked at again [s]; a stop
 #: request or signal ends the wait at once (a guard condition), so this is a safety net.
 SPIN_PERIOD_S = 1.0
+
+#: The hidden node (a leading underscore hides it from ``ros2 node list``) that joins the
+#: domain before the node exists (:func:`join_domain_early`).
+EARLY_NODE = '_rattle_sim_joining'
+
+_early = {}  # the hidden node of join_domain_early, until the node exists
+
+
+def join_domain_early(args=None) -> bool:
+    """Initialise rclpy and join the ROS domain now; return whether it did.
+
+    For a script that then imports the node's modules (numpy, numba, scipy: about a
+    second) and loads the engine: DDS discovery runs meanwhile.  A subscriber that waits
+    for the node, started just before it (a launch file, a test), discovers a participant
+    created this early within its own first announcements; one created a second later
+    could wait for its next announcement, 3 s later with Fast DDS's defaults (measured:
+    the first message then arrived 3.5 s after the start in 5 of 6 starts).  rmw creates
+    the participant with the context's first node, so this creates a hidden node with no
+    endpoints, which :func:`run` destroys once the node exists.  Where rclpy cannot start
+    (a malformed argument, a domain Fast DDS cannot take) it does nothing: :func:`run`
+    then says why.
+
+    :param args: command-line arguments for rclpy (None: ``sys.argv``)
+    """
+    from rclpy.parameter import Parameter
+
+    quiet = rclpy.logging.LoggingSeverity
+    rclpy.logging.set_logger_level('rcl', quiet.FATAL)
+    try:
+        check_domain_variable()
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except (InputError, RuntimeError):
+        return False
+    finally:
+        rclpy.logging.set_logger_level('rcl', quiet.UNSET)
+    _early['node'] = rclpy.create_node(
+        EARLY_NODE, use_global_arguments=False, enable_rosout=False,
+        start_parameter_services=False,
+        parameter_overrides=[Parameter('start_type_description_service', value=False)])
+    return True
+
+
+def _leave_early() -> None:
+    node = _early.pop('node', None)
+    if node is not None:
+        node.destroy_node()
 
 
 def spin_until_stopped(node, stop: StopRequest) -> None:
@@ -76,7 +125,8 @@ def run(factory: Callable, name: str, *, args=None, stop: StopRequest = None) ->
     rclpy.logging.set_logger_level('rcl', quiet.FATAL)  # rcl would log the error once more
     try:
         check_domain_variable()
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        if 'node' not in _early:  # joined already (join_domain_early)
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except (InputError, RuntimeError) as exc:  # RCLError: a malformed params file or argument
         print(_one_line(name, exc).replace('error: ', 'error: cannot start: ', 1),
               file=sys.stderr)
@@ -85,7 +135,10 @@ def run(factory: Callable, name: str, *, args=None, stop: StopRequest = None) ->
         rclpy.logging.set_logger_level('rcl', quiet.UNSET)
     node, code = None, EXIT_OK
     try:
-        node = factory(stop=stop)
+        try:
+            node = factory(stop=stop)
+        finally:
+            _leave_early()
         spin_until_stopped(node, stop)
     except (InputError, RecordingError, ParameterException) as exc:  # bad start-up values
         print(_one_line(name, exc), file=sys.stderr)

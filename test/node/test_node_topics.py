@@ -58,6 +58,21 @@ def test_joint_states_have_documented_names_and_sizes(domain, probe):
         assert node.stop() == 0
 
 
+def test_the_node_joins_the_domain_early_and_leaves_only_itself_in_the_graph(domain, probe):
+    """The hidden node that joins before the imports is gone once the node publishes."""
+    states = probe.subscribe('/driveline/joint_states', JointState)
+    node = NodeProcess(domain, {'preset': 'clutch_c'})
+    try:
+        assert probe.spin_until(lambda: len(states) >= 5, 30.0), node.output()
+
+        def theirs() -> list:
+            return sorted(name for name, _ in probe.node.get_node_names_and_namespaces()
+                          if not name.startswith('probe_'))
+        assert probe.spin_until(lambda: theirs() == ['rattle_sim'], 5.0), theirs()
+    finally:
+        assert node.stop() == 0
+
+
 def test_dmf_joint_states_include_the_dmf_spring(domain, probe):
     """The 7-DOF DMF preset publishes dmf_spring in front of the SMF couplings."""
     states = probe.subscribe('/driveline/joint_states', JointState)
