@@ -36,7 +36,7 @@ from rattle_sim.ros.shutdown import StopRequest
 from rattle_sim.ros.state_recorder import StateRecorder
 from rattle_sim.ros.wire import ClockWire, float64_value, JointStateWire, MeshAccelerationWire
 from rattle_sim.solve.trace import TraceSpec
-from rattle_sim.solve.warming import start_side_compile, warm_up
+from rattle_sim.solve.warming import start_side_compile, warm_up, warm_up_beside
 
 #: The parameters, by name.
 SPECS = {spec.name: spec for spec in PARAMETER_SPECS}
@@ -84,7 +84,7 @@ class SimNode(Node):
         self._publish_raw = [self.pubs[t.name].handle.publish_raw for t in tp.PUBLISHED_STATE]
         self._taken = [(t, TakenInput(self, t.name, ros.MSG[t.name], ros.qos_profile(t.qos)))
                        for t in tp.INPUTS]
-        jit_s = warm_up(p.engine, log=self.get_logger().info)  # said first, if it compiles
+        jit_s = warm_up_beside(p.engine, log=self.get_logger().info)  # said first, if cold
         self.sim = LiveSimulation(p.preset, rpm=p.engine_rpm, throttle=p.throttle,
                                   damping_ratio=p.damping_ratio, ramp_s=p.throttle_ramp_s,
                                   engine=p.engine)

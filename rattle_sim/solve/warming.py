@@ -25,7 +25,8 @@ from typing import Callable, Optional
 
 from rattle_sim.jit import HAVE_NUMBA
 
-__all__ = ['COMPILE_ESTIMATE_S', 'is_warm', 'PROGRESS_S', 'start_side_compile', 'warm_up']
+__all__ = ['COMPILE_ESTIMATE_S', 'is_warm', 'PROGRESS_S', 'start_side_compile', 'warm_up',
+           'warm_up_beside']
 
 #: Seconds between two progress lines while compiling.
 PROGRESS_S = 10.0
@@ -75,6 +76,26 @@ def warm_up(engine: str = 'exact', *, log: Optional[Callable[[str], None]] = Non
             log(f'compiled the {engine} engine in {elapsed:.0f} s; later starts load it from '
                 'the cache')
     return elapsed
+
+
+def warm_up_beside(engine: str = 'exact', *,
+                   log: Optional[Callable[[str], None]] = None) -> float:
+    """:func:`warm_up`, with what can go beside compiled in a second process meanwhile.
+
+    A cold exact engine on two cores: its mode building (:func:`start_side_compile`), so
+    that a first start takes about the kernel's compile, not both one after the other.
+    Return the time it took [s].
+    """
+    beside = start_side_compile([engine])
+    try:
+        seconds = warm_up(engine, log=log)
+    except BaseException:  # an error or a signal: the second process is of no use now
+        if beside is not None:
+            beside.kill()
+        raise
+    if beside is not None:
+        beside.wait()
+    return seconds
 
 
 def _progress(engine: str, log: Callable[[str], None], done: threading.Event,
