@@ -311,19 +311,21 @@ class LiveRunner:
         if key != self._grid_key:  # the grid of this pace, worked out once
             per_period = period / dt
             on_grid = abs(per_period - round(per_period)) <= 1e-9 * max(per_period, 1.0)
-            self._grid = (periods_per_chunk(period, real_time_factor, dt, self.chunk_wall_s),
-                          round(per_period) if on_grid else None)
+            count = periods_per_chunk(period, real_time_factor, dt, self.chunk_wall_s)
+            per_period = round(per_period) if on_grid else None
+            # the chunk's periods 1..count, in samples on the grid (a chunk adds an offset)
+            steps = np.arange(1, count + 1) * (per_period or 1)
+            self._grid = (count, per_period, steps)
             self._grid_key = key
-        count, per_period = self._grid
+        count, per_period, steps = self._grid
         if limit is not None:
             count = min(count, limit)
-        periods = np.arange(self._k + 1, self._k + count + 1)
         if per_period is not None:
-            samples = round(self._anchor / dt) + periods * per_period
+            samples = steps[:count] + (round(self._anchor / dt) + self._k * per_period)
             stamps = samples * dt
         else:
             samples = None
-            stamps = self._anchor + periods * period
+            stamps = self._anchor + (steps[:count] + self._k) * period
         if self.duration_s > 0.0:
             end = self.duration_s + 1e-6 * dt  # a stamp on duration_s's grid time is its end
             if stamps[-1] > end:
