@@ -235,8 +235,9 @@ class SimNode(Node):
         times = np.asarray(stamps, dtype=float)
         self._t_published = float(times[-1])
         joint_states, accelerations, clock = (self.wires[t.name] for t in tp.PUBLISHED_STATE)
-        sets = list(zip(joint_states.batch(times, position, velocity, effort),
-                        accelerations.batch(times, accel), clock.batch(times)))
+        split = [tp.split_stamp(t) for t in times.tolist()]  # a few: cheaper than numpy's
+        sets = list(zip(joint_states.batch(split, position, velocity, effort),
+                        accelerations.batch(split, accel), clock.batch(split)))
         self._record_state(rows)  # recorded before published: what a subscriber saw is in the bag
         if self.recorder is not None:
             messages = []

@@ -32,14 +32,12 @@ from importlib import import_module
 import math
 from typing import Sequence
 
-import numpy as np
-
 __all__ = [
     'CLOCK', 'DESCRIPTION', 'DIAGNOSTICS', 'ENGINE_SPEED', 'ENGINE_TORQUE_PROFILE', 'help_text',
     'INPUT_DEPTH', 'INPUTS', 'JOINT_STATES', 'MESH_ACCELERATION_LABEL',
     'MESH_ACCELERATIONS', 'message_class', 'NODE_NAME', 'OUTPUTS', 'PUBLISHED_STATE', 'Qos',
-    'RECORDED_TYPES', 'replay_name', 'Service', 'SERVICES', 'split_stamp', 'split_stamps',
-    'STATE', 'THROTTLE', 'Topic', 'TOPICS',
+    'RECORDED_TYPES', 'replay_name', 'Service', 'SERVICES', 'split_stamp', 'STATE', 'THROTTLE',
+    'Topic', 'TOPICS',
 ]
 
 #: The node's default name.
@@ -185,19 +183,6 @@ def split_stamp(t: float) -> tuple:
     """Return ``(sec, nanosec)`` of ``t`` seconds, as builtin_interfaces/Time holds them."""
     sec = int(math.floor(t))
     return sec, min(int(round((t - sec) * 1e9)), 999_999_999)
-
-
-def split_stamps(times) -> tuple:
-    """Return the ``(sec, nanosec)`` arrays of ``times`` [s]: :func:`split_stamp` of each.
-
-    :param times: an array (or sequence) of times [s]
-    :return: two int64 arrays, whole seconds and nanoseconds (rounded half to even, as
-        ``round`` does, and at most 999 999 999)
-    """
-    t = np.asarray(times, dtype=float)
-    sec = np.floor(t)
-    nanosec = np.minimum(np.rint((t - sec) * 1e9), 999_999_999.0)
-    return sec.astype(np.int64), nanosec.astype(np.int64)
 
 
 def help_text(parameters: Sequence) -> str:

@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 from rattle_sim.errors import InputError, NodeError
-from rattle_sim.ros.topics import MESH_ACCELERATION_LABEL, split_stamps
+from rattle_sim.ros.topics import MESH_ACCELERATION_LABEL, split_stamp
 
 __all__ = ['ClockWire', 'float64_value', 'JointStateWire', 'MeshAccelerationWire',
            'WireTemplate']
@@ -48,8 +48,7 @@ class WireTemplate:
     """A serialized message whose stamp and float64 arrays are rewritten in place.
 
     :meth:`batch` returns the bytes of several messages at once: a buffer holds one
-    copy of the template per message, its numbers (stamps too) rewritten by array
-    operations, a few for the whole batch.
+    copy of the template per message, its numbers rewritten by array operations.
 
     :param msg: the message, with the sentinel stamp (if ``stamped``) and each
         rewritten array filled with :func:`_sentinels` (arrays in the order given)
@@ -65,6 +64,7 @@ class WireTemplate:
         if self._order is None:
             raise NodeError(f'unknown CDR encapsulation {template[:2].hex()}')
         self._template = np.frombuffer(template, dtype=np.uint8)
+        self._pack_stamp = struct.Struct(f'{self._order}iI').pack_into
         self._stamp_at = _find(template, struct.pack(f'{self._order}iI', _SENTINEL_SEC,
                                                      _SENTINEL_NANOSEC)) if stamped else None
         self._arrays = []
@@ -83,26 +83,22 @@ class WireTemplate:
         self._views = [np.ndarray((rows, count), dtype=f'{self._order}f8', buffer=self._buffer,
                                   offset=offset, strides=(size, 8))
                        for offset, count in self._arrays]
-        if self._stamp_at is not None:  # builtin_interfaces/Time: int32 sec, uint32 nanosec
-            self._stamp_views = [np.ndarray((rows,), dtype=f'{self._order}{code}',
-                                            buffer=self._buffer, offset=self._stamp_at + skip,
-                                            strides=(size,))
-                                 for code, skip in (('i4', 0), ('u4', 4))]
         self._rows = rows
 
-    def batch(self, times, *arrays: np.ndarray) -> list:
+    def batch(self, stamps: Sequence[tuple], *arrays: np.ndarray) -> list:
         """Return the bytes of one message per stamp.
 
-        :param times: the stamp of each message [s], an array (ignored by an unstamped
-            message); each is split as :func:`rattle_sim.ros.topics.split_stamp` does
+        :param stamps: per message ``(sec, nanosec)`` (:func:`rattle_sim.ros.topics.split_stamp`;
+            ignored by an unstamped message)
         :param arrays: the values of each rewritten array, shape (messages, its length) each
         """
-        k, size = len(times), len(self._template)
+        k, size = len(stamps), len(self._template)
         if k > self._rows:
             self._grow(k)
         if self._stamp_at is not None:
-            for view, values in zip(self._stamp_views, split_stamps(times)):
-                view[:k] = values
+            pack, at, buffer = self._pack_stamp, self._stamp_at, self._buffer
+            for j, (sec, nanosec) in enumerate(stamps):
+                pack(buffer, at + j * size, sec, nanosec)
         for view, values in zip(self._views, arrays):
             view[:k] = values
         memory = self._memory
@@ -110,7 +106,7 @@ class WireTemplate:
 
     def fill(self, t: float, *arrays) -> bytes:
         """Return the bytes of one message with stamp ``t`` [s] and these arrays' values."""
-        return self.batch(np.array([float(t)]), *(np.asarray(a)[None] for a in arrays))[0]
+        return self.batch((split_stamp(t),), *(np.asarray(a)[None] for a in arrays))[0]
 
 
 def _find(template: bytes, pattern: bytes) -> int:

@@ -6,7 +6,6 @@ import signal
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from rattle_sim.errors import ParameterError
@@ -179,17 +178,6 @@ def test_replay_names_move_with_a_namespace_but_clock_and_diagnostics():
                                         (1.9999999999, (1, 999_999_999)), (7.0, (7, 0))])
 def test_split_stamp(t, expected):
     assert topics.split_stamp(t) == expected
-
-
-def test_split_stamps_splits_each_time_as_split_stamp_does():
-    """Half-nanosecond ties, a second's last nanosecond and the 1 ms grid of a long run."""
-    rng = np.random.default_rng(3)
-    times = np.concatenate([
-        np.arange(0, 200_001) * 1e-3, rng.uniform(0.0, 1e5, 20_000),
-        np.arange(1, 1000) + 0.5e-9, np.arange(1, 1000) - 1e-10, [0.0, 0.9999999999]])
-    sec, nanosec = topics.split_stamps(times)
-    assert sec.dtype == nanosec.dtype == np.int64
-    assert list(zip(sec.tolist(), nanosec.tolist())) == [topics.split_stamp(t) for t in times]
 
 
 def test_help_text_lists_every_parameter_topic_and_service():
