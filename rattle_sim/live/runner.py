@@ -251,9 +251,9 @@ class LiveRunner:
             self.take_inputs()
             self._chunk(stamps, samples)
 
-    def _chunk(self, stamps: np.ndarray, samples) -> None:
+    def _chunk(self, stamps: list, samples) -> None:
         """Integrate to the last stamp and hand the chunk on."""
-        t_end = float(stamps[-1])
+        t_end = stamps[-1]
         rows = self.sim.advance(t_end, out=self._rows_buffer(t_end))
         self.pacer.record(t_end)
         self.window.add(rows)
@@ -294,7 +294,7 @@ class LiveRunner:
         self.control.serve(request, t=sim.t)
 
     def _next_stamps(self, real_time_factor: float, limit: Union[int, None] = None) -> tuple:
-        """Return the next chunk's publish stamps [s] and sample numbers (arrays); count them.
+        """Return the next chunk's publish stamps [s] and sample numbers, and count them.
 
         :param real_time_factor: the pace the chunk runs at (0: as fast as it goes)
         :param limit: the most periods the chunk may span
@@ -311,30 +311,29 @@ class LiveRunner:
         if key != self._grid_key:  # the grid of this pace, worked out once
             per_period = period / dt
             on_grid = abs(per_period - round(per_period)) <= 1e-9 * max(per_period, 1.0)
-            count = periods_per_chunk(period, real_time_factor, dt, self.chunk_wall_s)
-            per_period = round(per_period) if on_grid else None
-            # the chunk's periods 1..count, in samples on the grid (a chunk adds an offset)
-            steps = np.arange(1, count + 1) * (per_period or 1)
-            self._grid = (count, per_period, steps)
+            self._grid = (periods_per_chunk(period, real_time_factor, dt, self.chunk_wall_s),
+                          round(per_period) if on_grid else None)
             self._grid_key = key
-        count, per_period, steps = self._grid
+        count, per_period = self._grid
         if limit is not None:
             count = min(count, limit)
+        k = self._k
         if per_period is not None:
-            samples = steps[:count] + (round(self._anchor / dt) + self._k * per_period)
-            stamps = samples * dt
+            first = round(self._anchor / dt)
+            samples = [first + j * per_period for j in range(k + 1, k + count + 1)]
+            stamps = [j * dt for j in samples]
         else:
             samples = None
-            stamps = self._anchor + (steps[:count] + self._k) * period
+            stamps = [self._anchor + j * period for j in range(k + 1, k + count + 1)]
         if self.duration_s > 0.0:
             end = self.duration_s + 1e-6 * dt  # a stamp on duration_s's grid time is its end
             if stamps[-1] > end:
                 # the stamps before the end, or the end alone (which may fall between samples)
-                keep = int(np.count_nonzero(stamps < end))
+                keep = sum(1 for t in stamps if t < end)
                 if keep:
-                    stamps, samples = stamps[:keep], None if samples is None else samples[:keep]
+                    stamps, samples = stamps[:keep], samples and samples[:keep]
                 else:
-                    stamps, samples = np.array([self.duration_s]), None
+                    stamps, samples = [self.duration_s], None
         self._k += len(stamps)
         return stamps, samples
 
@@ -345,11 +344,12 @@ class LiveRunner:
             self._buffer = np.empty((2 * need, self.sim.stepper.layout.width))
         return self._buffer
 
-    def _sample_index(self, rows: np.ndarray, samples) -> Union[np.ndarray, None]:
-        """Return the index of the row of each sample number (an array), or None (none)."""
+    def _sample_index(self, rows: np.ndarray, samples) -> Union[list, None]:
+        """Return the index of the row of each sample number, or None (no sample numbers)."""
         if samples is None or not len(rows):
             return None
-        index = samples - round(float(rows[0, 0]) / self.sim.sample_dt)
+        first = round(float(rows[0, 0]) / self.sim.sample_dt)
+        index = [k - first for k in samples]
         return index if index[0] >= 0 and index[-1] < len(rows) else None
 
     def summary(self) -> str:

@@ -105,15 +105,14 @@ class LiveSimulation:
         self._load_key = None
         self._ends = None
         layout = self.stepper.layout
+        self._state_columns = np.array([layout.column(name, quantity)
+                                        for quantity in ('delta', 'rate', 'force')
+                                        for name in layout.names])
         #: The gear pairs' couplings, in the gearbox's order (the paper's: engaged_mesh,
         #: unloaded_mesh): the entries of ``driveline/mesh_accelerations``.
         self.mesh_names = tuple(self.scenario.driveline.gear_pairs.values())
-        # the published columns of a sample row: delta, rate and force per coupling, then
-        # the accel of each gear pair
-        self._output_columns = np.array(
-            [layout.column(name, quantity) for quantity in ('delta', 'rate', 'force')
-             for name in layout.names] +
-            [layout.column(name, 'accel') for name in self.mesh_names])
+        self._accel_columns = np.array([layout.column(name, 'accel')
+                                        for name in self.mesh_names])
 
     # Inputs (thread-safe) ------------------------------------------------------------------
 
@@ -274,12 +273,12 @@ class LiveSimulation:
         if rows is None or not len(rows):
             y = self.stepper.y
             return y[None, :n], y[None, n:], np.asarray(self.scenario.static_forces)[None], \
-                np.zeros((1, len(self.mesh_names)))
-        at = [len(rows) - 1] if index is None else index
-        picked = rows[np.asarray(at)[:, None], self._output_columns]  # one gather
+                np.zeros((1, len(self._accel_columns)))
+        rows_at = rows[-1:] if index is None else rows[index]
+        state = rows_at[:, self._state_columns]
         if index is None:
-            picked[0, :2 * n] = self.stepper.y
-        return picked[:, :n], picked[:, n:2 * n], picked[:, 2 * n:3 * n], picked[:, 3 * n:]
+            state[0, :2 * n] = self.stepper.y
+        return state[:, :n], state[:, n:2 * n], state[:, 2 * n:], rows_at[:, self._accel_columns]
 
     def headline(self) -> str:
         """Return a line naming the preset, speed, throttle, engine and resolved damping."""

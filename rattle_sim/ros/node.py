@@ -13,7 +13,6 @@ import math
 import sys
 import time
 
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -232,24 +231,22 @@ class SimNode(Node):
     def _publish(self, rows, stamps, index) -> None:
         """Publish (and record) one message set per stamp of a chunk."""
         position, velocity, effort, accel = self.sim.outputs(rows, index)
-        times = np.asarray(stamps, dtype=float)
-        self._t_published = float(times[-1])
+        self._t_published = stamps[-1]
         joint_states, accelerations, clock = (self.wires[t.name] for t in tp.PUBLISHED_STATE)
-        split = [tp.split_stamp(t) for t in times.tolist()]  # a few: cheaper than numpy's
+        split = [tp.split_stamp(t) for t in stamps]
         sets = list(zip(joint_states.batch(split, position, velocity, effort),
                         accelerations.batch(split, accel), clock.batch(split)))
         self._record_state(rows)  # recorded before published: what a subscriber saw is in the bag
         if self.recorder is not None:
-            messages = []
-            for stamp, payloads in zip(_nanoseconds(self._record_offset + times), sets):
+            offset, messages = self._record_offset, []
+            for t, payloads in zip(stamps, sets):
+                stamp = int(round((offset + t) * 1e9))
                 messages += [(name, msgtype, stamp, data)
                              for (name, msgtype), data in zip(_RECORDED_STATE, payloads)]
             self.recorder.write_many(messages)
-        publish_joint_states, publish_accelerations, publish_clock = self._publish_raw
-        for joint_state, acceleration, clock_message in sets:  # the topics' order, stamp by stamp
-            publish_joint_states(joint_state)
-            publish_accelerations(acceleration)
-            publish_clock(clock_message)
+        for payloads in sets:
+            for publish, data in zip(self._publish_raw, payloads):
+                publish(data)
         if not self._published:  # the static state; in lock-step, the first step or reset
             self._published = True
             self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
@@ -401,11 +398,6 @@ class SimNode(Node):
             taken.destroy()
         self._taken = []
         super().destroy_node()
-
-
-def _nanoseconds(times: np.ndarray) -> list:
-    """Return ``int(round(t * 1e9))`` of each time [s] (rounded half to even, as ``round``)."""
-    return np.rint(times * 1e9).astype(np.int64).tolist()
 
 
 def main(args=None, *, stop=None) -> int:
