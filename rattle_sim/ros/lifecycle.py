@@ -44,6 +44,21 @@ EARLY_NODE = '_rattle_sim_joining'
 _early = {}  # the hidden node of join_domain_early, until the node exists
 
 
+def _init_rclpy(args) -> None:
+    """Check ``ROS_DOMAIN_ID``, then initialise rclpy without its signal handlers.
+
+    :raises InputError: for a domain Fast DDS cannot take
+    :raises RuntimeError: rclpy's error (rcl's own log of it is kept quiet)
+    """
+    quiet = rclpy.logging.LoggingSeverity
+    rclpy.logging.set_logger_level('rcl', quiet.FATAL)  # rcl would log the error once more
+    try:
+        check_domain_variable()
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    finally:
+        rclpy.logging.set_logger_level('rcl', quiet.UNSET)
+
+
 def join_domain_early(args=None) -> bool:
     """Initialise rclpy and join the ROS domain now; return whether it did.
 
@@ -62,15 +77,10 @@ def join_domain_early(args=None) -> bool:
     """
     from rclpy.parameter import Parameter
 
-    quiet = rclpy.logging.LoggingSeverity
-    rclpy.logging.set_logger_level('rcl', quiet.FATAL)
     try:
-        check_domain_variable()
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        _init_rclpy(args)
     except (InputError, RuntimeError):
         return False
-    finally:
-        rclpy.logging.set_logger_level('rcl', quiet.UNSET)
     _early['node'] = rclpy.create_node(
         EARLY_NODE, use_global_arguments=False, enable_rosout=False,
         start_parameter_services=False,
@@ -121,18 +131,13 @@ def run(factory: Callable, name: str, *, args=None, stop: StopRequest = None) ->
     :param stop: the stop request (None: a new one, its signal handlers installed here)
     """
     stop = stop if stop is not None else StopRequest().install()
-    quiet = rclpy.logging.LoggingSeverity
-    rclpy.logging.set_logger_level('rcl', quiet.FATAL)  # rcl would log the error once more
     try:
-        check_domain_variable()
         if 'node' not in _early:  # joined already (join_domain_early)
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            _init_rclpy(args)
     except (InputError, RuntimeError) as exc:  # RCLError: a malformed params file or argument
         print(_one_line(name, exc).replace('error: ', 'error: cannot start: ', 1),
               file=sys.stderr)
         return EXIT_USAGE
-    finally:
-        rclpy.logging.set_logger_level('rcl', quiet.UNSET)
     node, code = None, EXIT_OK
     try:
         try:
