@@ -7,7 +7,8 @@ disk (:mod:`rattle_sim.jit`); later starts load them in a fraction of a second.
 the cache holds no warm-up of this engine yet, it says first that it is compiling
 and about how long that takes, and then every :data:`PROGRESS_S` seconds that it
 still is, so that a first start is never silent.  A finished warm-up leaves a
-marker in the cache folder of these sources (a new version compiles again).
+marker in the cache folder of these sources, for this install (a new version, or the same
+sources installed elsewhere or written again, compiles again).
 
 numba compiles on one core.  :func:`start_side_compile` compiles, in a second
 process, what the exact engine needs besides its kernel (the mode building, a
@@ -15,6 +16,7 @@ quarter of its compile) and the dopri5 engine, while this process compiles the
 kernel: on two cores a first warm-up of both engines takes the kernel's time.
 """
 
+import hashlib
 import os
 from pathlib import Path
 import subprocess
@@ -23,7 +25,7 @@ import threading
 import time
 from typing import Callable, Optional
 
-from rattle_sim.jit import HAVE_NUMBA
+from rattle_sim.jit import COMPILED_MODULES, HAVE_NUMBA
 
 __all__ = ['COMPILE_ESTIMATE_S', 'is_warm', 'PROGRESS_S', 'start_side_compile', 'warm_up',
            'warm_up_beside']
@@ -36,11 +38,26 @@ COMPILE_ESTIMATE_S = {'exact': 75, 'dopri5': 30}
 
 
 def _marker(engine: str) -> Optional[Path]:
-    """Return the file that says this engine's kernels are in the cache (None without numba)."""
+    """Return the file that says this engine's kernels are in the cache (None without numba).
+
+    The cache folder is shared by every install of the same sources (see
+    :func:`rattle_sim.jit.source_fingerprint`), but numba keys its entries by each source
+    file's path and checks the file's time and size: a second install (a colcon install
+    tree beside a virtual environment), or the same sources written again (a checkout),
+    compiles afresh.  So the marker names the package's folder and those stamps too.
+    """
     if not HAVE_NUMBA:
         return None
     import numba
-    return Path(numba.config.CACHE_DIR) / f'warm-{engine}'
+    package = Path(__file__).resolve().parent.parent
+    where = hashlib.sha1(str(package).encode())
+    for name in COMPILED_MODULES:
+        try:
+            stat = (package / name).stat()
+        except OSError:  # numba would then compile: so does the marker say
+            stat = None
+        where.update(repr((name, stat and stat.st_mtime, stat and stat.st_size)).encode())
+    return Path(numba.config.CACHE_DIR) / f'warm-{engine}-{where.hexdigest()[:12]}'
 
 
 def is_warm(engine: str) -> bool:

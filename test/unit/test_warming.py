@@ -1,4 +1,6 @@
-"""The first warm-up's second process: started only where it can go beside, and ended."""
+"""The first warm-up: its marker, per install, and its second process, only beside, ended."""
+
+import os
 
 import pytest
 
@@ -51,3 +53,32 @@ def test_a_warm_up_that_fails_kills_its_second_process(monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         warming.warm_up_beside('exact')
     assert process.killed and not process.waited
+
+
+def test_the_warm_marker_names_the_install(monkeypatch, tmp_path):
+    # numba keys its cache entries by each source file's path: the same sources installed
+    # in a second place compile afresh, so a marker shared by both would keep that silent
+    marker = warming._marker('exact')
+    if marker is None:
+        pytest.skip('without numba there is nothing to compile')
+    other = tmp_path / 'elsewhere' / 'rattle_sim' / 'solve' / 'warming.py'
+    monkeypatch.setattr(warming, '__file__', str(other))
+    elsewhere = warming._marker('exact')
+    assert elsewhere.parent == marker.parent and elsewhere != marker
+    assert elsewhere.name.startswith('warm-exact-') and marker.name.startswith('warm-exact-')
+
+
+def test_the_warm_marker_follows_the_sources_stamps(monkeypatch, tmp_path):
+    # numba recompiles a function whose file has another time or size (a checkout)
+    marker = warming._marker('exact')
+    if marker is None:
+        pytest.skip('without numba there is nothing to compile')
+    package = tmp_path / 'rattle_sim'
+    (package / 'solve').mkdir(parents=True)
+    for name in warming.COMPILED_MODULES:
+        (package / name).parent.mkdir(parents=True, exist_ok=True)
+        (package / name).write_text('# a kernel\n')
+    monkeypatch.setattr(warming, '__file__', str(package / 'solve' / 'warming.py'))
+    before = warming._marker('exact')
+    os.utime(package / warming.COMPILED_MODULES[-1], (1.0e9, 1.0e9))
+    assert warming._marker('exact') != before
