@@ -29,10 +29,9 @@ from rattle_sim.model.scenario import describe
 from rattle_sim.ros import diagnostics, lifecycle, messages as ros
 from rattle_sim.ros import topics as tp
 from rattle_sim.ros.inputs import TakenInput
+from rattle_sim.ros.logs import NodeLog
 from rattle_sim.ros.parameters import PARAMETER_SPECS, validate_parameters
-from rattle_sim.ros.recording import BagRecorder
 from rattle_sim.ros.shutdown import StopRequest
-from rattle_sim.ros.state_recorder import StateRecorder
 from rattle_sim.ros.wire import ClockWire, float64_value, JointStateWire, MeshAccelerationWire
 from rattle_sim.solve.trace import TraceSpec
 from rattle_sim.solve.warming import start_side_compile, warm_up, warm_up_beside
@@ -61,6 +60,8 @@ class SimNode(Node):
 
     def __init__(self, *, stop=None, **kwargs) -> None:
         super().__init__(tp.NODE_NAME, **kwargs)
+        #: The node's log lines (rclpy's logger, without its caller search: see logs).
+        self.log = NodeLog(self.get_logger().name)
         self.stop_request = stop if stop is not None else StopRequest()
         self._code = self.runner = self.recorder = self.record_error = None
         self._last_warning, self._warnings, self._drops = {}, {}, 0
@@ -83,7 +84,7 @@ class SimNode(Node):
         self._publish_raw = [self.pubs[t.name].handle.publish_raw for t in tp.PUBLISHED_STATE]
         self._taken = [(t, TakenInput(self, t.name, ros.MSG[t.name], ros.qos_profile(t.qos)))
                        for t in tp.INPUTS]
-        jit_s = warm_up_beside(p.engine, log=self.get_logger().info)  # said first, if cold
+        jit_s = warm_up_beside(p.engine, log=self.log.info)  # said first, if cold
         self.sim = LiveSimulation(p.preset, rpm=p.engine_rpm, throttle=p.throttle,
                                   damping_ratio=p.damping_ratio, ramp_s=p.throttle_ramp_s,
                                   engine=p.engine)
@@ -101,7 +102,7 @@ class SimNode(Node):
         self.delays = injected_delays()
         self.runner = LiveRunner(self.sim, self.pacer, self.window, on_chunk=self._publish,
                                  take_inputs=self._take_inputs, stop=self.stop_request,
-                                 duration_s=p.duration_s, log=self.get_logger().info,
+                                 duration_s=p.duration_s, log=self.log.info,
                                  chunk_delay_s=self.delays.get('chunk', 0.0),
                                  on_reset=self._on_reset, paused=p.start_paused,
                                  chunk_wall_s=p.loop_period_s)
@@ -115,7 +116,7 @@ class SimNode(Node):
             data=json.dumps(describe(self.sim.scenario), default=float))
         self.pubs[tp.DESCRIPTION.name].publish(description)
         self._record(tp.DESCRIPTION, serialize_message(description))
-        self.get_logger().info(f'{self.sim.headline()}; JIT ready in {jit_s:.2f} s' + (
+        self.log.info(f'{self.sim.headline()}; JIT ready in {jit_s:.2f} s' + (
             f'; recording to {self.recorder.path}' if self.recorder else ''))
         self.runner.start()
 
@@ -125,7 +126,7 @@ class SimNode(Node):
         given = {name: p.value for name, p in self._parameter_overrides.items()}
         unknown = sorted(n for n in given if n not in SPECS and not n.startswith(RCLPY_OWNED))
         if unknown:
-            self.get_logger().warning(f'ignoring unknown parameters: {", ".join(unknown)}')
+            self.log.warning(f'ignoring unknown parameters: {", ".join(unknown)}')
         self.params = validate_parameters({n: v for n, v in given.items() if n in SPECS})
         for name, spec in SPECS.items():  # the validated values: an int given for a float, a float
             self.declare_parameter(name, getattr(self.params, name), ros.descriptor(spec),
@@ -152,7 +153,7 @@ class SimNode(Node):
         now = time.monotonic()
         if now - self._last_warning.get(key, -math.inf) >= WARN_THROTTLE_S:
             self._last_warning[key] = now
-            self.get_logger().warning(message)
+            self.log.warning(message)
 
     def _take_inputs(self) -> None:
         """Apply every input message that has arrived since the last chunk, in order.
@@ -249,8 +250,8 @@ class SimNode(Node):
                 publish(data)
         if not self._published:  # the static state; in lock-step, the first step or reset
             self._published = True
-            self.get_logger().info(f'first state published {process_age_s():.2f} s after the '
-                                   'process started')
+            self.log.info(f'first state published {process_age_s():.2f} s after the '
+                          'process started')
 
     # Simulation control: ~/pause, ~/resume, ~/step, ~/reset (std_srvs/srv/Trigger) ---------
 
@@ -279,7 +280,7 @@ class SimNode(Node):
             self._t_published = 0.0
             if self.state_recorder is not None:
                 self.state_recorder.reset(self._record_offset)
-        self.get_logger().info('reset: t = 0 from the static point of the current inputs' + (
+        self.log.info('reset: t = 0 from the static point of the current inputs' + (
             f'; recorded from {self._record_offset:.6f} s on' if self.recorder else ''))
 
     # Every second: the ROS graph, the pacing, the recording's health, /diagnostics ---------
@@ -303,7 +304,7 @@ class SimNode(Node):
             self._check_recording()
             self._publish_diagnostics()
         except Exception as exc:  # never let a diagnostics failure stop the simulation
-            self.get_logger().error(f'diagnostics failed: {exc!r}')
+            self.log.error(f'diagnostics failed: {exc!r}')
 
     def _publish_diagnostics(self) -> None:
         status = diagnostics.status(
@@ -319,9 +320,17 @@ class SimNode(Node):
     # Recording: every call of the recorder is in this block ---------------------------------
 
     def _start_recording(self, p) -> None:
-        self.recorder = BagRecorder(p.record_path) if p.record_path else None
+        self.recorder = self.state_recorder = None
+        if not p.record_path:
+            return
+        # imported here: the bag writer's modules (rosbags, mcap, ruamel.yaml) cost a tenth
+        # of a second, on the start-up's path, of a node that does not record
+        from rattle_sim.ros.recording import BagRecorder
+        from rattle_sim.ros.state_recorder import StateRecorder
+
+        self.recorder = BagRecorder(p.record_path)
         self.state_recorder = StateRecorder(self.recorder, self.layout, profile=p.record_profile,
-                                            rate_hz=p.record_rate_hz) if self.recorder else None
+                                            rate_hz=p.record_rate_hz)
 
     def _record(self, topic: tp.Topic, data: bytes, t: float = None) -> None:
         """Hand a message's CDR bytes to the bag, logged at ``t`` (default: now) [s].
@@ -348,8 +357,8 @@ class SimNode(Node):
         if error and self.record_error is None:
             self.record_error = error
             going_on = '' if self.stop_request.is_set() else 'the simulation goes on without it; '
-            self.get_logger().error(f'recording to {self.recorder.path} failed: {error}; '
-                                    f'{going_on}exit code 1 at the end')
+            self.log.error(f'recording to {self.recorder.path} failed: {error}; '
+                           f'{going_on}exit code 1 at the end')
 
     def _finish_recording(self) -> str:
         if self.recorder is None:
@@ -373,7 +382,7 @@ class SimNode(Node):
         1 if the simulation or the recording failed; signals meanwhile are logged, not obeyed.
         """
         if self._code is None:
-            log = self.get_logger()
+            log = self.log
             self.stop_request.request('shutdown')
             log.info(f'shutting down ({self.stop_request.reason})')
             time.sleep(self.delays.get('shutdown', 0.0))  # test-only: a slow shutdown

@@ -38,7 +38,6 @@ import threading
 from typing import Sequence, Union
 
 import numpy as np
-from rosbags.typesys import get_typestore, Stores
 
 from rattle_sim.errors import BagError, ParameterError
 from rattle_sim.solve.engines import DEFAULT_SAMPLE_RATE_HZ
@@ -85,6 +84,8 @@ SAMPLE_LABEL = 'sample'
 
 def typestore():
     """Return the rosbags type store of ROS 2 Jazzy (the message definitions; cached)."""
+    from rosbags.typesys import get_typestore, Stores  # here: only a recording needs it
+
     return get_typestore(Stores.ROS2_JAZZY)
 
 

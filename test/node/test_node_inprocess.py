@@ -204,8 +204,8 @@ class FakeRecorder:
 
 def test_a_failed_recording_is_an_error_at_once_and_the_node_goes_on(context, monkeypatch):
     """The documented policy: log at ERROR, /diagnostics at ERROR, publish on, exit code 1."""
-    import rattle_sim.ros.node as node_module
-    monkeypatch.setattr(node_module, 'BagRecorder', FakeRecorder)
+    import rattle_sim.ros.recording as recording  # the node imports its recorder from there
+    monkeypatch.setattr(recording, 'BagRecorder', FakeRecorder)
     sim = _node(context, record_path='/nowhere/bag', real_time_factor=0.0)
     try:
         recorder = sim.recorder

@@ -10,7 +10,7 @@ import rattle_sim
 ROS_SHELL = {'rattle_sim.ros.node', 'rattle_sim.ros.replay', 'rattle_sim.ros.demo',
              'rattle_sim.bench.node', 'rattle_sim.ros.session',
              'rattle_sim.ros.lifecycle', 'rattle_sim.ros.messages', 'rattle_sim.ros.inputs',
-             'rattle_sim.ros.wire'}
+             'rattle_sim.ros.wire', 'rattle_sim.ros.logs'}
 
 
 def core_modules() -> list:
@@ -41,6 +41,18 @@ def test_the_bag_reader_and_replay_import_neither_the_writer_nor_the_node():
             'import rattle_sim.ros.bag_reader, rattle_sim.ros.analysis\n'
             "bad = [m for m in ('rattle_sim.ros.recording', 'rattle_sim.ros.node') "
             'if m in sys.modules]\n'
+            'assert not bad, bad\n')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+
+
+def test_a_node_that_does_not_record_loads_no_bag_writer():
+    """The bag writer's modules (rosbags, mcap, ruamel.yaml) load when a recording starts."""
+    code = ('import sys\n'
+            'import rattle_sim.ros.node\n'
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('rosbags', 'mcap', 'ruamel') or m == 'rattle_sim.ros.recording')\n"
             'assert not bad, bad\n')
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                             timeout=120)
