@@ -646,8 +646,9 @@ def page_lines(report: dict, baseline: Optional[dict] = None) -> list:
         cpu_cases = [(c, f) for c, f in source['cases'].items()
                      if isinstance(f, dict) and f.get('cpu_s_per_simulated_s')]
         groups = sorted({g for _, f in cpu_cases for g in f['cpu_s_per_simulated_s']})
-        lines += ['', f'## CPU s per simulated s, by thread ({title}: '
-                      f'{source["executable"]})', '']
+        where = source['executable']
+        lines += ['', '## CPU s per simulated s, by thread (' + (
+            title if where == title else f'{title}: {where}') + ')', '']
         lines += markdown_table(['case'] + groups + ['all'], [
             [c] + [f'{f["cpu_s_per_simulated_s"].get(g, 0.0):.3f}' for g in groups] +
             [f'{f["total_cpu_s_per_s"]:.3f}'] for c, f in cpu_cases])
