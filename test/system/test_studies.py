@@ -130,9 +130,17 @@ def _journal_lines(out: Path) -> int:
     return len(path.read_text().splitlines()) if path.exists() else 0
 
 
+#: Runs argv[1:] with SIGINT at its default, as a terminal starts a command: a suite run
+#: as a background job (``make test &``) ignores SIGINT, its children inherit that, and
+#: Python then installs no Ctrl-C handler (the study would finish instead of stopping).
+AS_FROM_A_TERMINAL = ('import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); '
+                      'os.execv(sys.argv[1], sys.argv[1:])')
+
+
 def _start(study: Path, out: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([str(RATTLE_SIM), 'study', str(study), '--out', str(out),
-                             '--workers', '1', '--no-plots', '--json', *extra],
+    return subprocess.Popen([sys.executable, '-c', AS_FROM_A_TERMINAL, str(RATTLE_SIM), 'study',
+                             str(study), '--out', str(out), '--workers', '1', '--no-plots',
+                             '--json', *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
 
