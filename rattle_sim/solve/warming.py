@@ -50,14 +50,14 @@ def _marker(engine: str) -> Optional[Path]:
         return None
     import numba
     package = Path(__file__).resolve().parent.parent
-    where = hashlib.sha1(str(package).encode())
+    install = hashlib.sha1(str(package).encode())
     for name in COMPILED_MODULES:
         try:
             stat = (package / name).stat()
         except OSError:  # numba would then compile: so does the marker say
             stat = None
-        where.update(repr((name, stat and stat.st_mtime, stat and stat.st_size)).encode())
-    return Path(numba.config.CACHE_DIR) / f'warm-{engine}-{where.hexdigest()[:12]}'
+        install.update(repr((name, stat and stat.st_mtime, stat and stat.st_size)).encode())
+    return Path(numba.config.CACHE_DIR) / f'warm-{engine}-{install.hexdigest()[:12]}'
 
 
 def is_warm(engine: str) -> bool:

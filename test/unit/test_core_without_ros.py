@@ -19,6 +19,13 @@ def core_modules() -> list:
     return sorted(m.name for m in found if m.name not in ROS_SHELL)
 
 
+def _assert_runs(code: str, timeout: float = 120.0) -> None:
+    """Run ``code`` in a fresh interpreter (nothing imported yet) and check that it passes."""
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            timeout=timeout)
+    assert result.returncode == 0, result.stderr
+
+
 def test_core_modules_do_not_import_rclpy():
     """Importing every core module (and running a short simulation) loads no rclpy."""
     modules = core_modules()
@@ -30,9 +37,7 @@ def test_core_modules_do_not_import_rclpy():
             "simulate(build_scenario('clutch_c'), duration_s=0.01)\n"
             "bad = sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy')\n"
             'assert not bad, bad\n')
-    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                            timeout=600)  # a cold JIT cache compiles first
-    assert result.returncode == 0, result.stderr
+    _assert_runs(code, timeout=600)  # a cold JIT cache compiles first
 
 
 def test_the_bag_reader_and_replay_import_neither_the_writer_nor_the_node():
@@ -42,9 +47,7 @@ def test_the_bag_reader_and_replay_import_neither_the_writer_nor_the_node():
             "bad = [m for m in ('rattle_sim.ros.recording', 'rattle_sim.ros.node') "
             'if m in sys.modules]\n'
             'assert not bad, bad\n')
-    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                            timeout=120)
-    assert result.returncode == 0, result.stderr
+    _assert_runs(code)
 
 
 def test_a_node_that_does_not_record_loads_no_bag_writer():
@@ -54,6 +57,4 @@ def test_a_node_that_does_not_record_loads_no_bag_writer():
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
             "('rosbags', 'mcap', 'ruamel') or m == 'rattle_sim.ros.recording')\n"
             'assert not bad, bad\n')
-    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                            timeout=120)
-    assert result.returncode == 0, result.stderr
+    _assert_runs(code)

@@ -74,7 +74,6 @@ def test_the_warm_marker_follows_the_sources_stamps(monkeypatch, tmp_path):
     if marker is None:
         pytest.skip('without numba there is nothing to compile')
     package = tmp_path / 'rattle_sim'
-    (package / 'solve').mkdir(parents=True)
     for name in warming.COMPILED_MODULES:
         (package / name).parent.mkdir(parents=True, exist_ok=True)
         (package / name).write_text('# a kernel\n')
